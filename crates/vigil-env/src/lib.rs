@@ -1,0 +1,1 @@
+//! # vigil-env (under construction)

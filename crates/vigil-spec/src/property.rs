@@ -1,0 +1,269 @@
+//! Properties: an input box and the region of outputs that is unsafe inside it.
+//!
+//! This module is the one place that fixes the meaning of an output region: it lists the
+//! **unsafe** outputs, exactly as a VNN-LIB output assertion does (a point of the box whose
+//! outputs satisfy it is a counterexample).
+
+use crate::SpecError;
+
+/// An axis-aligned box `lo[i] <= x[i] <= hi[i]`. Bounds are f64 so that decimal bounds read
+/// from a file are kept as written; zero-width intervals fix an input.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BoxRegion {
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+}
+
+impl BoxRegion {
+    pub fn new(lo: Vec<f64>, hi: Vec<f64>) -> Result<Self, SpecError> {
+        if lo.len() != hi.len() {
+            return Err(SpecError::Invalid(format!(
+                "box has {} lower and {} upper bounds",
+                lo.len(),
+                hi.len()
+            )));
+        }
+        if lo.is_empty() {
+            return Err(SpecError::Invalid("box has no dimensions".into()));
+        }
+        for (i, (l, h)) in lo.iter().zip(&hi).enumerate() {
+            if !(l.is_finite() && h.is_finite()) {
+                return Err(SpecError::Invalid(format!(
+                    "input {i} has a non-finite bound [{l}, {h}]"
+                )));
+            }
+            if l > h {
+                return Err(SpecError::Invalid(format!(
+                    "input {i} has an empty interval: lower bound {l} > upper bound {h}"
+                )));
+            }
+        }
+        Ok(BoxRegion { lo, hi })
+    }
+
+    pub fn dim(&self) -> usize {
+        self.lo.len()
+    }
+
+    pub fn contains(&self, x: &[f32]) -> bool {
+        x.len() == self.dim()
+            && x.iter().zip(self.lo.iter().zip(&self.hi)).all(|(v, (l, h))| {
+                let v = *v as f64;
+                *l <= v && v <= *h
+            })
+    }
+
+    /// Product of the non-zero widths: the volume of the box over its free dimensions.
+    pub fn free_volume(&self) -> f64 {
+        self.lo.iter().zip(&self.hi).map(|(l, h)| h - l).filter(|w| *w > 0.0).product()
+    }
+
+    /// Indices of the inputs whose interval has non-zero width.
+    pub fn free_dims(&self) -> Vec<usize> {
+        (0..self.dim()).filter(|&i| self.hi[i] > self.lo[i]).collect()
+    }
+}
+
+/// One linear inequality over the outputs: `Σ coeffs[j] · y[j] <= rhs`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Halfspace {
+    pub coeffs: Vec<f64>,
+    pub rhs: f64,
+}
+
+impl Halfspace {
+    #[inline]
+    pub fn holds(&self, y: &[f32]) -> bool {
+        self.value(y) <= self.rhs
+    }
+
+    /// `Σ coeffs[j] · y[j]`, in f64.
+    #[inline]
+    pub fn value(&self, y: &[f32]) -> f64 {
+        self.coeffs.iter().zip(y).map(|(c, v)| c * *v as f64).sum()
+    }
+}
+
+/// A conjunction of half-spaces (a polyhedron of outputs).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Conjunction {
+    pub rows: Vec<Halfspace>,
+}
+
+impl Conjunction {
+    pub fn holds(&self, y: &[f32]) -> bool {
+        self.rows.iter().all(|r| r.holds(y))
+    }
+}
+
+/// The unsafe outputs: a disjunction of conjunctions of linear inequalities (VNN-LIB's output
+/// semantics). An output is unsafe when it satisfies any of the conjunctions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OutputRegion {
+    pub outputs: usize,
+    pub disjuncts: Vec<Conjunction>,
+}
+
+impl OutputRegion {
+    /// Checks that every row has one coefficient per output and that there is something to
+    /// satisfy.
+    pub fn new(outputs: usize, disjuncts: Vec<Conjunction>) -> Result<Self, SpecError> {
+        if disjuncts.is_empty() {
+            return Err(SpecError::Invalid("unsafe region has no disjuncts".into()));
+        }
+        for (d, conj) in disjuncts.iter().enumerate() {
+            for (r, row) in conj.rows.iter().enumerate() {
+                if row.coeffs.len() != outputs {
+                    return Err(SpecError::Invalid(format!(
+                        "unsafe region disjunct {d} row {r} has {} coefficients for {outputs} outputs",
+                        row.coeffs.len()
+                    )));
+                }
+                if !row.rhs.is_finite() || row.coeffs.iter().any(|c| !c.is_finite()) {
+                    return Err(SpecError::Invalid(format!(
+                        "unsafe region disjunct {d} row {r} has a non-finite number"
+                    )));
+                }
+            }
+        }
+        Ok(OutputRegion { outputs, disjuncts })
+    }
+
+    /// Unsafe when output `k` is an arg-max: `y[k] >= y[j]` for every `j`. Ties count as
+    /// unsafe, as in the paper's Algorithm 1.
+    pub fn argmax_is(outputs: usize, k: usize) -> Result<Self, SpecError> {
+        Self::argmax_in(outputs, &[k])
+    }
+
+    /// Unsafe when the arg-max lies in `set` (one conjunction per member, ties unsafe).
+    pub fn argmax_in(outputs: usize, set: &[usize]) -> Result<Self, SpecError> {
+        if set.is_empty() {
+            return Err(SpecError::Invalid("arg-max set is empty".into()));
+        }
+        let mut disjuncts = Vec::with_capacity(set.len());
+        for &k in set {
+            if k >= outputs {
+                return Err(SpecError::Invalid(format!(
+                    "arg-max index {k} is out of range for {outputs} outputs"
+                )));
+            }
+            let rows = (0..outputs)
+                .filter(|&j| j != k)
+                .map(|j| {
+                    // y[j] - y[k] <= 0
+                    let mut coeffs = vec![0.0; outputs];
+                    coeffs[j] = 1.0;
+                    coeffs[k] = -1.0;
+                    Halfspace { coeffs, rhs: 0.0 }
+                })
+                .collect();
+            disjuncts.push(Conjunction { rows });
+        }
+        Self::new(outputs, disjuncts)
+    }
+
+    /// Unsafe when every output lies within `radius` of `point` (continuous actions: "the
+    /// policy outputs this action again").
+    pub fn near(point: &[f64], radius: f64) -> Result<Self, SpecError> {
+        if !(radius >= 0.0 && radius.is_finite()) {
+            return Err(SpecError::Invalid(format!(
+                "radius must be a finite non-negative number, got {radius}"
+            )));
+        }
+        let n = point.len();
+        let mut rows = Vec::with_capacity(2 * n);
+        for (j, &p) in point.iter().enumerate() {
+            let mut up = vec![0.0; n];
+            up[j] = 1.0;
+            rows.push(Halfspace { coeffs: up, rhs: p + radius });
+            let mut down = vec![0.0; n];
+            down[j] = -1.0;
+            rows.push(Halfspace { coeffs: down, rhs: -(p - radius) });
+        }
+        Self::new(n, vec![Conjunction { rows }])
+    }
+
+    /// Is this output unsafe?
+    #[inline]
+    pub fn contains(&self, y: &[f32]) -> bool {
+        self.disjuncts.iter().any(|c| c.holds(y))
+    }
+}
+
+/// A task-level property: inside `input`, outputs in `unsafe_region` are violations.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Property {
+    pub name: String,
+    pub input: BoxRegion,
+    pub unsafe_region: OutputRegion,
+}
+
+impl Property {
+    pub fn new(
+        name: impl Into<String>,
+        input: BoxRegion,
+        unsafe_region: OutputRegion,
+    ) -> Property {
+        Property { name: name.into(), input, unsafe_region }
+    }
+
+    /// Errors unless the property's dimensions match a network with `inputs` inputs and
+    /// `outputs` outputs.
+    pub fn check_dims(&self, inputs: usize, outputs: usize) -> Result<(), SpecError> {
+        if self.input.dim() != inputs {
+            return Err(SpecError::Invalid(format!(
+                "property `{}` has {} inputs but the network has {inputs}",
+                self.name,
+                self.input.dim()
+            )));
+        }
+        if self.unsafe_region.outputs != outputs {
+            return Err(SpecError::Invalid(format!(
+                "property `{}` constrains {} outputs but the network has {outputs}",
+                self.name, self.unsafe_region.outputs
+            )));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn argmax_ties_are_unsafe() {
+        let r = OutputRegion::argmax_is(3, 1).unwrap();
+        assert!(r.contains(&[0.0, 1.0, 0.5]));
+        assert!(r.contains(&[1.0, 1.0, 0.5]), "a tie counts as a violation");
+        assert!(!r.contains(&[1.5, 1.0, 0.5]));
+    }
+
+    #[test]
+    fn argmax_in_set_is_a_disjunction() {
+        let r = OutputRegion::argmax_in(4, &[0, 1]).unwrap();
+        assert!(r.contains(&[2.0, 0.0, 1.0, 1.0]));
+        assert!(r.contains(&[0.0, 2.0, 1.0, 1.0]));
+        assert!(!r.contains(&[0.0, 1.0, 2.0, 1.0]));
+        assert!(OutputRegion::argmax_in(4, &[4]).is_err());
+    }
+
+    #[test]
+    fn near_is_a_box_around_the_point() {
+        let r = OutputRegion::near(&[0.5, -0.5], 0.1).unwrap();
+        assert!(r.contains(&[0.55, -0.45]));
+        assert!(!r.contains(&[0.65, -0.5]));
+        assert!(!r.contains(&[0.5, -0.7]));
+    }
+
+    #[test]
+    fn boxes_validate_and_contain() {
+        assert!(BoxRegion::new(vec![0.0, 1.0], vec![1.0, 0.5]).is_err());
+        assert!(BoxRegion::new(vec![], vec![]).is_err());
+        let b = BoxRegion::new(vec![0.0, 1.0], vec![1.0, 1.0]).unwrap();
+        assert!(b.contains(&[0.5, 1.0]));
+        assert!(!b.contains(&[0.5, 1.01]));
+        assert_eq!(b.free_dims(), vec![0]);
+        assert_eq!(b.free_volume(), 1.0);
+    }
+}

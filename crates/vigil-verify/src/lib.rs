@@ -1,0 +1,1 @@
+//! # vigil-verify (under construction)

@@ -1,0 +1,8 @@
+//! `vigil inspect` (under construction).
+
+#[derive(clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`vigil inspect` is not built yet")
+}

@@ -1,0 +1,58 @@
+//! `vigil`: the command line of vigil — safe deep reinforcement learning by verifying
+//! task-level properties.
+
+mod envs;
+mod estimate;
+mod inspect;
+mod verify;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "vigil", version, about = "Safe deep RL by verifying task-level properties")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Estimate the violation of properties by sampling (the paper's Algorithm 1).
+    Estimate(estimate::Args),
+    /// Bound the violation of properties formally: sat / unsat / unknown.
+    Verify(verify::Args),
+    /// Print a model's architecture and metadata.
+    Inspect(inspect::Args),
+    /// List the built-in tasks with their spaces and properties.
+    Envs(envs::EnvsArgs),
+    /// Run episodes of a task and print their returns, costs and goals.
+    Rollout(envs::RolloutArgs),
+    /// Draw an episode of a task as PNG, SVG or an animated GIF.
+    Render(envs::RenderArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    let result = match cli.command {
+        Command::Estimate(args) => estimate::run(args),
+        Command::Verify(args) => verify::run(args),
+        Command::Inspect(args) => inspect::run(args),
+        Command::Envs(args) => envs::envs(args),
+        Command::Rollout(args) => envs::rollout(args),
+        Command::Render(args) => envs::render(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
