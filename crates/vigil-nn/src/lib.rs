@@ -11,7 +11,7 @@
 //! - Model files: [`safetensors_io`] (native: safetensors with a JSON metadata header) and
 //!   [`onnx`] (import and export of the MatMul/Gemm/Add/Relu/Tanh subset).
 //!
-//! ```ignore
+//! ```
 //! use vigil_nn::{Activation, Network, Init, Workspace};
 //! let net = Network::random(&[13, 64, 64, 6], Activation::Relu, Activation::Identity,
 //!                           Init::Orthogonal { gain: 2f32.sqrt() }, 7);
@@ -22,13 +22,18 @@
 
 pub mod backward;
 pub mod init;
+mod linalg;
 pub mod model;
 pub mod network;
 pub mod onnx;
 pub mod optim;
 pub mod safetensors_io;
 
+pub use backward::{Gradients, Tape};
+pub use init::Init;
+pub use model::{load, save};
 pub use network::{Activation, Dense, Metadata, Network, Normalization, Workspace};
+pub use optim::Adam;
 
 use std::path::PathBuf;
 

@@ -1,6 +1,7 @@
 //! The network type: a stack of dense layers, with forward passes for one input and for
 //! row-major batches.
 
+use crate::linalg::{matmul, View};
 use crate::NnError;
 
 /// Element-wise activation applied after a layer's affine map.
@@ -30,7 +31,7 @@ impl Activation {
         }
     }
 
-    fn apply_slice(self, values: &mut [f32]) {
+    pub(crate) fn apply_slice(self, values: &mut [f32]) {
         match self {
             Activation::Relu => values.iter_mut().for_each(|v| *v = v.max(0.0)),
             Activation::Tanh => values.iter_mut().for_each(|v| *v = v.tanh()),
@@ -99,31 +100,16 @@ impl Dense {
         for row in y.chunks_exact_mut(self.outputs) {
             row.copy_from_slice(&self.bias);
         }
-        // SAFETY: the slices hold exactly rows × inputs, outputs × inputs and rows × outputs
-        // elements, and the strides below stay inside them.
-        unsafe {
-            gemm::gemm(
-                rows,
-                self.outputs,
-                self.inputs,
-                y.as_mut_ptr(),
-                1,
-                self.outputs as isize,
-                true,
-                x.as_ptr(),
-                1,
-                self.inputs as isize,
-                self.weight.as_ptr(),
-                self.inputs as isize, // column j of Wᵀ is row j of W
-                1,
-                1.0,
-                1.0,
-                false,
-                false,
-                false,
-                gemm::Parallelism::None,
-            );
-        }
+        // y = bias + x · Wᵀ, with W stored outputs × inputs.
+        matmul(
+            rows,
+            self.outputs,
+            self.inputs,
+            y,
+            true,
+            View::rows(x, self.inputs),
+            View::transposed(&self.weight, self.inputs),
+        );
         self.activation.apply_slice(y);
     }
 }

@@ -1,1 +1,106 @@
-//! TODO
+//! Adam (Kingma & Ba 2015) with optional clipping of the global gradient norm, as PPO uses.
+
+use crate::backward::Gradients;
+use crate::network::Network;
+
+#[derive(Clone, Debug)]
+pub struct Adam {
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    /// Rescale the whole gradient to this norm when it is larger (`None`: no clipping).
+    pub max_grad_norm: Option<f32>,
+    step: u32,
+    m: Vec<f32>,
+    v: Vec<f32>,
+}
+
+impl Adam {
+    /// PyTorch's defaults (β = (0.9, 0.999)) with CleanRL's PPO epsilon 1e-5.
+    pub fn new(net: &Network, lr: f32) -> Self {
+        let n = net.parameter_count();
+        Adam { lr, beta1: 0.9, beta2: 0.999, eps: 1e-5, max_grad_norm: None, step: 0, m: vec![0.0; n], v: vec![0.0; n] }
+    }
+
+    pub fn with_max_grad_norm(mut self, max_norm: f32) -> Self {
+        self.max_grad_norm = Some(max_norm);
+        self
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> u32 {
+        self.step
+    }
+
+    /// One update of `net` from `grads` (the gradient of the loss to minimise). Returns the
+    /// gradient norm before clipping.
+    pub fn step(&mut self, net: &mut Network, grads: &Gradients) -> f32 {
+        assert_eq!(self.m.len(), net.parameter_count(), "optimiser was made for another network");
+        let norm = grads.norm();
+        let clip = match self.max_grad_norm {
+            Some(max) if norm > max => max / (norm + 1e-6),
+            _ => 1.0,
+        };
+        self.step += 1;
+        let t = self.step as i32;
+        let correction1 = 1.0 - self.beta1.powi(t);
+        let correction2 = 1.0 - self.beta2.powi(t);
+        let step_size = self.lr / correction1;
+        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
+        let params = net.layers_mut().flat_map(|(w, b)| w.iter_mut().chain(b.iter_mut()));
+        for (((p, g), m), v) in params.zip(grads.values()).zip(&mut self.m).zip(&mut self.v) {
+            let g = g * clip;
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            *p -= step_size * *m / ((*v / correction2).sqrt() + eps);
+        }
+        norm
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Activation, Init, Tape};
+
+    #[test]
+    fn adam_fits_a_linear_target() {
+        // y = 2 x0 - x1 + 0.5 on a linear network: mean squared error must go to ~0.
+        let mut net = Network::random(&[2, 1], Activation::Identity, Activation::Identity, Init::Xavier, 5);
+        let mut adam = Adam::new(&net, 0.05).with_max_grad_norm(10.0);
+        let rows = 16;
+        let x: Vec<f32> = (0..rows * 2).map(|i| ((i * 7 % 13) as f32 / 6.0) - 1.0).collect();
+        let target: Vec<f32> = x.chunks(2).map(|p| 2.0 * p[0] - p[1] + 0.5).collect();
+        let mut tape = Tape::default();
+        let mut grads = Gradients::zeros_like(&net);
+        let mut mse = f32::INFINITY;
+        for _ in 0..800 {
+            let y = net.forward_train(&x, rows, &mut tape).unwrap().to_vec();
+            mse = y.iter().zip(&target).map(|(a, b)| (a - b).powi(2)).sum::<f32>() / rows as f32;
+            let g: Vec<f32> = y.iter().zip(&target).map(|(a, b)| 2.0 * (a - b) / rows as f32).collect();
+            grads.zero();
+            net.backward(&mut tape, &g, &mut grads, None).unwrap();
+            adam.step(&mut net, &grads);
+        }
+        assert!(mse < 1e-6, "mse {mse}");
+        let l = &net.layers()[0];
+        assert!((l.weight[0] - 2.0).abs() < 1e-3 && (l.weight[1] + 1.0).abs() < 1e-3 && (l.bias[0] - 0.5).abs() < 1e-3);
+    }
+
+    #[test]
+    fn clipping_bounds_the_first_step() {
+        // Adam's first step moves each parameter by at most lr regardless; with clipping the
+        // step uses the clipped gradient, and the reported norm is the unclipped one.
+        let mut net = Network::random(&[3, 2], Activation::Identity, Activation::Identity, Init::Xavier, 6);
+        let before = net.clone();
+        let mut grads = Gradients::zeros_like(&net);
+        grads.layers[0].0.iter_mut().for_each(|g| *g = 100.0);
+        let mut adam = Adam::new(&net, 0.01).with_max_grad_norm(0.5);
+        let norm = adam.step(&mut net, &grads);
+        assert!((norm - (6.0f32 * 1e4).sqrt()).abs() < 1e-2);
+        for (a, b) in net.layers()[0].weight.iter().zip(&before.layers()[0].weight) {
+            assert!((a - b).abs() <= 0.01 + 1e-6);
+        }
+    }
+}

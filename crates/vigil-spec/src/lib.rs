@@ -17,6 +17,7 @@ pub mod stats;
 pub mod toml_format;
 pub mod vnnlib;
 
+pub use estimator::{Estimate, PropertyEstimate, ViolationEstimator};
 pub use property::{BoxRegion, Conjunction, Halfspace, OutputRegion, Property};
 
 use std::path::{Path, PathBuf};
@@ -39,7 +40,8 @@ pub fn load_properties(path: &Path) -> Result<Vec<Property>, SpecError> {
     let text = std::fs::read_to_string(path)
         .map_err(|source| SpecError::Io { path: path.to_path_buf(), source })?;
     match path.extension().and_then(|e| e.to_str()) {
-        Some("vnnlib") => todo!("{}", text),
+        Some("vnnlib") => vnnlib::parse(&text, path),
+        Some("toml") => toml_format::parse(&text, path),
         _ => Err(SpecError::File {
             path: path.to_path_buf(),
             message: "unknown property format: expected a .vnnlib or .toml file".into(),

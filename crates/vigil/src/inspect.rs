@@ -1,8 +1,59 @@
-//! `vigil inspect` (under construction).
+//! `vigil inspect`: a model's architecture and metadata.
+
+use anyhow::Result;
+use std::path::PathBuf;
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Network: .safetensors or .onnx.
+    #[arg(long)]
+    model: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`vigil inspect` is not built yet")
+pub fn run(args: Args) -> Result<()> {
+    let net = vigil_nn::load(&args.model)?;
+    let layers: Vec<_> = net
+        .layers()
+        .iter()
+        .map(|l| serde_json::json!({"inputs": l.inputs, "outputs": l.outputs, "activation": l.activation.name(), "parameters": l.weight.len() + l.bias.len()}))
+        .collect();
+    if args.json {
+        let norm = net.normalization().map(|n| serde_json::json!({"mean": n.mean, "std": n.std}));
+        let out = serde_json::json!({
+            "model": args.model,
+            "inputs": net.inputs(),
+            "outputs": net.outputs(),
+            "parameters": net.parameter_count(),
+            "layers": layers,
+            "normalization": norm,
+            "input_names": net.metadata.input_names,
+            "output_names": net.metadata.output_names,
+            "description": net.metadata.description,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
+    println!("model       {}", args.model.display());
+    println!("shape       {}", net.shape_string());
+    println!("parameters  {}", net.parameter_count());
+    for (i, l) in net.layers().iter().enumerate() {
+        println!("  layer {i}: {:>4} -> {:<4} {:<8} {} parameters", l.inputs, l.outputs, l.activation.name(), l.weight.len() + l.bias.len());
+    }
+    match net.normalization() {
+        Some(n) => println!("inputs normalised: mean {:?}, std {:?}", n.mean, n.std),
+        None => println!("inputs not normalised"),
+    }
+    if !net.metadata.input_names.is_empty() {
+        println!("inputs      {}", net.metadata.input_names.join(", "));
+    }
+    if !net.metadata.output_names.is_empty() {
+        println!("outputs     {}", net.metadata.output_names.join(", "));
+    }
+    if !net.metadata.description.is_empty() {
+        println!("description {}", net.metadata.description);
+    }
+    Ok(())
 }
