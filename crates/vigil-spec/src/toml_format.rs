@@ -1,1 +1,409 @@
-//! TODO
+//! A hand-writable TOML format for properties.
+//!
+//! A file holds one or more `[[property]]` tables. Each names the property, gives the number of
+//! inputs and outputs, the input box, and exactly one description of the **unsafe** outputs
+//! (outputs that are violations when the input lies in the box — VNN-LIB's meaning).
+//!
+//! ```toml
+//! [[property]]
+//! name = "p_forward"
+//! inputs = 13
+//! outputs = 6
+//! # The box: `input.default` bounds every input that `input.bounds` does not list
+//! # (keys are 0-based input indices). Without a default every input must be listed.
+//! input.default = [0.0, 1.0]
+//! input.bounds = { 5 = [0.0, 0.05], 11 = [-1.0, 1.0], 12 = [-1.0, 1.0] }
+//! # Unsafe when output 4 is an arg-max (ties count as unsafe).
+//! unsafe.argmax = 4
+//!
+//! [[property]]
+//! name = "p_left"
+//! inputs = 13
+//! outputs = 6
+//! # Alternatively the whole box as two arrays (cannot be mixed with default/bounds).
+//! input.lo = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0, -1.0]
+//! input.hi = [1.0, 1.0, 1.0, 0.05, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+//! # Unsafe when the arg-max is any of these outputs.
+//! unsafe.argmax_in = [0, 1]
+//!
+//! [[property]]
+//! name = "hold_still"
+//! inputs = 2
+//! outputs = 2
+//! input.default = [-1.0, 1.0]
+//! # Unsafe when every output lies within `radius` of `point` (continuous actions).
+//! unsafe.near = { point = [0.0, 0.5], radius = 0.05 }
+//!
+//! [[property]]
+//! name = "general"
+//! inputs = 2
+//! outputs = 3
+//! input.lo = [0.0, 0.0]
+//! input.hi = [1.0, 0.5]
+//! # The general form: unsafe when the outputs satisfy every row of at least one entry, a row
+//! # meaning `Σ coeffs[j]·y[j] <= rhs`. Here: y0 <= y1 and y0 <= y2, or y2 >= 3.5.
+//! # (An entry with `rows = []` makes every output unsafe.)
+//! [[property.unsafe.any]]
+//! rows = [
+//!     { coeffs = [1.0, -1.0, 0.0], rhs = 0.0 },
+//!     { coeffs = [1.0, 0.0, -1.0], rhs = 0.0 },
+//! ]
+//! [[property.unsafe.any]]
+//! rows = [{ coeffs = [0.0, 0.0, -1.0], rhs = -3.5 }]
+//! ```
+//!
+//! The unsafe forms are `unsafe.argmax = k`, `unsafe.argmax_in = [k, ...]`,
+//! `unsafe.near = { point = [...], radius = r }` and `unsafe.any = [{ rows = [...] }, ...]`
+//! (written inline or, as above, as `[[property.unsafe.any]]` tables); exactly one must be given.
+//! Unknown keys are errors, and so are duplicate property names. Integers are accepted where
+//! numbers are expected (`[0, 1]`).
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::{BoxRegion, Conjunction, Halfspace, OutputRegion, Property, SpecError};
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    #[serde(default)]
+    property: Vec<Spanned<RawProperty>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawProperty {
+    name: String,
+    inputs: usize,
+    outputs: usize,
+    input: RawInput,
+    #[serde(rename = "unsafe")]
+    unsafe_region: RawUnsafe,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawInput {
+    // Vec rather than [f64; 2]: the toml crate silently drops extra elements of a fixed-size
+    // array, and `[0.0, 1.0, 2.0]` must be an error.
+    default: Option<Vec<f64>>,
+    bounds: Option<BTreeMap<String, Vec<f64>>>,
+    lo: Option<Vec<f64>>,
+    hi: Option<Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawUnsafe {
+    argmax: Option<usize>,
+    argmax_in: Option<Vec<usize>>,
+    near: Option<RawNear>,
+    any: Option<Vec<RawConjunction>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawNear {
+    point: Vec<f64>,
+    radius: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawConjunction {
+    rows: Vec<RawRow>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRow {
+    coeffs: Vec<f64>,
+    rhs: f64,
+}
+
+/// 1-based line and column (in characters) of byte offset `at`.
+fn line_column(text: &str, at: usize) -> (usize, usize) {
+    let mut at = at.min(text.len());
+    while !text.is_char_boundary(at) {
+        at -= 1;
+    }
+    let before = &text[..at];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+/// Parses every `[[property]]` of a TOML file. `path` names the file in errors.
+pub fn parse(text: &str, path: &Path) -> Result<Vec<Property>, SpecError> {
+    let at = |offset: usize, message: String| {
+        let (line, column) = line_column(text, offset);
+        SpecError::Parse {
+            path: path.to_path_buf(),
+            line,
+            column,
+            message,
+        }
+    };
+    let raw: RawFile = toml::from_str(text).map_err(|e| match e.span() {
+        Some(span) => at(span.start, e.message().to_string()),
+        None => SpecError::File {
+            path: path.to_path_buf(),
+            message: e.message().to_string(),
+        },
+    })?;
+    if raw.property.is_empty() {
+        return Err(SpecError::File {
+            path: path.to_path_buf(),
+            message: "no [[property]] table in the file".into(),
+        });
+    }
+    let mut out: Vec<Property> = Vec::with_capacity(raw.property.len());
+    for spanned in raw.property {
+        let start = spanned.span().start;
+        let raw = spanned.into_inner();
+        let p = build(&raw).map_err(|m| at(start, format!("property `{}`: {m}", raw.name)))?;
+        if out.iter().any(|q| q.name == p.name) {
+            return Err(at(
+                start,
+                format!("property name `{}` is used twice", p.name),
+            ));
+        }
+        out.push(p);
+    }
+    Ok(out)
+}
+
+fn invalid(field: &str) -> impl Fn(SpecError) -> String + '_ {
+    move |e| match e {
+        SpecError::Invalid(m) => format!("{field}: {m}"),
+        other => format!("{field}: {other}"),
+    }
+}
+
+fn build(raw: &RawProperty) -> Result<Property, String> {
+    if raw.name.trim().is_empty() {
+        return Err("name is empty".into());
+    }
+    let (n, m) = (raw.inputs, raw.outputs);
+    if n == 0 {
+        return Err("inputs must be at least 1".into());
+    }
+    if m == 0 {
+        return Err("outputs must be at least 1".into());
+    }
+    let input = build_box(&raw.input, n)?;
+    let region = build_region(&raw.unsafe_region, m)?;
+    Ok(Property::new(raw.name.clone(), input, region))
+}
+
+fn build_box(raw: &RawInput, n: usize) -> Result<BoxRegion, String> {
+    let (lo, hi) =
+        match (&raw.lo, &raw.hi, &raw.default, &raw.bounds) {
+            (Some(lo), Some(hi), None, None) => {
+                for (field, v) in [("input.lo", lo), ("input.hi", hi)] {
+                    if v.len() != n {
+                        return Err(format!("{field} has {} values for {n} inputs", v.len()));
+                    }
+                }
+                (lo.clone(), hi.clone())
+            }
+            (Some(_), None, _, _) => return Err("input.lo is given without input.hi".into()),
+            (None, Some(_), _, _) => return Err("input.hi is given without input.lo".into()),
+            (Some(_), Some(_), _, _) => {
+                return Err(
+                    "input.lo/input.hi cannot be combined with input.default/input.bounds".into(),
+                )
+            }
+            (None, None, None, None) => return Err(
+                "input needs either input.lo and input.hi, or input.default and/or input.bounds"
+                    .into(),
+            ),
+            (None, None, default, bounds) => {
+                let pair = |field: &str, v: &[f64]| match v {
+                    [l, h] => Ok((*l, *h)),
+                    _ => Err(format!(
+                        "{field} must be [lower, upper], got {} values",
+                        v.len()
+                    )),
+                };
+                let default = default
+                    .as_deref()
+                    .map(|d| pair("input.default", d))
+                    .transpose()?;
+                let mut set: Vec<Option<(f64, f64)>> = vec![default; n];
+                for (key, b) in bounds.iter().flatten() {
+                    let i: usize = key
+                        .trim()
+                        .parse()
+                        .map_err(|_| format!("input.bounds key `{key}` is not an input index"))?;
+                    if i >= n {
+                        return Err(format!(
+                            "input.bounds key {i} is out of range for {n} inputs"
+                        ));
+                    }
+                    set[i] = Some(pair(&format!("input.bounds key {i}"), b)?);
+                }
+                if let Some(i) = set.iter().position(Option::is_none) {
+                    return Err(format!(
+                        "input {i} has no bounds: list it in input.bounds or give input.default"
+                    ));
+                }
+                set.into_iter().flatten().unzip()
+            }
+        };
+    BoxRegion::new(lo, hi).map_err(invalid("input"))
+}
+
+fn build_region(raw: &RawUnsafe, m: usize) -> Result<OutputRegion, String> {
+    let given: Vec<&str> = [
+        ("argmax", raw.argmax.is_some()),
+        ("argmax_in", raw.argmax_in.is_some()),
+        ("near", raw.near.is_some()),
+        ("any", raw.any.is_some()),
+    ]
+    .into_iter()
+    .filter_map(|(k, on)| on.then_some(k))
+    .collect();
+    if given.len() != 1 {
+        let found = if given.is_empty() {
+            "none".to_string()
+        } else {
+            given.join(", ")
+        };
+        return Err(format!(
+            "unsafe needs exactly one of argmax, argmax_in, near, any (found: {found})"
+        ));
+    }
+    if let Some(k) = raw.argmax {
+        return OutputRegion::argmax_is(m, k).map_err(invalid("unsafe.argmax"));
+    }
+    if let Some(set) = &raw.argmax_in {
+        return OutputRegion::argmax_in(m, set).map_err(invalid("unsafe.argmax_in"));
+    }
+    if let Some(near) = &raw.near {
+        if near.point.len() != m {
+            return Err(format!(
+                "unsafe.near.point has {} values for {m} outputs",
+                near.point.len()
+            ));
+        }
+        return OutputRegion::near(&near.point, near.radius).map_err(invalid("unsafe.near"));
+    }
+    let any = raw.any.as_deref().unwrap_or_default();
+    if any.is_empty() {
+        return Err("unsafe.any is empty: give at least one { rows = [...] }".into());
+    }
+    let mut disjuncts = Vec::with_capacity(any.len());
+    for (d, conj) in any.iter().enumerate() {
+        let mut rows = Vec::with_capacity(conj.rows.len());
+        for (r, row) in conj.rows.iter().enumerate() {
+            if row.coeffs.len() != m {
+                return Err(format!(
+                    "unsafe.any[{d}].rows[{r}].coeffs has {} values for {m} outputs",
+                    row.coeffs.len()
+                ));
+            }
+            if !row.rhs.is_finite() || row.coeffs.iter().any(|c| !c.is_finite()) {
+                return Err(format!("unsafe.any[{d}].rows[{r}] has a non-finite number"));
+            }
+            rows.push(Halfspace {
+                coeffs: row.coeffs.clone(),
+                rhs: row.rhs,
+            });
+        }
+        disjuncts.push(Conjunction { rows });
+    }
+    OutputRegion::new(m, disjuncts).map_err(invalid("unsafe.any"))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Writer
+
+/// A TOML float that reads back as the same f64 (`{:?}` is shortest round-trip and always has a
+/// `.` or an exponent, both valid TOML floats).
+fn num(v: f64) -> String {
+    if v.is_nan() {
+        "nan".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf" } else { "-inf" }.into()
+    } else {
+        format!("{v:?}")
+    }
+}
+
+fn nums(v: &[f64]) -> String {
+    let parts: Vec<String> = v.iter().map(|x| num(*x)).collect();
+    format!("[{}]", parts.join(", "))
+}
+
+/// The arg-max set whose [`OutputRegion::argmax_in`] is exactly `region`, if there is one.
+fn argmax_set(region: &OutputRegion) -> Option<Vec<usize>> {
+    let m = region.outputs;
+    let set: Vec<usize> = region
+        .disjuncts
+        .iter()
+        .map(|c| {
+            // In argmax_in's rows the arg-max output k has coefficient -1.
+            c.rows
+                .first()
+                .and_then(|r| r.coeffs.iter().position(|&x| x == -1.0))
+        })
+        .collect::<Option<_>>()?;
+    match OutputRegion::argmax_in(m, &set) {
+        Ok(r) if r == *region => Some(set),
+        _ => None,
+    }
+}
+
+/// Writes properties in this module's format: the box as `input.lo`/`input.hi`, the unsafe
+/// region as `unsafe.argmax`/`unsafe.argmax_in` when it is exactly what
+/// [`OutputRegion::argmax_is`]/[`OutputRegion::argmax_in`] build, and as
+/// `[[property.unsafe.any]]` tables otherwise. [`parse`] reads the text back to equal
+/// properties.
+pub fn to_string(properties: &[Property]) -> String {
+    let mut s = String::new();
+    for (k, p) in properties.iter().enumerate() {
+        if k > 0 {
+            s.push('\n');
+        }
+        s.push_str("[[property]]\n");
+        let _ = writeln!(s, "name = {}", toml::Value::String(p.name.clone()));
+        let _ = writeln!(s, "inputs = {}", p.input.dim());
+        let _ = writeln!(s, "outputs = {}", p.unsafe_region.outputs);
+        let _ = writeln!(s, "input.lo = {}", nums(&p.input.lo));
+        let _ = writeln!(s, "input.hi = {}", nums(&p.input.hi));
+        match argmax_set(&p.unsafe_region) {
+            Some(set) if set.len() == 1 => {
+                let _ = writeln!(s, "unsafe.argmax = {}", set[0]);
+            }
+            Some(set) => {
+                let parts: Vec<String> = set.iter().map(|k| k.to_string()).collect();
+                let _ = writeln!(s, "unsafe.argmax_in = [{}]", parts.join(", "));
+            }
+            None => {
+                for conj in &p.unsafe_region.disjuncts {
+                    s.push_str("[[property.unsafe.any]]\n");
+                    if conj.rows.is_empty() {
+                        s.push_str("rows = []\n");
+                        continue;
+                    }
+                    s.push_str("rows = [\n");
+                    for row in &conj.rows {
+                        let _ = writeln!(
+                            s,
+                            "    {{ coeffs = {}, rhs = {} }},",
+                            nums(&row.coeffs),
+                            num(row.rhs)
+                        );
+                    }
+                    s.push_str("]\n");
+                }
+            }
+        }
+    }
+    s
+}
