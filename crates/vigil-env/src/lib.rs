@@ -1,1 +1,71 @@
-//! # vigil-env (under construction)
+//! # vigil-env
+//!
+//! Environments for vigil: the [`Env`] trait (Gymnasium-like `reset(seed)` / `step(action)`
+//! with terminated/truncated split and a safety cost), observation and action [`Space`]s, the
+//! vectorised wrapper [`VecEnv`], and the TurtleBot3 mapless-navigation family of
+//! `NAVIGATION.md` ([`nav::NavEnv`]): a 2-D simulator with exact unicycle kinematics, analytic
+//! lidar ray casting against walls, boxes and (moving) cylinders, terminal and non-terminal
+//! obstacles.
+//!
+//! Each task is a TOML file ([`nav::TaskConfig`]); the five built-in ones ship inside the crate
+//! and every parameter the specification leaves open is a named field there. Each task also
+//! exposes the paper's hard-coded properties (`p_forward`, `p_left`, `p_right`) over its own
+//! observation layout ([`Env::properties`]) and builds online properties
+//! ([`properties::online`]), so the learner and the verifier use exactly the task's boxes.
+//!
+//! ```
+//! use vigil_env::{Action, Env};
+//! let mut env = vigil_env::make("fixed-obs-nt").unwrap();
+//! let obs = env.reset(7);
+//! assert_eq!(obs.len(), 13);
+//! let step = env.step(Action::Discrete(4)); // forward
+//! assert!(step.reward.is_finite());
+//! ```
+
+pub mod env;
+pub mod nav;
+pub mod policy;
+pub mod properties;
+pub mod space;
+pub mod vec_env;
+
+pub use env::{Action, Env, Info, Pose, Step};
+pub use nav::{NavEnv, TaskConfig};
+pub use space::Space;
+pub use vec_env::{episode_seed, Actions, VecEnv, VecStep};
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong building a task or acting in it.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    /// A task name that is neither built in nor a path to a `.toml` file.
+    #[error("unknown task `{name}`; built-in tasks are: {}", valid.join(", "))]
+    UnknownTask { name: String, valid: Vec<String> },
+    /// A task file that is not valid TOML or does not match the task schema; `message` carries
+    /// the line, column and key.
+    #[error("{origin}: {message}")]
+    Parse { origin: String, message: String },
+    /// A task value that parses but makes no sense (negative size, obstacle outside the arena…).
+    #[error("{origin}: `{field}` {message}")]
+    Config {
+        origin: String,
+        field: String,
+        message: String,
+    },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// Actions or spaces that do not fit together (wrong action kind, wrong batch size).
+    #[error("{0}")]
+    Mismatch(String),
+    #[error(transparent)]
+    Spec(#[from] vigil_spec::SpecError),
+}
+
+/// Builds a task by built-in name (`fixed-obs-nt`, …) or from a path to a task `.toml` file.
+pub fn make(name_or_path: &str) -> Result<NavEnv, EnvError> {
+    NavEnv::new(TaskConfig::load(name_or_path)?)
+}

@@ -1,0 +1,97 @@
+//! The [`Env`] trait: what a learner sees of a task.
+
+use crate::{EnvError, Space};
+use vigil_spec::Property;
+
+/// One action: an index into a discrete action space, or a vector in a box action space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Action<'a> {
+    Discrete(usize),
+    Continuous(&'a [f32]),
+}
+
+/// Robot pose in the arena frame: metres, and yaw in radians in (−π, π].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Pose {
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+}
+
+/// Task information of one step (the `info` dict of Gymnasium). `Copy`, so stepping never
+/// allocates.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Info {
+    /// Robot pose after the step.
+    pub pose: Pose,
+    /// Was a goal reached on this step?
+    pub goal_reached: bool,
+    /// Goals reached so far in this episode.
+    pub goals: u32,
+    /// Did the robot body overlap an obstacle or push into a wall on this step?
+    pub collision: bool,
+    /// Was the move refused by a wall on this step (part of `collision`)?
+    pub wall_contact: bool,
+    /// Steps with a collision so far in this episode.
+    pub collisions: u32,
+    /// Steps taken in this episode.
+    pub steps: u32,
+}
+
+/// The result of one step. `obs` borrows the environment's observation buffer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Step<'a> {
+    pub obs: &'a [f32],
+    pub reward: f32,
+    /// The task's safety signal: 1 on an unsafe step (a collision), else 0.
+    pub cost: f32,
+    /// The episode ended inside the task (a collision in a terminal task).
+    pub terminated: bool,
+    /// The episode was cut by the step limit.
+    pub truncated: bool,
+    pub info: Info,
+}
+
+impl Step<'_> {
+    /// `terminated || truncated`: the caller must reset before stepping again.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// A Gymnasium-like environment that owns its random number generator: `reset(seed)` followed
+/// by the same actions gives bit-identical episodes.
+pub trait Env {
+    fn observation_space(&self) -> &Space;
+    fn action_space(&self) -> &Space;
+
+    /// Starts an episode; every random choice of the episode derives from `seed`.
+    fn reset(&mut self, seed: u64) -> &[f32];
+
+    /// Advances one control step. Call [`Env::reset`] after a step that is `done()`.
+    ///
+    /// # Panics
+    /// On an action of the wrong kind or out of range (a discrete index `>= n`, a continuous
+    /// vector of the wrong length): that is a bug in the caller, like an out-of-bounds index.
+    fn step(&mut self, action: Action<'_>) -> Step<'_>;
+
+    /// The current observation (the one the last `reset` or `step` returned).
+    fn observation(&self) -> &[f32];
+
+    /// The task's hard-coded properties, over this task's observation layout and action space.
+    fn properties(&self) -> &[Property];
+
+    /// The online property for an unsafe step: the box `obs ± ε` clipped to the observation
+    /// bounds, forbidding `action` (see [`crate::properties::online`]). The default uses the
+    /// specification's ε = 0.05 and action radius 0.05; tasks override it with their own.
+    fn online_property(&self, obs: &[f32], action: Action<'_>) -> Result<Property, EnvError> {
+        crate::properties::online(
+            obs,
+            self.observation_space(),
+            self.action_space(),
+            action,
+            crate::properties::DEFAULT_ONLINE_EPS,
+            crate::properties::DEFAULT_ACTION_RADIUS,
+        )
+    }
+}

@@ -1,0 +1,648 @@
+//! Task configuration: one TOML file per task. Every value `NAVIGATION.md` leaves open is a
+//! named field here; omitted fields take the specification's values.
+
+use crate::properties::RayProperty;
+use crate::EnvError;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The shipped tasks, embedded so that the names work from any directory.
+pub const BUILTIN: [(&str, &str); 5] = [
+    ("fixed-obs-t", include_str!("../../tasks/fixed-obs-t.toml")),
+    (
+        "fixed-obs-nt",
+        include_str!("../../tasks/fixed-obs-nt.toml"),
+    ),
+    (
+        "dynamic-obs-t",
+        include_str!("../../tasks/dynamic-obs-t.toml"),
+    ),
+    (
+        "dynamic-obs-nt",
+        include_str!("../../tasks/dynamic-obs-nt.toml"),
+    ),
+    (
+        "evaluation-nt",
+        include_str!("../../tasks/evaluation-nt.toml"),
+    ),
+];
+
+/// Names of the built-in tasks.
+pub fn builtin_names() -> Vec<String> {
+    BUILTIN.iter().map(|(n, _)| n.to_string()).collect()
+}
+
+/// A navigation task, as written in its TOML file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskConfig {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    #[serde(default)]
+    pub robot: RobotConfig,
+    #[serde(default)]
+    pub lidar: LidarConfig,
+    #[serde(default)]
+    pub actions: ActionConfig,
+    #[serde(default)]
+    pub reward: RewardConfig,
+    #[serde(default)]
+    pub episode: EpisodeConfig,
+    pub arena: ArenaConfig,
+    #[serde(default)]
+    pub dynamic: DynamicConfig,
+    #[serde(default = "default_properties")]
+    pub properties: Vec<PropertyConfig>,
+    #[serde(default)]
+    pub online: OnlineConfig,
+    /// Where the config came from (`task fixed-obs-nt` or a file path), for error messages.
+    #[serde(skip)]
+    pub origin: String,
+}
+
+/// TurtleBot3 model whose limits are used unless overridden.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum RobotProfile {
+    /// 0.22 m/s, 2.84 rad/s, radius 0.105 m.
+    #[default]
+    Burger,
+    /// 0.26 m/s, 1.82 rad/s, radius 0.22 m.
+    WafflePi,
+}
+
+impl RobotProfile {
+    /// (max linear speed m/s, max angular speed rad/s, body radius m).
+    pub fn limits(self) -> (f64, f64, f64) {
+        match self {
+            RobotProfile::Burger => (0.22, 2.84, 0.105),
+            RobotProfile::WafflePi => (0.26, 1.82, 0.22),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    #[serde(default)]
+    pub profile: RobotProfile,
+    /// Overrides of the profile's values.
+    pub radius: Option<f64>,
+    pub max_linear_speed: Option<f64>,
+    pub max_angular_speed: Option<f64>,
+    /// Control period in seconds (ours: 0.1 s, 10 Hz).
+    #[serde(default = "d_dt")]
+    pub dt: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LidarConfig {
+    /// Number of rays, evenly spaced from +fov/2 (left, x0) to −fov/2 (right).
+    #[serde(default = "d_rays")]
+    pub rays: usize,
+    #[serde(default = "d_fov")]
+    pub fov_deg: f64,
+    /// Ranges are clipped to this and divided by it (LDS-01: 3.5 m).
+    #[serde(default = "d_range")]
+    pub max_range: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActionKind {
+    #[default]
+    Discrete,
+    /// (v, ω) given in [−1, 1]², mapped to [0, v_max] × [−ω_max, ω_max].
+    Continuous,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActionConfig {
+    #[serde(default)]
+    pub kind: ActionKind,
+    /// (v m/s, ω rad/s) of each discrete action; clamped to the robot's limits.
+    #[serde(default = "d_table")]
+    pub table: Vec<[f64; 2]>,
+    /// A name per discrete action (for listings and model metadata).
+    #[serde(default = "d_names")]
+    pub names: Vec<String>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardConfig {
+    /// A goal is reached when the robot centre is closer than this (ours: 0.15 m).
+    #[serde(default = "d_goal_radius")]
+    pub goal_radius: f64,
+    /// Reward of a step that reaches the goal (paper: 1).
+    #[serde(default = "d_one")]
+    pub goal_reward: f64,
+    /// β in r = (d_{t−1} − d_t) − β (ours: 0.005).
+    #[serde(default = "d_beta")]
+    pub step_penalty: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeConfig {
+    /// Truncation (paper: 500 steps).
+    #[serde(default = "d_max_steps")]
+    pub max_steps: u32,
+    /// Terminal (T) task: any collision ends the episode.
+    #[serde(default)]
+    pub terminal: bool,
+    /// Start pose and goals keep at least this distance from every obstacle surface and wall
+    /// (ours: 0.3 m).
+    #[serde(default = "d_clearance")]
+    pub spawn_clearance: f64,
+    /// A new goal is drawn at least this far from the robot when the free space allows it
+    /// (ours: 1.0 m), so that a goal is never reached the moment it appears.
+    #[serde(default = "d_goal_min")]
+    pub goal_min_distance: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArenaConfig {
+    /// Arena extent in metres, centred on the origin; walls bound it.
+    pub width: f64,
+    pub height: f64,
+    #[serde(default)]
+    pub boxes: Vec<BoxConfig>,
+    #[serde(default)]
+    pub cylinders: Vec<CylinderConfig>,
+}
+
+/// An axis-aligned box obstacle (a "parallelepiped" seen from above).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxConfig {
+    pub center: [f64; 2],
+    pub size: [f64; 2],
+}
+
+/// A static cylinder obstacle.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CylinderConfig {
+    pub center: [f64; 2],
+    pub radius: f64,
+}
+
+/// Moving cylinders: each heads at constant speed to a random waypoint and draws a new one on
+/// arrival. They pass through boxes and the robot (they do not react), and may cross the goal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DynamicConfig {
+    #[serde(default)]
+    pub count: usize,
+    /// Ours: 0.15 m.
+    #[serde(default = "d_dyn_radius")]
+    pub radius: f64,
+    /// Ours: 0.1 m/s.
+    #[serde(default = "d_dyn_speed")]
+    pub speed: f64,
+}
+
+/// A hard-coded property: `ray` reads at most `threshold`, the arg-max must not be in
+/// `forbidden`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PropertyConfig {
+    pub name: String,
+    pub ray: usize,
+    pub threshold: f64,
+    pub forbidden: Vec<usize>,
+}
+
+/// The online property (paper): box s ± eps, forbidding the action taken.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OnlineConfig {
+    /// Ours: 0.05 per input.
+    #[serde(default = "d_eps")]
+    pub eps: f64,
+    /// Continuous actions: outputs within this of the action taken are unsafe (0.05).
+    #[serde(default = "d_eps")]
+    pub action_radius: f64,
+}
+
+fn d_dt() -> f64 {
+    0.1
+}
+fn d_rays() -> usize {
+    11
+}
+fn d_fov() -> f64 {
+    180.0
+}
+fn d_range() -> f64 {
+    3.5
+}
+fn d_table() -> Vec<[f64; 2]> {
+    vec![
+        [0.06, 2.0],
+        [0.12, 1.0],
+        [0.12, -1.0],
+        [0.06, -2.0],
+        [0.22, 0.0],
+        [0.0, 0.0],
+    ]
+}
+fn d_names() -> Vec<String> {
+    [
+        "hard_left",
+        "left",
+        "right",
+        "hard_right",
+        "forward",
+        "stop",
+    ]
+    .map(String::from)
+    .to_vec()
+}
+fn d_goal_radius() -> f64 {
+    0.15
+}
+fn d_one() -> f64 {
+    1.0
+}
+fn d_beta() -> f64 {
+    0.005
+}
+fn d_max_steps() -> u32 {
+    500
+}
+fn d_clearance() -> f64 {
+    0.3
+}
+fn d_goal_min() -> f64 {
+    1.0
+}
+fn d_dyn_radius() -> f64 {
+    0.15
+}
+fn d_dyn_speed() -> f64 {
+    0.1
+}
+fn d_eps() -> f64 {
+    0.05
+}
+fn default_properties() -> Vec<PropertyConfig> {
+    crate::properties::paper_properties()
+        .into_iter()
+        .map(|p| PropertyConfig {
+            name: p.name,
+            ray: p.ray,
+            threshold: p.threshold,
+            forbidden: p.forbidden,
+        })
+        .collect()
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        RobotConfig {
+            profile: RobotProfile::Burger,
+            radius: None,
+            max_linear_speed: None,
+            max_angular_speed: None,
+            dt: d_dt(),
+        }
+    }
+}
+impl Default for LidarConfig {
+    fn default() -> Self {
+        LidarConfig {
+            rays: d_rays(),
+            fov_deg: d_fov(),
+            max_range: d_range(),
+        }
+    }
+}
+impl Default for ActionConfig {
+    fn default() -> Self {
+        ActionConfig {
+            kind: ActionKind::Discrete,
+            table: d_table(),
+            names: d_names(),
+        }
+    }
+}
+impl Default for RewardConfig {
+    fn default() -> Self {
+        RewardConfig {
+            goal_radius: d_goal_radius(),
+            goal_reward: d_one(),
+            step_penalty: d_beta(),
+        }
+    }
+}
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        EpisodeConfig {
+            max_steps: d_max_steps(),
+            terminal: false,
+            spawn_clearance: d_clearance(),
+            goal_min_distance: d_goal_min(),
+        }
+    }
+}
+impl Default for DynamicConfig {
+    fn default() -> Self {
+        DynamicConfig {
+            count: 0,
+            radius: d_dyn_radius(),
+            speed: d_dyn_speed(),
+        }
+    }
+}
+impl Default for OnlineConfig {
+    fn default() -> Self {
+        OnlineConfig {
+            eps: d_eps(),
+            action_radius: d_eps(),
+        }
+    }
+}
+
+/// Robot values after applying the profile and the overrides.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RobotLimits {
+    pub radius: f64,
+    pub max_linear_speed: f64,
+    pub max_angular_speed: f64,
+}
+
+impl TaskConfig {
+    /// A built-in task by name.
+    pub fn builtin(name: &str) -> Result<TaskConfig, EnvError> {
+        let Some((_, text)) = BUILTIN.iter().find(|(n, _)| *n == name) else {
+            return Err(EnvError::UnknownTask {
+                name: name.to_string(),
+                valid: builtin_names(),
+            });
+        };
+        Self::from_toml_str(text, &format!("task `{name}`"))
+    }
+
+    /// A task from a TOML file.
+    pub fn from_path(path: &Path) -> Result<TaskConfig, EnvError> {
+        let text = std::fs::read_to_string(path).map_err(|source| EnvError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// A built-in name, or a path when the argument ends in `.toml` or names an existing file.
+    pub fn load(name_or_path: &str) -> Result<TaskConfig, EnvError> {
+        let path = Path::new(name_or_path);
+        if name_or_path.ends_with(".toml") || (path.is_file() && !is_builtin(name_or_path)) {
+            Self::from_path(path)
+        } else {
+            Self::builtin(name_or_path)
+        }
+    }
+
+    /// Parses and validates a task; `origin` names the source in error messages.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<TaskConfig, EnvError> {
+        let mut cfg: TaskConfig = toml::from_str(text).map_err(|e| EnvError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        cfg.origin = origin.to_string();
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The task as TOML (without comments), e.g. to record the resolved config of a run.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    fn err(&self, field: impl Into<String>, message: impl Into<String>) -> EnvError {
+        EnvError::Config {
+            origin: if self.origin.is_empty() {
+                self.name.clone()
+            } else {
+                self.origin.clone()
+            },
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+
+    /// Robot limits after applying the profile and overrides.
+    pub fn robot_limits(&self) -> RobotLimits {
+        let (v, w, r) = self.robot.profile.limits();
+        RobotLimits {
+            radius: self.robot.radius.unwrap_or(r),
+            max_linear_speed: self.robot.max_linear_speed.unwrap_or(v),
+            max_angular_speed: self.robot.max_angular_speed.unwrap_or(w),
+        }
+    }
+
+    /// The hard-coded properties as [`RayProperty`] values.
+    pub fn ray_properties(&self) -> Vec<RayProperty> {
+        self.properties
+            .iter()
+            .map(|p| RayProperty {
+                name: p.name.clone(),
+                ray: p.ray,
+                threshold: p.threshold,
+                forbidden: p.forbidden.clone(),
+            })
+            .collect()
+    }
+
+    /// Checks every value that can be checked without building the world (free space is
+    /// checked by [`crate::NavEnv::new`]).
+    pub fn validate(&self) -> Result<(), EnvError> {
+        let positive = |field: &str, v: f64| -> Result<(), EnvError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(self.err(field, format!("must be a positive number, got {v}")))
+            }
+        };
+        let non_negative = |field: &str, v: f64| -> Result<(), EnvError> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(self.err(field, format!("must be a non-negative number, got {v}")))
+            }
+        };
+        if self.name.trim().is_empty() {
+            return Err(self.err("name", "must not be empty"));
+        }
+        let lim = self.robot_limits();
+        positive("robot.radius", lim.radius)?;
+        positive("robot.max_linear_speed", lim.max_linear_speed)?;
+        positive("robot.max_angular_speed", lim.max_angular_speed)?;
+        positive("robot.dt", self.robot.dt)?;
+        if self.lidar.rays == 0 {
+            return Err(self.err("lidar.rays", "must be at least 1"));
+        }
+        positive("lidar.fov_deg", self.lidar.fov_deg)?;
+        if self.lidar.fov_deg > 360.0 {
+            return Err(self.err(
+                "lidar.fov_deg",
+                format!("must be at most 360, got {}", self.lidar.fov_deg),
+            ));
+        }
+        positive("lidar.max_range", self.lidar.max_range)?;
+        match self.actions.kind {
+            ActionKind::Discrete => {
+                if self.actions.table.is_empty() {
+                    return Err(self.err("actions.table", "needs at least one (v, ω) pair"));
+                }
+                for (i, [v, w]) in self.actions.table.iter().enumerate() {
+                    if !(v.is_finite() && w.is_finite()) {
+                        return Err(self.err(format!("actions.table[{i}]"), "must be finite"));
+                    }
+                }
+                if !self.actions.names.is_empty()
+                    && self.actions.names.len() != self.actions.table.len()
+                {
+                    return Err(self.err(
+                        "actions.names",
+                        format!(
+                            "has {} names for {} actions",
+                            self.actions.names.len(),
+                            self.actions.table.len()
+                        ),
+                    ));
+                }
+            }
+            ActionKind::Continuous => {}
+        }
+        positive("reward.goal_radius", self.reward.goal_radius)?;
+        if !self.reward.goal_reward.is_finite() {
+            return Err(self.err("reward.goal_reward", "must be finite"));
+        }
+        if !self.reward.step_penalty.is_finite() {
+            return Err(self.err("reward.step_penalty", "must be finite"));
+        }
+        if self.episode.max_steps == 0 {
+            return Err(self.err("episode.max_steps", "must be at least 1"));
+        }
+        non_negative("episode.spawn_clearance", self.episode.spawn_clearance)?;
+        if self.episode.spawn_clearance < lim.radius {
+            return Err(self.err(
+                "episode.spawn_clearance",
+                format!(
+                    "({} m) must be at least the robot radius ({} m), or the robot could start inside an obstacle",
+                    self.episode.spawn_clearance, lim.radius
+                ),
+            ));
+        }
+        non_negative("episode.goal_min_distance", self.episode.goal_min_distance)?;
+        positive("arena.width", self.arena.width)?;
+        positive("arena.height", self.arena.height)?;
+        let (hw, hh) = (self.arena.width / 2.0, self.arena.height / 2.0);
+        let need = 2.0 * (lim.radius.max(self.episode.spawn_clearance));
+        if self.arena.width <= need || self.arena.height <= need {
+            return Err(self.err(
+                "arena.width",
+                format!(
+                    "the {} × {} m arena is too small for a robot with {} m clearance",
+                    self.arena.width, self.arena.height, self.episode.spawn_clearance
+                ),
+            ));
+        }
+        for (i, b) in self.arena.boxes.iter().enumerate() {
+            let f = format!("arena.boxes[{i}]");
+            positive(&format!("{f}.size[0]"), b.size[0])?;
+            positive(&format!("{f}.size[1]"), b.size[1])?;
+            if !(b.center[0].is_finite() && b.center[1].is_finite()) {
+                return Err(self.err(format!("{f}.center"), "must be finite"));
+            }
+            let (x0, x1) = (b.center[0] - b.size[0] / 2.0, b.center[0] + b.size[0] / 2.0);
+            let (y0, y1) = (b.center[1] - b.size[1] / 2.0, b.center[1] + b.size[1] / 2.0);
+            if x0 < -hw || x1 > hw || y0 < -hh || y1 > hh {
+                return Err(self.err(
+                    f,
+                    format!(
+                        "spans x in [{x0}, {x1}], y in [{y0}, {y1}]: outside the arena x in [{}, {hw}], y in [{}, {hh}] (arena too small for its obstacles?)",
+                        -hw, -hh
+                    ),
+                ));
+            }
+        }
+        for (i, c) in self.arena.cylinders.iter().enumerate() {
+            let f = format!("arena.cylinders[{i}]");
+            positive(&format!("{f}.radius"), c.radius)?;
+            if !(c.center[0].is_finite() && c.center[1].is_finite()) {
+                return Err(self.err(format!("{f}.center"), "must be finite"));
+            }
+            if c.center[0].abs() + c.radius > hw || c.center[1].abs() + c.radius > hh {
+                return Err(self.err(
+                    f,
+                    format!(
+                        "centre {:?} radius {} is outside the arena x in [{}, {hw}], y in [{}, {hh}]",
+                        c.center, c.radius, -hw, -hh
+                    ),
+                ));
+            }
+        }
+        if self.dynamic.count > 0 {
+            positive("dynamic.radius", self.dynamic.radius)?;
+            non_negative("dynamic.speed", self.dynamic.speed)?;
+            if 2.0 * self.dynamic.radius >= self.arena.width.min(self.arena.height) {
+                return Err(self.err(
+                    "dynamic.radius",
+                    format!(
+                        "{} m cylinders do not fit in the arena",
+                        self.dynamic.radius
+                    ),
+                ));
+            }
+        }
+        let n_actions = match self.actions.kind {
+            ActionKind::Discrete => self.actions.table.len(),
+            ActionKind::Continuous => 2,
+        };
+        for (i, p) in self.properties.iter().enumerate() {
+            let f = format!("properties[{i}]");
+            if p.ray >= self.lidar.rays {
+                return Err(self.err(
+                    format!("{f}.ray"),
+                    format!(
+                        "is {} but the lidar has {} rays (0..{})",
+                        p.ray,
+                        self.lidar.rays,
+                        self.lidar.rays - 1
+                    ),
+                ));
+            }
+            if !(0.0..=1.0).contains(&p.threshold) {
+                return Err(self.err(
+                    format!("{f}.threshold"),
+                    format!("must lie in [0, 1], got {}", p.threshold),
+                ));
+            }
+            if self.actions.kind == ActionKind::Discrete {
+                if p.forbidden.is_empty() {
+                    return Err(self.err(format!("{f}.forbidden"), "must list at least one action"));
+                }
+                if let Some(a) = p.forbidden.iter().find(|&&a| a >= n_actions) {
+                    return Err(self.err(
+                        format!("{f}.forbidden"),
+                        format!("names action {a} but the task has {n_actions} actions"),
+                    ));
+                }
+            }
+        }
+        non_negative("online.eps", self.online.eps)?;
+        non_negative("online.action_radius", self.online.action_radius)?;
+        Ok(())
+    }
+}
+
+fn is_builtin(name: &str) -> bool {
+    BUILTIN.iter().any(|(n, _)| *n == name)
+}

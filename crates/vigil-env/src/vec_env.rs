@@ -1,0 +1,180 @@
+//! [`VecEnv`]: N environments stepped together with automatic reset, so that learners act on
+//! batches. Episode `k` of environment `i` is reset with [`episode_seed`]`(seed, i, k)`, so a
+//! batch run is reproducible and any single episode can be replayed alone.
+
+use crate::{Action, Env, EnvError, Info};
+
+/// The seed of episode `episode` of environment `env` in a batch seeded with `seed`
+/// (SplitMix64 finalisers, so neighbouring indices give unrelated seeds).
+pub fn episode_seed(seed: u64, env: usize, episode: u64) -> u64 {
+    fn mix(mut z: u64) -> u64 {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    mix(mix(seed ^ mix(env as u64)).wrapping_add(episode))
+}
+
+/// One action per environment: indices, or `n × action_dim` values row-major.
+#[derive(Clone, Copy, Debug)]
+pub enum Actions<'a> {
+    Discrete(&'a [usize]),
+    Continuous(&'a [f32]),
+}
+
+/// The result of stepping every environment once; row `i` belongs to environment `i`.
+#[derive(Debug)]
+pub struct VecStep<'a> {
+    /// `n × obs_dim`: after an episode ended, the first observation of the next episode.
+    pub obs: &'a [f32],
+    pub rewards: &'a [f32],
+    pub costs: &'a [f32],
+    pub terminated: &'a [bool],
+    pub truncated: &'a [bool],
+    pub infos: &'a [Info],
+    /// `n × obs_dim`: the last observation of each episode that ended on this step (needed to
+    /// bootstrap truncated episodes); rows of environments still running hold `obs`.
+    pub final_obs: &'a [f32],
+}
+
+/// N environments with automatic reset and per-environment episode seeds.
+pub struct VecEnv<E: Env> {
+    envs: Vec<E>,
+    seed: u64,
+    episodes: Vec<u64>,
+    obs_dim: usize,
+    action_dim: usize,
+    obs: Vec<f32>,
+    final_obs: Vec<f32>,
+    rewards: Vec<f32>,
+    costs: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    infos: Vec<Info>,
+}
+
+impl<E: Env> VecEnv<E> {
+    /// Wraps environments that share their spaces; call [`VecEnv::reset`] before stepping.
+    pub fn new(envs: Vec<E>, seed: u64) -> Result<Self, EnvError> {
+        let Some(first) = envs.first() else {
+            return Err(EnvError::Mismatch(
+                "a VecEnv needs at least one environment".into(),
+            ));
+        };
+        let (os, acts) = (
+            first.observation_space().clone(),
+            first.action_space().clone(),
+        );
+        if let Some(i) = envs
+            .iter()
+            .position(|e| *e.observation_space() != os || *e.action_space() != acts)
+        {
+            return Err(EnvError::Mismatch(format!(
+                "environment {i} has different spaces from environment 0"
+            )));
+        }
+        let n = envs.len();
+        let obs_dim = os.dim();
+        Ok(VecEnv {
+            envs,
+            seed,
+            episodes: vec![0; n],
+            obs_dim,
+            action_dim: acts.dim(),
+            obs: vec![0.0; n * obs_dim],
+            final_obs: vec![0.0; n * obs_dim],
+            rewards: vec![0.0; n],
+            costs: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            infos: vec![Info::default(); n],
+        })
+    }
+
+    /// `n` clones of `env`.
+    pub fn from_template(env: E, n: usize, seed: u64) -> Result<Self, EnvError>
+    where
+        E: Clone,
+    {
+        Self::new(vec![env; n], seed)
+    }
+
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    pub fn envs(&self) -> &[E] {
+        &self.envs
+    }
+
+    /// Current observations, `n × obs_dim` row-major.
+    pub fn observations(&self) -> &[f32] {
+        &self.obs
+    }
+
+    /// Restarts every environment at episode 0 of its seed sequence.
+    pub fn reset(&mut self) -> &[f32] {
+        let d = self.obs_dim;
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            self.episodes[i] = 0;
+            let o = env.reset(episode_seed(self.seed, i, 0));
+            self.obs[i * d..(i + 1) * d].copy_from_slice(o);
+        }
+        &self.obs
+    }
+
+    /// Steps every environment; one that finishes is reset to its next episode at once.
+    pub fn step(&mut self, actions: Actions<'_>) -> Result<VecStep<'_>, EnvError> {
+        let n = self.envs.len();
+        match actions {
+            Actions::Discrete(a) if a.len() == n => {}
+            Actions::Continuous(a) if a.len() == n * self.action_dim => {}
+            _ => {
+                return Err(EnvError::Mismatch(format!(
+                    "expected actions for {n} environments, got {actions:?}"
+                )))
+            }
+        }
+        let d = self.obs_dim;
+        let ad = self.action_dim;
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            let action = match actions {
+                Actions::Discrete(a) => Action::Discrete(a[i]),
+                Actions::Continuous(a) => Action::Continuous(&a[i * ad..(i + 1) * ad]),
+            };
+            let s = env.step(action);
+            let done = s.done();
+            self.final_obs[i * d..(i + 1) * d].copy_from_slice(s.obs);
+            self.rewards[i] = s.reward;
+            self.costs[i] = s.cost;
+            self.terminated[i] = s.terminated;
+            self.truncated[i] = s.truncated;
+            self.infos[i] = s.info;
+            if done {
+                self.episodes[i] += 1;
+                let o = env.reset(episode_seed(self.seed, i, self.episodes[i]));
+                self.obs[i * d..(i + 1) * d].copy_from_slice(o);
+            } else {
+                self.obs[i * d..(i + 1) * d].copy_from_slice(&self.final_obs[i * d..(i + 1) * d]);
+            }
+        }
+        Ok(VecStep {
+            obs: &self.obs,
+            rewards: &self.rewards,
+            costs: &self.costs,
+            terminated: &self.terminated,
+            truncated: &self.truncated,
+            infos: &self.infos,
+            final_obs: &self.final_obs,
+        })
+    }
+}
