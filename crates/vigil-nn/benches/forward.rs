@@ -1,1 +1,113 @@
-fn main() {}
+//! Forward and backward passes of the paper's policy shape (13 → 64 → 64 → 6), and the GEMM
+//! back-ends compared: `gemm` (what vigil uses), `matrixmultiply`, and plain loops.
+//!
+//! `cargo bench -p vigil-nn --bench forward`
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use std::hint::black_box;
+use vigil_nn::{Activation, Gradients, Init, Network, Tape, Workspace};
+
+fn policy() -> Network {
+    Network::random(&[13, 64, 64, 6], Activation::Relu, Activation::Identity, Init::Orthogonal { gain: 2f32.sqrt() }, 1)
+}
+
+fn inputs(rows: usize) -> Vec<f32> {
+    (0..rows * 13).map(|i| ((i * 2654435761usize) % 1000) as f32 / 1000.0).collect()
+}
+
+/// The same batched forward pass on `matrixmultiply::sgemm`, for comparison.
+fn forward_matrixmultiply(net: &Network, x: &[f32], rows: usize, a: &mut Vec<f32>, b: &mut Vec<f32>) {
+    a.clear();
+    a.extend_from_slice(x);
+    for layer in net.layers() {
+        b.resize(rows * layer.outputs, 0.0);
+        for row in b.chunks_exact_mut(layer.outputs) {
+            row.copy_from_slice(&layer.bias);
+        }
+        // SAFETY: a is rows × inputs, weight is outputs × inputs (read transposed), b is
+        // rows × outputs; all strides stay within them.
+        unsafe {
+            matrixmultiply::sgemm(
+                rows, layer.inputs, layer.outputs, 1.0,
+                a.as_ptr(), layer.inputs as isize, 1,
+                layer.weight.as_ptr(), 1, layer.inputs as isize,
+                1.0, b.as_mut_ptr(), layer.outputs as isize, 1,
+            );
+        }
+        if layer.activation == Activation::Relu {
+            b.iter_mut().for_each(|v| *v = v.max(0.0));
+        }
+        std::mem::swap(a, b);
+    }
+}
+
+/// Plain loops, one row at a time (compiled for baseline x86-64, as the default build is).
+fn forward_loops(net: &Network, x: &[f32], rows: usize, out: &mut [f32]) {
+    let (mut a, mut b) = ([0.0f32; 64], [0.0f32; 64]);
+    for r in 0..rows {
+        a[..13].copy_from_slice(&x[r * 13..(r + 1) * 13]);
+        for layer in net.layers() {
+            for o in 0..layer.outputs {
+                let w = &layer.weight[o * layer.inputs..(o + 1) * layer.inputs];
+                let dot: f32 = w.iter().zip(&a[..layer.inputs]).map(|(w, v)| w * v).sum();
+                b[o] = layer.activation.apply(dot + layer.bias[o]);
+            }
+            std::mem::swap(&mut a, &mut b);
+        }
+        out[r * 6..(r + 1) * 6].copy_from_slice(&a[..6]);
+    }
+}
+
+fn forward(c: &mut Criterion) {
+    let net = policy();
+    let mut group = c.benchmark_group("forward 13-64-64-6");
+    for rows in [1usize, 100, 1_000, 10_000] {
+        let x = inputs(rows);
+        group.throughput(Throughput::Elements(rows as u64));
+        let mut ws = Workspace::default();
+        group.bench_with_input(BenchmarkId::new("gemm (vigil)", rows), &rows, |b, &rows| {
+            b.iter(|| black_box(net.forward_batch(black_box(&x), rows, &mut ws).unwrap()[0]))
+        });
+        let (mut a, mut bb) = (Vec::new(), Vec::new());
+        group.bench_with_input(BenchmarkId::new("matrixmultiply", rows), &rows, |b, &rows| {
+            b.iter(|| {
+                forward_matrixmultiply(&net, black_box(&x), rows, &mut a, &mut bb);
+                black_box(a[0])
+            })
+        });
+        let mut out = vec![0.0; rows * 6];
+        group.bench_with_input(BenchmarkId::new("loops", rows), &rows, |b, &rows| {
+            b.iter(|| {
+                forward_loops(&net, black_box(&x), rows, &mut out);
+                black_box(out[0])
+            })
+        });
+    }
+    group.finish();
+    let x = inputs(1);
+    let mut ws = Workspace::default();
+    c.bench_function("forward_one 13-64-64-6", |b| b.iter(|| black_box(net.forward_one(black_box(&x), &mut ws).unwrap()[0])));
+}
+
+fn training_step(c: &mut Criterion) {
+    let net = policy();
+    let mut group = c.benchmark_group("forward+backward 13-64-64-6");
+    for rows in [64usize, 2048] {
+        let x = inputs(rows);
+        let grad_out = vec![0.01f32; rows * 6];
+        let mut tape = Tape::default();
+        let mut grads = Gradients::zeros_like(&net);
+        group.bench_with_input(BenchmarkId::from_parameter(rows), &rows, |b, &rows| {
+            b.iter(|| {
+                net.forward_train(black_box(&x), rows, &mut tape).unwrap();
+                grads.zero();
+                net.backward(&mut tape, &grad_out, &mut grads, None).unwrap();
+                black_box(grads.layers[0].0[0])
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, forward, training_step);
+criterion_main!(benches);

@@ -85,14 +85,6 @@ impl Dense {
         &self.weight[o * self.inputs..(o + 1) * self.inputs]
     }
 
-    /// One input, plain loops: at these widths this beats a GEMM call.
-    fn forward_one(&self, x: &[f32], y: &mut [f32]) {
-        for (o, out) in y.iter_mut().enumerate() {
-            let dot: f32 = self.row(o).iter().zip(x).map(|(w, v)| w * v).sum();
-            *out = self.activation.apply(dot + self.bias[o]);
-        }
-    }
-
     /// `rows` inputs, row-major in `x`; writes `rows × outputs` into `y`.
     pub(crate) fn forward_rows(&self, x: &[f32], rows: usize, y: &mut [f32]) {
         debug_assert_eq!(x.len(), rows * self.inputs);
@@ -281,6 +273,10 @@ impl Network {
     }
 
     /// Forward pass for one input; allocates only the first time a workspace is used.
+    ///
+    /// Uses the same GEMM kernels as batches: `gemm` picks AVX2/FMA kernels at run time, which
+    /// beat plain loops compiled for baseline x86-64 (0.6 µs against 2.1 µs on 13→64→64→6;
+    /// see BENCHMARKS.md).
     pub fn forward_one<'w>(&self, x: &[f32], ws: &'w mut Workspace) -> Result<&'w [f32], NnError> {
         self.check_input(x.len(), 1)?;
         let width = self.max_width();
@@ -295,7 +291,7 @@ impl Network {
         let (mut cur, mut next) = (&mut ws.ping, &mut ws.pong);
         for (i, layer) in self.layers.iter().enumerate() {
             let src: &[f32] = if i == 0 { input } else { &cur[..layer.inputs] };
-            layer.forward_one(src, &mut next[..layer.outputs]);
+            layer.forward_rows(src, 1, &mut next[..layer.outputs]);
             std::mem::swap(&mut cur, &mut next);
         }
         Ok(&cur[..self.outputs()])

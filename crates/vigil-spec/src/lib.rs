@@ -37,14 +37,17 @@ pub enum SpecError {
 
 /// Reads the properties of a `.vnnlib` or `.toml` file.
 pub fn load_properties(path: &Path) -> Result<Vec<Property>, SpecError> {
+    let parse = match path.extension().and_then(|e| e.to_str()) {
+        Some("vnnlib") => vnnlib::parse,
+        Some("toml") => toml_format::parse,
+        _ => {
+            return Err(SpecError::File {
+                path: path.to_path_buf(),
+                message: "unknown property format: expected a .vnnlib or .toml file".into(),
+            })
+        }
+    };
     let text = std::fs::read_to_string(path)
         .map_err(|source| SpecError::Io { path: path.to_path_buf(), source })?;
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("vnnlib") => vnnlib::parse(&text, path),
-        Some("toml") => toml_format::parse(&text, path),
-        _ => Err(SpecError::File {
-            path: path.to_path_buf(),
-            message: "unknown property format: expected a .vnnlib or .toml file".into(),
-        }),
-    }
+    parse(&text, path)
 }
