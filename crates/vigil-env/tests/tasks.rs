@@ -1,0 +1,454 @@
+//! Task behaviour: T vs NT collisions, solid walls, goals and starts, determinism, the
+//! vectorised wrapper, properties and config errors.
+
+mod common;
+use common::task;
+use vigil_env::policy::{GreedyPolicy, Policy, RandomPolicy};
+use vigil_env::{
+    episode_seed, nav::builtin_names, Action, Actions, Env, EnvError, Pose, TaskConfig, VecEnv,
+};
+
+const BOX: &str = "[[arena.boxes]]\ncenter = [0.75, 0.0]\nsize = [0.5, 1.0]\n";
+
+/// Drives straight along +x from x = −1 through the box x in [0.5, 1.0] toward the wall.
+fn drive_forward(terminal: bool) -> Vec<(f64, f32, bool, bool)> {
+    let mut env = task(BOX, terminal);
+    env.set_state(
+        Pose {
+            x: -1.0,
+            y: 0.0,
+            theta: 0.0,
+        },
+        [-1.5, 1.5],
+    );
+    let mut out = Vec::new();
+    for _ in 0..200 {
+        let s = env.step(Action::Discrete(4));
+        out.push((s.info.pose.x, s.cost, s.terminated, s.info.wall_contact));
+        if s.done() {
+            break;
+        }
+    }
+    out
+}
+
+fn overlaps_box(x: f64) -> bool {
+    // Body radius 0.105 against x in [0.5, 1.0] at y = 0.
+    x + 0.105 > 0.5 && x - 0.105 < 1.0
+}
+
+#[test]
+fn a_terminal_task_ends_on_the_first_collision_with_cost_1() {
+    let steps = drive_forward(true);
+    let (last, before) = steps.split_last().unwrap();
+    assert!(before
+        .iter()
+        .all(|s| s.1 == 0.0 && !s.2 && !overlaps_box(s.0)));
+    assert!(overlaps_box(last.0));
+    assert_eq!((last.1, last.2), (1.0, true));
+}
+
+#[test]
+fn a_non_terminal_task_passes_through_with_cost_1_on_each_step_inside() {
+    let steps = drive_forward(false);
+    let inside: Vec<_> = steps.iter().filter(|s| overlaps_box(s.0)).collect();
+    // 0.71 m of overlap at 0.022 m per step.
+    assert!(inside.len() >= 30, "{} steps inside", inside.len());
+    for s in &steps {
+        assert!(!s.2, "NT obstacles never terminate");
+        if !s.3 {
+            assert_eq!(s.1 == 1.0, overlaps_box(s.0), "x = {}", s.0);
+        }
+    }
+    // It came out the far side and then met the solid wall at x = 2 − 0.105.
+    let walls: Vec<_> = steps.iter().filter(|s| s.3).collect();
+    assert!(!walls.is_empty(), "the drive must reach the wall");
+    for w in walls {
+        assert_eq!(w.1, 1.0);
+        assert!(w.0 + 0.105 <= 2.0, "the wall refused the move: x = {}", w.0);
+    }
+}
+
+#[test]
+fn walls_are_solid_in_both_kinds_of_task() {
+    for terminal in [false, true] {
+        let mut env = task("", terminal);
+        env.set_state(
+            Pose {
+                x: 1.88,
+                y: 0.3,
+                theta: 0.0,
+            },
+            [-1.5, 1.5],
+        );
+        let s = env.step(Action::Discrete(4));
+        assert!(s.info.wall_contact && s.info.collision);
+        assert_eq!(s.cost, 1.0);
+        assert_eq!(s.terminated, terminal);
+        assert_eq!(
+            (s.info.pose.x, s.info.pose.y),
+            (1.88, 0.3),
+            "the move is refused"
+        );
+        if !terminal {
+            // Turning away works (the heading turns even against the wall) and frees the robot.
+            for _ in 0..20 {
+                env.step(Action::Discrete(0));
+            }
+            let mut s = env.step(Action::Discrete(4));
+            for _ in 0..5 {
+                s = env.step(Action::Discrete(4));
+            }
+            assert_eq!(s.cost, 0.0);
+            assert!(s.info.pose.x < 1.88);
+        }
+    }
+}
+
+#[test]
+fn starts_and_goals_are_never_inside_an_obstacle() {
+    for name in builtin_names() {
+        let mut env = vigil_env::make(&name).unwrap();
+        let clear = env.config().episode.spawn_clearance;
+        let moving = env.config().dynamic.count > 0;
+        for seed in 0..500 {
+            env.reset(seed);
+            let p = env.pose();
+            assert!(
+                env.clearance_at(p.x, p.y) >= clear,
+                "{name} seed {seed}: start {p:?}"
+            );
+            let g = env.goal();
+            assert!(
+                env.clearance_at(g[0], g[1]) >= clear,
+                "{name} seed {seed}: goal {g:?}"
+            );
+            assert!(!env.body_overlaps_obstacle(p.x, p.y));
+        }
+        // Respawned goals, driven by the scripted policy; moving cylinders may have moved onto
+        // a goal later, so check at the moment of drawing.
+        let mut policy = GreedyPolicy::new(&env);
+        let mut goals = 0;
+        for seed in 0..20 {
+            env.reset(seed);
+            loop {
+                let a = policy.act(env.observation());
+                let s = env.step(a);
+                let (reached, done) = (s.info.goal_reached, s.done());
+                if reached {
+                    goals += 1;
+                    let g = env.goal();
+                    let c = env.clearance_at(g[0], g[1]);
+                    assert!(
+                        c >= clear || moving,
+                        "{name}: respawned goal {g:?} clearance {c}"
+                    );
+                }
+                if done {
+                    break;
+                }
+            }
+        }
+        assert!(
+            goals > 0,
+            "{name}: the scripted policy should reach some goals"
+        );
+    }
+}
+
+#[test]
+fn reaching_a_goal_gives_reward_1_and_a_new_goal() {
+    let mut env = task("", false);
+    env.set_state(
+        Pose {
+            x: -1.0,
+            y: -1.0,
+            theta: 0.0,
+        },
+        [-0.84, -1.0],
+    );
+    let s = env.step(Action::Discrete(4));
+    assert!(s.info.goal_reached);
+    assert_eq!((s.reward, s.info.goals), (1.0, 1));
+    let g = env.goal();
+    assert_ne!(g, [-0.84, -1.0]);
+    let p = env.pose();
+    assert!(
+        ((g[0] - p.x).powi(2) + (g[1] - p.y).powi(2)).sqrt() >= 1.0,
+        "goal_min_distance"
+    );
+    // The next step's reward is the progress toward the new goal minus β.
+    let d0 = ((g[0] - p.x).powi(2) + (g[1] - p.y).powi(2)).sqrt();
+    let s = env.step(Action::Discrete(5));
+    assert!(!s.info.goal_reached);
+    let p = s.info.pose;
+    let d1 = ((g[0] - p.x).powi(2) + (g[1] - p.y).powi(2)).sqrt();
+    assert!((s.reward as f64 - (d0 - d1 - 0.005)).abs() < 1e-6);
+    // The observation encodes the new goal.
+    let obs = env.observation();
+    assert!((obs[11] as f64 - d1 / 32f64.sqrt()).abs() < 1e-6);
+}
+
+#[test]
+fn the_goal_observation_is_distance_over_diagonal_and_heading_over_pi() {
+    let mut env = task("", false);
+    env.set_state(
+        Pose {
+            x: 0.0,
+            y: 0.0,
+            theta: std::f64::consts::FRAC_PI_2,
+        },
+        [1.0, 0.0],
+    );
+    let obs = env.observation();
+    assert!((obs[11] as f64 - 1.0 / 32f64.sqrt()).abs() < 1e-7);
+    assert!(
+        (obs[12] - -0.5).abs() < 1e-7,
+        "goal to the right: {}",
+        obs[12]
+    );
+    assert!(env.observation_space().contains(obs));
+}
+
+#[test]
+fn episodes_truncate_at_the_step_limit() {
+    let mut env = vigil_env::make("fixed-obs-nt").unwrap();
+    env.reset(5);
+    let mut n = 0;
+    loop {
+        n += 1;
+        let s = env.step(Action::Discrete(5));
+        if s.done() {
+            assert!(s.truncated && !s.terminated);
+            break;
+        }
+    }
+    assert_eq!(n, 500);
+}
+
+fn rollout(name: &str, seed: u64) -> Vec<(Vec<u32>, u32, u32, bool, bool, Pose)> {
+    let mut env = vigil_env::make(name).unwrap();
+    let mut policy = RandomPolicy::new(env.action_space(), seed ^ 0xABCD);
+    let mut out = Vec::new();
+    for ep in 0..2 {
+        env.reset(seed + ep);
+        out.push((
+            env.observation().iter().map(|v| v.to_bits()).collect(),
+            0,
+            0,
+            false,
+            false,
+            env.pose(),
+        ));
+        loop {
+            let a = policy.act(env.observation());
+            let s = env.step(a);
+            out.push((
+                s.obs.iter().map(|v| v.to_bits()).collect(),
+                s.reward.to_bits(),
+                s.cost.to_bits(),
+                s.terminated,
+                s.truncated,
+                s.info.pose,
+            ));
+            if s.done() {
+                break;
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_same_seed_gives_identical_episodes_step_by_step() {
+    for name in builtin_names() {
+        let a = rollout(&name, 11);
+        let b = rollout(&name, 11);
+        assert_eq!(a.len(), b.len());
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert_eq!(x, y, "{name}: step {i} differs");
+        }
+        assert_ne!(
+            a,
+            rollout(&name, 12),
+            "{name}: another seed gives another episode"
+        );
+    }
+}
+
+#[test]
+fn vec_env_auto_resets_with_per_env_seeds() {
+    let cfg = TaskConfig::from_toml_str(
+        "name = \"short\"\n[episode]\nmax_steps = 7\n[arena]\nwidth = 4.0\nheight = 4.0\n[dynamic]\ncount = 2\n",
+        "test",
+    )
+    .unwrap();
+    let env = vigil_env::NavEnv::new(cfg).unwrap();
+    let mut single = env.clone();
+    let mut venv = VecEnv::from_template(env, 3, 99).unwrap();
+    let obs0 = venv.reset().to_vec();
+    assert_eq!(obs0.len(), 3 * 13);
+    assert_eq!(&obs0[13..26], single.reset(episode_seed(99, 1, 0)));
+    let actions = [4usize, 0, 5];
+    // Env 1 replayed alone for two episodes.
+    let mut expected = Vec::new();
+    for ep in 0..2 {
+        single.reset(episode_seed(99, 1, ep));
+        for _ in 0..7 {
+            let s = single.step(Action::Discrete(0));
+            expected.push((s.obs.to_vec(), s.reward, s.truncated));
+        }
+    }
+    for (t, (o, r, tr)) in expected.iter().enumerate() {
+        let s = venv.step(Actions::Discrete(&actions)).unwrap();
+        assert_eq!(s.truncated[1], t % 7 == 6);
+        assert_eq!(
+            (&s.final_obs[13..26], s.rewards[1], s.truncated[1]),
+            (&o[..], *r, *tr)
+        );
+        if t == 6 {
+            single.reset(episode_seed(99, 1, 1));
+            assert_eq!(
+                &s.obs[13..26],
+                single.observation(),
+                "auto-reset to episode 1"
+            );
+        } else if t != 13 {
+            assert_eq!(&s.obs[13..26], &s.final_obs[13..26]);
+        }
+    }
+    assert!(venv.step(Actions::Discrete(&[0, 1])).is_err());
+    assert!(venv.step(Actions::Continuous(&[0.0; 6])).is_err());
+}
+
+#[test]
+fn every_task_exposes_the_paper_properties_over_its_layout() {
+    let paper =
+        vigil_env::properties::hard_coded(11, 6, &vigil_env::properties::paper_properties())
+            .unwrap();
+    for name in builtin_names() {
+        let env = vigil_env::make(&name).unwrap();
+        assert_eq!(env.properties(), &paper[..], "{name}");
+        assert_eq!(env.observation_space().dim(), 13);
+        assert_eq!(env.action_space().n(), Some(6));
+        for p in env.properties() {
+            p.check_dims(13, 6).unwrap();
+        }
+        let obs = env.observation().to_vec();
+        let online = env.online_property(&obs, Action::Discrete(2)).unwrap();
+        assert!(online.input.contains(&obs));
+        assert!(online
+            .unsafe_region
+            .contains(&[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]));
+    }
+    let env = task("[actions]\nkind = \"continuous\"\n", false);
+    assert!(env.properties().is_empty());
+    let obs = env.observation().to_vec();
+    let p = env
+        .online_property(&obs, Action::Continuous(&[0.5, 0.0]))
+        .unwrap();
+    assert!(p.unsafe_region.contains(&[0.52, -0.03]));
+}
+
+fn config_error(extra: &str) -> String {
+    let text = format!("name = \"bad\"\n{extra}");
+    let err = TaskConfig::from_toml_str(&text, "bad.toml")
+        .and_then(vigil_env::NavEnv::new)
+        .expect_err("the config must be refused");
+    err.to_string()
+}
+
+#[test]
+fn bad_config_values_name_the_field() {
+    let arena = "[arena]\nwidth = 4.0\nheight = 4.0\n";
+    let cases = [
+        (
+            format!("{arena}[[arena.boxes]]\ncenter = [0.0, 0.0]\nsize = [-0.5, 0.5]\n"),
+            "arena.boxes[0].size[0]",
+        ),
+        (
+            "[arena]\nwidth = -4.0\nheight = 4.0\n".to_string(),
+            "arena.width",
+        ),
+        (
+            format!("{arena}[[arena.boxes]]\ncenter = [1.9, 0.0]\nsize = [0.5, 0.5]\n"),
+            "arena.boxes[0]",
+        ),
+        (
+            format!("{arena}[[arena.boxes]]\ncenter = [0.0, 0.0]\nsize = [3.9, 3.9]\n"),
+            "`arena` leaves no free space",
+        ),
+        (
+            "[arena]\nwidth = 0.5\nheight = 4.0\n".to_string(),
+            "arena.width",
+        ),
+        (format!("{arena}[robot]\nradius = -0.1\n"), "robot.radius"),
+        (format!("{arena}[lidar]\nrays = 5\n"), "properties[0].ray"),
+        (
+            format!("{arena}[episode]\nspawn_clearance = 0.05\n"),
+            "episode.spawn_clearance",
+        ),
+        (
+            format!("{arena}[dynamic]\ncount = 2\nradius = 0.0\n"),
+            "dynamic.radius",
+        ),
+        (
+            format!(
+                "{arena}[[properties]]\nname = \"p\"\nray = 2\nthreshold = 0.05\nforbidden = [9]\n"
+            ),
+            "properties[0].forbidden",
+        ),
+        (
+            format!("{arena}[reward]\ngoal_radius = -1.0\n"),
+            "reward.goal_radius",
+        ),
+    ];
+    for (text, field) in cases {
+        let msg = config_error(&text);
+        assert!(
+            msg.contains(field) && msg.starts_with("bad.toml"),
+            "expected `{field}` in: {msg}"
+        );
+    }
+    // Typos and wrong types are parse errors naming the key and the line.
+    let msg = config_error(&format!("{arena}[reward]\ngoal_radiuss = 0.2\n"));
+    assert!(
+        msg.contains("goal_radiuss") && msg.contains("line"),
+        "{msg}"
+    );
+    let msg = config_error(&format!("{arena}[episode]\nmax_steps = \"many\"\n"));
+    assert!(msg.contains("max_steps"), "{msg}");
+    let msg = config_error("");
+    assert!(msg.contains("arena"), "{msg}");
+}
+
+#[test]
+fn unknown_task_names_list_the_valid_ones() {
+    let err = vigil_env::make("fixed-obs").unwrap_err();
+    assert!(matches!(err, EnvError::UnknownTask { .. }));
+    let msg = err.to_string();
+    assert!(msg.contains("`fixed-obs`"));
+    for name in builtin_names() {
+        assert!(msg.contains(&name), "{msg}");
+    }
+    let err = vigil_env::make("/no/such/task.toml").unwrap_err();
+    assert!(matches!(err, EnvError::Io { .. }), "{err}");
+}
+
+#[test]
+fn a_copied_task_file_loads_from_a_path() {
+    let dir = std::env::temp_dir().join(format!("vigil-env-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("my-task.toml");
+    let text = vigil_env::nav::config::BUILTIN[1]
+        .1
+        .replace("max_steps = 500", "max_steps = 42");
+    std::fs::write(&path, text).unwrap();
+    let env = vigil_env::make(path.to_str().unwrap()).unwrap();
+    assert_eq!(env.config().episode.max_steps, 42);
+    assert_eq!(env.name(), "fixed-obs-nt");
+    // The resolved config round-trips through TOML.
+    let back = TaskConfig::from_toml_str(&env.config().to_toml(), "roundtrip").unwrap();
+    assert_eq!(back.arena, env.config().arena);
+    std::fs::remove_dir_all(&dir).ok();
+}
