@@ -109,5 +109,26 @@ fn training_step(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, forward, training_step);
+/// The machine's single-core sgemm rate on a large square product: the ceiling our small
+/// products are compared against.
+fn sgemm_peak(c: &mut Criterion) {
+    let n = 512;
+    let a = vec![1.0f32; n * n];
+    let b = vec![0.5f32; n * n];
+    let mut d = vec![0.0f32; n * n];
+    let mut group = c.benchmark_group("sgemm");
+    group.throughput(Throughput::Elements((2 * n * n * n) as u64)); // FLOPs
+    group.bench_function("512^3 one thread", |bench| {
+        bench.iter(|| {
+            // SAFETY: all three buffers are n × n row-major.
+            unsafe {
+                gemm::gemm(n, n, n, d.as_mut_ptr(), 1, n as isize, false, a.as_ptr(), 1, n as isize, b.as_ptr(), 1, n as isize, 0.0, 1.0, false, false, false, gemm::Parallelism::None);
+            }
+            black_box(d[0])
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, forward, training_step, sgemm_peak);
 criterion_main!(benches);

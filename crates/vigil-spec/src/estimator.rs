@@ -32,21 +32,33 @@ pub struct PropertyEstimate {
     pub violations: u64,
     /// `violations / samples`.
     pub violation: f64,
-    /// Exact 95% Clopper–Pearson interval of the violation.
-    pub ci95: (f64, f64),
 }
 
-/// The estimate over all properties whose box contains the state.
+impl PropertyEstimate {
+    /// Exact (Clopper–Pearson) interval of the violation at `confidence`, e.g. 0.95.
+    pub fn interval(&self, confidence: f64) -> (f64, f64) {
+        clopper_pearson(self.violations, self.samples, confidence)
+    }
+}
+
+/// The estimate over all properties whose box contains the state. Intervals are computed on
+/// request, so that the training loop, which needs only the violation, does not pay for them.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Estimate {
     /// `Σ violations / (m · |P′|)`; 0 when no property is active.
     pub violation: f64,
     pub samples: u64,
     pub violations: u64,
-    /// Exact 95% interval of the pooled proportion.
-    pub ci95: (f64, f64),
     /// One entry per active property (P′), in the order given.
     pub active: Vec<PropertyEstimate>,
+}
+
+impl Estimate {
+    /// Exact (Clopper–Pearson) interval of the pooled violation at `confidence`: with equal
+    /// samples per property, the pooled count is binomial in the mean violation.
+    pub fn interval(&self, confidence: f64) -> (f64, f64) {
+        clopper_pearson(self.violations, self.samples, confidence)
+    }
 }
 
 /// Reusable estimator: owns its sample buffers, network workspace and random stream, so that
@@ -168,7 +180,6 @@ impl ViolationEstimator {
                 samples,
                 violations,
                 violation: violations as f64 / samples as f64,
-                ci95: clopper_pearson(violations, samples, 0.95),
             });
         }
         let samples: u64 = active.iter().map(|p| p.samples).sum();
@@ -177,7 +188,6 @@ impl ViolationEstimator {
             violation: if samples == 0 { 0.0 } else { violations as f64 / samples as f64 },
             samples,
             violations,
-            ci95: clopper_pearson(violations, samples, 0.95),
             active,
         })
     }

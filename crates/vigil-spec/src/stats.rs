@@ -77,7 +77,8 @@ fn beta_quantile(p: f64, a: f64, b: f64) -> f64 {
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
-        if mid <= lo || mid >= hi {
+        // Twelve significant digits are far below any sampling error.
+        if hi - lo <= 1e-12 * hi {
             break;
         }
         if incomplete_beta(a, b, mid) < p {

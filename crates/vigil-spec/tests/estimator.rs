@@ -43,7 +43,8 @@ fn million_sample_estimates_cover_the_exact_violation() {
         let e = est.estimate(&net, None, std::slice::from_ref(&property)).unwrap();
         let p = &e.active[0];
         assert_eq!(p.samples, 1_000_000);
-        assert!(p.ci95.0 <= truth && truth <= p.ci95.1, "{name}: truth {truth} outside {:?} (estimate {})", p.ci95, p.violation);
+        let ci95 = p.interval(0.95);
+        assert!(ci95.0 <= truth && truth <= ci95.1, "{name}: truth {truth} outside {ci95:?} (estimate {})", p.violation);
         let sigma = (truth * (1.0 - truth) / 1e6).sqrt();
         assert!((p.violation - truth).abs() < 4.0 * sigma, "{name}: {} vs {truth}", p.violation);
     }
@@ -55,7 +56,8 @@ fn interval_width_shrinks_as_one_over_root_m() {
     let width = |m: usize| {
         let mut est = ViolationEstimator::new(m, 7).unwrap();
         let e = est.estimate(&net, None, std::slice::from_ref(&property)).unwrap();
-        e.ci95.1 - e.ci95.0
+        let (lo, hi) = e.interval(0.95);
+        hi - lo
     };
     let (w4, w6) = (width(10_000), width(1_000_000));
     let ratio = w4 / w6;

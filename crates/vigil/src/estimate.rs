@@ -47,7 +47,7 @@ pub fn run(args: Args) -> Result<()> {
                 Some(a) => serde_json::json!({
                     "property": a.name, "active": true, "samples": a.samples,
                     "violations": a.violations, "violation": a.violation,
-                    "ci95": [a.ci95.0, a.ci95.1],
+                    "ci95": a.interval(0.95),
                 }),
                 None => serde_json::json!({
                     "property": p.name, "active": false, "samples": 0,
@@ -64,7 +64,7 @@ pub fn run(args: Args) -> Result<()> {
             "samples": estimate.samples,
             "violations": estimate.violations,
             "violation": estimate.violation,
-            "ci95": [estimate.ci95.0, estimate.ci95.1],
+            "ci95": estimate.interval(0.95),
             "active_properties": estimate.active.len(),
             "seconds": seconds,
             "properties": per_property,
@@ -79,19 +79,18 @@ pub fn run(args: Args) -> Result<()> {
     println!("{:<24} {:>10} {:>10} {:>10}   95% Clopper–Pearson", "property", "samples", "unsafe", "violation");
     for (i, p) in properties.iter().enumerate() {
         match estimate.active.iter().find(|a| a.index == i) {
-            Some(a) => println!(
-                "{:<24} {:>10} {:>10} {:>10.5}   [{:.5}, {:.5}]",
-                a.name, a.samples, a.violations, a.violation, a.ci95.0, a.ci95.1
-            ),
+            Some(a) => {
+                let (lo, hi) = a.interval(0.95);
+                println!("{:<24} {:>10} {:>10} {:>10.5}   [{lo:.5}, {hi:.5}]", a.name, a.samples, a.violations, a.violation)
+            }
             None => println!("{:<24} {:>10}   (state outside its box)", p.name, "-"),
         }
     }
     println!();
+    let (lo, hi) = estimate.interval(0.95);
     println!(
-        "violation {:.5}  95% [{:.5}, {:.5}] over {} active properties, {:.3} ms",
+        "violation {:.5}  95% [{lo:.5}, {hi:.5}] over {} active properties, {:.3} ms",
         estimate.violation,
-        estimate.ci95.0,
-        estimate.ci95.1,
         estimate.active.len(),
         seconds * 1e3
     );
