@@ -19,8 +19,6 @@
 mod proto;
 
 use std::collections::HashMap;
-use std::ffi::OsString;
-use std::io::Write;
 use std::path::Path;
 
 use prost::Message;
@@ -67,7 +65,7 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Network, NnError> {
 /// Writes `net` as an ONNX model, atomically: a temporary file in the same directory, then a
 /// rename, so that a killed job never leaves a torn model behind.
 pub fn save(net: &Network, path: &Path) -> Result<(), NnError> {
-    write_atomically(path, &to_bytes(net))
+    crate::model::write_atomic(path, &to_bytes(net))
 }
 
 /// Encodes `net` as an ONNX model (see the module documentation for the graph it builds).
@@ -80,33 +78,6 @@ fn format_error(path: &Path, message: impl Into<String>) -> NnError {
         path: path.to_path_buf(),
         message: message.into(),
     }
-}
-
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), NnError> {
-    let io_error = |source| NnError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let Some(file_name) = path.file_name() else {
-        return Err(io_error(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            "not a file path",
-        )));
-    };
-    // Hidden, and unique per process, so concurrent writers never share a temporary file.
-    let mut tmp_name = OsString::from(".");
-    tmp_name.push(file_name);
-    tmp_name.push(format!(".{}.tmp", std::process::id()));
-    let tmp = path.with_file_name(tmp_name);
-    let written = std::fs::File::create(&tmp).and_then(|mut file| {
-        file.write_all(bytes)?;
-        file.sync_all()
-    });
-    if let Err(source) = written.and_then(|()| std::fs::rename(&tmp, path)) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io_error(source));
-    }
-    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------
