@@ -46,6 +46,6 @@ pub enum NnError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("{}: {message}", path.display())]
     Format { path: PathBuf, message: String },
-    #[error("{}: unsupported ONNX operator `{op}` in node `{node}` (vigil reads MatMul, Gemm, Add, Sub, Div, Relu, Tanh, Flatten, Identity, Constant)", path.display())]
+    #[error("{}: unsupported ONNX operator `{op}` in node `{node}` (vigil reads MatMul, Gemm, Add, Sub, Div, Relu, Tanh, Flatten, Reshape to [batch, features], Identity, Constant)", path.display())]
     UnsupportedOnnx { path: PathBuf, op: String, node: String },
 }

@@ -72,22 +72,24 @@ pub struct ViolationEstimator {
     workspace: Workspace,
 }
 
-/// Uniform floats in [lo, hi] for each input: two 24-bit uniforms per 64-bit draw.
+/// Uniform floats in [lo, hi] for each input, row after row: first 24-bit uniforms, two per
+/// 64-bit draw, then the affine map per row (two simple passes instead of one with a modulo
+/// in its inner loop).
 fn fill_uniform(rng: &mut Xoshiro256PlusPlus, lo: &[f32], width: &[f32], out: &mut [f32]) {
     const SCALE: f32 = 1.0 / (1u32 << 24) as f32;
-    let dim = lo.len();
-    let mut spare: Option<u32> = None;
-    for (i, x) in out.iter_mut().enumerate() {
-        let bits = match spare.take() {
-            Some(b) => b,
-            None => {
-                let r = rng.next_u64();
-                spare = Some((r >> 8) as u32 & 0xFF_FFFF);
-                (r >> 40) as u32
-            }
-        };
-        let d = i % dim;
-        *x = lo[d] + (bits as f32 * SCALE) * width[d];
+    let mut pairs = out.chunks_exact_mut(2);
+    for pair in &mut pairs {
+        let r = rng.next_u64();
+        pair[0] = (r >> 40) as f32 * SCALE;
+        pair[1] = ((r >> 8) & 0xFF_FFFF) as f32 * SCALE;
+    }
+    if let [last] = pairs.into_remainder() {
+        *last = (rng.next_u64() >> 40) as f32 * SCALE;
+    }
+    for row in out.chunks_exact_mut(lo.len()) {
+        for ((x, l), w) in row.iter_mut().zip(lo).zip(width) {
+            *x = l + *x * w;
+        }
     }
 }
 
