@@ -8,7 +8,13 @@ use std::hint::black_box;
 use vigil_nn::{Activation, Gradients, Init, Network, Tape, Workspace};
 
 fn policy() -> Network {
-    Network::random(&[13, 64, 64, 6], Activation::Relu, Activation::Identity, Init::Orthogonal { gain: 2f32.sqrt() }, 1)
+    Network::random(
+        &[13, 64, 64, 6],
+        Activation::Relu,
+        Activation::Identity,
+        Init::Orthogonal { gain: 2f32.sqrt() },
+        1,
+    )
 }
 
 fn inputs(rows: usize) -> Vec<f32> {
@@ -16,7 +22,13 @@ fn inputs(rows: usize) -> Vec<f32> {
 }
 
 /// The same batched forward pass on `matrixmultiply::sgemm`, for comparison.
-fn forward_matrixmultiply(net: &Network, x: &[f32], rows: usize, a: &mut Vec<f32>, b: &mut Vec<f32>) {
+fn forward_matrixmultiply(
+    net: &Network,
+    x: &[f32],
+    rows: usize,
+    a: &mut Vec<f32>,
+    b: &mut Vec<f32>,
+) {
     a.clear();
     a.extend_from_slice(x);
     for layer in net.layers() {
@@ -28,10 +40,20 @@ fn forward_matrixmultiply(net: &Network, x: &[f32], rows: usize, a: &mut Vec<f32
         // rows × outputs; all strides stay within them.
         unsafe {
             matrixmultiply::sgemm(
-                rows, layer.inputs, layer.outputs, 1.0,
-                a.as_ptr(), layer.inputs as isize, 1,
-                layer.weight.as_ptr(), 1, layer.inputs as isize,
-                1.0, b.as_mut_ptr(), layer.outputs as isize, 1,
+                rows,
+                layer.inputs,
+                layer.outputs,
+                1.0,
+                a.as_ptr(),
+                layer.inputs as isize,
+                1,
+                layer.weight.as_ptr(),
+                1,
+                layer.inputs as isize,
+                1.0,
+                b.as_mut_ptr(),
+                layer.outputs as isize,
+                1,
             );
         }
         if layer.activation == Activation::Relu {
@@ -86,7 +108,9 @@ fn forward(c: &mut Criterion) {
     group.finish();
     let x = inputs(1);
     let mut ws = Workspace::default();
-    c.bench_function("forward_one 13-64-64-6", |b| b.iter(|| black_box(net.forward_one(black_box(&x), &mut ws).unwrap()[0])));
+    c.bench_function("forward_one 13-64-64-6", |b| {
+        b.iter(|| black_box(net.forward_one(black_box(&x), &mut ws).unwrap()[0]))
+    });
 }
 
 fn training_step(c: &mut Criterion) {
@@ -122,7 +146,27 @@ fn sgemm_peak(c: &mut Criterion) {
         bench.iter(|| {
             // SAFETY: all three buffers are n × n row-major.
             unsafe {
-                gemm::gemm(n, n, n, d.as_mut_ptr(), 1, n as isize, false, a.as_ptr(), 1, n as isize, b.as_ptr(), 1, n as isize, 0.0, 1.0, false, false, false, gemm::Parallelism::None);
+                gemm::gemm(
+                    n,
+                    n,
+                    n,
+                    d.as_mut_ptr(),
+                    1,
+                    n as isize,
+                    false,
+                    a.as_ptr(),
+                    1,
+                    n as isize,
+                    b.as_ptr(),
+                    1,
+                    n as isize,
+                    0.0,
+                    1.0,
+                    false,
+                    false,
+                    false,
+                    gemm::Parallelism::None,
+                );
             }
             black_box(d[0])
         })

@@ -13,7 +13,13 @@ use vigil_nn::{Activation, Init, Metadata, Network};
 pub const SEED: u64 = 2023;
 
 pub fn nav_policy() -> Network {
-    let mut net = Network::random(&[13, 64, 64, 6], Activation::Relu, Activation::Identity, Init::Orthogonal { gain: 2f32.sqrt() }, SEED);
+    let mut net = Network::random(
+        &[13, 64, 64, 6],
+        Activation::Relu,
+        Activation::Identity,
+        Init::Orthogonal { gain: 2f32.sqrt() },
+        SEED,
+    );
     // CleanRL's policy-head gain: small logits at the start of training.
     net.reinit_layer(2, 0.01, SEED + 1);
     let mut input_names: Vec<String> = (0..11).map(|i| format!("lidar_{i}")).collect();
@@ -30,7 +36,8 @@ pub fn nav_policy() -> Network {
 }
 
 fn main() {
-    let stem = PathBuf::from(std::env::args().nth(1).unwrap_or_else(|| "examples/nav-policy".into()));
+    let stem =
+        PathBuf::from(std::env::args().nth(1).unwrap_or_else(|| "examples/nav-policy".into()));
     let net = nav_policy();
     for ext in ["safetensors", "onnx"] {
         let path = stem.with_extension(ext);

@@ -102,7 +102,9 @@ impl Network {
         tape.input.resize(x.len(), 0.0);
         match self.normalization() {
             Some(norm) => {
-                for (src, dst) in x.chunks_exact(self.inputs()).zip(tape.input.chunks_exact_mut(self.inputs())) {
+                for (src, dst) in
+                    x.chunks_exact(self.inputs()).zip(tape.input.chunks_exact_mut(self.inputs()))
+                {
                     norm.apply(src, dst);
                 }
             }
@@ -130,8 +132,7 @@ impl Network {
         input_grad: Option<&mut [f32]>,
     ) -> Result<(), NnError> {
         let rows = tape.rows;
-        if grad_output.len() != rows * self.outputs() || tape.outputs.len() != self.layers().len()
-        {
+        if grad_output.len() != rows * self.outputs() || tape.outputs.len() != self.layers().len() {
             return Err(NnError::Shape(format!(
                 "backward expects {rows} × {} output gradients after a forward_train pass, got {}",
                 self.outputs(),
@@ -206,7 +207,8 @@ mod tests {
         let rows = 5;
         let n_in = net.inputs();
         let x: Vec<f32> = (0..rows * n_in).map(|i| ((i * 37 % 17) as f32 / 8.0) - 1.0).collect();
-        let c: Vec<f32> = (0..rows * net.outputs()).map(|i| ((i * 11 % 7) as f32 - 3.0) / 3.0).collect();
+        let c: Vec<f32> =
+            (0..rows * net.outputs()).map(|i| ((i * 11 % 7) as f32 - 3.0) / 3.0).collect();
         let loss = |n: &Network, x: &[f32]| -> f64 {
             let mut t = Tape::default();
             let y = n.forward_train(x, rows, &mut t).unwrap();
@@ -227,14 +229,19 @@ mod tests {
                 minus.layers_mut().nth(layer).unwrap().0[idx] -= h;
                 let numeric = (loss(&plus, &x) - loss(&minus, &x)) / (2.0 * h as f64);
                 let analytic = grads.layers[layer].0[idx] as f64;
-                assert!((numeric - analytic).abs() < 2e-2 * (1.0 + numeric.abs()), "layer {layer} w[{idx}]: {numeric} vs {analytic}");
+                assert!(
+                    (numeric - analytic).abs() < 2e-2 * (1.0 + numeric.abs()),
+                    "layer {layer} w[{idx}]: {numeric} vs {analytic}"
+                );
             }
             let mut plus = net.clone();
             let mut minus = net.clone();
             plus.layers_mut().nth(layer).unwrap().1[0] += h;
             minus.layers_mut().nth(layer).unwrap().1[0] -= h;
             let numeric = (loss(&plus, &x) - loss(&minus, &x)) / (2.0 * h as f64);
-            assert!((numeric - grads.layers[layer].1[0] as f64).abs() < 2e-2 * (1.0 + numeric.abs()));
+            assert!(
+                (numeric - grads.layers[layer].1[0] as f64).abs() < 2e-2 * (1.0 + numeric.abs())
+            );
         }
         for idx in [0, 1, x.len() - 1] {
             let mut xp = x.clone();
@@ -242,18 +249,34 @@ mod tests {
             xp[idx] += h;
             xm[idx] -= h;
             let numeric = (loss(&net, &xp) - loss(&net, &xm)) / (2.0 * h as f64);
-            assert!((numeric - gx[idx] as f64).abs() < 2e-2 * (1.0 + numeric.abs()), "x[{idx}]: {numeric} vs {}", gx[idx]);
+            assert!(
+                (numeric - gx[idx] as f64).abs() < 2e-2 * (1.0 + numeric.abs()),
+                "x[{idx}]: {numeric} vs {}",
+                gx[idx]
+            );
         }
     }
 
     #[test]
     fn tanh_gradients_match_finite_differences() {
-        check_gradients(Network::random(&[4, 7, 5, 3], Activation::Tanh, Activation::Identity, Init::Xavier, 1));
+        check_gradients(Network::random(
+            &[4, 7, 5, 3],
+            Activation::Tanh,
+            Activation::Identity,
+            Init::Xavier,
+            1,
+        ));
     }
 
     #[test]
     fn relu_gradients_with_normalisation_match_finite_differences() {
-        let net = Network::random(&[3, 6, 2], Activation::Relu, Activation::Tanh, Init::Orthogonal { gain: 1.4 }, 2);
+        let net = Network::random(
+            &[3, 6, 2],
+            Activation::Relu,
+            Activation::Tanh,
+            Init::Orthogonal { gain: 1.4 },
+            2,
+        );
         let layers = net.layers().to_vec();
         let norm = Normalization { mean: vec![0.1, -0.2, 0.3], std: vec![0.5, 2.0, 1.5] };
         // Bias away from the ReLU kinks so that finite differences are well defined.
@@ -266,7 +289,13 @@ mod tests {
 
     #[test]
     fn tape_output_equals_forward_batch() {
-        let net = Network::random(&[13, 64, 64, 6], Activation::Relu, Activation::Identity, Init::Xavier, 4);
+        let net = Network::random(
+            &[13, 64, 64, 6],
+            Activation::Relu,
+            Activation::Identity,
+            Init::Xavier,
+            4,
+        );
         let x: Vec<f32> = (0..13 * 9).map(|i| (i as f32 * 0.37).sin()).collect();
         let mut tape = Tape::default();
         let a = net.forward_train(&x, 9, &mut tape).unwrap().to_vec();

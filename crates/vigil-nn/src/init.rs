@@ -157,7 +157,8 @@ mod tests {
 
     #[test]
     fn xavier_stays_within_its_limit_and_fills_it() {
-        let net = Network::random(&[20, 30], Activation::Relu, Activation::Identity, Init::Xavier, 1);
+        let net =
+            Network::random(&[20, 30], Activation::Relu, Activation::Identity, Init::Xavier, 1);
         let limit = (6.0f32 / 50.0).sqrt();
         let w = &net.layers()[0].weight;
         assert!(w.iter().all(|v| v.abs() <= limit));
@@ -168,9 +169,12 @@ mod tests {
 
     #[test]
     fn same_seed_same_network() {
-        let a = Network::random(&[4, 8, 2], Activation::Tanh, Activation::Identity, Init::Xavier, 9);
-        let b = Network::random(&[4, 8, 2], Activation::Tanh, Activation::Identity, Init::Xavier, 9);
-        let c = Network::random(&[4, 8, 2], Activation::Tanh, Activation::Identity, Init::Xavier, 10);
+        let a =
+            Network::random(&[4, 8, 2], Activation::Tanh, Activation::Identity, Init::Xavier, 9);
+        let b =
+            Network::random(&[4, 8, 2], Activation::Tanh, Activation::Identity, Init::Xavier, 9);
+        let c =
+            Network::random(&[4, 8, 2], Activation::Tanh, Activation::Identity, Init::Xavier, 10);
         assert_eq!(a, b);
         assert_ne!(a, c);
     }

@@ -355,8 +355,8 @@ mod tests {
 
     fn tiny() -> Network {
         // 2 -> 2 (relu) -> 1
-        let l1 = Dense::new(2, 2, vec![1.0, -1.0, 0.5, 0.5], vec![0.0, -1.0], Activation::Relu)
-            .unwrap();
+        let l1 =
+            Dense::new(2, 2, vec![1.0, -1.0, 0.5, 0.5], vec![0.0, -1.0], Activation::Relu).unwrap();
         let l2 = Dense::new(2, 1, vec![2.0, 3.0], vec![0.25], Activation::Identity).unwrap();
         Network::new(vec![l1, l2]).unwrap()
     }

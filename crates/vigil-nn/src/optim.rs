@@ -20,7 +20,16 @@ impl Adam {
     /// PyTorch's defaults (β = (0.9, 0.999)) with CleanRL's PPO epsilon 1e-5.
     pub fn new(net: &Network, lr: f32) -> Self {
         let n = net.parameter_count();
-        Adam { lr, beta1: 0.9, beta2: 0.999, eps: 1e-5, max_grad_norm: None, step: 0, m: vec![0.0; n], v: vec![0.0; n] }
+        Adam {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-5,
+            max_grad_norm: None,
+            step: 0,
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+        }
     }
 
     pub fn with_max_grad_norm(mut self, max_norm: f32) -> Self {
@@ -67,7 +76,8 @@ mod tests {
     #[test]
     fn adam_fits_a_linear_target() {
         // y = 2 x0 - x1 + 0.5 on a linear network: mean squared error must go to ~0.
-        let mut net = Network::random(&[2, 1], Activation::Identity, Activation::Identity, Init::Xavier, 5);
+        let mut net =
+            Network::random(&[2, 1], Activation::Identity, Activation::Identity, Init::Xavier, 5);
         let mut adam = Adam::new(&net, 0.05).with_max_grad_norm(10.0);
         let rows = 16;
         let x: Vec<f32> = (0..rows * 2).map(|i| ((i * 7 % 13) as f32 / 6.0) - 1.0).collect();
@@ -78,21 +88,27 @@ mod tests {
         for _ in 0..800 {
             let y = net.forward_train(&x, rows, &mut tape).unwrap().to_vec();
             mse = y.iter().zip(&target).map(|(a, b)| (a - b).powi(2)).sum::<f32>() / rows as f32;
-            let g: Vec<f32> = y.iter().zip(&target).map(|(a, b)| 2.0 * (a - b) / rows as f32).collect();
+            let g: Vec<f32> =
+                y.iter().zip(&target).map(|(a, b)| 2.0 * (a - b) / rows as f32).collect();
             grads.zero();
             net.backward(&mut tape, &g, &mut grads, None).unwrap();
             adam.step(&mut net, &grads);
         }
         assert!(mse < 1e-6, "mse {mse}");
         let l = &net.layers()[0];
-        assert!((l.weight[0] - 2.0).abs() < 1e-3 && (l.weight[1] + 1.0).abs() < 1e-3 && (l.bias[0] - 0.5).abs() < 1e-3);
+        assert!(
+            (l.weight[0] - 2.0).abs() < 1e-3
+                && (l.weight[1] + 1.0).abs() < 1e-3
+                && (l.bias[0] - 0.5).abs() < 1e-3
+        );
     }
 
     #[test]
     fn clipping_bounds_the_first_step() {
         // Adam's first step moves each parameter by at most lr regardless; with clipping the
         // step uses the clipped gradient, and the reported norm is the unclipped one.
-        let mut net = Network::random(&[3, 2], Activation::Identity, Activation::Identity, Init::Xavier, 6);
+        let mut net =
+            Network::random(&[3, 2], Activation::Identity, Activation::Identity, Init::Xavier, 6);
         let before = net.clone();
         let mut grads = Gradients::zeros_like(&net);
         grads.layers[0].0.iter_mut().for_each(|g| *g = 100.0);

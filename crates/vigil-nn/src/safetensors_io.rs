@@ -53,7 +53,11 @@ pub fn to_bytes(net: &Network) -> Vec<u8> {
     };
     let mut tensors: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
     for (i, l) in net.layers().iter().enumerate() {
-        tensors.push((format!("layers.{i}.weight"), vec![l.outputs, l.inputs], f32_bytes(&l.weight)));
+        tensors.push((
+            format!("layers.{i}.weight"),
+            vec![l.outputs, l.inputs],
+            f32_bytes(&l.weight),
+        ));
         tensors.push((format!("layers.{i}.bias"), vec![l.outputs], f32_bytes(&l.bias)));
     }
     if let Some(norm) = net.normalization() {
@@ -120,7 +124,8 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Network, NnError> {
     } else {
         None
     };
-    let mut net = Network::with_normalization(layers, normalization).map_err(|e| format(e.to_string()))?;
+    let mut net =
+        Network::with_normalization(layers, normalization).map_err(|e| format(e.to_string()))?;
     net.metadata = header.metadata;
     Ok(net)
 }

@@ -13,11 +13,21 @@ fn p_forward() -> Property {
     hi[5] = 0.05;
     lo[11] = -1.0;
     lo[12] = -1.0;
-    Property::new("p_forward", BoxRegion::new(lo, hi).unwrap(), OutputRegion::argmax_is(6, 4).unwrap())
+    Property::new(
+        "p_forward",
+        BoxRegion::new(lo, hi).unwrap(),
+        OutputRegion::argmax_is(6, 4).unwrap(),
+    )
 }
 
 fn estimate(c: &mut Criterion) {
-    let net = Network::random(&[13, 64, 64, 6], Activation::Relu, Activation::Identity, Init::Orthogonal { gain: 2f32.sqrt() }, 1);
+    let net = Network::random(
+        &[13, 64, 64, 6],
+        Activation::Relu,
+        Activation::Identity,
+        Init::Orthogonal { gain: 2f32.sqrt() },
+        1,
+    );
     let props = [p_forward()];
     let mut group = c.benchmark_group("estimate p_forward 13-64-64-6");
     for m in [100usize, 1_000, 10_000] {

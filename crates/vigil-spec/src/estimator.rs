@@ -208,7 +208,16 @@ impl ViolationEstimator {
         let rows_of = |c: usize| CHUNK.min(m - c * CHUNK);
         if m < PARALLEL_FROM {
             (0..chunks)
-                .map(|c| sampler.count(net, property, chunk_seed(base, c as u64), rows_of(c), inputs, workspace))
+                .map(|c| {
+                    sampler.count(
+                        net,
+                        property,
+                        chunk_seed(base, c as u64),
+                        rows_of(c),
+                        inputs,
+                        workspace,
+                    )
+                })
                 .sum()
         } else {
             (0..chunks)
@@ -216,7 +225,14 @@ impl ViolationEstimator {
                 .map_init(
                     || (Vec::new(), Workspace::default()),
                     |(inputs, ws), c| {
-                        sampler.count(net, property, chunk_seed(base, c as u64), rows_of(c), inputs, ws)
+                        sampler.count(
+                            net,
+                            property,
+                            chunk_seed(base, c as u64),
+                            rows_of(c),
+                            inputs,
+                            ws,
+                        )
                     },
                 )
                 .sum()

@@ -199,11 +199,7 @@ pub struct Property {
 }
 
 impl Property {
-    pub fn new(
-        name: impl Into<String>,
-        input: BoxRegion,
-        unsafe_region: OutputRegion,
-    ) -> Property {
+    pub fn new(name: impl Into<String>, input: BoxRegion, unsafe_region: OutputRegion) -> Property {
         Property { name: name.into(), input, unsafe_region }
     }
 

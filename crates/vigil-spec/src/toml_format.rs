@@ -141,19 +141,11 @@ fn line_column(text: &str, at: usize) -> (usize, usize) {
 pub fn parse(text: &str, path: &Path) -> Result<Vec<Property>, SpecError> {
     let at = |offset: usize, message: String| {
         let (line, column) = line_column(text, offset);
-        SpecError::Parse {
-            path: path.to_path_buf(),
-            line,
-            column,
-            message,
-        }
+        SpecError::Parse { path: path.to_path_buf(), line, column, message }
     };
     let raw: RawFile = toml::from_str(text).map_err(|e| match e.span() {
         Some(span) => at(span.start, e.message().to_string()),
-        None => SpecError::File {
-            path: path.to_path_buf(),
-            message: e.message().to_string(),
-        },
+        None => SpecError::File { path: path.to_path_buf(), message: e.message().to_string() },
     })?;
     if raw.property.is_empty() {
         return Err(SpecError::File {
@@ -167,10 +159,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<Property>, SpecError> {
         let raw = spanned.into_inner();
         let p = build(&raw).map_err(|m| at(start, format!("property `{}`: {m}", raw.name)))?;
         if out.iter().any(|q| q.name == p.name) {
-            return Err(at(
-                start,
-                format!("property name `{}` is used twice", p.name),
-            ));
+            return Err(at(start, format!("property name `{}` is used twice", p.name)));
         }
         out.push(p);
     }
@@ -215,7 +204,7 @@ fn build_box(raw: &RawInput, n: usize) -> Result<BoxRegion, String> {
             (None, Some(_), _, _) => return Err("input.hi is given without input.lo".into()),
             (Some(_), Some(_), _, _) => {
                 return Err(
-                    "input.lo/input.hi cannot be combined with input.default/input.bounds".into(),
+                    "input.lo/input.hi cannot be combined with input.default/input.bounds".into()
                 )
             }
             (None, None, None, None) => return Err(
@@ -225,15 +214,9 @@ fn build_box(raw: &RawInput, n: usize) -> Result<BoxRegion, String> {
             (None, None, default, bounds) => {
                 let pair = |field: &str, v: &[f64]| match v {
                     [l, h] => Ok((*l, *h)),
-                    _ => Err(format!(
-                        "{field} must be [lower, upper], got {} values",
-                        v.len()
-                    )),
+                    _ => Err(format!("{field} must be [lower, upper], got {} values", v.len())),
                 };
-                let default = default
-                    .as_deref()
-                    .map(|d| pair("input.default", d))
-                    .transpose()?;
+                let default = default.as_deref().map(|d| pair("input.default", d)).transpose()?;
                 let mut set: Vec<Option<(f64, f64)>> = vec![default; n];
                 for (key, b) in bounds.iter().flatten() {
                     let i: usize = key
@@ -241,9 +224,7 @@ fn build_box(raw: &RawInput, n: usize) -> Result<BoxRegion, String> {
                         .parse()
                         .map_err(|_| format!("input.bounds key `{key}` is not an input index"))?;
                     if i >= n {
-                        return Err(format!(
-                            "input.bounds key {i} is out of range for {n} inputs"
-                        ));
+                        return Err(format!("input.bounds key {i} is out of range for {n} inputs"));
                     }
                     set[i] = Some(pair(&format!("input.bounds key {i}"), b)?);
                 }
@@ -269,11 +250,7 @@ fn build_region(raw: &RawUnsafe, m: usize) -> Result<OutputRegion, String> {
     .filter_map(|(k, on)| on.then_some(k))
     .collect();
     if given.len() != 1 {
-        let found = if given.is_empty() {
-            "none".to_string()
-        } else {
-            given.join(", ")
-        };
+        let found = if given.is_empty() { "none".to_string() } else { given.join(", ") };
         return Err(format!(
             "unsafe needs exactly one of argmax, argmax_in, near, any (found: {found})"
         ));
@@ -310,10 +287,7 @@ fn build_region(raw: &RawUnsafe, m: usize) -> Result<OutputRegion, String> {
             if !row.rhs.is_finite() || row.coeffs.iter().any(|c| !c.is_finite()) {
                 return Err(format!("unsafe.any[{d}].rows[{r}] has a non-finite number"));
             }
-            rows.push(Halfspace {
-                coeffs: row.coeffs.clone(),
-                rhs: row.rhs,
-            });
+            rows.push(Halfspace { coeffs: row.coeffs.clone(), rhs: row.rhs });
         }
         disjuncts.push(Conjunction { rows });
     }
@@ -348,9 +322,7 @@ fn argmax_set(region: &OutputRegion) -> Option<Vec<usize>> {
         .iter()
         .map(|c| {
             // In argmax_in's rows the arg-max output k has coefficient -1.
-            c.rows
-                .first()
-                .and_then(|r| r.coeffs.iter().position(|&x| x == -1.0))
+            c.rows.first().and_then(|r| r.coeffs.iter().position(|&x| x == -1.0))
         })
         .collect::<Option<_>>()?;
     match OutputRegion::argmax_in(m, &set) {

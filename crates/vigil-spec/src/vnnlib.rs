@@ -151,10 +151,7 @@ struct Lin {
 
 impl Lin {
     fn constant(c: f64) -> Lin {
-        Lin {
-            constant: c,
-            ..Lin::default()
-        }
+        Lin { constant: c, ..Lin::default() }
     }
 
     fn var(v: Var) -> Lin {
@@ -240,9 +237,7 @@ impl Parser<'_> {
 
     fn run(&self, text: &str) -> Result<Vec<Property>, SpecError> {
         let exprs = self.read_sexprs(text)?;
-        let mut decls = Decls {
-            pos: HashMap::new(),
-        };
+        let mut decls = Decls { pos: HashMap::new() };
         // The conjunction of all assertions, kept in DNF as assertions are read.
         let mut dnf = vec![Term::default()];
         let mut asserted = false;
@@ -250,10 +245,9 @@ impl Parser<'_> {
             let (items, pos) = match e {
                 SExpr::List(items, pos) => (items, *pos),
                 SExpr::Atom(a, pos) => {
-                    return Err(self.err(
-                        *pos,
-                        format!("expected a command in parentheses, found `{a}`"),
-                    ))
+                    return Err(
+                        self.err(*pos, format!("expected a command in parentheses, found `{a}`"))
+                    )
                 }
             };
             let (head, head_pos) = match items.first() {
@@ -320,20 +314,16 @@ impl Parser<'_> {
         }
         if let Some((_, open)) = stack.first() {
             // Report the outermost unclosed parenthesis: that is the command left open.
-            return Err(self.err(
-                *open,
-                "unbalanced `(`: not closed before the end of the file",
-            ));
+            return Err(self.err(*open, "unbalanced `(`: not closed before the end of the file"));
         }
         Ok(top)
     }
 
     fn declare(&self, items: &[SExpr], pos: Pos, decls: &mut Decls) -> Result<(), SpecError> {
         if items.len() != 3 {
-            return Err(self.err(
-                pos,
-                "`declare-const` takes a name and a sort: (declare-const X_0 Real)",
-            ));
+            return Err(
+                self.err(pos, "`declare-const` takes a name and a sort: (declare-const X_0 Real)")
+            );
         }
         let (name, name_pos) = match &items[1] {
             SExpr::Atom(a, p) => (*a, *p),
@@ -358,10 +348,7 @@ impl Parser<'_> {
         if let Some(prev) = decls.pos.get(&var) {
             return Err(self.err(
                 name_pos,
-                format!(
-                    "`{name}` is declared twice (first at {}:{})",
-                    prev.line, prev.column
-                ),
+                format!("`{name}` is declared twice (first at {}:{})", prev.line, prev.column),
             ));
         }
         decls.pos.insert(var, name_pos);
@@ -389,11 +376,7 @@ impl Parser<'_> {
             }
         }
         if idx.is_empty() {
-            let what = if inputs {
-                "input (X_0, ...)"
-            } else {
-                "output (Y_0, ...)"
-            };
+            let what = if inputs { "input (X_0, ...)" } else { "output (Y_0, ...)" };
             return Err(self.err(end, format!("no {what} variables are declared")));
         }
         Ok(idx.len())
@@ -403,10 +386,9 @@ impl Parser<'_> {
         let (items, pos) = match e {
             SExpr::List(items, pos) => (items, *pos),
             SExpr::Atom(a, pos) => {
-                return Err(self.err(
-                    *pos,
-                    format!("expected a formula such as (<= X_0 1.0), found `{a}`"),
-                ))
+                return Err(
+                    self.err(*pos, format!("expected a formula such as (<= X_0 1.0), found `{a}`"))
+                )
             }
         };
         let (head, head_pos) = match items.first() {
@@ -443,10 +425,8 @@ impl Parser<'_> {
                         self.err(head_pos, format!("`{head}` needs at least two arguments"))
                     );
                 }
-                let terms: Vec<Lin> = args
-                    .iter()
-                    .map(|a| self.term(a, decls))
-                    .collect::<Result<_, _>>()?;
+                let terms: Vec<Lin> =
+                    args.iter().map(|a| self.term(a, decls)).collect::<Result<_, _>>()?;
                 let mut t = Term::default();
                 for pair in terms.windows(2) {
                     // Each comparison becomes `lhs - rhs <= 0` (and its mirror for `=`).
@@ -532,10 +512,8 @@ impl Parser<'_> {
                     Some(other) => return Err(self.err(other.pos(), "expected an operator")),
                     None => return Err(self.err(*pos, "empty term `()`")),
                 };
-                let args: Vec<Lin> = items[1..]
-                    .iter()
-                    .map(|a| self.term(a, decls))
-                    .collect::<Result<_, _>>()?;
+                let args: Vec<Lin> =
+                    items[1..].iter().map(|a| self.term(a, decls)).collect::<Result<_, _>>()?;
                 if args.is_empty() {
                     return Err(self.err(head_pos, format!("`{head}` needs at least one argument")));
                 }
@@ -623,16 +601,11 @@ impl Parser<'_> {
             }
             return Ok(a);
         }
-        Ok(a.iter()
-            .flat_map(|x| b.iter().map(move |y| x.join(y)))
-            .collect())
+        Ok(a.iter().flat_map(|x| b.iter().map(move |y| x.join(y))).collect())
     }
 
     fn too_many(&self, pos: Pos) -> SpecError {
-        self.err(
-            pos,
-            format!("the disjunctive normal form has more than {MAX_DNF_TERMS} terms"),
-        )
+        self.err(pos, format!("the disjunctive normal form has more than {MAX_DNF_TERMS} terms"))
     }
 
     fn properties(
@@ -667,10 +640,9 @@ impl Parser<'_> {
                     (true, true) => None,
                 };
                 if let Some(what) = missing {
-                    return Err(self.err(
-                        decls.pos[&Var::X(i)],
-                        format!("input `X_{i}` has no {what}"),
-                    ));
+                    return Err(
+                        self.err(decls.pos[&Var::X(i)], format!("input `X_{i}` has no {what}"))
+                    );
                 }
             }
             let rows = term
@@ -711,11 +683,7 @@ impl Parser<'_> {
             .into_iter()
             .enumerate()
             .map(|(k, (lo, hi, disjuncts))| {
-                let name = if several {
-                    format!("{stem}#{k}")
-                } else {
-                    stem.clone()
-                };
+                let name = if several { format!("{stem}#{k}") } else { stem.clone() };
                 let input = BoxRegion::new(lo, hi).map_err(file)?;
                 let region = OutputRegion::new(n_out, disjuncts).map_err(file)?;
                 Ok(Property::new(name, input, region))
@@ -756,10 +724,7 @@ fn parse_number(s: &str) -> Option<f64> {
     if !body.starts_with(|c: char| c.is_ascii_digit() || c == '.') {
         return None;
     }
-    if !body
-        .bytes()
-        .all(|b| b.is_ascii_digit() || matches!(b, b'.' | b'e' | b'E' | b'+' | b'-'))
-    {
+    if !body.bytes().all(|b| b.is_ascii_digit() || matches!(b, b'.' | b'e' | b'E' | b'+' | b'-')) {
         return None;
     }
     s.parse::<f64>().ok().filter(|v| v.is_finite())
@@ -784,13 +749,8 @@ fn num(v: f64) -> String {
 }
 
 fn row_text(row: &Halfspace) -> String {
-    let nz: Vec<(usize, f64)> = row
-        .coeffs
-        .iter()
-        .copied()
-        .enumerate()
-        .filter(|(_, c)| *c != 0.0)
-        .collect();
+    let nz: Vec<(usize, f64)> =
+        row.coeffs.iter().copied().enumerate().filter(|(_, c)| *c != 0.0).collect();
     match nz[..] {
         [(a, ca), (b, cb)] if row.rhs == 0.0 && ca == -cb && ca.abs() == 1.0 => {
             let (p, m) = if ca > 0.0 { (a, b) } else { (b, a) };
@@ -803,9 +763,7 @@ fn row_text(row: &Halfspace) -> String {
             let parts: Vec<String> = if nz.is_empty() {
                 vec!["(* 0.0 Y_0)".into()]
             } else {
-                nz.iter()
-                    .map(|(j, c)| format!("(* {} Y_{j})", num(*c)))
-                    .collect()
+                nz.iter().map(|(j, c)| format!("(* {} Y_{j})", num(*c))).collect()
             };
             let lhs = if parts.len() == 1 {
                 parts[0].clone()

@@ -30,7 +30,14 @@ fn wedge() -> (Network, Property, f64) {
 /// A ReLU network computing y0 = |x0 - 0.5|, y1 = x1; unsafe when y0 >= y1, i.e.
 /// x1 <= |x0 - 0.5|: area 2 ∫_0^{0.5} u du = 0.25.
 fn relu_v() -> (Network, Property, f64) {
-    let hidden = Dense::new(2, 3, vec![1.0, 0.0, -1.0, 0.0, 0.0, 1.0], vec![-0.5, 0.5, 0.0], Activation::Relu).unwrap();
+    let hidden = Dense::new(
+        2,
+        3,
+        vec![1.0, 0.0, -1.0, 0.0, 0.0, 1.0],
+        vec![-0.5, 0.5, 0.0],
+        Activation::Relu,
+    )
+    .unwrap();
     let out = linear(3, vec![1.0, 1.0, 0.0, 0.0, 0.0, 1.0], vec![0.0, 0.0]);
     let net = Network::new(vec![hidden, out]).unwrap();
     (net, unit_square(OutputRegion::argmax_is(2, 0).unwrap()), 0.25)
@@ -38,13 +45,19 @@ fn relu_v() -> (Network, Property, f64) {
 
 #[test]
 fn million_sample_estimates_cover_the_exact_violation() {
-    for (name, (net, property, truth)) in [("half-plane", half_plane()), ("wedge", wedge()), ("relu", relu_v())] {
+    for (name, (net, property, truth)) in
+        [("half-plane", half_plane()), ("wedge", wedge()), ("relu", relu_v())]
+    {
         let mut est = ViolationEstimator::new(1_000_000, 42).unwrap();
         let e = est.estimate(&net, None, std::slice::from_ref(&property)).unwrap();
         let p = &e.active[0];
         assert_eq!(p.samples, 1_000_000);
         let ci95 = p.interval(0.95);
-        assert!(ci95.0 <= truth && truth <= ci95.1, "{name}: truth {truth} outside {ci95:?} (estimate {})", p.violation);
+        assert!(
+            ci95.0 <= truth && truth <= ci95.1,
+            "{name}: truth {truth} outside {ci95:?} (estimate {})",
+            p.violation
+        );
         let sigma = (truth * (1.0 - truth) / 1e6).sqrt();
         assert!((p.violation - truth).abs() < 4.0 * sigma, "{name}: {} vs {truth}", p.violation);
     }
@@ -61,14 +74,25 @@ fn interval_width_shrinks_as_one_over_root_m() {
     };
     let (w4, w6) = (width(10_000), width(1_000_000));
     let ratio = w4 / w6;
-    assert!((ratio - 10.0).abs() < 1.0, "width ratio for 100× the samples is {ratio}, expected ≈ 10");
+    assert!(
+        (ratio - 10.0).abs() < 1.0,
+        "width ratio for 100× the samples is {ratio}, expected ≈ 10"
+    );
 }
 
 #[test]
 fn only_properties_containing_the_state_count() {
     let (net, _, _) = half_plane();
-    let left = Property::new("left", BoxRegion::new(vec![0.0, 0.0], vec![0.5, 1.0]).unwrap(), OutputRegion::argmax_is(2, 0).unwrap());
-    let right = Property::new("right", BoxRegion::new(vec![0.5, 0.0], vec![1.0, 1.0]).unwrap(), OutputRegion::argmax_is(2, 1).unwrap());
+    let left = Property::new(
+        "left",
+        BoxRegion::new(vec![0.0, 0.0], vec![0.5, 1.0]).unwrap(),
+        OutputRegion::argmax_is(2, 0).unwrap(),
+    );
+    let right = Property::new(
+        "right",
+        BoxRegion::new(vec![0.5, 0.0], vec![1.0, 1.0]).unwrap(),
+        OutputRegion::argmax_is(2, 1).unwrap(),
+    );
     let props = [left, right];
     let mut est = ViolationEstimator::new(20_000, 1).unwrap();
 
@@ -113,7 +137,11 @@ fn same_seed_same_counts_whatever_the_thread_count() {
 fn zero_samples_and_mismatched_shapes_are_errors() {
     assert!(ViolationEstimator::new(0, 0).is_err());
     let (net, _, _) = half_plane();
-    let three_inputs = Property::new("p", BoxRegion::new(vec![0.0; 3], vec![1.0; 3]).unwrap(), OutputRegion::argmax_is(2, 0).unwrap());
+    let three_inputs = Property::new(
+        "p",
+        BoxRegion::new(vec![0.0; 3], vec![1.0; 3]).unwrap(),
+        OutputRegion::argmax_is(2, 0).unwrap(),
+    );
     let mut est = ViolationEstimator::new(10, 0).unwrap();
     let err = est.estimate(&net, None, &[three_inputs]).unwrap_err().to_string();
     assert!(err.contains("3 inputs but the network has 2"), "{err}");

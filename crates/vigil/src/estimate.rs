@@ -31,11 +31,12 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let net = vigil_nn::load(&args.model)?;
     let properties = vigil_spec::load_properties(&args.property)?;
-    let mut estimator = ViolationEstimator::new(args.samples, args.seed)
-        .context("--samples")?;
+    let mut estimator = ViolationEstimator::new(args.samples, args.seed).context("--samples")?;
     let start = Instant::now();
-    let estimate = estimator.estimate(&net, args.state.as_deref(), &properties)
-        .with_context(|| format!("estimating {} on {}", args.property.display(), args.model.display()))?;
+    let estimate =
+        estimator.estimate(&net, args.state.as_deref(), &properties).with_context(|| {
+            format!("estimating {} on {}", args.property.display(), args.model.display())
+        })?;
     let seconds = start.elapsed().as_secs_f64();
 
     if args.json {
@@ -74,14 +75,26 @@ pub fn run(args: Args) -> Result<()> {
     }
 
     println!("model     {} ({})", args.model.display(), net.shape_string());
-    println!("property  {} ({} properties, m = {} samples each, seed {})", args.property.display(), properties.len(), args.samples, args.seed);
+    println!(
+        "property  {} ({} properties, m = {} samples each, seed {})",
+        args.property.display(),
+        properties.len(),
+        args.samples,
+        args.seed
+    );
     println!();
-    println!("{:<24} {:>10} {:>10} {:>10}   95% Clopper–Pearson", "property", "samples", "unsafe", "violation");
+    println!(
+        "{:<24} {:>10} {:>10} {:>10}   95% Clopper–Pearson",
+        "property", "samples", "unsafe", "violation"
+    );
     for (i, p) in properties.iter().enumerate() {
         match estimate.active.iter().find(|a| a.index == i) {
             Some(a) => {
                 let (lo, hi) = a.interval(0.95);
-                println!("{:<24} {:>10} {:>10} {:>10.5}   [{lo:.5}, {hi:.5}]", a.name, a.samples, a.violations, a.violation)
+                println!(
+                    "{:<24} {:>10} {:>10} {:>10.5}   [{lo:.5}, {hi:.5}]",
+                    a.name, a.samples, a.violations, a.violation
+                )
             }
             None => println!("{:<24} {:>10}   (state outside its box)", p.name, "-"),
         }

@@ -40,7 +40,13 @@ pub fn run(args: Args) -> Result<()> {
     println!("shape       {}", net.shape_string());
     println!("parameters  {}", net.parameter_count());
     for (i, l) in net.layers().iter().enumerate() {
-        println!("  layer {i}: {:>4} -> {:<4} {:<8} {} parameters", l.inputs, l.outputs, l.activation.name(), l.weight.len() + l.bias.len());
+        println!(
+            "  layer {i}: {:>4} -> {:<4} {:<8} {} parameters",
+            l.inputs,
+            l.outputs,
+            l.activation.name(),
+            l.weight.len() + l.bias.len()
+        );
     }
     match net.normalization() {
         Some(n) => println!("inputs normalised: mean {:?}, std {:?}", n.mean, n.std),

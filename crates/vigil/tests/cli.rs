@@ -10,7 +10,11 @@ fn repo() -> PathBuf {
 
 fn shared_data() -> PathBuf {
     let p = repo().join("../shared/data");
-    assert!(p.is_dir(), "shared test data not found at {} (shared/ must sit beside the repository)", p.display());
+    assert!(
+        p.is_dir(),
+        "shared test data not found at {} (shared/ must sit beside the repository)",
+        p.display()
+    );
     p
 }
 
@@ -47,7 +51,18 @@ fn estimate_on_the_shared_network_matches_its_known_violation() {
     let data = shared_data();
     let model = data.join("nav/random-13-64-64-6.onnx");
     let prop = data.join("nav/p_forward.vnnlib");
-    let out = vigil(&["estimate", "--model", model.to_str().unwrap(), "--property", prop.to_str().unwrap(), "--samples", "400000", "--seed", "5", "--json"]);
+    let out = vigil(&[
+        "estimate",
+        "--model",
+        model.to_str().unwrap(),
+        "--property",
+        prop.to_str().unwrap(),
+        "--samples",
+        "400000",
+        "--seed",
+        "5",
+        "--json",
+    ]);
     let v = json(&out);
     assert_eq!(v["property"], "p_forward");
     assert_eq!(v["samples"], 400_000);
@@ -58,7 +73,18 @@ fn estimate_on_the_shared_network_matches_its_known_violation() {
     assert_eq!(v["violations"].as_u64().unwrap() as f64 / 400_000.0, violation);
     assert!(v["seconds"].as_f64().unwrap() > 0.0);
     // Same seed, same answer.
-    let again = json(&vigil(&["estimate", "--model", model.to_str().unwrap(), "--property", prop.to_str().unwrap(), "--samples", "400000", "--seed", "5", "--json"]));
+    let again = json(&vigil(&[
+        "estimate",
+        "--model",
+        model.to_str().unwrap(),
+        "--property",
+        prop.to_str().unwrap(),
+        "--samples",
+        "400000",
+        "--seed",
+        "5",
+        "--json",
+    ]));
     assert_eq!(again["violations"], v["violations"]);
 }
 
@@ -66,7 +92,16 @@ fn estimate_on_the_shared_network_matches_its_known_violation() {
 fn estimate_with_a_state_samples_only_the_properties_that_contain_it() {
     // x5 = 0.01 (obstacle straight ahead), x3 = x7 = 1: only p_forward holds the state.
     let state = "1,1,1,1,1,0.01,1,1,1,1,1,0.5,0.0";
-    let out = vigil(&["estimate", "--model", "examples/nav-policy.safetensors", "--property", "examples/properties/nav.toml", "--state", state, "--json"]);
+    let out = vigil(&[
+        "estimate",
+        "--model",
+        "examples/nav-policy.safetensors",
+        "--property",
+        "examples/properties/nav.toml",
+        "--state",
+        state,
+        "--json",
+    ]);
     let v = json(&out);
     assert_eq!(v["active_properties"], 1);
     assert_eq!(v["samples"], 10_000);
@@ -76,14 +111,35 @@ fn estimate_with_a_state_samples_only_the_properties_that_contain_it() {
     assert_eq!(props[0]["active"], true);
     assert_eq!(props[1]["active"], false);
     // Far from everything: nothing is sampled and the violation is 0.
-    let v = json(&vigil(&["estimate", "--model", "examples/nav-policy.safetensors", "--property", "examples/properties/nav.toml", "--state", "1,1,1,1,1,1,1,1,1,1,1,0.5,-0.25", "--json"]));
+    let v = json(&vigil(&[
+        "estimate",
+        "--model",
+        "examples/nav-policy.safetensors",
+        "--property",
+        "examples/properties/nav.toml",
+        "--state",
+        "1,1,1,1,1,1,1,1,1,1,1,0.5,-0.25",
+        "--json",
+    ]));
     assert_eq!((v["active_properties"].as_u64(), v["violation"].as_f64()), (Some(0), Some(0.0)));
 }
 
 #[test]
 fn onnx_and_safetensors_copies_of_the_example_agree() {
-    let run = |model: &str| json(&vigil(&["estimate", "--model", model, "--property", "examples/properties/p_forward.vnnlib", "--json"]));
-    assert_eq!(run("examples/nav-policy.safetensors")["violations"], run("examples/nav-policy.onnx")["violations"]);
+    let run = |model: &str| {
+        json(&vigil(&[
+            "estimate",
+            "--model",
+            model,
+            "--property",
+            "examples/properties/p_forward.vnnlib",
+            "--json",
+        ]))
+    };
+    assert_eq!(
+        run("examples/nav-policy.safetensors")["violations"],
+        run("examples/nav-policy.onnx")["violations"]
+    );
 }
 
 #[test]
@@ -94,7 +150,8 @@ fn inspect_reports_the_architecture() {
     assert_eq!(v["parameters"], 13 * 64 + 64 + 64 * 64 + 64 + 64 * 6 + 6);
     assert_eq!(v["layers"][1]["activation"], "relu");
     assert_eq!(v["output_names"][4], "forward");
-    let text = String::from_utf8(vigil(&["inspect", "--model", "examples/nav-policy.onnx"]).stdout).unwrap();
+    let text = String::from_utf8(vigil(&["inspect", "--model", "examples/nav-policy.onnx"]).stdout)
+        .unwrap();
     assert!(text.contains("13 -> 64 -> 64 -> 6"), "{text}");
 }
 
@@ -102,26 +159,65 @@ fn inspect_reports_the_architecture() {
 fn bad_input_exits_2_with_a_clear_message() {
     let model = "examples/nav-policy.safetensors";
     let prop = "examples/properties/nav.toml";
-    fails_with(&["estimate", "--model", "missing.safetensors", "--property", prop], &["missing.safetensors", "No such file"]);
-    fails_with(&["estimate", "--model", "Cargo.toml", "--property", prop], &["Cargo.toml", "expected a .safetensors or .onnx file"]);
-    fails_with(&["estimate", "--model", model, "--property", "missing.vnnlib"], &["missing.vnnlib", "No such file"]);
-    fails_with(&["estimate", "--model", model, "--property", "Cargo.lock"], &["expected a .vnnlib or .toml file"]);
-    fails_with(&["estimate", "--model", model, "--property", prop, "--samples", "0"], &["sample count must be at least 1"]);
-    fails_with(&["estimate", "--model", model, "--property", prop, "--samples", "many"], &["invalid value 'many'"]);
-    fails_with(&["estimate", "--model", model, "--property", prop, "--state", "0.5,0.5"], &["state has 2 values but the network has 13 inputs"]);
+    fails_with(
+        &["estimate", "--model", "missing.safetensors", "--property", prop],
+        &["missing.safetensors", "No such file"],
+    );
+    fails_with(
+        &["estimate", "--model", "Cargo.toml", "--property", prop],
+        &["Cargo.toml", "expected a .safetensors or .onnx file"],
+    );
+    fails_with(
+        &["estimate", "--model", model, "--property", "missing.vnnlib"],
+        &["missing.vnnlib", "No such file"],
+    );
+    fails_with(
+        &["estimate", "--model", model, "--property", "Cargo.lock"],
+        &["expected a .vnnlib or .toml file"],
+    );
+    fails_with(
+        &["estimate", "--model", model, "--property", prop, "--samples", "0"],
+        &["sample count must be at least 1"],
+    );
+    fails_with(
+        &["estimate", "--model", model, "--property", prop, "--samples", "many"],
+        &["invalid value 'many'"],
+    );
+    fails_with(
+        &["estimate", "--model", model, "--property", prop, "--state", "0.5,0.5"],
+        &["state has 2 values but the network has 13 inputs"],
+    );
     fails_with(&["inspect", "--model", "missing.onnx"], &["missing.onnx"]);
 
     let garbage = temp_file("garbage.onnx", b"\x08\x07this is not protobuf\xff\xff");
-    fails_with(&["estimate", "--model", garbage.to_str().unwrap(), "--property", prop], &["garbage.onnx"]);
+    fails_with(
+        &["estimate", "--model", garbage.to_str().unwrap(), "--property", prop],
+        &["garbage.onnx"],
+    );
     let garbage = temp_file("garbage.safetensors", b"nope");
-    fails_with(&["inspect", "--model", garbage.to_str().unwrap()], &["garbage.safetensors", "not a valid safetensors file"]);
+    fails_with(
+        &["inspect", "--model", garbage.to_str().unwrap()],
+        &["garbage.safetensors", "not a valid safetensors file"],
+    );
 
-    let vnnlib = temp_file("bad.vnnlib", b"(declare-const X_0 Real)\n(declare-const Y_0 Real)\n(assert (<= X_0 0.5)\n");
-    fails_with(&["estimate", "--model", model, "--property", vnnlib.to_str().unwrap()], &["bad.vnnlib:3:"]);
+    let vnnlib = temp_file(
+        "bad.vnnlib",
+        b"(declare-const X_0 Real)\n(declare-const Y_0 Real)\n(assert (<= X_0 0.5)\n",
+    );
+    fails_with(
+        &["estimate", "--model", model, "--property", vnnlib.to_str().unwrap()],
+        &["bad.vnnlib:3:"],
+    );
     let toml = temp_file("bad.toml", b"[[property]]\nname = \"p\"\ninputs = 13\noutputs = 6\ninput.default = [0.0, 1.0]\nunsafe.argmax = 9\n");
-    fails_with(&["estimate", "--model", model, "--property", toml.to_str().unwrap()], &["bad.toml", "9"]);
+    fails_with(
+        &["estimate", "--model", model, "--property", toml.to_str().unwrap()],
+        &["bad.toml", "9"],
+    );
 
     // A property for ACAS Xu's 5 inputs against the 13-input policy.
     let acas = shared_data().join("acasxu/vnnlib/prop_1.vnnlib");
-    fails_with(&["estimate", "--model", model, "--property", acas.to_str().unwrap()], &["5 inputs but the network has 13"]);
+    fails_with(
+        &["estimate", "--model", model, "--property", acas.to_str().unwrap()],
+        &["5 inputs but the network has 13"],
+    );
 }

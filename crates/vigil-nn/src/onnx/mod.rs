@@ -44,20 +44,15 @@ const MAX_IDENTITY_WIDTH: usize = 4096;
 
 /// Reads an ONNX model file.
 pub fn load(path: &Path) -> Result<Network, NnError> {
-    let bytes = std::fs::read(path).map_err(|source| NnError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes =
+        std::fs::read(path).map_err(|source| NnError::Io { path: path.to_path_buf(), source })?;
     from_bytes(&bytes, path)
 }
 
 /// Reads an ONNX model from memory; `path` only names the model in error messages.
 pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Network, NnError> {
     let model = ModelProto::decode(bytes).map_err(|e| {
-        format_error(
-            path,
-            format!("not an ONNX model: protobuf decoding failed ({e})"),
-        )
+        format_error(path, format!("not an ONNX model: protobuf decoding failed ({e})"))
     })?;
     import(&model, path)
 }
@@ -74,10 +69,7 @@ pub fn to_bytes(net: &Network) -> Vec<u8> {
 }
 
 fn format_error(path: &Path, message: impl Into<String>) -> NnError {
-    NnError::Format {
-        path: path.to_path_buf(),
-        message: message.into(),
-    }
+    NnError::Format { path: path.to_path_buf(), message: message.into() }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -90,16 +82,8 @@ fn export(net: &Network) -> ModelProto {
     let mut current = "input".to_string();
 
     if let Some(norm) = net.normalization() {
-        initializer.push(float_tensor(
-            "normalization.mean",
-            &[norm.mean.len()],
-            &norm.mean,
-        ));
-        initializer.push(float_tensor(
-            "normalization.std",
-            &[norm.std.len()],
-            &norm.std,
-        ));
+        initializer.push(float_tensor("normalization.mean", &[norm.mean.len()], &norm.mean));
+        initializer.push(float_tensor("normalization.std", &[norm.std.len()], &norm.std));
         current = push_node(
             &mut nodes,
             "normalization.sub",
@@ -121,11 +105,7 @@ fn export(net: &Network) -> ModelProto {
     let last = net.layers().len() - 1;
     for (i, layer) in net.layers().iter().enumerate() {
         let (weight, bias) = (format!("layer{i}.weight"), format!("layer{i}.bias"));
-        initializer.push(float_tensor(
-            &weight,
-            &[layer.outputs, layer.inputs],
-            &layer.weight,
-        ));
+        initializer.push(float_tensor(&weight, &[layer.outputs, layer.inputs], &layer.weight));
         initializer.push(float_tensor(&bias, &[layer.outputs], &layer.bias));
         let activation = match layer.activation {
             Activation::Relu => Some("Relu"),
@@ -173,19 +153,13 @@ fn export(net: &Network) -> ModelProto {
     ] {
         if !names.is_empty() {
             let value = serde_json::to_string(names).expect("a list of strings serialises");
-            metadata_props.push(StringStringEntryProto {
-                key: key.into(),
-                value,
-            });
+            metadata_props.push(StringStringEntryProto { key: key.into(), value });
         }
     }
 
     ModelProto {
         ir_version: 7,
-        opset_import: vec![OperatorSetIdProto {
-            domain: String::new(),
-            version: 13,
-        }],
+        opset_import: vec![OperatorSetIdProto { domain: String::new(), version: 13 }],
         producer_name: "vigil".into(),
         producer_version: env!("CARGO_PKG_VERSION").into(),
         doc_string: net.metadata.description.clone(),
@@ -234,10 +208,7 @@ fn float_tensor(name: &str, dims: &[usize], values: &[f32]) -> TensorProto {
 
 /// A float tensor of shape `[batch, features]`.
 fn value_info(name: &str, features: usize) -> ValueInfoProto {
-    let dim = |value| Dimension {
-        value: Some(value),
-        denotation: String::new(),
-    };
+    let dim = |value| Dimension { value: Some(value), denotation: String::new() };
     ValueInfoProto {
         name: name.into(),
         r#type: Some(TypeProto {
@@ -281,12 +252,7 @@ enum Pending {
     /// Element-wise `scale * x + shift` (from Sub/Div/Add after a layer's activation).
     Diagonal { scale: Vec<f64>, shift: Vec<f64> },
     /// `W x + b`, `W` outputs × inputs row-major.
-    Full {
-        inputs: usize,
-        outputs: usize,
-        weight: Vec<f64>,
-        bias: Vec<f64>,
-    },
+    Full { inputs: usize, outputs: usize, weight: Vec<f64>, bias: Vec<f64> },
 }
 
 /// The single chain of computed values that the graph must be.
@@ -330,10 +296,7 @@ struct NodeCtx<'a> {
 
 impl NodeCtx<'_> {
     fn error(&self, message: impl std::fmt::Display) -> NnError {
-        format_error(
-            self.path,
-            format!("node `{}` ({}): {message}", self.label, self.op),
-        )
+        format_error(self.path, format!("node `{}` ({}): {message}", self.label, self.op))
     }
 
     fn unsupported(&self) -> NnError {
@@ -351,14 +314,9 @@ struct Importer<'m> {
 }
 
 fn import(model: &ModelProto, path: &Path) -> Result<Network, NnError> {
-    let graph = model
-        .graph
-        .as_ref()
-        .ok_or_else(|| format_error(path, "not an ONNX model: no graph"))?;
-    let mut imp = Importer {
-        path,
-        constants: HashMap::new(),
-    };
+    let graph =
+        model.graph.as_ref().ok_or_else(|| format_error(path, "not an ONNX model: no graph"))?;
+    let mut imp = Importer { path, constants: HashMap::new() };
     for tensor in &graph.initializer {
         if tensor.name.is_empty() {
             return Err(format_error(path, "an initializer has no name"));
@@ -366,19 +324,11 @@ fn import(model: &ModelProto, path: &Path) -> Result<Network, NnError> {
         imp.constants.insert(&tensor.name, Constant::Tensor(tensor));
     }
 
-    let dynamic: Vec<&ValueInfoProto> = graph
-        .input
-        .iter()
-        .filter(|i| !imp.constants.contains_key(i.name.as_str()))
-        .collect();
+    let dynamic: Vec<&ValueInfoProto> =
+        graph.input.iter().filter(|i| !imp.constants.contains_key(i.name.as_str())).collect();
     let input = match dynamic.as_slice() {
         [one] => *one,
-        [] => {
-            return Err(format_error(
-                path,
-                "the graph has no input that is not a constant",
-            ))
-        }
+        [] => return Err(format_error(path, "the graph has no input that is not a constant")),
         many => {
             let names: Vec<&str> = many.iter().map(|i| i.name.as_str()).collect();
             return Err(format_error(
@@ -409,10 +359,7 @@ fn import(model: &ModelProto, path: &Path) -> Result<Network, NnError> {
         outputs => {
             return Err(format_error(
                 path,
-                format!(
-                    "the graph has {} outputs; a vigil network has one",
-                    outputs.len()
-                ),
+                format!("the graph has {} outputs; a vigil network has one", outputs.len()),
             ))
         }
     };
@@ -426,11 +373,7 @@ fn import(model: &ModelProto, path: &Path) -> Result<Network, NnError> {
             ),
         ));
     }
-    let end = NodeCtx {
-        path,
-        op: "graph output",
-        label: output.name.clone(),
-    };
+    let end = NodeCtx { path, op: "graph output", label: output.name.clone() };
     imp.check_output_shape(output, chain.width(), &end)?;
     let mut net = finish(chain, &end)?;
     net.metadata = metadata(model, &net, path)?;
@@ -478,19 +421,9 @@ fn close_layer(chain: &mut Chain, activation: Activation, ctx: &NodeCtx) -> Resu
     let width = chain.width();
     let pending = std::mem::replace(&mut chain.pending, Pending::None);
     let (inputs, outputs, weight, bias) = match pending {
-        Pending::Full {
-            inputs,
-            outputs,
-            weight,
-            bias,
-        } => (inputs, outputs, weight, bias),
+        Pending::Full { inputs, outputs, weight, bias } => (inputs, outputs, weight, bias),
         Pending::Diagonal { scale, shift } => (width, width, diagonal(&scale, width, ctx)?, shift),
-        Pending::None => (
-            width,
-            width,
-            diagonal(&vec![1.0; width], width, ctx)?,
-            vec![0.0; width],
-        ),
+        Pending::None => (width, width, diagonal(&vec![1.0; width], width, ctx)?, vec![0.0; width]),
     };
     let weight: Vec<f32> = weight.iter().map(|&v| v as f32).collect();
     let bias: Vec<f32> = bias.iter().map(|&v| v as f32).collect();
@@ -607,9 +540,7 @@ impl<'m> Importer<'m> {
             )));
         }
         let shape = tensor.shape.as_ref().ok_or_else(|| {
-            self.error(format!(
-                "graph input `{name}` has no shape; vigil needs [batch, features]"
-            ))
+            self.error(format!("graph input `{name}` has no shape; vigil needs [batch, features]"))
         })?;
         let bad_shape = || {
             self.error(format!(
@@ -631,10 +562,7 @@ impl<'m> Importer<'m> {
                 }
                 _ => return Err(bad_shape()),
             };
-            width = width
-                .checked_mul(size)
-                .filter(|&w| w <= MAX_FEATURES)
-                .ok_or_else(bad_shape)?;
+            width = width.checked_mul(size).filter(|&w| w <= MAX_FEATURES).ok_or_else(bad_shape)?;
             features.push(size);
         }
         Ok((features, batch_is_one))
@@ -686,11 +614,7 @@ impl<'m> Importer<'m> {
             qualified = format!("{}.{}", node.domain, node.op_type);
             qualified.as_str()
         };
-        let ctx = NodeCtx {
-            path: self.path,
-            op,
-            label: node_label(node, index),
-        };
+        let ctx = NodeCtx { path: self.path, op, label: node_label(node, index) };
         let known = matches!(
             op,
             "Constant"
@@ -748,11 +672,7 @@ impl<'m> Importer<'m> {
                 let [Operand::Dynamic] = operands.as_slice() else {
                     return Err(ctx.error("expected one input"));
                 };
-                let activation = if op == "Relu" {
-                    Activation::Relu
-                } else {
-                    Activation::Tanh
-                };
+                let activation = if op == "Relu" { Activation::Relu } else { Activation::Tanh };
                 let after_relu =
                     chain.layers.last().map(|l| l.activation) == Some(Activation::Relu);
                 // relu(relu(x)) = relu(x): no need for an identity layer.
@@ -811,12 +731,7 @@ impl<'m> Importer<'m> {
                         .map(Constant::Tensor)
                         .ok_or_else(|| ctx.error("attribute `value` holds no tensor"))
                 }
-                "value_float" => {
-                    return Ok(Constant::Floats {
-                        dims: vec![],
-                        data: vec![attr.f],
-                    })
-                }
+                "value_float" => return Ok(Constant::Floats { dims: vec![], data: vec![attr.f] }),
                 "value_floats" => {
                     return Ok(Constant::Floats {
                         dims: vec![attr.floats.len()],
@@ -833,12 +748,7 @@ impl<'m> Importer<'m> {
 
     /// Shape of a tensor, with the element count (checked against overflow).
     fn tensor_dims(&self, t: &TensorProto, ctx: &NodeCtx) -> Result<(Vec<usize>, usize), NnError> {
-        let bad = || {
-            ctx.error(format!(
-                "tensor `{}` has invalid dimensions {:?}",
-                t.name, t.dims
-            ))
-        };
+        let bad = || ctx.error(format!("tensor `{}` has invalid dimensions {:?}", t.name, t.dims));
         let mut dims = Vec::with_capacity(t.dims.len());
         let mut count = 1usize;
         for &d in &t.dims {
@@ -859,10 +769,7 @@ impl<'m> Importer<'m> {
         let t = match &self.constants[name] {
             Constant::Tensor(t) => *t,
             Constant::Floats { dims, data } => {
-                return Ok(Floats {
-                    dims: dims.clone(),
-                    data: data.clone(),
-                })
+                return Ok(Floats { dims: dims.clone(), data: data.clone() })
             }
             Constant::Ints(_) => {
                 return Err(ctx.error(format!(
@@ -969,11 +876,7 @@ impl<'m> Importer<'m> {
                 "constant `{name}` of shape {} does not match values of shape [batch, {}] (vigil \
                  needs a scalar or one value per feature)",
                 dims_string(&c.dims),
-                features
-                    .iter()
-                    .map(|d| d.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                features.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
             )))
         }
     }
@@ -1028,12 +931,7 @@ impl<'m> Importer<'m> {
             return Err(ctx.error(format!(
                 "weight `{name}` of shape {} does not fit values of shape [batch, {}]",
                 dims_string(dims),
-                chain
-                    .features
-                    .iter()
-                    .map(|d| d.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                chain.features.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
             )));
         }
         Ok(())
@@ -1074,21 +972,15 @@ impl<'m> Importer<'m> {
         let mut weight = vec![0.0; inputs * outputs];
         for o in 0..outputs {
             for i in 0..inputs {
-                let w = if trans_b {
-                    b.data[o * inputs + i]
-                } else {
-                    b.data[i * outputs + o]
-                };
+                let w = if trans_b { b.data[o * inputs + i] } else { b.data[i * outputs + o] };
                 weight[o * inputs + i] = alpha * w as f64;
             }
         }
         let bias = match c_name {
             None => vec![0.0; outputs],
-            Some(c) => self
-                .per_feature(c, &[outputs], ctx)?
-                .into_iter()
-                .map(|v| beta * v)
-                .collect(),
+            Some(c) => {
+                self.per_feature(c, &[outputs], ctx)?.into_iter().map(|v| beta * v).collect()
+            }
         };
         chain.features = vec![outputs];
         start_layer(chain, inputs, outputs, weight, bias, ctx)
@@ -1118,9 +1010,8 @@ impl<'m> Importer<'m> {
         if !chain.started() {
             // Before the first layer: the input normalisation (x - mean) / std.
             let width = chain.width();
-            let (mean, std) = chain
-                .normalization
-                .get_or_insert_with(|| (vec![0.0; width], vec![1.0; width]));
+            let (mean, std) =
+                chain.normalization.get_or_insert_with(|| (vec![0.0; width], vec![1.0; width]));
             for ((m, s), c) in mean.iter_mut().zip(std.iter_mut()).zip(&c) {
                 match op {
                     // (x - m)/s - c = (x - (m + c s))/s
@@ -1134,10 +1025,7 @@ impl<'m> Importer<'m> {
         }
         if matches!(chain.pending, Pending::None) {
             let width = chain.width();
-            chain.pending = Pending::Diagonal {
-                scale: vec![1.0; width],
-                shift: vec![0.0; width],
-            };
+            chain.pending = Pending::Diagonal { scale: vec![1.0; width], shift: vec![0.0; width] };
         }
         match &mut chain.pending {
             Pending::Diagonal { scale, shift } => {
@@ -1152,21 +1040,14 @@ impl<'m> Importer<'m> {
                     }
                 }
             }
-            Pending::Full {
-                inputs,
-                weight,
-                bias,
-                ..
-            } => {
+            Pending::Full { inputs, weight, bias, .. } => {
                 for (o, (b, c)) in bias.iter_mut().zip(&c).enumerate() {
                     match op {
                         "Sub" => *b -= c,
                         "Add" => *b += c,
                         _ => {
                             *b /= c;
-                            weight[o * *inputs..(o + 1) * *inputs]
-                                .iter_mut()
-                                .for_each(|w| *w /= c);
+                            weight[o * *inputs..(o + 1) * *inputs].iter_mut().for_each(|w| *w /= c);
                         }
                     }
                 }
@@ -1235,12 +1116,7 @@ fn start_layer(
             close_layer(chain, Activation::Identity, ctx)?;
         }
     }
-    chain.pending = Pending::Full {
-        inputs,
-        outputs,
-        weight,
-        bias,
-    };
+    chain.pending = Pending::Full { inputs, outputs, weight, bias };
     Ok(())
 }
 
@@ -1251,18 +1127,12 @@ fn metadata(model: &ModelProto, net: &Network, path: &Path) -> Result<Metadata, 
             return Ok(Vec::new());
         };
         let names: Vec<String> = serde_json::from_str(&entry.value).map_err(|e| {
-            format_error(
-                path,
-                format!("metadata `{key}` is not a JSON list of strings: {e}"),
-            )
+            format_error(path, format!("metadata `{key}` is not a JSON list of strings: {e}"))
         })?;
         if !names.is_empty() && names.len() != expected {
             return Err(format_error(
                 path,
-                format!(
-                    "metadata `{key}` has {} names for {expected} values",
-                    names.len()
-                ),
+                format!("metadata `{key}` has {} names for {expected} values", names.len()),
             ));
         }
         Ok(names)

@@ -40,21 +40,11 @@ fn with_attr(mut n: NodeProto, attr: AttributeProto) -> NodeProto {
 }
 
 fn int_attr(name: &str, i: i64) -> AttributeProto {
-    AttributeProto {
-        name: name.into(),
-        r#type: attribute_type::INT,
-        i,
-        ..Default::default()
-    }
+    AttributeProto { name: name.into(), r#type: attribute_type::INT, i, ..Default::default() }
 }
 
 fn float_attr(name: &str, f: f32) -> AttributeProto {
-    AttributeProto {
-        name: name.into(),
-        r#type: 1,
-        f,
-        ..Default::default()
-    }
+    AttributeProto { name: name.into(), r#type: 1, f, ..Default::default() }
 }
 
 /// A float value; `None` dims are symbolic.
@@ -90,10 +80,7 @@ fn model(
 ) -> ModelProto {
     ModelProto {
         ir_version: 7,
-        opset_import: vec![OperatorSetIdProto {
-            domain: String::new(),
-            version: 13,
-        }],
+        opset_import: vec![OperatorSetIdProto { domain: String::new(), version: 13 }],
         graph: Some(GraphProto {
             node: nodes,
             initializer,
@@ -150,10 +137,7 @@ fn matmul_add_relu_chain() {
     let net = read(&model(nodes, inits, value("x", &[None, Some(2)]), "y")).unwrap();
     assert_eq!(net.layers().len(), 2);
     let l0 = &net.layers()[0];
-    assert_eq!(
-        (l0.inputs, l0.outputs, l0.activation),
-        (2, 3, Activation::Relu)
-    );
+    assert_eq!((l0.inputs, l0.outputs, l0.activation), (2, 3, Activation::Relu));
     assert_eq!(l0.weight, vec![1.0, 4.0, 2.0, 5.0, 3.0, 6.0]); // transposed to [out, in]
     assert_eq!(l0.bias, vec![0.5, -20.0, 0.0]);
     assert_eq!(net.layers()[1].activation, Activation::Identity);
@@ -173,10 +157,7 @@ fn gemm_attributes() {
         let gemm = with_attr(gemm, int_attr("transB", trans_b));
         let gemm = with_attr(gemm, float_attr("alpha", 2.0));
         let gemm = with_attr(gemm, float_attr("beta", 0.5));
-        let inits = vec![
-            float_data("B", &dims, &w),
-            float_data("C", &[1, 3], &[2.0, 4.0, 6.0]),
-        ];
+        let inits = vec![float_data("B", &dims, &w), float_data("C", &[1, 3], &[2.0, 4.0, 6.0])];
         let net = read(&model(vec![gemm], inits, value("x", &[None, Some(2)]), "y")).unwrap();
         let l = &net.layers()[0];
         let expected: Vec<f32> = if trans_b == 1 {
@@ -223,17 +204,9 @@ fn double_tensors_are_read_as_f32() {
         raw_data: 3.25f64.to_le_bytes().to_vec(),
         ..Default::default()
     };
-    let nodes = vec![
-        node("MatMul", "m", &["x", "W"], "h"),
-        node("Add", "a", &["h", "b"], "y"),
-    ];
-    let net = read(&model(
-        nodes,
-        vec![from_data, from_raw],
-        value("x", &[None, Some(2)]),
-        "y",
-    ))
-    .unwrap();
+    let nodes = vec![node("MatMul", "m", &["x", "W"], "h"), node("Add", "a", &["h", "b"], "y")];
+    let net =
+        read(&model(nodes, vec![from_data, from_raw], value("x", &[None, Some(2)]), "y")).unwrap();
     assert_eq!(net.layers()[0].weight, vec![0.5, -1.5]);
     assert_eq!(net.layers()[0].bias, vec![3.25]);
 }
@@ -261,13 +234,7 @@ fn constants_flatten_identity_and_reshape() {
         node("MatMul", "m", &["x3", "W_alias"], "y0"),
         node("Flatten", "f", &["y0"], "y"),
     ];
-    let net = read(&model(
-        nodes,
-        vec![],
-        value("x", &[None, Some(2), Some(2)]),
-        "y",
-    ))
-    .unwrap();
+    let net = read(&model(nodes, vec![], value("x", &[None, Some(2), Some(2)]), "y")).unwrap();
     assert_eq!(net.inputs(), 4);
     assert_eq!(net.forward(&[1.0, 1.0, 1.0, 2.0]).unwrap(), vec![14.0]);
 
@@ -308,13 +275,7 @@ fn sub_and_div_before_the_first_layer_compose_into_the_normalisation() {
         float_data("d2", &[1], &[0.25]),
         float_data("W", &[2, 1], &[1.0, 1.0]),
     ];
-    let net = read(&model(
-        nodes,
-        inits,
-        value("x", &[Some(1), Some(1), Some(2)]),
-        "y",
-    ))
-    .unwrap();
+    let net = read(&model(nodes, inits, value("x", &[Some(1), Some(1), Some(2)]), "y")).unwrap();
     let norm = net.normalization().expect("normalisation");
     assert_eq!(norm.mean, vec![2.0, 0.0]); // c1 + c2 d1
     assert_eq!(norm.std, vec![0.5, 1.0]); // d1 d2
@@ -386,10 +347,8 @@ fn activation_glue() {
 #[test]
 fn unsupported_operators_name_op_and_node() {
     for (name, output, expected_node) in [("sig", "y", "sig"), ("", "y", "y")] {
-        let nodes = vec![
-            node("MatMul", "m", &["x", "W"], "h"),
-            node("Sigmoid", name, &["h"], output),
-        ];
+        let nodes =
+            vec![node("MatMul", "m", &["x", "W"], "h"), node("Sigmoid", name, &["h"], output)];
         let inits = vec![float_data("W", &[2, 1], &[1.0, 1.0])];
         match read(&model(nodes, inits, value("x", &[None, Some(2)]), "y")) {
             Err(NnError::UnsupportedOnnx { op, node, .. }) => {
@@ -400,18 +359,9 @@ fn unsupported_operators_name_op_and_node() {
     }
     let mut fused = node("FusedGemm", "fg", &["x", "W"], "y");
     fused.domain = "com.microsoft".into();
-    let err = read(&model(
-        vec![fused],
-        vec![],
-        value("x", &[None, Some(2)]),
-        "y",
-    ))
-    .unwrap_err();
+    let err = read(&model(vec![fused], vec![], value("x", &[None, Some(2)]), "y")).unwrap_err();
     let text = err.to_string();
-    assert!(
-        text.contains("`com.microsoft.FusedGemm` in node `fg`"),
-        "{text}"
-    );
+    assert!(text.contains("`com.microsoft.FusedGemm` in node `fg`"), "{text}");
 }
 
 #[test]
@@ -419,17 +369,9 @@ fn structural_errors_are_format_errors() {
     let x = || value("x", &[None, Some(2)]);
     let w = || float_data("W", &[2, 1], &[1.0, 1.0]);
 
-    let missing = model(
-        vec![node("MatMul", "m", &["x", "W"], "y")],
-        vec![],
-        x(),
-        "y",
-    );
+    let missing = model(vec![node("MatMul", "m", &["x", "W"], "y")], vec![], x(), "y");
     let message = format_message(read(&missing));
-    assert!(
-        message.contains("node `m` (MatMul): reads `W`"),
-        "{message}"
-    );
+    assert!(message.contains("node `m` (MatMul): reads `W`"), "{message}");
 
     let wrong = model(
         vec![node("MatMul", "m", &["x", "W"], "y")],
@@ -438,10 +380,7 @@ fn structural_errors_are_format_errors() {
         "y",
     );
     let message = format_message(read(&wrong));
-    assert!(
-        message.contains("weight `W` of shape [3, 1] does not fit"),
-        "{message}"
-    );
+    assert!(message.contains("weight `W` of shape [3, 1] does not fit"), "{message}");
 
     let short = model(
         vec![node("MatMul", "m", &["x", "W"], "y")],
@@ -450,10 +389,7 @@ fn structural_errors_are_format_errors() {
         "y",
     );
     let message = format_message(read(&short));
-    assert!(
-        message.contains("should hold 2 values but holds 1"),
-        "{message}"
-    );
+    assert!(message.contains("should hold 2 values but holds 1"), "{message}");
 
     let int_weight = TensorProto {
         dims: vec![2, 1],
@@ -462,35 +398,21 @@ fn structural_errors_are_format_errors() {
         int32_data: vec![1, 1],
         ..Default::default()
     };
-    let ints = model(
-        vec![node("MatMul", "m", &["x", "W"], "y")],
-        vec![int_weight],
-        x(),
-        "y",
-    );
+    let ints = model(vec![node("MatMul", "m", &["x", "W"], "y")], vec![int_weight], x(), "y");
     let message = format_message(read(&ints));
     assert!(message.contains("data type int32"), "{message}");
 
     let not_end = model(
-        vec![
-            node("MatMul", "m", &["x", "W"], "h"),
-            node("Relu", "r", &["h"], "y"),
-        ],
+        vec![node("MatMul", "m", &["x", "W"], "h"), node("Relu", "r", &["h"], "y")],
         vec![w()],
         x(),
         "h",
     );
     let message = format_message(read(&not_end));
-    assert!(
-        message.contains("graph output `h` is not the end of the chain"),
-        "{message}"
-    );
+    assert!(message.contains("graph output `h` is not the end of the chain"), "{message}");
 
     let branch = model(
-        vec![
-            node("MatMul", "m", &["x", "W"], "h"),
-            node("Relu", "r", &["x"], "y"),
-        ],
+        vec![node("MatMul", "m", &["x", "W"], "h"), node("Relu", "r", &["x"], "y")],
         vec![w()],
         x(),
         "y",
@@ -504,19 +426,11 @@ fn structural_errors_are_format_errors() {
     let mut external = w();
     external.float_data.clear();
     external.data_location = 1;
-    let ext = model(
-        vec![node("MatMul", "m", &["x", "W"], "y")],
-        vec![external],
-        x(),
-        "y",
-    );
+    let ext = model(vec![node("MatMul", "m", &["x", "W"], "y")], vec![external], x(), "y");
     assert!(format_message(read(&ext)).contains("external file"));
 
     let zero = model(
-        vec![
-            node("Div", "d", &["x", "z"], "h"),
-            node("MatMul", "m", &["h", "W"], "y"),
-        ],
+        vec![node("Div", "d", &["x", "z"], "h"), node("MatMul", "m", &["h", "W"], "y")],
         vec![float_data("z", &[], &[0.0]), w()],
         x(),
         "y",
@@ -539,27 +453,12 @@ fn structural_errors_are_format_errors() {
     );
     assert!(format_message(read(&symbolic)).contains("fixed positive feature sizes"));
 
-    let mut out_shape = model(
-        vec![node("MatMul", "m", &["x", "W"], "y")],
-        vec![w()],
-        x(),
-        "y",
-    );
+    let mut out_shape = model(vec![node("MatMul", "m", &["x", "W"], "y")], vec![w()], x(), "y");
     out_shape.graph.as_mut().unwrap().output = vec![value("y", &[Some(1), Some(3)])];
     assert!(format_message(read(&out_shape)).contains("layers compute 1 values"));
 
-    let mut two_inputs = model(
-        vec![node("MatMul", "m", &["x", "W"], "y")],
-        vec![w()],
-        x(),
-        "y",
-    );
-    two_inputs
-        .graph
-        .as_mut()
-        .unwrap()
-        .input
-        .push(value("z", &[None, Some(2)]));
+    let mut two_inputs = model(vec![node("MatMul", "m", &["x", "W"], "y")], vec![w()], x(), "y");
+    two_inputs.graph.as_mut().unwrap().input.push(value("z", &[None, Some(2)]));
     assert!(format_message(read(&two_inputs)).contains("2 non-constant inputs (x, z)"));
 
     assert!(format_message(from_bytes(&[], path())).contains("no graph"));
@@ -592,10 +491,7 @@ fn metadata_round_trips_and_is_validated() {
     let mut m = export(&net);
     m.metadata_props[0].value = r#"["only one"]"#.into();
     let message = format_message(read(&m));
-    assert!(
-        message.contains("metadata `vigil.input_names` has 1 names for 2 values"),
-        "{message}"
-    );
+    assert!(message.contains("metadata `vigil.input_names` has 1 names for 2 values"), "{message}");
     m.metadata_props[0].value = "not json".into();
     assert!(format_message(read(&m)).contains("not a JSON list of strings"));
 }
