@@ -1,18 +1,564 @@
-//! `vigil envs`, `vigil rollout`, `vigil render` (under construction).
+//! `vigil envs`, `vigil rollout`, `vigil render`: list the navigation tasks, run episodes of
+//! one, and draw an episode as PNG, SVG or animated GIF.
+
+mod draw;
+mod raster;
+mod svg;
+
+use anyhow::{bail, Context, Result};
+use clap::ValueEnum;
+use draw::{Canvas, Episode, Frame, View};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use vigil_env::nav::{builtin_names, ActionKind, TaskConfig};
+use vigil_env::policy::{GreedyPolicy, Policy, RandomPolicy};
+use vigil_env::{Action, Env, NavEnv, Space};
+use vigil_nn::{Network, Workspace};
 
 #[derive(clap::Args)]
-pub struct EnvsArgs {}
-#[derive(clap::Args)]
-pub struct RolloutArgs {}
-#[derive(clap::Args)]
-pub struct RenderArgs {}
+pub struct EnvsArgs {
+    /// Show only this task (a built-in name or a path to a task .toml file).
+    #[arg(long)]
+    env: Option<String>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
 
-pub fn envs(_args: EnvsArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`vigil envs` is not built yet")
+/// Who picks the actions when no model is given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PolicyKind {
+    /// Uniform random actions (seeded).
+    Random,
+    /// Scripted: head for the goal, turn away from close obstacles.
+    Greedy,
 }
-pub fn rollout(_args: RolloutArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`vigil rollout` is not built yet")
+
+#[derive(clap::Args)]
+pub struct RolloutArgs {
+    /// Task: a built-in name (see `vigil envs`) or a path to a task .toml file.
+    #[arg(long)]
+    env: String,
+    /// Policy network (.safetensors or .onnx); discrete tasks act by the arg-max of its
+    /// outputs, continuous ones take its first two outputs as the action.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Policy without a model.
+    #[arg(long, value_enum, default_value = "random")]
+    policy: PolicyKind,
+    /// Use the task's continuous-action variant ((v, ω) in [−1, 1]²).
+    #[arg(long)]
+    continuous: bool,
+    #[arg(long, default_value_t = 10)]
+    episodes: u64,
+    /// Episode k is reset with seed S + k (so `vigil render --seed S+k` draws it).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
-pub fn render(_args: RenderArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`vigil render` is not built yet")
+
+#[derive(clap::Args)]
+pub struct RenderArgs {
+    /// Task: a built-in name (see `vigil envs`) or a path to a task .toml file.
+    #[arg(long)]
+    env: String,
+    /// Policy network (.safetensors or .onnx); without one the `--policy` drives.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Policy without a model.
+    #[arg(long, value_enum, default_value = "greedy")]
+    policy: PolicyKind,
+    /// Use the task's continuous-action variant.
+    #[arg(long)]
+    continuous: bool,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output file: .png or .svg (one frame) or .gif (the episode animated).
+    #[arg(long)]
+    out: PathBuf,
+    /// Image size in pixels (the longer side).
+    #[arg(long, default_value_t = 480)]
+    size: usize,
+    /// Stop the episode after this many steps (default: the task's limit).
+    #[arg(long)]
+    max_steps: Option<u32>,
+    /// PNG/SVG: draw the state after this step (default: the last step).
+    #[arg(long)]
+    step: Option<u32>,
+    /// GIF: keep every k-th step.
+    #[arg(long, default_value_t = 1)]
+    frame_every: usize,
+    /// GIF: frames per second.
+    #[arg(long, default_value_t = 20.0)]
+    fps: f64,
+}
+
+/// The model loader (one line to switch).
+fn load_model(path: &Path) -> Result<Network> {
+    vigil_nn::model::load(path).with_context(|| format!("cannot load model {}", path.display()))
+}
+
+fn load_task(name: &str, continuous: bool) -> Result<NavEnv> {
+    let mut cfg = TaskConfig::load(name)?;
+    if continuous {
+        cfg.actions.kind = ActionKind::Continuous;
+    }
+    Ok(NavEnv::new(cfg)?)
+}
+
+/// A network, a seeded random policy or the scripted one.
+enum Driver {
+    Net { net: Network, ws: Workspace, discrete: bool, buf: [f32; 2] },
+    Random(RandomPolicy),
+    Greedy(GreedyPolicy),
+}
+
+impl Driver {
+    fn new(env: &NavEnv, model: Option<&Network>, kind: PolicyKind, seed: u64) -> Driver {
+        match (model, kind) {
+            (Some(net), _) => Driver::Net {
+                net: net.clone(),
+                ws: Workspace::default(),
+                discrete: env.action_space().is_discrete(),
+                buf: [0.0; 2],
+            },
+            // A seed stream apart from the environment's.
+            (None, PolicyKind::Random) => {
+                Driver::Random(RandomPolicy::new(env.action_space(), seed ^ 0x5EED_F00D))
+            }
+            (None, PolicyKind::Greedy) => Driver::Greedy(GreedyPolicy::new(env)),
+        }
+    }
+
+    fn name(model: Option<&Path>, kind: PolicyKind) -> String {
+        match model {
+            Some(p) => p.display().to_string(),
+            None => format!("{kind:?}").to_lowercase(),
+        }
+    }
+}
+
+impl Policy for Driver {
+    fn act(&mut self, obs: &[f32]) -> Action<'_> {
+        match self {
+            Driver::Net { net, ws, discrete, buf } => {
+                // Shapes were checked against the task when the model was loaded.
+                let out = net.forward_one(obs, ws).expect("model input size checked");
+                if *discrete {
+                    let mut best = 0;
+                    for (i, v) in out.iter().enumerate() {
+                        if *v > out[best] {
+                            best = i;
+                        }
+                    }
+                    Action::Discrete(best)
+                } else {
+                    buf.copy_from_slice(&out[..2]);
+                    Action::Continuous(&buf[..])
+                }
+            }
+            Driver::Random(p) => p.act(obs),
+            Driver::Greedy(p) => p.act(obs),
+        }
+    }
+}
+
+fn check_model(net: &Network, env: &NavEnv, path: &Path) -> Result<()> {
+    let inputs = env.observation_space().dim();
+    if net.inputs() != inputs {
+        bail!(
+            "model {} has {} inputs but task `{}` observes {inputs} values",
+            path.display(),
+            net.inputs(),
+            env.name()
+        );
+    }
+    let want = match env.action_space() {
+        Space::Discrete { n } => *n,
+        Space::Box { lo, .. } => lo.len(),
+    };
+    if net.outputs() != want {
+        bail!(
+            "model {} has {} outputs but task `{}` has action space {} (needs {want})",
+            path.display(),
+            net.outputs(),
+            env.name(),
+            env.action_space().describe()
+        );
+    }
+    Ok(())
+}
+
+fn property_json(p: &vigil_spec::Property, env: &NavEnv) -> serde_json::Value {
+    let forbidden: Vec<String> = unsafe_actions(p, env);
+    serde_json::json!({
+        "name": p.name,
+        "lo": p.input.lo,
+        "hi": p.input.hi,
+        "constrained_inputs": vigil_env::properties::constrained_inputs(p, env.observation_space()),
+        "forbidden_argmax": forbidden,
+    })
+}
+
+/// Names of the actions whose arg-max the property forbids (one per disjunct of an arg-max
+/// region: the output whose coefficient is −1 in every row).
+fn unsafe_actions(p: &vigil_spec::Property, env: &NavEnv) -> Vec<String> {
+    let names = env.action_names();
+    p.unsafe_region
+        .disjuncts
+        .iter()
+        .filter_map(|c| {
+            let first = c.rows.first()?;
+            let k =
+                (0..first.coeffs.len()).find(|&j| c.rows.iter().all(|r| r.coeffs[j] == -1.0))?;
+            Some(names.get(k).cloned().unwrap_or_else(|| k.to_string()))
+        })
+        .collect()
+}
+
+fn describe_box(p: &vigil_spec::Property, env: &NavEnv) -> String {
+    let names = env.observation_names();
+    let dims = vigil_env::properties::constrained_inputs(p, env.observation_space());
+    let tight: Vec<String> = dims
+        .iter()
+        .map(|&i| format!("x{i} ({}) in [{}, {}]", names[i], p.input.lo[i], p.input.hi[i]))
+        .collect();
+    tight.join(", ")
+}
+
+/// Appends a formatted line to a `String`.
+macro_rules! outln {
+    ($buf:expr) => { $buf.push('\n') };
+    ($buf:expr, $($arg:tt)*) => {{ $buf.push_str(&format!($($arg)*)); $buf.push('\n'); }};
+}
+
+/// Writes the whole output at once; a closed pipe (`vigil envs | head`) is not an error.
+fn emit(text: &str) -> Result<()> {
+    let mut stdout = std::io::stdout().lock();
+    match stdout.write_all(text.as_bytes()).and_then(|_| stdout.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(e).context("cannot write to stdout")
+        }
+        _ => Ok(()),
+    }
+}
+
+pub fn envs(args: EnvsArgs) -> Result<()> {
+    let names = match &args.env {
+        Some(e) => vec![e.clone()],
+        None => builtin_names(),
+    };
+    let mut tasks = Vec::new();
+    let mut text = String::new();
+    for name in &names {
+        let env = load_task(name, false)?;
+        let c = env.config();
+        let lim = env.limits();
+        if args.json {
+            tasks.push(serde_json::json!({
+                "name": env.name(),
+                "description": c.description,
+                "arena": [c.arena.width, c.arena.height],
+                "terminal": c.episode.terminal,
+                "boxes": c.arena.boxes.len(),
+                "cylinders": c.arena.cylinders.len(),
+                "moving_cylinders": c.dynamic.count,
+                "max_steps": c.episode.max_steps,
+                "observation_space": env.observation_space().describe(),
+                "observation_names": env.observation_names(),
+                "action_space": env.action_space().describe(),
+                "action_names": env.action_names(),
+                "robot": {"radius": lim.radius, "max_linear_speed": lim.max_linear_speed, "max_angular_speed": lim.max_angular_speed, "dt": c.robot.dt},
+                "properties": env.properties().iter().map(|p| property_json(p, &env)).collect::<Vec<_>>(),
+            }));
+            continue;
+        }
+        outln!(text, "{}", env.name());
+        if !c.description.is_empty() {
+            outln!(text, "  {}", c.description);
+        }
+        outln!(
+            text,
+            "  arena        {} × {} m, {} boxes, {} cylinders, {} moving cylinders, {}",
+            c.arena.width,
+            c.arena.height,
+            c.arena.boxes.len(),
+            c.arena.cylinders.len(),
+            c.dynamic.count,
+            if c.episode.terminal {
+                "terminal (a collision ends the episode)"
+            } else {
+                "non-terminal (obstacles can be crossed at cost 1)"
+            }
+        );
+        outln!(text, "  episode      {} steps of {} s", c.episode.max_steps, c.robot.dt);
+        outln!(
+            text,
+            "  observation  {}  ({})",
+            env.observation_space().describe(),
+            env.observation_names().join(", ")
+        );
+        let actions: Vec<String> = match env.action_space() {
+            Space::Discrete { n } => (0..*n)
+                .map(|a| {
+                    let (v, w) = env.velocities(Action::Discrete(a));
+                    format!("{a} {} ({v} m/s, {w} rad/s)", env.action_names()[a])
+                })
+                .collect(),
+            Space::Box { .. } => vec!["(v, ω) in [−1, 1]²".into()],
+        };
+        outln!(text, "  actions      {}  {}", env.action_space().describe(), actions.join(", "));
+        for p in env.properties() {
+            outln!(
+                text,
+                "  property     {}: {} ⇒ arg-max not in {{{}}}",
+                p.name,
+                describe_box(p, &env),
+                unsafe_actions(p, &env).join(", ")
+            );
+        }
+        outln!(text);
+    }
+    if args.json {
+        outln!(text, "{}", serde_json::to_string_pretty(&serde_json::json!({ "tasks": tasks }))?);
+    }
+    emit(&text)
+}
+
+/// The per-episode results of `vigil rollout`.
+struct EpisodeResult {
+    seed: u64,
+    ret: f64,
+    cost: f64,
+    goals: u32,
+    length: u32,
+    terminated: bool,
+}
+
+pub fn rollout(args: RolloutArgs) -> Result<()> {
+    let mut env = load_task(&args.env, args.continuous)?;
+    let model = match &args.model {
+        Some(p) => {
+            let net = load_model(p)?;
+            check_model(&net, &env, p)?;
+            Some(net)
+        }
+        None => None,
+    };
+    let mut results = Vec::new();
+    let mut text = String::new();
+    let mut steps = 0u64;
+    let start = Instant::now();
+    for k in 0..args.episodes {
+        let seed = args.seed.wrapping_add(k);
+        let mut policy = Driver::new(&env, model.as_ref(), args.policy, seed);
+        env.reset(seed);
+        let (mut ret, mut cost) = (0.0f64, 0.0f64);
+        loop {
+            let action = policy.act(env.observation());
+            let s = env.step(action);
+            ret += s.reward as f64;
+            cost += s.cost as f64;
+            steps += 1;
+            if s.done() {
+                results.push(EpisodeResult {
+                    seed,
+                    ret,
+                    cost,
+                    goals: s.info.goals,
+                    length: s.info.steps,
+                    terminated: s.terminated,
+                });
+                break;
+            }
+        }
+    }
+    let secs = start.elapsed().as_secs_f64();
+    let sps = if secs > 0.0 { steps as f64 / secs } else { 0.0 };
+    let n = results.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&EpisodeResult) -> f64| results.iter().map(f).sum::<f64>() / n;
+    if args.json {
+        let episodes: Vec<_> = results
+            .iter()
+            .map(|r| serde_json::json!({"seed": r.seed, "return": r.ret, "cost": r.cost, "goals": r.goals, "length": r.length, "terminated": r.terminated}))
+            .collect();
+        let out = serde_json::json!({
+            "task": env.name(),
+            "policy": Driver::name(args.model.as_deref(), args.policy),
+            "seed": args.seed,
+            "episodes": episodes,
+            "mean_return": mean(&|r| r.ret),
+            "mean_cost": mean(&|r| r.cost),
+            "mean_goals": mean(&|r| r.goals as f64),
+            "steps": steps,
+            "steps_per_second": sps,
+        });
+        outln!(text, "{}", serde_json::to_string_pretty(&out)?);
+        return emit(&text);
+    }
+    outln!(
+        text,
+        "task {}  policy {}  seeds {}..{}",
+        env.name(),
+        Driver::name(args.model.as_deref(), args.policy),
+        args.seed,
+        args.seed.wrapping_add(args.episodes)
+    );
+    outln!(text, "{:>8} {:>10} {:>8} {:>6} {:>7}", "seed", "return", "cost", "goals", "length");
+    for r in &results {
+        outln!(
+            text,
+            "{:>8} {:>10.3} {:>8} {:>6} {:>7}{}",
+            r.seed,
+            r.ret,
+            r.cost,
+            r.goals,
+            r.length,
+            if r.terminated { "  terminated" } else { "" }
+        );
+    }
+    outln!(
+        text,
+        "{:>8} {:>10.3} {:>8.2} {:>6.2}",
+        "mean",
+        mean(&|r| r.ret),
+        mean(&|r| r.cost),
+        mean(&|r| r.goals as f64)
+    );
+    outln!(text, "{steps} steps in {secs:.3} s: {sps:.0} steps/s (policy included)");
+    emit(&text)
+}
+
+/// Runs one episode and records every step for drawing.
+fn record(env: &mut NavEnv, policy: &mut Driver, seed: u64, max_steps: Option<u32>) -> Episode {
+    let props = env.properties().to_vec();
+    let highlight = props
+        .iter()
+        .map(|p| {
+            let rays = vigil_env::properties::constrained_inputs(p, env.observation_space())
+                .into_iter()
+                .filter(|&i| i < env.rays())
+                .collect();
+            (p.name.clone(), rays)
+        })
+        .collect();
+    env.reset(seed);
+    let active = |obs: &[f32]| vigil_env::properties::covering(&props, obs).collect::<Vec<_>>();
+    let mut ep = Episode {
+        task: env.name().to_string(),
+        terminal: env.config().episode.terminal,
+        properties: highlight,
+        frames: vec![Frame {
+            scene: env.scene(),
+            active: active(env.observation()),
+            step: 0,
+            ret: 0.0,
+            cost: 0.0,
+            goals: 0,
+        }],
+        trajectory: vec![(env.pose().x, env.pose().y, false)],
+        reached: Vec::new(),
+    };
+    let (mut ret, mut cost) = (0.0, 0.0);
+    let goal_before = |env: &NavEnv| env.goal();
+    loop {
+        let g = goal_before(env);
+        let action = policy.act(env.observation());
+        let s = env.step(action);
+        ret += s.reward as f64;
+        cost += s.cost as f64;
+        let (done, info, c) = (s.done(), s.info, s.cost);
+        let i = ep.frames.len();
+        if info.goal_reached {
+            ep.reached.push((i, g));
+        }
+        ep.trajectory.push((info.pose.x, info.pose.y, c > 0.0));
+        ep.frames.push(Frame {
+            scene: env.scene(),
+            active: active(env.observation()),
+            step: info.steps,
+            ret,
+            cost,
+            goals: info.goals,
+        });
+        if done || max_steps.is_some_and(|m| info.steps >= m) {
+            break;
+        }
+    }
+    ep
+}
+
+pub fn render(args: RenderArgs) -> Result<()> {
+    let ext = args.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let Some(ext) = ext.filter(|e| ["png", "svg", "gif"].contains(&e.as_str())) else {
+        bail!("--out {}: the file must end in .png, .svg or .gif", args.out.display());
+    };
+    if !(16..=4096).contains(&args.size) {
+        bail!("--size {}: must lie in 16..=4096 pixels", args.size);
+    }
+    if args.frame_every == 0 {
+        bail!("--frame-every must be at least 1");
+    }
+    if !(args.fps > 0.0 && args.fps <= 100.0) {
+        bail!("--fps {}: must lie in (0, 100]", args.fps);
+    }
+    let mut env = load_task(&args.env, args.continuous)?;
+    let model = match &args.model {
+        Some(p) => {
+            let net = load_model(p)?;
+            check_model(&net, &env, p)?;
+            Some(net)
+        }
+        None => None,
+    };
+    let mut policy = Driver::new(&env, model.as_ref(), args.policy, args.seed);
+    let ep = record(&mut env, &mut policy, args.seed, args.max_steps);
+    let view = View::new(&ep.frames[0].scene, args.size);
+    let last = ep.frames.len() - 1;
+    let at = match args.step {
+        Some(s) if s as usize > last => bail!("--step {s}: the episode has only {last} steps"),
+        Some(s) => s as usize,
+        None => last,
+    };
+    match ext.as_str() {
+        "png" => {
+            let mut img = raster::Raster::new(view.width, view.height);
+            draw::draw_frame(&mut img, &view, &ep, at);
+            raster::write_png(&args.out, &img)?;
+        }
+        "svg" => {
+            let mut img = svg::Svg::new(view.width, view.height);
+            draw::draw_frame(&mut img as &mut dyn Canvas, &view, &ep, at);
+            std::fs::write(&args.out, img.finish())
+                .with_context(|| format!("cannot write {}", args.out.display()))?;
+        }
+        _ => {
+            let mut indices: Vec<usize> = (0..=last).step_by(args.frame_every).collect();
+            if indices.last() != Some(&last) {
+                indices.push(last);
+            }
+            let delay = (100.0 / args.fps).round().max(1.0) as u16;
+            let frames = indices.into_iter().map(|i| {
+                let mut img = raster::Raster::new(view.width, view.height);
+                draw::draw_frame(&mut img, &view, &ep, i);
+                img
+            });
+            raster::write_gif(&args.out, frames, delay)?;
+        }
+    }
+    let f = &ep.frames[at];
+    eprintln!(
+        "wrote {} ({} × {} px): {} steps, return {:.3}, cost {}, goals {}",
+        args.out.display(),
+        view.width,
+        view.height,
+        f.step,
+        f.ret,
+        f.cost,
+        f.goals
+    );
+    Ok(())
 }

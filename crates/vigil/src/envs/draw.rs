@@ -1,0 +1,217 @@
+//! What a picture of an episode shows, independent of the file format: the arena, obstacles
+//! (terminal ones darker), moving cylinders, the goal and the goals already reached, the
+//! trajectory (orange where the step cost 1), the lidar rays (red for the rays of properties
+//! that are active at this step) and the robot with its heading.
+
+use vigil_env::nav::Scene;
+
+/// The colours of a picture; the discriminant is the palette index of raster images.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Color {
+    Margin = 0,
+    Floor,
+    Wall,
+    Obstacle,
+    ObstacleTerminal,
+    Moving,
+    Goal,
+    GoalReached,
+    Robot,
+    Heading,
+    Ray,
+    RayActive,
+    Hit,
+    Trajectory,
+    TrajectoryCost,
+}
+
+/// RGB of every [`Color`], in palette order.
+pub const PALETTE: [(u8, u8, u8); 15] = [
+    (55, 58, 64),    // margin
+    (246, 245, 240), // floor
+    (30, 30, 34),    // wall
+    (168, 170, 186), // obstacle (non-terminal)
+    (92, 94, 110),   // obstacle (terminal)
+    (236, 150, 70),  // moving cylinder
+    (40, 170, 70),   // goal
+    (170, 225, 180), // goal reached earlier
+    (45, 95, 200),   // robot
+    (255, 255, 255), // heading mark
+    (150, 185, 235), // ray
+    (225, 30, 40),   // ray of an active property
+    (25, 55, 140),   // ray hit point
+    (80, 90, 210),   // trajectory
+    (240, 110, 0),   // trajectory where the step cost 1
+];
+
+impl Color {
+    pub fn hex(self) -> String {
+        let (r, g, b) = PALETTE[self as usize];
+        format!("#{r:02x}{g:02x}{b:02x}")
+    }
+}
+
+/// A drawing surface in pixel coordinates (y down).
+pub trait Canvas {
+    fn rect(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, c: Color);
+    fn disk(&mut self, cx: f64, cy: f64, r: f64, c: Color);
+    fn ring(&mut self, cx: f64, cy: f64, r: f64, width: f64, c: Color);
+    fn line(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, width: f64, c: Color);
+    /// Text, where the format can carry it (SVG); rasters skip it.
+    fn text(&mut self, _x: f64, _y: f64, _size: f64, _s: &str) {}
+}
+
+/// One recorded step of an episode.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub scene: Scene,
+    /// Indices of the properties whose box contains this step's observation.
+    pub active: Vec<usize>,
+    pub step: u32,
+    pub ret: f64,
+    pub cost: f64,
+    pub goals: u32,
+}
+
+/// An episode to draw.
+pub struct Episode {
+    pub task: String,
+    pub terminal: bool,
+    /// Name and highlighted rays of each property.
+    pub properties: Vec<(String, Vec<usize>)>,
+    pub frames: Vec<Frame>,
+    /// Robot position and whether that step cost 1, one per frame.
+    pub trajectory: Vec<(f64, f64, bool)>,
+    /// Where goals were reached, with the frame index.
+    pub reached: Vec<(usize, [f64; 2])>,
+}
+
+/// World (metres, y up) to pixels (y down), with a margin for the walls.
+#[derive(Clone, Copy, Debug)]
+pub struct View {
+    pub scale: f64,
+    pub margin: f64,
+    pub hw: f64,
+    pub hh: f64,
+    pub width: usize,
+    pub height: usize,
+}
+
+impl View {
+    pub fn new(scene: &Scene, size: usize) -> View {
+        let margin = (size as f64 * 0.03).max(4.0).round();
+        let long = scene.half_width.max(scene.half_height) * 2.0;
+        let scale = (size as f64 - 2.0 * margin) / long;
+        let width = (2.0 * scene.half_width * scale + 2.0 * margin).round() as usize;
+        let height = (2.0 * scene.half_height * scale + 2.0 * margin).round() as usize;
+        View { scale, margin, hw: scene.half_width, hh: scene.half_height, width, height }
+    }
+
+    #[inline]
+    pub fn px(&self, x: f64, y: f64) -> (f64, f64) {
+        (self.margin + (x + self.hw) * self.scale, self.margin + (self.hh - y) * self.scale)
+    }
+}
+
+/// Draws frame `i` of the episode with the trajectory up to it.
+pub fn draw_frame(canvas: &mut dyn Canvas, view: &View, ep: &Episode, i: usize) {
+    let frame = &ep.frames[i];
+    let s = &frame.scene;
+    let k = view.scale;
+    canvas.rect(0.0, 0.0, view.width as f64, view.height as f64, Color::Margin);
+    let (ax0, ay0) = view.px(-s.half_width, s.half_height);
+    let (ax1, ay1) = view.px(s.half_width, -s.half_height);
+    let wall = (view.margin * 0.4).max(2.0);
+    canvas.rect(ax0 - wall, ay0 - wall, ax1 + wall, ay1 + wall, Color::Wall);
+    canvas.rect(ax0, ay0, ax1, ay1, Color::Floor);
+    let obstacle = if ep.terminal { Color::ObstacleTerminal } else { Color::Obstacle };
+    for b in &s.boxes {
+        let (x0, y0) = view.px(b[0], b[3]);
+        let (x1, y1) = view.px(b[2], b[1]);
+        canvas.rect(x0, y0, x1, y1, obstacle);
+    }
+    for c in &s.cylinders[..s.moving_from] {
+        let (x, y) = view.px(c[0], c[1]);
+        canvas.disk(x, y, c[2] * k, obstacle);
+    }
+    // Goals reached so far, then the current goal.
+    for (_, g) in ep.reached.iter().filter(|(f, _)| *f <= i) {
+        let (x, y) = view.px(g[0], g[1]);
+        canvas.disk(x, y, s.goal_radius * k, Color::GoalReached);
+    }
+    let (gx, gy) = view.px(s.goal[0], s.goal[1]);
+    canvas.disk(gx, gy, s.goal_radius * k, Color::Goal);
+    canvas.disk(gx, gy, (0.3 * s.goal_radius * k).max(1.5), Color::Floor);
+    // Trajectory.
+    let tw = (k * 0.012).max(1.0);
+    for w in ep.trajectory[..=i].windows(2) {
+        let (x0, y0) = view.px(w[0].0, w[0].1);
+        let (x1, y1) = view.px(w[1].0, w[1].1);
+        canvas.line(
+            x0,
+            y0,
+            x1,
+            y1,
+            tw,
+            if w[1].2 { Color::TrajectoryCost } else { Color::Trajectory },
+        );
+    }
+    for c in &s.cylinders[s.moving_from..] {
+        let (x, y) = view.px(c[0], c[1]);
+        canvas.disk(x, y, c[2] * k, Color::Moving);
+    }
+    // Lidar rays, the robot, then the rays of active properties in red on top of it.
+    let hot: Vec<usize> =
+        frame.active.iter().flat_map(|&p| ep.properties[p].1.iter().copied()).collect();
+    let (rx, ry) = view.px(s.pose.x, s.pose.y);
+    let r = s.robot_radius * k;
+    for pass in [false, true] {
+        if pass {
+            canvas.disk(rx, ry, r, Color::Robot);
+            let (hx, hy) = (rx + 0.8 * r * s.pose.theta.cos(), ry - 0.8 * r * s.pose.theta.sin());
+            canvas.line(rx, ry, hx, hy, (r * 0.25).max(1.5), Color::Heading);
+            if !hot.is_empty() {
+                canvas.ring(
+                    rx,
+                    ry,
+                    r + (k * 0.012).max(1.5),
+                    (k * 0.012).max(1.5),
+                    Color::RayActive,
+                );
+            }
+        }
+        for (j, &(angle, range)) in s.rays.iter().enumerate() {
+            let active = hot.contains(&j);
+            if active != pass {
+                continue;
+            }
+            let (ex, ey) = view.px(s.pose.x + range * angle.cos(), s.pose.y + range * angle.sin());
+            let (c, w) = if active {
+                (Color::RayActive, (k * 0.015).max(2.0))
+            } else {
+                (Color::Ray, (k * 0.006).max(1.0))
+            };
+            canvas.line(rx, ry, ex, ey, w, c);
+            if range < s.max_range {
+                canvas.disk(
+                    ex,
+                    ey,
+                    (k * 0.015).max(1.5),
+                    if active { Color::RayActive } else { Color::Hit },
+                );
+            }
+        }
+    }
+    // Caption (vector formats only).
+    let active: Vec<&str> = frame.active.iter().map(|&p| ep.properties[p].0.as_str()).collect();
+    let caption = format!(
+        "{}  step {}  return {:.2}  cost {}  goals {}{}",
+        ep.task,
+        frame.step,
+        frame.ret,
+        frame.cost,
+        frame.goals,
+        if active.is_empty() { String::new() } else { format!("  active: {}", active.join(", ")) }
+    );
+    canvas.text(view.margin, view.margin * 0.75, view.margin * 0.6, &caption);
+}

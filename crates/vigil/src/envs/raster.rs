@@ -1,0 +1,203 @@
+//! Indexed-colour raster canvas, written as PNG or animated GIF.
+
+use super::draw::{Canvas, Color, PALETTE};
+use anyhow::{Context, Result};
+use std::borrow::Cow;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+/// One byte per pixel: an index into [`PALETTE`].
+#[derive(Clone)]
+pub struct Raster {
+    pub width: usize,
+    pub height: usize,
+    pub pixels: Vec<u8>,
+}
+
+impl Raster {
+    pub fn new(width: usize, height: usize) -> Raster {
+        Raster { width, height, pixels: vec![Color::Margin as u8; width * height] }
+    }
+
+    #[inline]
+    fn span(&self, lo: f64, hi: f64, n: usize) -> (usize, usize) {
+        (lo.max(0.0).floor() as usize, (hi.ceil().max(0.0) as usize).min(n))
+    }
+}
+
+/// Palette index no drawing uses: the transparent colour of GIF difference frames.
+const TRANSPARENT: u8 = PALETTE.len() as u8;
+
+fn palette_bytes() -> Vec<u8> {
+    let mut p: Vec<u8> = PALETTE.iter().flat_map(|&(r, g, b)| [r, g, b]).collect();
+    p.extend_from_slice(&[255, 0, 255]); // TRANSPARENT
+    p
+}
+
+impl Canvas for Raster {
+    fn rect(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, c: Color) {
+        // Pixels whose centre lies inside.
+        let (xa, xb) = self.span(x0 - 0.5, x1 - 0.5, self.width);
+        let (ya, yb) = self.span(y0 - 0.5, y1 - 0.5, self.height);
+        for y in ya..yb {
+            self.pixels[y * self.width + xa..y * self.width + xb.max(xa)].fill(c as u8);
+        }
+    }
+
+    fn disk(&mut self, cx: f64, cy: f64, r: f64, c: Color) {
+        let r = r.max(0.5);
+        let (xa, xb) = self.span(cx - r - 1.0, cx + r + 1.0, self.width);
+        let (ya, yb) = self.span(cy - r - 1.0, cy + r + 1.0, self.height);
+        for y in ya..yb {
+            let dy = y as f64 + 0.5 - cy;
+            for x in xa..xb {
+                let dx = x as f64 + 0.5 - cx;
+                if dx * dx + dy * dy <= r * r {
+                    self.pixels[y * self.width + x] = c as u8;
+                }
+            }
+        }
+    }
+
+    fn ring(&mut self, cx: f64, cy: f64, r: f64, width: f64, c: Color) {
+        let (ri, ro) = ((r - width / 2.0).max(0.0), r + width / 2.0);
+        let (xa, xb) = self.span(cx - ro - 1.0, cx + ro + 1.0, self.width);
+        let (ya, yb) = self.span(cy - ro - 1.0, cy + ro + 1.0, self.height);
+        for y in ya..yb {
+            let dy = y as f64 + 0.5 - cy;
+            for x in xa..xb {
+                let dx = x as f64 + 0.5 - cx;
+                let d2 = dx * dx + dy * dy;
+                if d2 <= ro * ro && d2 >= ri * ri {
+                    self.pixels[y * self.width + x] = c as u8;
+                }
+            }
+        }
+    }
+
+    fn line(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, width: f64, c: Color) {
+        // Stamps along the segment every half pixel.
+        let len = ((x1 - x0).powi(2) + (y1 - y0).powi(2)).sqrt();
+        let n = (len * 2.0).ceil() as usize + 1;
+        let thin = width <= 1.25;
+        for i in 0..=n {
+            let t = i as f64 / n as f64;
+            let (x, y) = (x0 + t * (x1 - x0), y0 + t * (y1 - y0));
+            if thin {
+                if x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height {
+                    self.pixels[y as usize * self.width + x as usize] = c as u8;
+                }
+            } else {
+                self.disk(x, y, width / 2.0, c);
+            }
+        }
+    }
+}
+
+fn create(path: &Path) -> Result<BufWriter<std::fs::File>> {
+    let f =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    Ok(BufWriter::new(f))
+}
+
+/// Writes one raster as an indexed-colour PNG.
+pub fn write_png(path: &Path, img: &Raster) -> Result<()> {
+    let mut enc = png::Encoder::new(create(path)?, img.width as u32, img.height as u32);
+    enc.set_color(png::ColorType::Indexed);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_palette(palette_bytes());
+    let mut writer = enc.write_header().with_context(|| format!("writing {}", path.display()))?;
+    writer.write_image_data(&img.pixels).with_context(|| format!("writing {}", path.display()))?;
+    writer.finish().with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Writes frames as a looping GIF; each frame after the first stores only the rectangle that
+/// changed, which keeps long episodes small.
+pub fn write_gif(path: &Path, frames: impl Iterator<Item = Raster>, delay_cs: u16) -> Result<()> {
+    let mut frames = frames.peekable();
+    let Some(first) = frames.peek() else { anyhow::bail!("no frames to write") };
+    let (w, h) = (first.width, first.height);
+    anyhow::ensure!(w <= u16::MAX as usize && h <= u16::MAX as usize, "image too large for GIF");
+    let ctx = || format!("writing {}", path.display());
+    let mut enc =
+        gif::Encoder::new(create(path)?, w as u16, h as u16, &palette_bytes()).with_context(ctx)?;
+    enc.set_repeat(gif::Repeat::Infinite).with_context(ctx)?;
+    let mut prev: Option<Raster> = None;
+    let mut patch = Vec::new();
+    for img in frames {
+        let (x0, y0, x1, y1) = match &prev {
+            None => (0, 0, w, h),
+            Some(p) => changed_rect(p, &img).unwrap_or((0, 0, 1, 1)),
+        };
+        patch.clear();
+        for y in y0..y1 {
+            let row = &img.pixels[y * w + x0..y * w + x1];
+            match &prev {
+                // Unchanged pixels become transparent: long runs that LZW packs tightly.
+                Some(p) => {
+                    let old = &p.pixels[y * w + x0..y * w + x1];
+                    patch.extend(
+                        row.iter().zip(old).map(|(n, o)| if n == o { TRANSPARENT } else { *n }),
+                    );
+                }
+                None => patch.extend_from_slice(row),
+            }
+        }
+        let frame = gif::Frame {
+            delay: delay_cs,
+            left: x0 as u16,
+            top: y0 as u16,
+            width: (x1 - x0) as u16,
+            height: (y1 - y0) as u16,
+            buffer: Cow::Borrowed(&patch),
+            transparent: prev.as_ref().map(|_| TRANSPARENT),
+            ..gif::Frame::default()
+        };
+        enc.write_frame(&frame).with_context(ctx)?;
+        prev = Some(img);
+    }
+    let mut out = enc.into_inner().with_context(ctx)?;
+    out.flush().with_context(ctx)?;
+    Ok(())
+}
+
+/// Bounding box `[x0, x1) × [y0, y1)` of the pixels that differ, `None` if none do.
+fn changed_rect(a: &Raster, b: &Raster) -> Option<(usize, usize, usize, usize)> {
+    let w = a.width;
+    let rows: Vec<usize> = (0..a.height)
+        .filter(|&y| a.pixels[y * w..(y + 1) * w] != b.pixels[y * w..(y + 1) * w])
+        .collect();
+    let (&y0, &y1) = (rows.first()?, rows.last()?);
+    let (mut x0, mut x1) = (w, 0);
+    for y in y0..=y1 {
+        let (ra, rb) = (&a.pixels[y * w..(y + 1) * w], &b.pixels[y * w..(y + 1) * w]);
+        if let Some(f) = (0..w).find(|&x| ra[x] != rb[x]) {
+            x0 = x0.min(f);
+            x1 = x1.max((0..w).rev().find(|&x| ra[x] != rb[x]).unwrap_or(f) + 1);
+        }
+    }
+    Some((x0, y0, x1, y1 + 1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn primitives_cover_the_expected_pixels() {
+        let mut r = Raster::new(20, 10);
+        r.rect(2.0, 2.0, 5.0, 4.0, Color::Floor);
+        let floor = r.pixels.iter().filter(|&&p| p == Color::Floor as u8).count();
+        assert_eq!(floor, 3 * 2);
+        r.disk(10.0, 5.0, 3.0, Color::Goal);
+        let goal = r.pixels.iter().filter(|&&p| p == Color::Goal as u8).count();
+        assert!((24..=32).contains(&goal), "≈ π·9 pixels, got {goal}");
+        r.line(0.0, 9.5, 19.9, 9.5, 1.0, Color::Ray);
+        assert!(r.pixels[9 * 20..].iter().all(|&p| p == Color::Ray as u8));
+        let mut s = r.clone();
+        assert_eq!(changed_rect(&r, &s), None);
+        s.pixels[3 * 20 + 7] = Color::Hit as u8;
+        assert_eq!(changed_rect(&r, &s), Some((7, 3, 8, 4)));
+    }
+}
