@@ -1,1 +1,336 @@
-//! # vigil-verify (under construction)
+//! # vigil-verify
+//!
+//! Sound verification of task-level properties on vigil's ReLU networks: for a network `N` and
+//! a property (input box `R`, unsafe output region `U`) it decides
+//!
+//! - **`unsat`**: no input of `R` has its output in `U` (proven safe);
+//! - **`sat`**: here is an input `x ∈ R` with `N(x) ∈ U`, re-checked by a plain float32
+//!   forward pass of the original network before it is reported;
+//! - **`unknown`**: the budget ran out first;
+//!
+//! and bounds the **violation** `vol{x ∈ R : N(x) ∈ U} / vol(R)` soundly from both sides,
+//! anytime (volumes are over the free dimensions of `R`; fixed dimensions are never split).
+//!
+//! How: the property's constraint rows are appended to the network as a last linear layer
+//! ([`Problem`]); boxes are bounded by interval arithmetic, forward symbolic intervals and
+//! CROWN-style back-substitution with optimisable ReLU slopes (`bounds`), with rounding error
+//! bounded and added at every step; boxes are split in a priority queue by undecided volume
+//! (`bab`), in parallel with rayon and deterministically for a given box budget; the linear
+//! bounds of a box that is not decided as a whole still certify the part of it where they
+//! are conclusive (`volume`); counterexamples are searched by sampling and projected gradient
+//! descent (`attack`). With [`Options::confidence`] a hybrid, clearly probabilistic interval
+//! is added: the sound decided volume plus a Clopper–Pearson interval for the undecided rest.
+//!
+//! ```no_run
+//! use vigil_verify::{verify, Options};
+//! # fn demo(net: &vigil_nn::Network, prop: &vigil_spec::Property) -> Result<(), vigil_verify::VerifyError> {
+//! let report = verify(net, prop, &Options { timeout: 10.0, ..Options::default() })?;
+//! println!("{:?}: violation in [{}, {}]", report.verdict, report.violation.lower, report.violation.upper);
+//! # Ok(()) }
+//! ```
+
+mod attack;
+mod bab;
+mod bounds;
+mod problem;
+pub mod vnncomp;
+mod volume;
+
+pub use attack::Counterexample;
+pub use bounds::Method;
+pub use problem::Problem;
+
+use rand_core::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+use vigil_nn::Network;
+use vigil_spec::Property;
+
+/// Everything that can go wrong setting up a verification.
+#[derive(Debug, thiserror::Error)]
+pub enum VerifyError {
+    #[error(
+        "layer {layer} uses the `{activation}` activation; the verifier's relaxation supports \
+         only relu and identity"
+    )]
+    UnsupportedActivation { layer: usize, activation: &'static str },
+    #[error(transparent)]
+    Spec(#[from] vigil_spec::SpecError),
+    #[error("property `{name}`: {message}")]
+    Property { name: String, message: String },
+    #[error("invalid verifier option: {0}")]
+    Options(String),
+}
+
+/// How to choose the dimension a box is bisected along.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Split {
+    /// The dimension the undecided rows' linear bounds depend on most (gradient × width).
+    Influence,
+    /// The widest dimension relative to the root box (ProVe's choice).
+    Widest,
+}
+
+/// Budget and method of a verification run.
+#[derive(Clone, Debug)]
+pub struct Options {
+    /// Wall-clock budget per property, seconds.
+    pub timeout: f64,
+    /// Stop refining once `upper − lower ≤ gap` (and the verdict is known, see
+    /// [`Options::require_decision`]).
+    pub gap: f64,
+    /// Box budget: with it (and no timeout hit) a run is deterministic.
+    pub max_boxes: Option<u64>,
+    /// Stop as soon as the verdict is known (VNN-COMP mode), whatever the gap.
+    pub stop_at_decision: bool,
+    /// Keep refining past the gap until the verdict is known.
+    pub require_decision: bool,
+    pub method: Method,
+    pub split: Split,
+    /// Rounds of ReLU-slope optimisation for rows the first back-substitution leaves open.
+    pub alpha_iters: usize,
+    /// Boxes popped per round (fixed, so results do not depend on the thread count).
+    pub batch: usize,
+    /// Stop when this many boxes are open (memory guard; 0 = no limit).
+    pub max_queue: usize,
+    /// Uniform samples for the initial counterexample search (0 = none).
+    pub attack_samples: usize,
+    /// Gradient descents started from the best samples.
+    pub attack_starts: usize,
+    /// Steps per gradient descent (0 = none).
+    pub pgd_steps: usize,
+    /// With a confidence level in (0, 1): add the hybrid probabilistic interval.
+    pub confidence: Option<f64>,
+    /// Samples of the undecided boxes for the probabilistic interval.
+    pub prob_samples: u64,
+    pub seed: u64,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            timeout: 60.0,
+            gap: 0.01,
+            max_boxes: None,
+            stop_at_decision: false,
+            require_decision: true,
+            method: Method::Linear,
+            split: Split::Influence,
+            alpha_iters: 0,
+            batch: 64,
+            max_queue: 20_000_000,
+            attack_samples: 1000,
+            attack_starts: 8,
+            pgd_steps: 30,
+            confidence: None,
+            prob_samples: 20_000,
+            seed: 0,
+        }
+    }
+}
+
+impl Options {
+    fn check(&self) -> Result<(), VerifyError> {
+        if !(self.timeout > 0.0) {
+            return Err(VerifyError::Options(format!("timeout must be positive, got {}", self.timeout)));
+        }
+        if !(0.0..=1.0).contains(&self.gap) {
+            return Err(VerifyError::Options(format!("gap must lie in [0, 1], got {}", self.gap)));
+        }
+        if let Some(c) = self.confidence {
+            if !(c > 0.0 && c < 1.0) {
+                return Err(VerifyError::Options(format!("confidence must lie in (0, 1), got {c}")));
+            }
+        }
+        if self.batch == 0 {
+            return Err(VerifyError::Options("batch must be at least 1".into()));
+        }
+        Ok(())
+    }
+}
+
+/// The decision.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Verdict {
+    Sat,
+    Unsat,
+    Unknown,
+}
+
+impl Verdict {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Verdict::Sat => "sat",
+            Verdict::Unsat => "unsat",
+            Verdict::Unknown => "unknown",
+        }
+    }
+}
+
+/// Sound bounds on the violating fraction of the box.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Violation {
+    /// Certified-unsafe volume fraction: never above the truth.
+    pub lower: f64,
+    /// One minus the certified-safe volume fraction: never below the truth.
+    pub upper: f64,
+    /// `upper − lower`.
+    pub gap: f64,
+    /// The midpoint `(lower + upper) / 2`: a point estimate of the kind ProVe reports, NOT a
+    /// bound.
+    pub midpoint_estimate: f64,
+}
+
+/// The hybrid interval of `--confidence`: sound where the verifier decided, a Clopper–Pearson
+/// interval from samples of the undecided boxes elsewhere. It holds with probability ≥
+/// `confidence`, not always.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Probabilistic {
+    pub lower: f64,
+    pub upper: f64,
+    pub confidence: f64,
+    /// Samples drawn from the undecided boxes, and how many of them were unsafe.
+    pub samples: u64,
+    pub unsafe_samples: u64,
+    /// Volume fraction of the undecided boxes the samples were drawn from.
+    pub undecided_volume: f64,
+}
+
+/// The result of verifying one property.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Report {
+    pub property: String,
+    pub verdict: Verdict,
+    pub counterexample: Option<Counterexample>,
+    pub violation: Violation,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub probabilistic: Option<Probabilistic>,
+    /// Boxes bounded (the root counts as one).
+    pub boxes: u64,
+    /// Boxes proven entirely safe / unsafe, and still open at the end.
+    pub safe_boxes: u64,
+    pub unsafe_boxes: u64,
+    pub open_boxes: u64,
+    pub seconds: f64,
+    /// Why the run ended: `decided`, `gap reached`, `queue empty`, `timeout`, `box budget`,
+    /// `queue limit`.
+    pub stop: String,
+}
+
+/// Verifies one property of `network`.
+pub fn verify(network: &Network, property: &Property, opts: &Options) -> Result<Report, VerifyError> {
+    Problem::new(network, property)?.verify(opts)
+}
+
+/// Verifies each property in turn (each gets the full budget).
+pub fn verify_all(
+    network: &Network,
+    properties: &[Property],
+    opts: &Options,
+) -> Result<Vec<Report>, VerifyError> {
+    opts.check()?;
+    let problems: Vec<Problem> =
+        properties.iter().map(|p| Problem::new(network, p)).collect::<Result<_, _>>()?;
+    problems.iter().map(|p| p.verify(opts)).collect()
+}
+
+/// The verdict of a list of properties that together form one instance (a VNN-LIB file whose
+/// input region is a union of boxes): `sat` if any is, `unsat` if all are, else `unknown`.
+pub fn combined_verdict(reports: &[Report]) -> Verdict {
+    if reports.iter().any(|r| r.verdict == Verdict::Sat) {
+        Verdict::Sat
+    } else if !reports.is_empty() && reports.iter().all(|r| r.verdict == Verdict::Unsat) {
+        Verdict::Unsat
+    } else {
+        Verdict::Unknown
+    }
+}
+
+impl Problem {
+    /// Runs branch and bound (and the probabilistic estimate when asked) on this problem.
+    pub fn verify(&self, opts: &Options) -> Result<Report, VerifyError> {
+        opts.check()?;
+        let run = self.run(opts);
+        let verdict = if run.cex.is_some() {
+            Verdict::Sat
+        } else if run.proven_safe {
+            Verdict::Unsat
+        } else {
+            Verdict::Unknown
+        };
+        let (lower, upper) = (run.lower, run.upper);
+        let probabilistic = opts.confidence.map(|c| self.probabilistic(&run, c, opts));
+        Ok(Report {
+            property: self.property.name.clone(),
+            verdict,
+            counterexample: run.cex.clone(),
+            violation: Violation {
+                lower,
+                upper,
+                gap: upper - lower,
+                midpoint_estimate: 0.5 * (lower + upper),
+            },
+            probabilistic,
+            boxes: run.boxes,
+            safe_boxes: run.safe_boxes,
+            unsafe_boxes: run.unsafe_boxes,
+            open_boxes: run.open.len() as u64,
+            seconds: run.seconds,
+            stop: run.stop.to_string(),
+        })
+    }
+
+    /// The hybrid interval: uniform samples from the open boxes (chosen by volume), classified
+    /// by an f64 forward pass.
+    fn probabilistic(&self, run: &bab::RunResult, confidence: f64, opts: &Options) -> Probabilistic {
+        let open_vol: f64 = run.open.iter().map(|n| n.vol).sum();
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x5EED_CAFE_F00D_D00D);
+        let (mut k, mut n) = (0u64, 0u64);
+        if !run.open.is_empty() && open_vol > 0.0 {
+            let mut cum = Vec::with_capacity(run.open.len());
+            let mut acc = 0.0;
+            for node in &run.open {
+                acc += node.vol;
+                cum.push(acc);
+            }
+            let f = self.free_dims();
+            let mut x = vec![0.0; f];
+            for _ in 0..opts.prob_samples {
+                let pick = attack::uniform(&mut rng) * acc;
+                let idx = cum.partition_point(|&c| c <= pick).min(run.open.len() - 1);
+                let node = &run.open[idx];
+                for i in 0..f {
+                    x[i] = node.lo[i] + (node.hi[i] - node.lo[i]) * attack::uniform(&mut rng);
+                }
+                if self.phi(&x) <= 0.0 {
+                    k += 1;
+                }
+                n += 1;
+            }
+        }
+        let (pl, pu) = if n > 0 { vigil_spec::stats::clopper_pearson(k, n, confidence) } else { (0.0, 1.0) };
+        // truth = vol(fully unsafe leaves) + open_vol · p, with p ∈ [pl, pu] at the given
+        // confidence; intersected with the sound bounds, which always hold.
+        let lo = (run.unsafe_full + pl * open_vol).max(run.lower).min(run.upper);
+        let hi = (run.unsafe_full + pu * open_vol).min(run.upper).max(lo);
+        Probabilistic {
+            lower: lo,
+            upper: hi,
+            confidence,
+            samples: n,
+            unsafe_samples: k,
+            undecided_volume: open_vol,
+        }
+    }
+}
+
+#[doc(hidden)]
+pub fn debug_bounds(p: &Problem, lo: &[f64], hi: &[f64], method: Method, alpha: usize) -> (Vec<f64>, Vec<f64>, Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let mut s = bounds::Scratch::default();
+    let mut rb = bounds::RowBounds::default();
+    p.bound_box(lo, hi, method, alpha, &mut s, &mut rb);
+    (rb.lo, rb.hi, s.pre_lo.clone(), s.pre_hi.clone())
+}
+#[doc(hidden)]
+pub fn debug_rows(p: &Problem, x: &[f64]) -> Vec<f64> { p.rows_at(x, None) }

@@ -1,8 +1,151 @@
-//! `vigil verify` (under construction).
+//! `vigil verify`: sound verification of properties — sat / unsat / unknown, with sound bounds
+//! on the violation and, optionally, a hybrid probabilistic interval or a VNN-COMP result file.
+
+use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
+use std::time::Instant;
+use vigil_verify::{combined_verdict, Method, Options, Report, Split, Verdict};
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Network: .safetensors or .onnx.
+    #[arg(long)]
+    model: PathBuf,
+    /// Properties: .vnnlib or .toml. All boxes of the file form one instance (sat if any box
+    /// is sat).
+    #[arg(long)]
+    property: PathBuf,
+    /// Wall-clock budget for the whole file, seconds.
+    #[arg(long, default_value_t = 60.0)]
+    timeout: f64,
+    /// Refine the violation bounds until upper − lower ≤ GAP.
+    #[arg(long, default_value_t = 0.01)]
+    gap: f64,
+    /// Also report a probabilistic interval at this confidence (e.g. 0.99): sound where the
+    /// verifier decided, Clopper–Pearson from samples of the undecided boxes elsewhere.
+    #[arg(long)]
+    confidence: Option<f64>,
+    /// Samples of the undecided boxes for --confidence.
+    #[arg(long, default_value_t = 20_000)]
+    samples: u64,
+    /// Write a VNN-COMP result file (sat + assignment / unsat / timeout / unknown) and stop
+    /// each box as soon as its verdict is known.
+    #[arg(long, value_name = "OUT")]
+    vnncomp_result: Option<PathBuf>,
+    /// Box budget per property (with it, results are deterministic unless the timeout hits).
+    #[arg(long)]
+    max_boxes: Option<u64>,
+    /// Bounding method: linear (symbolic intervals + back-substitution) or interval.
+    #[arg(long, default_value = "linear", value_parser = ["linear", "interval"])]
+    method: String,
+    /// Split heuristic: influence or widest.
+    #[arg(long, default_value = "influence", value_parser = ["influence", "widest"])]
+    split: String,
+    /// Seed of the counterexample search and the sampling.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`vigil verify` is not built yet")
+pub fn run(args: Args) -> Result<()> {
+    if !(args.timeout > 0.0) {
+        bail!("--timeout must be positive, got {}", args.timeout);
+    }
+    let start = Instant::now();
+    let net = vigil_nn::load(&args.model)
+        .with_context(|| format!("loading the model {}", args.model.display()))?;
+    let properties = vigil_spec::load_properties(&args.property)
+        .with_context(|| format!("reading the properties {}", args.property.display()))?;
+    if properties.is_empty() {
+        bail!("{}: the file holds no property", args.property.display());
+    }
+    let base = Options {
+        timeout: args.timeout,
+        gap: args.gap,
+        max_boxes: args.max_boxes,
+        stop_at_decision: args.vnncomp_result.is_some(),
+        method: if args.method == "interval" { Method::Interval } else { Method::Linear },
+        split: if args.split == "widest" { Split::Widest } else { Split::Influence },
+        confidence: args.confidence,
+        prob_samples: args.samples,
+        seed: args.seed,
+        ..Options::default()
+    };
+    // Check every property against the network before spending time on any.
+    let problems = properties
+        .iter()
+        .map(|p| vigil_verify::Problem::new(&net, p))
+        .collect::<Result<Vec<_>, _>>()
+        .with_context(|| format!("{} against {}", args.property.display(), args.model.display()))?;
+    let mut reports: Vec<Report> = Vec::new();
+    for problem in &problems {
+        let left = args.timeout - start.elapsed().as_secs_f64();
+        let opts = Options { timeout: left.max(1e-3), ..base.clone() };
+        let report = problem.verify(&opts)?;
+        let sat = report.verdict == Verdict::Sat;
+        reports.push(report);
+        if sat && base.stop_at_decision {
+            break; // one counterexample decides the instance
+        }
+    }
+    let verdict = combined_verdict(&reports);
+    if let Some(out) = &args.vnncomp_result {
+        let text = vigil_verify::vnncomp::result_text(&reports);
+        vigil_nn::model::write_atomic(out, text.as_bytes())
+            .with_context(|| format!("writing {}", out.display()))?;
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    if args.json {
+        let json = if reports.len() == 1 {
+            let mut v = serde_json::to_value(&reports[0])?;
+            v["model"] = serde_json::json!(args.model);
+            v["seconds_total"] = serde_json::json!(seconds);
+            v
+        } else {
+            let cex = reports.iter().find_map(|r| r.counterexample.clone());
+            serde_json::json!({
+                "model": args.model,
+                "property": args.property,
+                "verdict": verdict,
+                "counterexample": cex,
+                "boxes": reports.iter().map(|r| r.boxes).sum::<u64>(),
+                "seconds": seconds,
+                "properties": reports,
+            })
+        };
+        println!("{}", serde_json::to_string_pretty(&json)?);
+        return Ok(());
+    }
+    for r in &reports {
+        println!(
+            "{}: {}  violation ∈ [{:.6}, {:.6}] (sound; gap {:.2e}), midpoint estimate {:.6} \
+             (not a bound)  {} boxes, {:.2} s, stopped: {}",
+            r.property,
+            r.verdict.as_str(),
+            r.violation.lower,
+            r.violation.upper,
+            r.violation.gap,
+            r.violation.midpoint_estimate,
+            r.boxes,
+            r.seconds,
+            r.stop
+        );
+        if let Some(p) = &r.probabilistic {
+            println!(
+                "  probabilistic (holds with probability ≥ {}): violation ∈ [{:.6}, {:.6}] from \
+                 {} samples of the undecided {:.4} of the box",
+                p.confidence, p.lower, p.upper, p.samples, p.undecided_volume
+            );
+        }
+        if let Some(c) = &r.counterexample {
+            println!("  counterexample x = {:?}", c.inputs);
+            println!("                 y = {:?}", c.outputs);
+        }
+    }
+    if reports.len() > 1 {
+        println!("instance: {} ({:.2} s)", verdict.as_str(), seconds);
+    }
+    Ok(())
 }

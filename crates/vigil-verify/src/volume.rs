@@ -1,0 +1,178 @@
+//! Sound lower bounds on the fraction of a box where a linear function is negative.
+//!
+//! A box that bound propagation cannot decide as a whole still comes with linear functions
+//! that bound each constraint row on the whole box. Where the lower function of some row is
+//! positive, the input is proven safe; where the upper functions of every row of a disjunct
+//! are ≤ 0, it is proven unsafe. The volume of `{t ∈ [−1, 1]^f : a·t + c < 0}` is the CDF of a
+//! weighted sum of uniforms, which has the closed form
+//! `P(Σ βᵢuᵢ ≤ s) = (k! Πβᵢ)⁻¹ Σ_{S ⊆ [k]} (−1)^{|S|} (s − Σ_{i∈S} βᵢ)₊^k` (uᵢ uniform on
+//! [0, 1], βᵢ > 0). It cancels badly when the βᵢ differ a lot, so coefficients much smaller
+//! than the largest are dropped *conservatively* (their whole range is charged against `s`),
+//! the formula's rounding error is bounded and subtracted, and when that bound is still too
+//! large the smallest remaining coefficient is dropped as well, down to one dimension (where
+//! the formula is exact). Every step only lowers the result, so it stays a lower bound.
+
+/// Coefficients below `DROP · max` are charged at their full range instead of integrated.
+const DROP: f64 = 0.02;
+/// Accept the closed form only when its rounding-error bound is below this.
+const MAX_ERR: f64 = 1e-7;
+
+/// Lower bound on the fraction of `t ∈ [−1, 1]^f` with `a·t + c < 0`.
+pub(crate) fn frac_negative(a: &[f64], c: f64) -> f64 {
+    // t = 2u − 1: a·t + c < 0  ⇔  Σ 2aᵢ uᵢ < Σ aᵢ − c.
+    let mut beta: Vec<f64> = Vec::with_capacity(a.len());
+    let mut s = -c;
+    let mut mag = c.abs();
+    for &ai in a {
+        s += ai;
+        mag += ai.abs();
+        // A negative coefficient is mirrored: βu = β − β(1 − u).
+        if ai < 0.0 {
+            s -= 2.0 * ai;
+        }
+        if ai != 0.0 {
+            beta.push(2.0 * ai.abs());
+        }
+    }
+    // Rounding in s, charged against us.
+    s -= 4.0 * f64::EPSILON * (mag * (a.len() as f64 + 2.0)) + 1e-300;
+    if beta.is_empty() {
+        // Constant function: negative everywhere or nowhere (strictly).
+        return if s > 0.0 { 1.0 } else { 0.0 };
+    }
+    beta.sort_by(|x, y| y.total_cmp(x));
+    let top = beta[0];
+    while let Some(&last) = beta.last() {
+        if last < DROP * top {
+            s -= last;
+            beta.pop();
+        } else {
+            break;
+        }
+    }
+    loop {
+        if s <= 0.0 {
+            return 0.0;
+        }
+        let total: f64 = beta.iter().sum();
+        if s >= total * (1.0 + 4.0 * f64::EPSILON * beta.len() as f64) {
+            return 1.0;
+        }
+        let k = beta.len();
+        let (lower, err) = if 2.0 * s <= total {
+            let (v, e) = cdf(&beta, s);
+            (v - e, e)
+        } else {
+            // Symmetry: P(Σβu ≤ s) = 1 − P(Σβu < total − s).
+            let (v, e) = cdf(&beta, total - s);
+            (1.0 - (v + e), e)
+        };
+        if (lower.is_finite() && err <= MAX_ERR) || k == 1 {
+            return if lower.is_finite() { lower.clamp(0.0, 1.0) } else { 0.0 };
+        }
+        // Too ill-conditioned: drop the smallest coefficient at its full range and retry.
+        let last = beta.pop().expect("k > 1");
+        s -= last;
+    }
+}
+
+/// `P(Σ βᵢuᵢ ≤ s)` for βᵢ > 0 sorted descending, 0 < s, with a bound on its rounding error.
+fn cdf(beta: &[f64], s: f64) -> (f64, f64) {
+    let k = beta.len();
+    if k == 1 {
+        let v = (s / beta[0]).clamp(0.0, 1.0);
+        return (v, 2.0 * f64::EPSILON);
+    }
+    // Normalise by the largest coefficient for range; fold k! Πβ into the terms.
+    let scale = beta[0];
+    let b: Vec<f64> = beta.iter().map(|v| v / scale).collect();
+    let s = s / scale;
+    let mut denom = 1.0;
+    for (i, v) in b.iter().enumerate() {
+        denom *= v * (i + 1) as f64;
+    }
+    let mut sum = 0.0;
+    let mut abs_sum = 0.0;
+    // Depth-first over subsets; b is sorted descending, so once s − b_S ≤ 0 every superset
+    // through later (smaller) elements may still be positive: prune only on the running sum.
+    fn rec(b: &[f64], start: usize, rem: f64, sign: f64, k: i32, sum: &mut f64, abs_sum: &mut f64, mag: f64) {
+        // Term for the current subset.
+        let t = rem.powi(k);
+        *sum += sign * t;
+        *abs_sum += (mag).powi(k);
+        for i in start..b.len() {
+            let r = rem - b[i];
+            if r > 0.0 {
+                rec(b, i + 1, r, -sign, k, sum, abs_sum, mag + b[i]);
+            }
+        }
+    }
+    rec(&b, 0, s, 1.0, k as i32, &mut sum, &mut abs_sum, s);
+    let v = sum / denom;
+    // Each term's argument carries at most (k + 1) roundings relative to s + b_S; the k-th
+    // power multiplies that by k; the sum adds one rounding per term; the scaling a few more.
+    let kf = k as f64;
+    let terms = 2f64.powi(k as i32);
+    let err = (4.0 * (kf + 2.0) * (kf + 2.0) + 2.0 * terms) * f64::EPSILON * abs_sum / denom
+        + 8.0 * f64::EPSILON;
+    (v, err)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Monte-Carlo reference with a fixed low-discrepancy-ish sequence.
+    fn mc(a: &[f64], c: f64, n: usize) -> f64 {
+        let mut state = 0x9E3779B97F4A7C15u64;
+        let mut hits = 0usize;
+        for _ in 0..n {
+            let mut v = c;
+            for &ai in a {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+                v += ai * (2.0 * u - 1.0);
+            }
+            if v < 0.0 {
+                hits += 1;
+            }
+        }
+        hits as f64 / n as f64
+    }
+
+    #[test]
+    fn one_dimension_is_exact() {
+        // t < 0.5 on [-1, 1]: 75%.
+        assert!((frac_negative(&[1.0], -0.5) - 0.75).abs() < 1e-12);
+        assert!((frac_negative(&[-2.0], 1.0) - 0.25).abs() < 1e-12);
+        assert_eq!(frac_negative(&[0.0], 0.0), 0.0, "0 < 0 nowhere");
+        assert_eq!(frac_negative(&[0.0], -1e-9), 1.0);
+    }
+
+    #[test]
+    fn two_dimensions_match_geometry() {
+        // t0 + t1 < 0: half the square.
+        assert!((frac_negative(&[1.0, 1.0], 0.0) - 0.5).abs() < 1e-9);
+        // t0 + t1 < -1: the triangle of legs 1 in a square of area 4: 1/8.
+        assert!((frac_negative(&[1.0, 1.0], 1.0) - 0.125).abs() < 1e-9);
+        assert!((frac_negative(&[1.0, 1.0], -1.0) - 0.875).abs() < 1e-9);
+    }
+
+    #[test]
+    fn is_a_lower_bound_against_sampling() {
+        let cases: &[(&[f64], f64)] = &[
+            (&[0.3, -1.0, 0.7, 0.2, 0.05], 0.1),
+            (&[1.0, 1.0, 1.0, 1.0, 1.0], 1.5),
+            (&[1.0, 1e-3, 0.5, -0.5, 2.0], -0.7),
+            (&[1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 1.0, 1.0, 1.0], 0.4),
+            (&[5.0, -4.0, 3.0], 2.0),
+        ];
+        for (a, c) in cases {
+            let lb = frac_negative(a, *c);
+            let truth = mc(a, *c, 400_000);
+            // MC error at 4e5 samples is < 0.003 with overwhelming probability.
+            assert!(lb <= truth + 0.004, "{a:?} {c}: bound {lb} > sampled {truth}");
+            assert!(lb >= truth - 0.1, "{a:?} {c}: bound {lb} far below sampled {truth}");
+        }
+    }
+}
