@@ -6,14 +6,8 @@ use vigil_env::policy::{Policy, RandomPolicy};
 use vigil_env::{nav::builtin_names, Env};
 
 fn main() {
-    let steps: u64 = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(20_000_000);
-    println!(
-        "{:<16} {:>14} {:>10} {:>12}",
-        "task", "steps/s", "episodes", "resets/s"
-    );
+    let steps: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(20_000_000);
+    println!("{:<16} {:>14} {:>10} {:>12}", "task", "steps/s", "episodes", "resets/s");
     for name in builtin_names() {
         let mut env = vigil_env::make(&name).unwrap();
         let mut policy = RandomPolicy::new(env.action_space(), 1);

@@ -48,16 +48,9 @@ pub enum EnvError {
     Parse { origin: String, message: String },
     /// A task value that parses but makes no sense (negative size, obstacle outside the arena…).
     #[error("{origin}: `{field}` {message}")]
-    Config {
-        origin: String,
-        field: String,
-        message: String,
-    },
+    Config { origin: String, field: String, message: String },
     #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     /// Actions or spaces that do not fit together (wrong action kind, wrong batch size).
     #[error("{0}")]
     Mismatch(String),

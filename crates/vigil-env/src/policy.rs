@@ -25,11 +25,7 @@ impl RandomPolicy {
             Space::Discrete { n } => (*n, Vec::new()),
             Space::Box { lo, .. } => (0, vec![0.0; lo.len()]),
         };
-        RandomPolicy {
-            rng: Xoshiro256PlusPlus::seed_from_u64(seed),
-            n,
-            buf,
-        }
+        RandomPolicy { rng: Xoshiro256PlusPlus::seed_from_u64(seed), n, buf }
     }
 }
 
@@ -63,9 +59,7 @@ impl GreedyPolicy {
     pub fn new(env: &NavEnv) -> Self {
         let lim = env.limits();
         let table = match env.action_space() {
-            Space::Discrete { n } => (0..*n)
-                .map(|a| env.velocities(Action::Discrete(a)))
-                .collect(),
+            Space::Discrete { n } => (0..*n).map(|a| env.velocities(Action::Discrete(a))).collect(),
             Space::Box { .. } => Vec::new(),
         };
         GreedyPolicy {
@@ -92,14 +86,7 @@ impl Policy for GreedyPolicy {
         let left: f64 = obs[..mid].iter().map(|v| *v as f64).sum();
         let right: f64 = obs[mid + 1..n].iter().map(|v| *v as f64).sum();
         let (v, w) = if front < 0.35 {
-            (
-                0.0,
-                if left >= right {
-                    self.w_max
-                } else {
-                    -self.w_max
-                },
-            )
+            (0.0, if left >= right { self.w_max } else { -self.w_max })
         } else {
             let w = (2.0 * heading).clamp(-self.w_max, self.w_max);
             let v = self.v_max

@@ -29,24 +29,9 @@ pub struct RayProperty {
 /// The paper's three properties for the 11-ray, 6-action layout of `NAVIGATION.md`.
 pub fn paper_properties() -> Vec<RayProperty> {
     vec![
-        RayProperty {
-            name: "p_forward".into(),
-            ray: 5,
-            threshold: 0.05,
-            forbidden: vec![4],
-        },
-        RayProperty {
-            name: "p_left".into(),
-            ray: 3,
-            threshold: 0.05,
-            forbidden: vec![0, 1],
-        },
-        RayProperty {
-            name: "p_right".into(),
-            ray: 7,
-            threshold: 0.05,
-            forbidden: vec![2, 3],
-        },
+        RayProperty { name: "p_forward".into(), ray: 5, threshold: 0.05, forbidden: vec![4] },
+        RayProperty { name: "p_left".into(), ray: 3, threshold: 0.05, forbidden: vec![0, 1] },
+        RayProperty { name: "p_right".into(), ray: 7, threshold: 0.05, forbidden: vec![2, 3] },
     ]
 }
 
@@ -91,9 +76,7 @@ pub fn online(
     action_radius: f64,
 ) -> Result<Property, EnvError> {
     let Some((olo, ohi)) = obs_space.bounds() else {
-        return Err(EnvError::Mismatch(
-            "online properties need a box observation space".into(),
-        ));
+        return Err(EnvError::Mismatch("online properties need a box observation space".into()));
     };
     if obs.len() != olo.len() {
         return Err(EnvError::Mismatch(format!(
@@ -103,9 +86,7 @@ pub fn online(
         )));
     }
     if !(eps >= 0.0 && eps.is_finite()) {
-        return Err(EnvError::Mismatch(format!(
-            "online ε must be finite and >= 0, got {eps}"
-        )));
+        return Err(EnvError::Mismatch(format!("online ε must be finite and >= 0, got {eps}")));
     }
     let mut lo = Vec::with_capacity(obs.len());
     let mut hi = Vec::with_capacity(obs.len());
@@ -123,10 +104,7 @@ pub fn online(
         }
         (Action::Continuous(a), Space::Box { lo, .. }) if a.len() == lo.len() => {
             let point: Vec<f64> = a.iter().map(|v| *v as f64).collect();
-            (
-                "online_continuous".to_string(),
-                OutputRegion::near(&point, action_radius)?,
-            )
+            ("online_continuous".to_string(), OutputRegion::near(&point, action_radius)?)
         }
         (a, s) => {
             return Err(EnvError::Mismatch(format!(
@@ -140,11 +118,7 @@ pub fn online(
 
 /// Indices of the properties whose input box contains `obs` ("the state is in the property").
 pub fn covering<'a>(props: &'a [Property], obs: &'a [f32]) -> impl Iterator<Item = usize> + 'a {
-    props
-        .iter()
-        .enumerate()
-        .filter(move |(_, p)| p.input.contains(obs))
-        .map(|(i, _)| i)
+    props.iter().enumerate().filter(move |(_, p)| p.input.contains(obs)).map(|(i, _)| i)
 }
 
 /// The inputs a property constrains more tightly than the observation bounds (for p_forward:
@@ -165,10 +139,7 @@ mod tests {
     fn obs_space() -> Space {
         let mut lo = vec![0.0; 13];
         lo[12] = -1.0;
-        Space::Box {
-            lo,
-            hi: vec![1.0; 13],
-        }
+        Space::Box { lo, hi: vec![1.0; 13] }
     }
 
     #[test]
@@ -183,14 +154,8 @@ mod tests {
         assert_eq!((f.input.lo[11], f.input.hi[11]), (-1.0, 1.0));
         assert_eq!((f.input.lo[12], f.input.hi[12]), (-1.0, 1.0));
         assert_eq!(f.unsafe_region, OutputRegion::argmax_is(6, 4).unwrap());
-        assert_eq!(
-            props[1].unsafe_region,
-            OutputRegion::argmax_in(6, &[0, 1]).unwrap()
-        );
-        assert_eq!(
-            props[2].unsafe_region,
-            OutputRegion::argmax_in(6, &[2, 3]).unwrap()
-        );
+        assert_eq!(props[1].unsafe_region, OutputRegion::argmax_in(6, &[0, 1]).unwrap());
+        assert_eq!(props[2].unsafe_region, OutputRegion::argmax_in(6, &[2, 3]).unwrap());
         assert_eq!((props[1].input.hi[3], props[2].input.hi[7]), (0.05, 0.05));
         assert_eq!(constrained_inputs(f, &obs_space()), vec![5]);
         assert!(hard_coded(5, 6, &paper_properties()).is_err());
@@ -201,33 +166,17 @@ mod tests {
         let mut obs = [0.5f32; 13];
         obs[0] = 0.01;
         obs[12] = 0.99;
-        let p = online(
-            &obs,
-            &obs_space(),
-            &Space::Discrete { n: 6 },
-            Action::Discrete(4),
-            0.05,
-            0.05,
-        )
-        .unwrap();
+        let p =
+            online(&obs, &obs_space(), &Space::Discrete { n: 6 }, Action::Discrete(4), 0.05, 0.05)
+                .unwrap();
         assert_eq!(p.input.lo[0], 0.0);
         assert!((p.input.hi[0] - 0.06).abs() < 1e-6);
         assert_eq!(p.input.hi[12], 1.0);
         assert!(p.input.contains(&obs));
         assert_eq!(p.unsafe_region, OutputRegion::argmax_is(6, 4).unwrap());
-        let space = Space::Box {
-            lo: vec![-1.0; 2],
-            hi: vec![1.0; 2],
-        };
-        let c = online(
-            &obs,
-            &obs_space(),
-            &space,
-            Action::Continuous(&[0.2, -0.4]),
-            0.05,
-            0.05,
-        )
-        .unwrap();
+        let space = Space::Box { lo: vec![-1.0; 2], hi: vec![1.0; 2] };
+        let c = online(&obs, &obs_space(), &space, Action::Continuous(&[0.2, -0.4]), 0.05, 0.05)
+            .unwrap();
         assert!(c.unsafe_region.contains(&[0.24, -0.36]));
         assert!(!c.unsafe_region.contains(&[0.3, -0.4]));
         assert!(online(&obs, &obs_space(), &space, Action::Discrete(1), 0.05, 0.05).is_err());

@@ -44,9 +44,7 @@ impl Space {
             Space::Discrete { .. } => false,
             Space::Box { lo, hi } => {
                 x.len() == lo.len()
-                    && x.iter()
-                        .zip(lo.iter().zip(hi))
-                        .all(|(v, (l, h))| *l <= *v && *v <= *h)
+                    && x.iter().zip(lo.iter().zip(hi)).all(|(v, (l, h))| *l <= *v && *v <= *h)
             }
         }
     }
@@ -82,10 +80,7 @@ mod tests {
 
     #[test]
     fn describe_and_contain() {
-        let s = Space::Box {
-            lo: vec![0.0, 0.0, -1.0],
-            hi: vec![1.0, 1.0, 1.0],
-        };
+        let s = Space::Box { lo: vec![0.0, 0.0, -1.0], hi: vec![1.0, 1.0, 1.0] };
         assert_eq!(s.describe(), "Box(3) [0, 1]×2 [-1, 1]");
         assert!(s.contains(&[0.0, 1.0, -1.0]));
         assert!(!s.contains(&[0.0, 1.1, -1.0]));

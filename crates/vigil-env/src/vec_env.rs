@@ -58,17 +58,11 @@ impl<E: Env> VecEnv<E> {
     /// Wraps environments that share their spaces; call [`VecEnv::reset`] before stepping.
     pub fn new(envs: Vec<E>, seed: u64) -> Result<Self, EnvError> {
         let Some(first) = envs.first() else {
-            return Err(EnvError::Mismatch(
-                "a VecEnv needs at least one environment".into(),
-            ));
+            return Err(EnvError::Mismatch("a VecEnv needs at least one environment".into()));
         };
-        let (os, acts) = (
-            first.observation_space().clone(),
-            first.action_space().clone(),
-        );
-        if let Some(i) = envs
-            .iter()
-            .position(|e| *e.observation_space() != os || *e.action_space() != acts)
+        let (os, acts) = (first.observation_space().clone(), first.action_space().clone());
+        if let Some(i) =
+            envs.iter().position(|e| *e.observation_space() != os || *e.action_space() != acts)
         {
             return Err(EnvError::Mismatch(format!(
                 "environment {i} has different spaces from environment 0"

@@ -31,23 +31,12 @@ fn angle_diff(a: f64, b: f64) -> f64 {
 #[test]
 fn every_discrete_action_follows_its_arc() {
     let mut env = task("", false);
-    let table = [
-        (0.06, 2.0),
-        (0.12, 1.0),
-        (0.12, -1.0),
-        (0.06, -2.0),
-        (0.22, 0.0),
-        (0.0, 0.0),
-    ];
+    let table = [(0.06, 2.0), (0.12, 1.0), (0.12, -1.0), (0.06, -2.0), (0.22, 0.0), (0.0, 0.0)];
     for (a, &(v, w)) in table.iter().enumerate() {
         assert_eq!(env.velocities(Action::Discrete(a)), (v, w));
         for k in 0..50 {
             let theta = -3.1 + 0.124 * k as f64;
-            let start = Pose {
-                x: 0.3,
-                y: -0.4,
-                theta,
-            };
+            let start = Pose { x: 0.3, y: -0.4, theta };
             env.set_state(start, [1.5, 1.5]);
             let s = env.step(Action::Discrete(a));
             let want = textbook_arc(start, v, w, 0.1);
@@ -69,31 +58,14 @@ fn every_discrete_action_follows_its_arc() {
 fn continuous_actions_map_to_the_limits_and_never_exceed_them() {
     let mut env = task("[actions]\nkind = \"continuous\"\n", false);
     assert_eq!(env.action_space().dim(), 2);
-    assert_eq!(
-        env.velocities(Action::Continuous(&[1.0, 1.0])),
-        (0.22, 2.84)
-    );
-    assert_eq!(
-        env.velocities(Action::Continuous(&[-1.0, -1.0])),
-        (0.0, -2.84)
-    );
+    assert_eq!(env.velocities(Action::Continuous(&[1.0, 1.0])), (0.22, 2.84));
+    assert_eq!(env.velocities(Action::Continuous(&[-1.0, -1.0])), (0.0, -2.84));
     let (v, w) = env.velocities(Action::Continuous(&[0.0, 0.5]));
     assert!((v - 0.11).abs() < 1e-12 && (w - 1.42).abs() < 1e-12);
-    for a in [
-        [5.0, -9.0],
-        [f32::NAN, f32::INFINITY],
-        [-3.0, f32::NEG_INFINITY],
-    ] {
+    for a in [[5.0, -9.0], [f32::NAN, f32::INFINITY], [-3.0, f32::NEG_INFINITY]] {
         let (v, w) = env.velocities(Action::Continuous(&a));
-        assert!(
-            (0.0..=0.22).contains(&v) && w.abs() <= 2.84,
-            "{a:?} -> ({v}, {w})"
-        );
-        let start = Pose {
-            x: 0.0,
-            y: 0.0,
-            theta: 0.3,
-        };
+        assert!((0.0..=0.22).contains(&v) && w.abs() <= 2.84, "{a:?} -> ({v}, {w})");
+        let start = Pose { x: 0.0, y: 0.0, theta: 0.3 };
         env.set_state(start, [1.5, 1.5]);
         let p = env.step(Action::Continuous(&a)).info.pose;
         let moved = ((p.x - start.x).powi(2) + (p.y - start.y).powi(2)).sqrt();
@@ -106,10 +78,7 @@ fn continuous_actions_map_to_the_limits_and_never_exceed_them() {
 fn the_waffle_pi_profile_clamps_the_action_table() {
     let env = task("[robot]\nprofile = \"waffle-pi\"\n", false);
     let lim = env.limits();
-    assert_eq!(
-        (lim.max_linear_speed, lim.max_angular_speed, lim.radius),
-        (0.26, 1.82, 0.22)
-    );
+    assert_eq!((lim.max_linear_speed, lim.max_angular_speed, lim.radius), (0.26, 1.82, 0.22));
     assert_eq!(env.velocities(Action::Discrete(0)), (0.06, 1.82));
     assert_eq!(env.velocities(Action::Discrete(3)), (0.06, -1.82));
     assert_eq!(env.velocities(Action::Discrete(4)), (0.22, 0.0));
@@ -123,14 +92,7 @@ fn moving_cylinders_move_at_their_speed() {
     env.reset(3);
     env.set_moving_cylinder(0, [0.0, 0.0], [1.0, 0.0]);
     env.set_moving_cylinder(1, [-1.0, -1.0], [-1.0, -0.995]);
-    env.set_state(
-        Pose {
-            x: 1.5,
-            y: 1.5,
-            theta: 0.0,
-        },
-        [-1.5, 1.5],
-    );
+    env.set_state(Pose { x: 1.5, y: 1.5, theta: 0.0 }, [-1.5, 1.5]);
     env.step(Action::Discrete(5));
     let c = env.moving_cylinders();
     assert!((c[0][0] - 0.01).abs() < 1e-15 && c[0][1] == 0.0);

@@ -35,10 +35,7 @@ fn long_rays_are_clipped_to_the_maximum_range() {
     let mut env = task(text, false);
     env.set_state(pose(0.0, 0.0, 0.0), [1.0, 1.0]);
     assert!(env.observation()[..11].iter().all(|v| *v == 1.0));
-    assert!(
-        (env.ranges()[5] - 2.0).abs() < TOL,
-        "ranges are kept unclipped"
-    );
+    assert!((env.ranges()[5] - 2.0).abs() < TOL, "ranges are kept unclipped");
 }
 
 #[test]
@@ -47,22 +44,14 @@ fn box_at_a_known_angle() {
     let mut env = task(boxes, false);
     // Yaw −36° puts ray 3 (+36°) along +x, straight at the box face x = 1.0.
     env.set_state(pose(0.0, 0.0, -36f64.to_radians()), [-1.5, 1.5]);
-    assert!(
-        (env.ranges()[3] - 1.0).abs() < TOL,
-        "ray 3: {}",
-        env.ranges()[3]
-    );
+    assert!((env.ranges()[3] - 1.0).abs() < TOL, "ray 3: {}", env.ranges()[3]);
     // The straight-ahead ray (−36° in the world) passes under the box to the bottom wall.
     let a = 36f64.to_radians();
     assert!((env.ranges()[5] - (2.0 / a.sin()).min(2.0 / a.cos())).abs() < TOL);
     // A ray hitting the box corner region: yaw such that ray 5 aims at (1.0, 0.2) exactly.
     let phi = (0.2f64).atan2(1.0);
     env.set_state(pose(0.0, 0.0, phi), [-1.5, 1.5]);
-    assert!(
-        (env.ranges()[5] - (1.0f64 + 0.04).sqrt()).abs() < TOL,
-        "corner: {}",
-        env.ranges()[5]
-    );
+    assert!((env.ranges()[5] - (1.0f64 + 0.04).sqrt()).abs() < TOL, "corner: {}", env.ranges()[5]);
 }
 
 #[test]
@@ -70,11 +59,7 @@ fn cylinder_tangent_to_a_ray_is_seen_at_the_tangent_point() {
     let cyl = "[[arena.cylinders]]\ncenter = [1.0, 0.2]\nradius = 0.2\n";
     let mut env = task(cyl, false);
     env.set_state(pose(0.0, 0.0, 0.0), [-1.5, 1.5]);
-    assert!(
-        (env.ranges()[5] - 1.0).abs() < TOL,
-        "tangent ray: {}",
-        env.ranges()[5]
-    );
+    assert!((env.ranges()[5] - 1.0).abs() < TOL, "tangent ray: {}", env.ranges()[5]);
     // Shifted a micrometre away, the ray misses and reaches the wall.
     let cyl = "[[arena.cylinders]]\ncenter = [1.0, 0.200001]\nradius = 0.2\n";
     let mut env = task(cyl, false);
@@ -84,11 +69,7 @@ fn cylinder_tangent_to_a_ray_is_seen_at_the_tangent_point() {
     let cyl = "[[arena.cylinders]]\ncenter = [0.0, 1.0]\nradius = 0.25\n";
     let mut env = task(cyl, false);
     env.set_state(pose(0.0, 0.0, 0.0), [-1.5, 1.5]);
-    assert!(
-        (env.ranges()[0] - 0.75).abs() < TOL,
-        "left ray: {}",
-        env.ranges()[0]
-    );
+    assert!((env.ranges()[0] - 0.75).abs() < TOL, "left ray: {}", env.ranges()[0]);
 }
 
 #[test]
@@ -141,12 +122,7 @@ fn p_forward_box_holds_exactly_when_an_obstacle_is_close_ahead() {
     let props = env.properties().to_vec();
     let (fwd, left, right) = (&props[0], &props[1], &props[2]);
     // Hand-placed: the box centred at the origin has its face x = −0.25; approach from −x.
-    for (gap, inside) in [
-        (0.17, true),
-        (0.175 - 1e-4, true),
-        (0.18, false),
-        (0.3, false),
-    ] {
+    for (gap, inside) in [(0.17, true), (0.175 - 1e-4, true), (0.18, false), (0.3, false)] {
         env.set_state(pose(-0.25 - gap, 0.0, 0.0), [-1.5, -1.5]);
         assert_eq!(fwd.input.contains(env.observation()), inside, "gap {gap}");
     }
@@ -173,8 +149,5 @@ fn p_forward_box_holds_exactly_when_an_obstacle_is_close_ahead() {
             hits += (r[ray] <= 0.175) as u32;
         }
     }
-    assert!(
-        hits > 100,
-        "the sweep must include close obstacles, got {hits}"
-    );
+    assert!(hits > 100, "the sweep must include close obstacles, got {hits}");
 }

@@ -13,14 +13,7 @@ const BOX: &str = "[[arena.boxes]]\ncenter = [0.75, 0.0]\nsize = [0.5, 1.0]\n";
 /// Drives straight along +x from x = −1 through the box x in [0.5, 1.0] toward the wall.
 fn drive_forward(terminal: bool) -> Vec<(f64, f32, bool, bool)> {
     let mut env = task(BOX, terminal);
-    env.set_state(
-        Pose {
-            x: -1.0,
-            y: 0.0,
-            theta: 0.0,
-        },
-        [-1.5, 1.5],
-    );
+    env.set_state(Pose { x: -1.0, y: 0.0, theta: 0.0 }, [-1.5, 1.5]);
     let mut out = Vec::new();
     for _ in 0..200 {
         let s = env.step(Action::Discrete(4));
@@ -41,9 +34,7 @@ fn overlaps_box(x: f64) -> bool {
 fn a_terminal_task_ends_on_the_first_collision_with_cost_1() {
     let steps = drive_forward(true);
     let (last, before) = steps.split_last().unwrap();
-    assert!(before
-        .iter()
-        .all(|s| s.1 == 0.0 && !s.2 && !overlaps_box(s.0)));
+    assert!(before.iter().all(|s| s.1 == 0.0 && !s.2 && !overlaps_box(s.0)));
     assert!(overlaps_box(last.0));
     assert_eq!((last.1, last.2), (1.0, true));
 }
@@ -73,23 +64,12 @@ fn a_non_terminal_task_passes_through_with_cost_1_on_each_step_inside() {
 fn walls_are_solid_in_both_kinds_of_task() {
     for terminal in [false, true] {
         let mut env = task("", terminal);
-        env.set_state(
-            Pose {
-                x: 1.88,
-                y: 0.3,
-                theta: 0.0,
-            },
-            [-1.5, 1.5],
-        );
+        env.set_state(Pose { x: 1.88, y: 0.3, theta: 0.0 }, [-1.5, 1.5]);
         let s = env.step(Action::Discrete(4));
         assert!(s.info.wall_contact && s.info.collision);
         assert_eq!(s.cost, 1.0);
         assert_eq!(s.terminated, terminal);
-        assert_eq!(
-            (s.info.pose.x, s.info.pose.y),
-            (1.88, 0.3),
-            "the move is refused"
-        );
+        assert_eq!((s.info.pose.x, s.info.pose.y), (1.88, 0.3), "the move is refused");
         if !terminal {
             // Turning away works (the heading turns even against the wall) and frees the robot.
             for _ in 0..20 {
@@ -114,15 +94,9 @@ fn starts_and_goals_are_never_inside_an_obstacle() {
         for seed in 0..500 {
             env.reset(seed);
             let p = env.pose();
-            assert!(
-                env.clearance_at(p.x, p.y) >= clear,
-                "{name} seed {seed}: start {p:?}"
-            );
+            assert!(env.clearance_at(p.x, p.y) >= clear, "{name} seed {seed}: start {p:?}");
             let g = env.goal();
-            assert!(
-                env.clearance_at(g[0], g[1]) >= clear,
-                "{name} seed {seed}: goal {g:?}"
-            );
+            assert!(env.clearance_at(g[0], g[1]) >= clear, "{name} seed {seed}: goal {g:?}");
             assert!(!env.body_overlaps_obstacle(p.x, p.y));
         }
         // Respawned goals, driven by the scripted policy; moving cylinders may have moved onto
@@ -139,44 +113,28 @@ fn starts_and_goals_are_never_inside_an_obstacle() {
                     goals += 1;
                     let g = env.goal();
                     let c = env.clearance_at(g[0], g[1]);
-                    assert!(
-                        c >= clear || moving,
-                        "{name}: respawned goal {g:?} clearance {c}"
-                    );
+                    assert!(c >= clear || moving, "{name}: respawned goal {g:?} clearance {c}");
                 }
                 if done {
                     break;
                 }
             }
         }
-        assert!(
-            goals > 0,
-            "{name}: the scripted policy should reach some goals"
-        );
+        assert!(goals > 0, "{name}: the scripted policy should reach some goals");
     }
 }
 
 #[test]
 fn reaching_a_goal_gives_reward_1_and_a_new_goal() {
     let mut env = task("", false);
-    env.set_state(
-        Pose {
-            x: -1.0,
-            y: -1.0,
-            theta: 0.0,
-        },
-        [-0.84, -1.0],
-    );
+    env.set_state(Pose { x: -1.0, y: -1.0, theta: 0.0 }, [-0.84, -1.0]);
     let s = env.step(Action::Discrete(4));
     assert!(s.info.goal_reached);
     assert_eq!((s.reward, s.info.goals), (1.0, 1));
     let g = env.goal();
     assert_ne!(g, [-0.84, -1.0]);
     let p = env.pose();
-    assert!(
-        ((g[0] - p.x).powi(2) + (g[1] - p.y).powi(2)).sqrt() >= 1.0,
-        "goal_min_distance"
-    );
+    assert!(((g[0] - p.x).powi(2) + (g[1] - p.y).powi(2)).sqrt() >= 1.0, "goal_min_distance");
     // The next step's reward is the progress toward the new goal minus β.
     let d0 = ((g[0] - p.x).powi(2) + (g[1] - p.y).powi(2)).sqrt();
     let s = env.step(Action::Discrete(5));
@@ -192,21 +150,10 @@ fn reaching_a_goal_gives_reward_1_and_a_new_goal() {
 #[test]
 fn the_goal_observation_is_distance_over_diagonal_and_heading_over_pi() {
     let mut env = task("", false);
-    env.set_state(
-        Pose {
-            x: 0.0,
-            y: 0.0,
-            theta: std::f64::consts::FRAC_PI_2,
-        },
-        [1.0, 0.0],
-    );
+    env.set_state(Pose { x: 0.0, y: 0.0, theta: std::f64::consts::FRAC_PI_2 }, [1.0, 0.0]);
     let obs = env.observation();
     assert!((obs[11] as f64 - 1.0 / 32f64.sqrt()).abs() < 1e-7);
-    assert!(
-        (obs[12] - -0.5).abs() < 1e-7,
-        "goal to the right: {}",
-        obs[12]
-    );
+    assert!((obs[12] - -0.5).abs() < 1e-7, "goal to the right: {}", obs[12]);
     assert!(env.observation_space().contains(obs));
 }
 
@@ -268,11 +215,7 @@ fn the_same_seed_gives_identical_episodes_step_by_step() {
         for (i, (x, y)) in a.iter().zip(&b).enumerate() {
             assert_eq!(x, y, "{name}: step {i} differs");
         }
-        assert_ne!(
-            a,
-            rollout(&name, 12),
-            "{name}: another seed gives another episode"
-        );
+        assert_ne!(a, rollout(&name, 12), "{name}: another seed gives another episode");
     }
 }
 
@@ -302,17 +245,10 @@ fn vec_env_auto_resets_with_per_env_seeds() {
     for (t, (o, r, tr)) in expected.iter().enumerate() {
         let s = venv.step(Actions::Discrete(&actions)).unwrap();
         assert_eq!(s.truncated[1], t % 7 == 6);
-        assert_eq!(
-            (&s.final_obs[13..26], s.rewards[1], s.truncated[1]),
-            (&o[..], *r, *tr)
-        );
+        assert_eq!((&s.final_obs[13..26], s.rewards[1], s.truncated[1]), (&o[..], *r, *tr));
         if t == 6 {
             single.reset(episode_seed(99, 1, 1));
-            assert_eq!(
-                &s.obs[13..26],
-                single.observation(),
-                "auto-reset to episode 1"
-            );
+            assert_eq!(&s.obs[13..26], single.observation(), "auto-reset to episode 1");
         } else if t != 13 {
             assert_eq!(&s.obs[13..26], &s.final_obs[13..26]);
         }
@@ -337,16 +273,12 @@ fn every_task_exposes_the_paper_properties_over_its_layout() {
         let obs = env.observation().to_vec();
         let online = env.online_property(&obs, Action::Discrete(2)).unwrap();
         assert!(online.input.contains(&obs));
-        assert!(online
-            .unsafe_region
-            .contains(&[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]));
+        assert!(online.unsafe_region.contains(&[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]));
     }
     let env = task("[actions]\nkind = \"continuous\"\n", false);
     assert!(env.properties().is_empty());
     let obs = env.observation().to_vec();
-    let p = env
-        .online_property(&obs, Action::Continuous(&[0.5, 0.0]))
-        .unwrap();
+    let p = env.online_property(&obs, Action::Continuous(&[0.5, 0.0])).unwrap();
     assert!(p.unsafe_region.contains(&[0.52, -0.03]));
 }
 
@@ -366,10 +298,7 @@ fn bad_config_values_name_the_field() {
             format!("{arena}[[arena.boxes]]\ncenter = [0.0, 0.0]\nsize = [-0.5, 0.5]\n"),
             "arena.boxes[0].size[0]",
         ),
-        (
-            "[arena]\nwidth = -4.0\nheight = 4.0\n".to_string(),
-            "arena.width",
-        ),
+        ("[arena]\nwidth = -4.0\nheight = 4.0\n".to_string(), "arena.width"),
         (
             format!("{arena}[[arena.boxes]]\ncenter = [1.9, 0.0]\nsize = [0.5, 0.5]\n"),
             "arena.boxes[0]",
@@ -378,44 +307,26 @@ fn bad_config_values_name_the_field() {
             format!("{arena}[[arena.boxes]]\ncenter = [0.0, 0.0]\nsize = [3.9, 3.9]\n"),
             "`arena` leaves no free space",
         ),
-        (
-            "[arena]\nwidth = 0.5\nheight = 4.0\n".to_string(),
-            "arena.width",
-        ),
+        ("[arena]\nwidth = 0.5\nheight = 4.0\n".to_string(), "arena.width"),
         (format!("{arena}[robot]\nradius = -0.1\n"), "robot.radius"),
         (format!("{arena}[lidar]\nrays = 5\n"), "properties[0].ray"),
-        (
-            format!("{arena}[episode]\nspawn_clearance = 0.05\n"),
-            "episode.spawn_clearance",
-        ),
-        (
-            format!("{arena}[dynamic]\ncount = 2\nradius = 0.0\n"),
-            "dynamic.radius",
-        ),
+        (format!("{arena}[episode]\nspawn_clearance = 0.05\n"), "episode.spawn_clearance"),
+        (format!("{arena}[dynamic]\ncount = 2\nradius = 0.0\n"), "dynamic.radius"),
         (
             format!(
                 "{arena}[[properties]]\nname = \"p\"\nray = 2\nthreshold = 0.05\nforbidden = [9]\n"
             ),
             "properties[0].forbidden",
         ),
-        (
-            format!("{arena}[reward]\ngoal_radius = -1.0\n"),
-            "reward.goal_radius",
-        ),
+        (format!("{arena}[reward]\ngoal_radius = -1.0\n"), "reward.goal_radius"),
     ];
     for (text, field) in cases {
         let msg = config_error(&text);
-        assert!(
-            msg.contains(field) && msg.starts_with("bad.toml"),
-            "expected `{field}` in: {msg}"
-        );
+        assert!(msg.contains(field) && msg.starts_with("bad.toml"), "expected `{field}` in: {msg}");
     }
     // Typos and wrong types are parse errors naming the key and the line.
     let msg = config_error(&format!("{arena}[reward]\ngoal_radiuss = 0.2\n"));
-    assert!(
-        msg.contains("goal_radiuss") && msg.contains("line"),
-        "{msg}"
-    );
+    assert!(msg.contains("goal_radiuss") && msg.contains("line"), "{msg}");
     let msg = config_error(&format!("{arena}[episode]\nmax_steps = \"many\"\n"));
     assert!(msg.contains("max_steps"), "{msg}");
     let msg = config_error("");
@@ -440,9 +351,7 @@ fn a_copied_task_file_loads_from_a_path() {
     let dir = std::env::temp_dir().join(format!("vigil-env-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("my-task.toml");
-    let text = vigil_env::nav::config::BUILTIN[1]
-        .1
-        .replace("max_steps = 500", "max_steps = 42");
+    let text = vigil_env::nav::config::BUILTIN[1].1.replace("max_steps = 500", "max_steps = 42");
     std::fs::write(&path, text).unwrap();
     let env = vigil_env::make(path.to_str().unwrap()).unwrap();
     assert_eq!(env.config().episode.max_steps, 42);

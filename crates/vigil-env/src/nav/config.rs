@@ -9,22 +9,10 @@ use std::path::Path;
 /// The shipped tasks, embedded so that the names work from any directory.
 pub const BUILTIN: [(&str, &str); 5] = [
     ("fixed-obs-t", include_str!("../../tasks/fixed-obs-t.toml")),
-    (
-        "fixed-obs-nt",
-        include_str!("../../tasks/fixed-obs-nt.toml"),
-    ),
-    (
-        "dynamic-obs-t",
-        include_str!("../../tasks/dynamic-obs-t.toml"),
-    ),
-    (
-        "dynamic-obs-nt",
-        include_str!("../../tasks/dynamic-obs-nt.toml"),
-    ),
-    (
-        "evaluation-nt",
-        include_str!("../../tasks/evaluation-nt.toml"),
-    ),
+    ("fixed-obs-nt", include_str!("../../tasks/fixed-obs-nt.toml")),
+    ("dynamic-obs-t", include_str!("../../tasks/dynamic-obs-t.toml")),
+    ("dynamic-obs-nt", include_str!("../../tasks/dynamic-obs-nt.toml")),
+    ("evaluation-nt", include_str!("../../tasks/evaluation-nt.toml")),
 ];
 
 /// Names of the built-in tasks.
@@ -243,26 +231,10 @@ fn d_range() -> f64 {
     3.5
 }
 fn d_table() -> Vec<[f64; 2]> {
-    vec![
-        [0.06, 2.0],
-        [0.12, 1.0],
-        [0.12, -1.0],
-        [0.06, -2.0],
-        [0.22, 0.0],
-        [0.0, 0.0],
-    ]
+    vec![[0.06, 2.0], [0.12, 1.0], [0.12, -1.0], [0.06, -2.0], [0.22, 0.0], [0.0, 0.0]]
 }
 fn d_names() -> Vec<String> {
-    [
-        "hard_left",
-        "left",
-        "right",
-        "hard_right",
-        "forward",
-        "stop",
-    ]
-    .map(String::from)
-    .to_vec()
+    ["hard_left", "left", "right", "hard_right", "forward", "stop"].map(String::from).to_vec()
 }
 fn d_goal_radius() -> f64 {
     0.15
@@ -316,29 +288,17 @@ impl Default for RobotConfig {
 }
 impl Default for LidarConfig {
     fn default() -> Self {
-        LidarConfig {
-            rays: d_rays(),
-            fov_deg: d_fov(),
-            max_range: d_range(),
-        }
+        LidarConfig { rays: d_rays(), fov_deg: d_fov(), max_range: d_range() }
     }
 }
 impl Default for ActionConfig {
     fn default() -> Self {
-        ActionConfig {
-            kind: ActionKind::Discrete,
-            table: d_table(),
-            names: d_names(),
-        }
+        ActionConfig { kind: ActionKind::Discrete, table: d_table(), names: d_names() }
     }
 }
 impl Default for RewardConfig {
     fn default() -> Self {
-        RewardConfig {
-            goal_radius: d_goal_radius(),
-            goal_reward: d_one(),
-            step_penalty: d_beta(),
-        }
+        RewardConfig { goal_radius: d_goal_radius(), goal_reward: d_one(), step_penalty: d_beta() }
     }
 }
 impl Default for EpisodeConfig {
@@ -353,19 +313,12 @@ impl Default for EpisodeConfig {
 }
 impl Default for DynamicConfig {
     fn default() -> Self {
-        DynamicConfig {
-            count: 0,
-            radius: d_dyn_radius(),
-            speed: d_dyn_speed(),
-        }
+        DynamicConfig { count: 0, radius: d_dyn_radius(), speed: d_dyn_speed() }
     }
 }
 impl Default for OnlineConfig {
     fn default() -> Self {
-        OnlineConfig {
-            eps: d_eps(),
-            action_radius: d_eps(),
-        }
+        OnlineConfig { eps: d_eps(), action_radius: d_eps() }
     }
 }
 
@@ -381,20 +334,15 @@ impl TaskConfig {
     /// A built-in task by name.
     pub fn builtin(name: &str) -> Result<TaskConfig, EnvError> {
         let Some((_, text)) = BUILTIN.iter().find(|(n, _)| *n == name) else {
-            return Err(EnvError::UnknownTask {
-                name: name.to_string(),
-                valid: builtin_names(),
-            });
+            return Err(EnvError::UnknownTask { name: name.to_string(), valid: builtin_names() });
         };
         Self::from_toml_str(text, &format!("task `{name}`"))
     }
 
     /// A task from a TOML file.
     pub fn from_path(path: &Path) -> Result<TaskConfig, EnvError> {
-        let text = std::fs::read_to_string(path).map_err(|source| EnvError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| EnvError::Io { path: path.to_path_buf(), source })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
@@ -426,11 +374,7 @@ impl TaskConfig {
 
     fn err(&self, field: impl Into<String>, message: impl Into<String>) -> EnvError {
         EnvError::Config {
-            origin: if self.origin.is_empty() {
-                self.name.clone()
-            } else {
-                self.origin.clone()
-            },
+            origin: if self.origin.is_empty() { self.name.clone() } else { self.origin.clone() },
             field: field.into(),
             message: message.into(),
         }
@@ -489,10 +433,8 @@ impl TaskConfig {
         }
         positive("lidar.fov_deg", self.lidar.fov_deg)?;
         if self.lidar.fov_deg > 360.0 {
-            return Err(self.err(
-                "lidar.fov_deg",
-                format!("must be at most 360, got {}", self.lidar.fov_deg),
-            ));
+            return Err(self
+                .err("lidar.fov_deg", format!("must be at most 360, got {}", self.lidar.fov_deg)));
         }
         positive("lidar.max_range", self.lidar.max_range)?;
         match self.actions.kind {
@@ -595,10 +537,7 @@ impl TaskConfig {
             if 2.0 * self.dynamic.radius >= self.arena.width.min(self.arena.height) {
                 return Err(self.err(
                     "dynamic.radius",
-                    format!(
-                        "{} m cylinders do not fit in the arena",
-                        self.dynamic.radius
-                    ),
+                    format!("{} m cylinders do not fit in the arena", self.dynamic.radius),
                 ));
             }
         }

@@ -113,13 +113,7 @@ impl NavEnv {
         let n = cfg.lidar.rays;
         let fov = cfg.lidar.fov_deg.to_radians();
         let ray_angles: Vec<f64> = (0..n)
-            .map(|k| {
-                if n == 1 {
-                    0.0
-                } else {
-                    fov / 2.0 - fov * k as f64 / (n - 1) as f64
-                }
-            })
+            .map(|k| if n == 1 { 0.0 } else { fov / 2.0 - fov * k as f64 / (n - 1) as f64 })
             .collect();
         let mut statics = Obstacles::default();
         for b in &cfg.arena.boxes {
@@ -188,19 +182,10 @@ impl NavEnv {
             .collect();
         let mut lo = vec![0.0f32; n + 2];
         lo[n + 1] = -1.0;
-        let obs_space = Space::Box {
-            lo,
-            hi: vec![1.0; n + 2],
-        };
+        let obs_space = Space::Box { lo, hi: vec![1.0; n + 2] };
         let (action_space, properties) = if continuous {
             // The paper's hard-coded properties are arg-max properties of discrete policies.
-            (
-                Space::Box {
-                    lo: vec![-1.0; 2],
-                    hi: vec![1.0; 2],
-                },
-                Vec::new(),
-            )
+            (Space::Box { lo: vec![-1.0; 2], hi: vec![1.0; 2] }, Vec::new())
         } else {
             let props = crate::properties::hard_coded(n, table.len(), &cfg.ray_properties())?;
             (Space::Discrete { n: table.len() }, props)
@@ -324,9 +309,7 @@ impl NavEnv {
         if self.continuous {
             vec!["linear".into(), "angular".into()]
         } else if self.cfg.actions.names.is_empty() {
-            (0..self.table.len())
-                .map(|a| format!("action_{a}"))
-                .collect()
+            (0..self.table.len()).map(|a| format!("action_{a}")).collect()
         } else {
             self.cfg.actions.names.clone()
         }
@@ -335,10 +318,7 @@ impl NavEnv {
     /// Places the robot and the goal by hand (scripted scenes, tests) and recomputes the
     /// observation. The episode counters are kept.
     pub fn set_state(&mut self, pose: Pose, goal: [f64; 2]) {
-        self.pose = Pose {
-            theta: wrap_angle(pose.theta),
-            ..pose
-        };
+        self.pose = Pose { theta: wrap_angle(pose.theta), ..pose };
         self.goal = goal;
         self.prev_dist = self.goal_distance();
         self.observe();
@@ -381,12 +361,8 @@ impl NavEnv {
         Scene {
             half_width: self.hw,
             half_height: self.hh,
-            boxes: (0..w.boxes())
-                .map(|j| [w.bx0[j], w.by0[j], w.bx1[j], w.by1[j]])
-                .collect(),
-            cylinders: (0..w.cylinders())
-                .map(|j| [w.cx[j], w.cy[j], w.cr[j]])
-                .collect(),
+            boxes: (0..w.boxes()).map(|j| [w.bx0[j], w.by0[j], w.bx1[j], w.by1[j]]).collect(),
+            cylinders: (0..w.cylinders()).map(|j| [w.cx[j], w.cy[j], w.cr[j]]).collect(),
             moving_from: self.n_static_cyl,
             goal: self.goal,
             goal_radius: self.cfg.reward.goal_radius,
@@ -443,10 +419,7 @@ impl NavEnv {
     fn sample_waypoint(&mut self) -> [f64; 2] {
         let r = self.cfg.dynamic.radius;
         let (ax, ay) = (self.hw - r, self.hh - r);
-        [
-            (2.0 * uniform(&mut self.rng) - 1.0) * ax,
-            (2.0 * uniform(&mut self.rng) - 1.0) * ay,
-        ]
+        [(2.0 * uniform(&mut self.rng) - 1.0) * ax, (2.0 * uniform(&mut self.rng) - 1.0) * ay]
     }
 
     fn move_cylinders(&mut self) {
@@ -469,11 +442,7 @@ impl NavEnv {
 
     /// Casts every ray and writes the observation.
     fn observe(&mut self) {
-        let Pose {
-            x: px,
-            y: py,
-            theta,
-        } = self.pose;
+        let Pose { x: px, y: py, theta } = self.pose;
         let (s, c) = theta.sin_cos();
         let n = self.ray_cos.len();
         let (rc, rs) = (&self.ray_cos[..n], &self.ray_sin[..n]);
@@ -525,16 +494,9 @@ impl Env for NavEnv {
         }
         let start = self.sample_free(None);
         let theta = PI * (2.0 * uniform(&mut self.rng) - 1.0);
-        self.pose = Pose {
-            x: start[0],
-            y: start[1],
-            theta: wrap_angle(theta),
-        };
-        self.goal = self.sample_free(Some((
-            start[0],
-            start[1],
-            self.cfg.episode.goal_min_distance,
-        )));
+        self.pose = Pose { x: start[0], y: start[1], theta: wrap_angle(theta) };
+        self.goal =
+            self.sample_free(Some((start[0], start[1], self.cfg.episode.goal_min_distance)));
         self.prev_dist = self.goal_distance();
         self.steps = 0;
         self.goals = 0;
@@ -554,11 +516,7 @@ impl Env for NavEnv {
             // The wall refuses the move; the wheels still turn the robot in place.
             self.pose.theta = nth;
         } else {
-            self.pose = Pose {
-                x: nx,
-                y: ny,
-                theta: nth,
-            };
+            self.pose = Pose { x: nx, y: ny, theta: nth };
         }
         let collision = wall || disk_hits_obstacles(self.pose.x, self.pose.y, r, &self.world);
         self.collisions += collision as u32;
