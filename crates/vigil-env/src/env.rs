@@ -95,3 +95,28 @@ pub trait Env {
         )
     }
 }
+
+/// A boxed environment is an environment, so that `VecEnv<Box<dyn Env>>` can hold any task.
+impl<E: Env + ?Sized> Env for Box<E> {
+    fn observation_space(&self) -> &Space {
+        (**self).observation_space()
+    }
+    fn action_space(&self) -> &Space {
+        (**self).action_space()
+    }
+    fn reset(&mut self, seed: u64) -> &[f32] {
+        (**self).reset(seed)
+    }
+    fn step(&mut self, action: Action<'_>) -> Step<'_> {
+        (**self).step(action)
+    }
+    fn observation(&self) -> &[f32] {
+        (**self).observation()
+    }
+    fn properties(&self) -> &[Property] {
+        (**self).properties()
+    }
+    fn online_property(&self, obs: &[f32], action: Action<'_>) -> Result<Property, EnvError> {
+        (**self).online_property(obs, action)
+    }
+}

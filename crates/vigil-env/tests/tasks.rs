@@ -90,7 +90,6 @@ fn starts_and_goals_are_never_inside_an_obstacle() {
     for name in builtin_names() {
         let mut env = vigil_env::make(&name).unwrap();
         let clear = env.config().episode.spawn_clearance;
-        let moving = env.config().dynamic.count > 0;
         for seed in 0..500 {
             env.reset(seed);
             let p = env.pose();
@@ -99,8 +98,8 @@ fn starts_and_goals_are_never_inside_an_obstacle() {
             assert!(env.clearance_at(g[0], g[1]) >= clear, "{name} seed {seed}: goal {g:?}");
             assert!(!env.body_overlaps_obstacle(p.x, p.y));
         }
-        // Respawned goals, driven by the scripted policy; moving cylinders may have moved onto
-        // a goal later, so check at the moment of drawing.
+        // Respawned goals, driven by the scripted policy, checked at the moment of drawing
+        // (moving cylinders may cross a goal later).
         let mut policy = GreedyPolicy::new(&env);
         let mut goals = 0;
         for seed in 0..20 {
@@ -113,7 +112,7 @@ fn starts_and_goals_are_never_inside_an_obstacle() {
                     goals += 1;
                     let g = env.goal();
                     let c = env.clearance_at(g[0], g[1]);
-                    assert!(c >= clear || moving, "{name}: respawned goal {g:?} clearance {c}");
+                    assert!(c >= clear, "{name}: respawned goal {g:?} clearance {c}");
                 }
                 if done {
                     break;
@@ -360,4 +359,18 @@ fn a_copied_task_file_loads_from_a_path() {
     let back = TaskConfig::from_toml_str(&env.config().to_toml(), "roundtrip").unwrap();
     assert_eq!(back.arena, env.config().arena);
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn boxed_tasks_of_different_kinds_share_a_vec_env() {
+    let envs: Vec<Box<dyn Env>> = vec![
+        Box::new(vigil_env::make("fixed-obs-t").unwrap()),
+        Box::new(vigil_env::make("dynamic-obs-nt").unwrap()),
+    ];
+    let mut venv = VecEnv::new(envs, 1).unwrap();
+    venv.reset();
+    for _ in 0..600 {
+        let s = venv.step(Actions::Discrete(&[4, 4])).unwrap();
+        assert_eq!(s.obs.len(), 26);
+    }
 }
