@@ -78,8 +78,8 @@ impl Policy for GreedyPolicy {
         let n = self.rays;
         let heading = obs[n + 1] as f64 * std::f64::consts::PI;
         let mid = n / 2;
-        // Nearest reading over the central third of the scan.
-        let span = (n / 6).max(1);
+        // Nearest reading over the central two thirds of the scan (±60° for 11 rays over 180°).
+        let span = (n / 3).max(1);
         let lo = mid.saturating_sub(span);
         let hi = (mid + span).min(n - 1);
         let front = obs[lo..=hi].iter().cloned().fold(1.0f32, f32::min) as f64 * self.max_range;
