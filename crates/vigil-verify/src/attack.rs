@@ -60,7 +60,13 @@ impl Problem {
 
     /// Projected sign-gradient descent on φ inside `[lo, hi]` from `start`. Returns the best
     /// point found and its φ.
-    pub(crate) fn pgd(&self, lo: &[f64], hi: &[f64], start: &[f64], steps: usize) -> (Vec<f64>, f64) {
+    pub(crate) fn pgd(
+        &self,
+        lo: &[f64],
+        hi: &[f64],
+        start: &[f64],
+        steps: usize,
+    ) -> (Vec<f64>, f64) {
         let mut x = start.to_vec();
         let mut active = Vec::new();
         let mut best = (x.clone(), f64::INFINITY);

@@ -107,18 +107,12 @@ impl Problem {
         let f = lo.len();
         let fc = f + 1;
         // Entirely safe: every disjunct has a row with lower bound > 0.
-        let safe = self
-            .disjuncts
-            .iter()
-            .all(|d| d.clone().any(|r| rb.lo[r] > 0.0));
+        let safe = self.disjuncts.iter().all(|d| d.clone().any(|r| rb.lo[r] > 0.0));
         if safe {
             return Outcome::Safe;
         }
         // Entirely unsafe: some disjunct whose rows all have upper bound ≤ 0.
-        let unsafe_all = self
-            .disjuncts
-            .iter()
-            .any(|d| d.clone().all(|r| rb.hi[r] <= 0.0));
+        let unsafe_all = self.disjuncts.iter().any(|d| d.clone().all(|r| rb.hi[r] <= 0.0));
         if unsafe_all {
             return Outcome::Unsafe;
         }
@@ -259,8 +253,17 @@ impl Problem {
                     dir[i] += rb.hi_fn[r * fc + i];
                 }
             }
-            let x: Vec<f64> =
-                (0..f).map(|i| if dir[i] > 0.0 { lo[i] } else if dir[i] < 0.0 { hi[i] } else { centre[i] }).collect();
+            let x: Vec<f64> = (0..f)
+                .map(|i| {
+                    if dir[i] > 0.0 {
+                        lo[i]
+                    } else if dir[i] < 0.0 {
+                        hi[i]
+                    } else {
+                        centre[i]
+                    }
+                })
+                .collect();
             if self.phi(&x) <= 0.0 {
                 if let Some(c) = self.confirm(&x) {
                     return Some(c);
@@ -480,3 +483,118 @@ impl Problem {
     }
 }
 
+/// What the verifier proves about one box (see [`Problem::certify`]).
+#[derive(Clone, Debug)]
+pub struct BoxCertificate {
+    /// `Some(false)`: the whole box is proven safe; `Some(true)`: proven unsafe; `None`: neither.
+    pub decided: Option<bool>,
+    /// Lower bounds on the fractions of the box proven safe and proven unsafe.
+    pub safe_fraction: f64,
+    pub unsafe_fraction: f64,
+    /// Sound bounds of each constraint row over the box.
+    pub row_lower: Vec<f64>,
+    pub row_upper: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    lo_fn: Vec<f64>,
+    hi_fn: Vec<f64>,
+    disjuncts: Vec<std::ops::Range<usize>>,
+    linear: bool,
+}
+
+impl BoxCertificate {
+    /// What the certificate says about a point of the box (free dimensions): `Some(false)` if
+    /// it proves the point safe, `Some(true)` if it proves it unsafe, `None` otherwise.
+    pub fn at(&self, x: &[f64]) -> Option<bool> {
+        match self.decided {
+            Some(v) => return Some(v),
+            None if !self.linear => return None,
+            None => {}
+        }
+        let f = self.lo.len();
+        let fc = f + 1;
+        let t: Vec<f64> = (0..f)
+            .map(|i| {
+                let c = 0.5 * (self.lo[i] + self.hi[i]);
+                let r = (self.hi[i] - c).max(c - self.lo[i]) * (1.0 + 4.0 * f64::EPSILON);
+                if r > 0.0 {
+                    (x[i] - c) / r
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let eval = |fun: &[f64]| -> f64 {
+            let mut v = fun[f];
+            for i in 0..f {
+                v += fun[i] * t[i];
+            }
+            v
+        };
+        // Only the regions the volume fractions count, with a margin for this evaluation's
+        // own rounding.
+        let safe = self.disjuncts.iter().all(|d| {
+            d.clone()
+                .any(|r| self.row_upper[r] > 0.0 && eval(&self.lo_fn[r * fc..(r + 1) * fc]) > 1e-9)
+        });
+        if safe {
+            return Some(false);
+        }
+        let unsafe_ = self.disjuncts.iter().any(|d| {
+            d.clone().all(|r| {
+                self.row_upper[r] <= 0.0 || eval(&self.hi_fn[r * fc..(r + 1) * fc]) < -1e-9
+            })
+        });
+        if unsafe_ {
+            return Some(true);
+        }
+        None
+    }
+}
+
+impl Problem {
+    /// Bounds one box (free dimensions) and returns what it proves: the building block of the
+    /// branch and bound, exposed for tests and tools.
+    pub fn certify(&self, lo: &[f64], hi: &[f64], opts: &Options) -> BoxCertificate {
+        let mut s = Scratch::default();
+        let mut rb = RowBounds::default();
+        let outcome = self.evaluate(lo, hi, opts, &mut s, &mut rb);
+        let (decided, safe_fraction, unsafe_fraction) = match outcome {
+            Outcome::Safe => (Some(false), 1.0, 0.0),
+            Outcome::Unsafe => (Some(true), 0.0, 1.0),
+            Outcome::Undecided { safe, unsafe_, .. } => (None, safe, unsafe_),
+        };
+        BoxCertificate {
+            decided,
+            safe_fraction,
+            unsafe_fraction,
+            row_lower: rb.lo.clone(),
+            row_upper: rb.hi.clone(),
+            lo: lo.to_vec(),
+            hi: hi.to_vec(),
+            lo_fn: rb.lo_fn,
+            hi_fn: rb.hi_fn,
+            disjuncts: self.disjuncts.clone(),
+            linear: opts.method == Method::Linear,
+        }
+    }
+
+    /// The root box over the free dimensions.
+    pub fn root_box(&self) -> (Vec<f64>, Vec<f64>) {
+        (self.root_lo.clone(), self.root_hi.clone())
+    }
+
+    /// The property's unsafety at a point of the free dimensions (f64 forward pass): `≤ 0`
+    /// means unsafe.
+    pub fn unsafety_at(&self, x: &[f64]) -> f64 {
+        self.phi(x)
+    }
+}
+
+impl Problem {
+    /// The constraint rows `g_r(x) = c_r·N(x) − rhs_r` at a point of the free dimensions (f64
+    /// forward pass); row `r` holds when `g_r ≤ 0`.
+    pub fn rows_at_point(&self, x: &[f64]) -> Vec<f64> {
+        self.rows_at(x, None)
+    }
+}

@@ -153,9 +153,6 @@ impl Problem {
         }
         self.symbolic_pass(s, true);
         self.backsub(s, out, alpha_iters);
-        if std::env::var("VIGIL_DEBUG").is_ok() {
-            eprintln!("backsub lo {:?} hi {:?}", out.lo, out.hi);
-        }
         // Intersect with interval bounds of the rows (cheap, occasionally tighter).
         let (c, r) = (&s.ibp_c[k_hidden], &s.ibp_r[k_hidden]);
         for j in 0..m {

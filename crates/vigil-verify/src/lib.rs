@@ -37,6 +37,7 @@ pub mod vnncomp;
 mod volume;
 
 pub use attack::Counterexample;
+pub use bab::BoxCertificate;
 pub use bounds::Method;
 pub use problem::Problem;
 
@@ -132,14 +133,19 @@ impl Default for Options {
 impl Options {
     fn check(&self) -> Result<(), VerifyError> {
         if !(self.timeout > 0.0) {
-            return Err(VerifyError::Options(format!("timeout must be positive, got {}", self.timeout)));
+            return Err(VerifyError::Options(format!(
+                "timeout must be positive, got {}",
+                self.timeout
+            )));
         }
         if !(0.0..=1.0).contains(&self.gap) {
             return Err(VerifyError::Options(format!("gap must lie in [0, 1], got {}", self.gap)));
         }
         if let Some(c) = self.confidence {
             if !(c > 0.0 && c < 1.0) {
-                return Err(VerifyError::Options(format!("confidence must lie in (0, 1), got {c}")));
+                return Err(VerifyError::Options(format!(
+                    "confidence must lie in (0, 1), got {c}"
+                )));
             }
         }
         if self.batch == 0 {
@@ -219,7 +225,11 @@ pub struct Report {
 }
 
 /// Verifies one property of `network`.
-pub fn verify(network: &Network, property: &Property, opts: &Options) -> Result<Report, VerifyError> {
+pub fn verify(
+    network: &Network,
+    property: &Property,
+    opts: &Options,
+) -> Result<Report, VerifyError> {
     Problem::new(network, property)?.verify(opts)
 }
 
@@ -283,7 +293,12 @@ impl Problem {
 
     /// The hybrid interval: uniform samples from the open boxes (chosen by volume), classified
     /// by an f64 forward pass.
-    fn probabilistic(&self, run: &bab::RunResult, confidence: f64, opts: &Options) -> Probabilistic {
+    fn probabilistic(
+        &self,
+        run: &bab::RunResult,
+        confidence: f64,
+        opts: &Options,
+    ) -> Probabilistic {
         let open_vol: f64 = run.open.iter().map(|n| n.vol).sum();
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x5EED_CAFE_F00D_D00D);
         let (mut k, mut n) = (0u64, 0u64);
@@ -309,7 +324,8 @@ impl Problem {
                 n += 1;
             }
         }
-        let (pl, pu) = if n > 0 { vigil_spec::stats::clopper_pearson(k, n, confidence) } else { (0.0, 1.0) };
+        let (pl, pu) =
+            if n > 0 { vigil_spec::stats::clopper_pearson(k, n, confidence) } else { (0.0, 1.0) };
         // truth = vol(fully unsafe leaves) + open_vol · p, with p ∈ [pl, pu] at the given
         // confidence; intersected with the sound bounds, which always hold.
         let lo = (run.unsafe_full + pl * open_vol).max(run.lower).min(run.upper);
@@ -324,13 +340,3 @@ impl Problem {
         }
     }
 }
-
-#[doc(hidden)]
-pub fn debug_bounds(p: &Problem, lo: &[f64], hi: &[f64], method: Method, alpha: usize) -> (Vec<f64>, Vec<f64>, Vec<Vec<f64>>, Vec<Vec<f64>>) {
-    let mut s = bounds::Scratch::default();
-    let mut rb = bounds::RowBounds::default();
-    p.bound_box(lo, hi, method, alpha, &mut s, &mut rb);
-    (rb.lo, rb.hi, s.pre_lo.clone(), s.pre_hi.clone())
-}
-#[doc(hidden)]
-pub fn debug_rows(p: &Problem, x: &[f64]) -> Vec<f64> { p.rows_at(x, None) }

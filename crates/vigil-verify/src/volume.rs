@@ -95,7 +95,16 @@ fn cdf(beta: &[f64], s: f64) -> (f64, f64) {
     let mut abs_sum = 0.0;
     // Depth-first over subsets; b is sorted descending, so once s − b_S ≤ 0 every superset
     // through later (smaller) elements may still be positive: prune only on the running sum.
-    fn rec(b: &[f64], start: usize, rem: f64, sign: f64, k: i32, sum: &mut f64, abs_sum: &mut f64, mag: f64) {
+    fn rec(
+        b: &[f64],
+        start: usize,
+        rem: f64,
+        sign: f64,
+        k: i32,
+        sum: &mut f64,
+        abs_sum: &mut f64,
+        mag: f64,
+    ) {
         // Term for the current subset.
         let t = rem.powi(k);
         *sum += sign * t;
