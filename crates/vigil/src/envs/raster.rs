@@ -36,9 +36,10 @@ fn palette_bytes() -> Vec<u8> {
 
 impl Canvas for Raster {
     fn rect(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, c: Color) {
-        // Pixels whose centre lies inside.
-        let (xa, xb) = self.span(x0 - 0.5, x1 - 0.5, self.width);
-        let (ya, yb) = self.span(y0 - 0.5, y1 - 0.5, self.height);
+        // Pixels whose centre lies inside: x + 0.5 in [x0, x1).
+        let first = |lo: f64, n: usize| ((lo - 0.5).ceil().max(0.0) as usize).min(n);
+        let (xa, xb) = (first(x0, self.width), first(x1, self.width));
+        let (ya, yb) = (first(y0, self.height), first(y1, self.height));
         for y in ya..yb {
             self.pixels[y * self.width + xa..y * self.width + xb.max(xa)].fill(c as u8);
         }
