@@ -327,9 +327,13 @@ impl Problem {
         let (pl, pu) =
             if n > 0 { vigil_spec::stats::clopper_pearson(k, n, confidence) } else { (0.0, 1.0) };
         // truth = vol(fully unsafe leaves) + open_vol · p, with p ∈ [pl, pu] at the given
-        // confidence; intersected with the sound bounds, which always hold.
-        let lo = (run.unsafe_full + pl * open_vol).max(run.lower).min(run.upper);
-        let hi = (run.unsafe_full + pu * open_vol).min(run.upper).max(lo);
+        // confidence. Intersected with the sound bounds, which always hold; when the two do
+        // not meet, the sampled interval has missed and the sound one is the answer.
+        let (pl, pu) = (run.unsafe_full + pl * open_vol, run.unsafe_full + pu * open_vol);
+        let (mut lo, mut hi) = (pl.max(run.lower), pu.min(run.upper));
+        if lo > hi {
+            (lo, hi) = (run.lower, run.upper);
+        }
         Probabilistic {
             lower: lo,
             upper: hi,

@@ -1,0 +1,148 @@
+//! Library behaviour: clear errors on malformed input, determinism under a box budget, the
+//! hybrid probabilistic interval's coverage, VNN-COMP result files.
+
+mod common;
+
+use common::*;
+use vigil_nn::{Activation, Dense, Network};
+use vigil_spec::{BoxRegion, OutputRegion, Property};
+use vigil_verify::{verify, vnncomp, Options, Problem, Verdict, VerifyError};
+
+fn two_d_net() -> Network {
+    // y = relu(x0) + relu(x1) − 0.5; unsafe when y ≤ 0 on [−1, 1]²: violation 2.125 / 4.
+    let l1 = Dense::new(2, 2, vec![1.0, 0.0, 0.0, 1.0], vec![0.0, 0.0], Activation::Relu).unwrap();
+    let l2 = Dense::new(2, 1, vec![1.0, 1.0], vec![-0.5], Activation::Identity).unwrap();
+    Network::new(vec![l1, l2]).unwrap()
+}
+
+#[test]
+fn tanh_networks_are_rejected_clearly() {
+    let l1 = Dense::new(2, 2, vec![1.0; 4], vec![0.0; 2], Activation::Tanh).unwrap();
+    let l2 = Dense::new(2, 1, vec![1.0; 2], vec![0.0], Activation::Identity).unwrap();
+    let net = Network::new(vec![l1, l2]).unwrap();
+    let prop = below_property(vec![0.0, 0.0], vec![1.0, 1.0], 1, 0.0);
+    let err = verify(&net, &prop, &Options::default()).unwrap_err();
+    assert!(matches!(err, VerifyError::UnsupportedActivation { layer: 0, .. }));
+    assert!(err.to_string().contains("tanh"), "{err}");
+}
+
+#[test]
+fn mismatched_dimensions_are_rejected_clearly() {
+    let prop = below_property(vec![0.0; 3], vec![1.0; 3], 1, 0.0);
+    let err = verify(&two_d_net(), &prop, &Options::default()).unwrap_err().to_string();
+    assert!(err.contains("3 inputs but the network has 2"), "{err}");
+    let prop = argmax_property(vec![0.0; 2], vec![1.0; 2], 4, 0);
+    let err = verify(&two_d_net(), &prop, &Options::default()).unwrap_err().to_string();
+    assert!(err.contains("constrains 4 outputs but the network has 1"), "{err}");
+}
+
+#[test]
+fn empty_boxes_and_bad_options_are_rejected_clearly() {
+    let mut prop = below_property(vec![0.0; 2], vec![1.0; 2], 1, 0.0);
+    prop.input = BoxRegion { lo: vec![0.0, 0.5], hi: vec![1.0, 0.4] };
+    let err = verify(&two_d_net(), &prop, &Options::default()).unwrap_err().to_string();
+    assert!(err.contains("input 1 has an empty or non-finite interval"), "{err}");
+    let prop = below_property(vec![0.0; 2], vec![1.0; 2], 1, 0.0);
+    let err = verify(&two_d_net(), &prop, &Options { gap: 2.0, ..Options::default() }).unwrap_err();
+    assert!(err.to_string().contains("gap"), "{err}");
+    let err = verify(&two_d_net(), &prop, &Options { confidence: Some(1.0), ..Options::default() })
+        .unwrap_err();
+    assert!(err.to_string().contains("confidence"), "{err}");
+}
+
+#[test]
+fn box_budget_runs_are_deterministic() {
+    let net = random_net(&[4, 16, 16, 3], 5);
+    let prop = argmax_property(vec![-2.0; 4], vec![2.0; 4], 3, 0);
+    let opts = Options { max_boxes: Some(5_000), timeout: 60.0, gap: 0.0, ..Options::default() };
+    let a = verify(&net, &prop, &opts).unwrap();
+    let b = verify(&net, &prop, &opts).unwrap();
+    assert_eq!(a.violation, b.violation);
+    assert_eq!(
+        (a.boxes, a.safe_boxes, a.unsafe_boxes, a.open_boxes),
+        (b.boxes, b.safe_boxes, b.unsafe_boxes, b.open_boxes)
+    );
+    assert_eq!(a.counterexample, b.counterexample);
+    assert!(a.boxes > 1_000, "{} {}", a.boxes, a.stop);
+}
+
+#[test]
+fn probabilistic_interval_covers_the_truth_at_its_confidence() {
+    let net = two_d_net();
+    let prop = below_property(vec![-1.0, -1.0], vec![1.0, 1.0], 1, 0.0);
+    let problem = Problem::new(&net, &prop).unwrap();
+    let truth = 2.125 / 4.0;
+    let confidence = 0.9;
+    let runs = 1000;
+    let mut covered = 0;
+    let mut widths = Vec::new();
+    for seed in 0..runs {
+        // Interval bounds leave a wide sound gap, so the sampled part matters.
+        let opts = Options {
+            max_boxes: Some(15),
+            gap: 0.0,
+            method: vigil_verify::Method::Interval,
+            confidence: Some(confidence),
+            prob_samples: 400,
+            seed: seed * 7919 + 13,
+            ..Options::default()
+        };
+        let r = problem.verify(&opts).unwrap();
+        let p = r.probabilistic.expect("asked for it");
+        assert!(
+            r.violation.lower <= p.lower && p.upper <= r.violation.upper,
+            "inside the sound bounds"
+        );
+        assert!(p.upper - p.lower < 0.5 * r.violation.gap, "the sampled part narrows the interval");
+        assert!(p.undecided_volume > 0.0, "the budget must leave something undecided");
+        if p.lower <= truth && truth <= p.upper {
+            covered += 1;
+        }
+        widths.push(p.upper - p.lower);
+    }
+    // The exact coverage of a 90% Clopper–Pearson interval at n = 400, p ≈ 0.41 is ≈ 0.907;
+    // over 1000 runs the observed rate has a standard error of 0.009, so allow 0.02.
+    assert!(covered as f64 >= (confidence - 0.02) * runs as f64, "covered {covered} of {runs}");
+    // More boxes decided → narrower hybrid interval.
+    let narrow = |boxes| {
+        let opts = Options {
+            max_boxes: Some(boxes),
+            gap: 0.0,
+            method: vigil_verify::Method::Interval,
+            confidence: Some(confidence),
+            prob_samples: 400,
+            ..Options::default()
+        };
+        let p = problem.verify(&opts).unwrap().probabilistic.unwrap();
+        p.upper - p.lower
+    };
+    assert!(narrow(200) < narrow(15));
+}
+
+#[test]
+fn vnncomp_result_files() {
+    let net = two_d_net();
+    let prop = below_property(vec![-1.0, -1.0], vec![1.0, 1.0], 1, 0.0);
+    let r = verify(&net, &prop, &Options { stop_at_decision: true, ..Options::default() }).unwrap();
+    assert_eq!(r.verdict, Verdict::Sat);
+    let text = vnncomp::result_text(std::slice::from_ref(&r));
+    assert!(text.starts_with("sat\n((X_0 "), "{text}");
+    assert!(text.contains("(Y_0 ") && text.trim_end().ends_with("))"), "{text}");
+    let safe = Property::new(
+        "safe",
+        BoxRegion::new(vec![0.6, 0.0], vec![1.0, 1.0]).unwrap(),
+        OutputRegion::new(1, below_property(vec![0.0], vec![1.0], 1, 0.0).unwrap_region()).unwrap(),
+    );
+    let r = verify(&net, &safe, &Options::default()).unwrap();
+    assert_eq!(r.verdict, Verdict::Unsat);
+    assert_eq!(vnncomp::result_text(&[r]), "unsat\n");
+}
+
+trait UnwrapRegion {
+    fn unwrap_region(self) -> Vec<vigil_spec::Conjunction>;
+}
+impl UnwrapRegion for Property {
+    fn unwrap_region(self) -> Vec<vigil_spec::Conjunction> {
+        self.unsafe_region.disjuncts
+    }
+}
