@@ -5,10 +5,10 @@ mod draw;
 mod raster;
 mod svg;
 
+use crate::output::{emit, outln};
 use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
 use draw::{Canvas, Episode, Frame, View};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vigil_env::nav::{builtin_names, ActionKind, TaskConfig};
@@ -227,23 +227,6 @@ fn describe_box(p: &vigil_spec::Property, env: &NavEnv) -> String {
         .map(|&i| format!("x{i} ({}) in [{}, {}]", names[i], p.input.lo[i], p.input.hi[i]))
         .collect();
     tight.join(", ")
-}
-
-/// Appends a formatted line to a `String`.
-macro_rules! outln {
-    ($buf:expr) => { $buf.push('\n') };
-    ($buf:expr, $($arg:tt)*) => {{ $buf.push_str(&format!($($arg)*)); $buf.push('\n'); }};
-}
-
-/// Writes the whole output at once; a closed pipe (`vigil envs | head`) is not an error.
-fn emit(text: &str) -> Result<()> {
-    let mut stdout = std::io::stdout().lock();
-    match stdout.write_all(text.as_bytes()).and_then(|_| stdout.flush()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
-            Err(e).context("cannot write to stdout")
-        }
-        _ => Ok(()),
-    }
 }
 
 pub fn envs(args: EnvsArgs) -> Result<()> {

@@ -1,5 +1,6 @@
 //! `vigil estimate`: the sampled violation of properties (the paper's Algorithm 1).
 
+use crate::output::{emit, emit_json, outln};
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -70,42 +71,52 @@ pub fn run(args: Args) -> Result<()> {
             "seconds": seconds,
             "properties": per_property,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
-        return Ok(());
+        return emit_json(&out);
     }
 
-    println!("model     {} ({})", args.model.display(), net.shape_string());
-    println!(
+    let mut text = String::new();
+    outln!(text, "model     {} ({})", args.model.display(), net.shape_string());
+    outln!(
+        text,
         "property  {} ({} properties, m = {} samples each, seed {})",
         args.property.display(),
         properties.len(),
         args.samples,
         args.seed
     );
-    println!();
-    println!(
+    outln!(text);
+    outln!(
+        text,
         "{:<24} {:>10} {:>10} {:>10}   95% Clopper–Pearson",
-        "property", "samples", "unsafe", "violation"
+        "property",
+        "samples",
+        "unsafe",
+        "violation"
     );
     for (i, p) in properties.iter().enumerate() {
         match estimate.active.iter().find(|a| a.index == i) {
             Some(a) => {
                 let (lo, hi) = a.interval(0.95);
-                println!(
+                outln!(
+                    text,
                     "{:<24} {:>10} {:>10} {:>10.5}   [{lo:.5}, {hi:.5}]",
-                    a.name, a.samples, a.violations, a.violation
+                    a.name,
+                    a.samples,
+                    a.violations,
+                    a.violation
                 )
             }
-            None => println!("{:<24} {:>10}   (state outside its box)", p.name, "-"),
+            None => outln!(text, "{:<24} {:>10}   (state outside its box)", p.name, "-"),
         }
     }
-    println!();
+    outln!(text);
     let (lo, hi) = estimate.interval(0.95);
-    println!(
+    outln!(
+        text,
         "violation {:.5}  95% [{lo:.5}, {hi:.5}] over {} active properties, {:.3} ms",
         estimate.violation,
         estimate.active.len(),
         seconds * 1e3
     );
-    Ok(())
+    emit(&text)
 }

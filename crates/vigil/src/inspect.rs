@@ -1,5 +1,6 @@
 //! `vigil inspect`: a model's architecture and metadata.
 
+use crate::output::{emit, emit_json, outln};
 use anyhow::Result;
 use std::path::PathBuf;
 
@@ -33,14 +34,15 @@ pub fn run(args: Args) -> Result<()> {
             "output_names": net.metadata.output_names,
             "description": net.metadata.description,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
-        return Ok(());
+        return emit_json(&out);
     }
-    println!("model       {}", args.model.display());
-    println!("shape       {}", net.shape_string());
-    println!("parameters  {}", net.parameter_count());
+    let mut text = String::new();
+    outln!(text, "model       {}", args.model.display());
+    outln!(text, "shape       {}", net.shape_string());
+    outln!(text, "parameters  {}", net.parameter_count());
     for (i, l) in net.layers().iter().enumerate() {
-        println!(
+        outln!(
+            text,
             "  layer {i}: {:>4} -> {:<4} {:<8} {} parameters",
             l.inputs,
             l.outputs,
@@ -49,17 +51,17 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     match net.normalization() {
-        Some(n) => println!("inputs normalised: mean {:?}, std {:?}", n.mean, n.std),
-        None => println!("inputs not normalised"),
+        Some(n) => outln!(text, "inputs normalised: mean {:?}, std {:?}", n.mean, n.std),
+        None => outln!(text, "inputs not normalised"),
     }
     if !net.metadata.input_names.is_empty() {
-        println!("inputs      {}", net.metadata.input_names.join(", "));
+        outln!(text, "inputs      {}", net.metadata.input_names.join(", "));
     }
     if !net.metadata.output_names.is_empty() {
-        println!("outputs     {}", net.metadata.output_names.join(", "));
+        outln!(text, "outputs     {}", net.metadata.output_names.join(", "));
     }
     if !net.metadata.description.is_empty() {
-        println!("description {}", net.metadata.description);
+        outln!(text, "description {}", net.metadata.description);
     }
-    Ok(())
+    emit(&text)
 }

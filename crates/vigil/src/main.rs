@@ -4,6 +4,7 @@
 mod envs;
 mod estimate;
 mod inspect;
+mod output;
 mod verify;
 
 use clap::{Parser, Subcommand};
