@@ -444,7 +444,7 @@ impl Problem {
             }
             rounds += 1;
             // Every so often, descend from the most promising open boxes.
-            if cex.is_none() && opts.pgd_steps > 0 && rounds % 16 == 0 {
+            if cex.is_none() && opts.pgd_steps > 0 && rounds.is_multiple_of(16) {
                 let tops: Vec<&Queued> = heap.iter().take(4).collect();
                 for q in tops {
                     let n = &q.0;

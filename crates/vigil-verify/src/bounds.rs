@@ -92,6 +92,11 @@ pub(crate) struct Scratch {
     tight_fns: Vec<f64>,
     tight_lows: Vec<f64>,
     ranges: Vec<[f64; 4]>,
+    up_s: Vec<f64>,
+    up_t: Vec<f64>,
+    lo_a: Vec<f64>,
+    zmax: Vec<f64>,
+    unst: Vec<f64>,
 }
 
 impl Problem {
@@ -510,42 +515,49 @@ impl Problem {
             let n = layer.rows;
             debug_assert_eq!(n, width);
             if layer.relu {
+                // Per unit: upper line (slope, shift), adaptive lower slope, |z| bound, and
+                // whether it is unstable; then a branch-free pass over the rows.
                 let (pl, ph) = (&s.pre_lo[k], &s.pre_hi[k]);
+                s.up_s.clear();
+                s.up_t.clear();
+                s.lo_a.clear();
+                s.zmax.clear();
+                s.unst.clear();
+                for j in 0..n {
+                    let (l, u) = (pl[j], ph[j]);
+                    let (us, ut, la, un) = if u <= 0.0 {
+                        (0.0, 0.0, 0.0, 0.0)
+                    } else if l >= 0.0 {
+                        (1.0, 0.0, 1.0, 0.0)
+                    } else {
+                        let sl = u / (u - l);
+                        (sl, -sl * l + REL * u + ABS, if u > -l { 1.0 } else { 0.0 }, 1.0)
+                    };
+                    s.up_s.push(us);
+                    s.up_t.push(ut);
+                    s.lo_a.push(la);
+                    s.zmax.push(l.abs().max(u.abs()));
+                    s.unst.push(un);
+                }
                 let alpha: &[f64] = if use_alpha { &s.alpha[k] } else { &[] };
                 let mut mu_rec = if relaxed.is_some() { vec![0.0; rr * n] } else { Vec::new() };
                 for r in 0..rr {
                     let lam = &mut s.lam[r * n..(r + 1) * n];
-                    let mut e = 0.0;
-                    let mut c = 0.0;
-                    for j in 0..n {
-                        let mu = lam[j];
-                        if mu == 0.0 {
-                            continue;
-                        }
-                        let (l, u) = (pl[j], ph[j]);
-                        e += mu.abs() * (l.abs().max(u.abs()));
-                        if u <= 0.0 {
-                            lam[j] = 0.0;
-                        } else if l >= 0.0 {
-                            // Identity.
-                        } else if mu > 0.0 {
-                            let a = if use_alpha {
-                                alpha[r * n + j]
-                            } else if u > -l {
-                                1.0
-                            } else {
-                                0.0
-                            };
-                            lam[j] = mu * a;
-                            if relaxed.is_some() {
-                                mu_rec[r * n + j] = mu;
+                    let lo_a: &[f64] = if use_alpha { &alpha[r * n..(r + 1) * n] } else { &s.lo_a };
+                    if relaxed.is_some() {
+                        for j in 0..n {
+                            if lam[j] > 0.0 {
+                                mu_rec[r * n + j] = lam[j] * s.unst[j];
                             }
-                        } else {
-                            let sl = u / (u - l);
-                            let t = -sl * l + REL * u + ABS;
-                            lam[j] = mu * sl;
-                            c += mu * t;
                         }
+                    }
+                    // Reductions with independent accumulators (they vectorise); then the
+                    // element-wise update.
+                    let e = dot_abs(lam, &s.zmax);
+                    let c = dot_neg(lam, &s.up_t);
+                    for ((lj, &a), &us) in lam.iter_mut().zip(lo_a).zip(&s.up_s) {
+                        let mu = *lj;
+                        *lj = mu * if mu > 0.0 { a } else { us };
                     }
                     s.cst[r] += c;
                     s.err[r] += REL * (2.0 * e) + ABS;
@@ -560,20 +572,31 @@ impl Problem {
             let p = layer.cols;
             s.lam_next.clear();
             s.lam_next.resize(rr * p, 0.0);
+            // Λ_next = Λ·W as one small GEMM (rr × n times n × p).
+            // SAFETY: the slices hold rr·n, n·p and rr·p elements and the strides are their
+            // row-major layouts.
+            unsafe {
+                matrixmultiply::dgemm(
+                    rr,
+                    n,
+                    p,
+                    1.0,
+                    s.lam.as_ptr(),
+                    n as isize,
+                    1,
+                    layer.w.as_ptr(),
+                    p as isize,
+                    1,
+                    0.0,
+                    s.lam_next.as_mut_ptr(),
+                    p as isize,
+                    1,
+                );
+            }
             for r in 0..rr {
                 let lam = &s.lam[r * n..(r + 1) * n];
-                let next = &mut s.lam_next[r * p..(r + 1) * p];
-                let mut e = 0.0;
-                let mut cb = 0.0;
-                for i in 0..n {
-                    let li = lam[i];
-                    if li == 0.0 {
-                        continue;
-                    }
-                    cb += li * layer.b[i];
-                    e += li.abs() * s.errv[k][i];
-                    axpy(li, layer.row(i), next);
-                }
+                let cb = dot(lam, &layer.b);
+                let e = dot_abs(lam, &s.errv[k]);
                 s.cst[r] += cb;
                 s.err[r] += REL * (e + s.cst[r].abs()) + ABS;
             }
@@ -670,6 +693,42 @@ impl Scratch {
     }
 }
 
+/// `Σ |aᵢ|·bᵢ` with four accumulators.
+#[inline]
+fn dot_abs(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l].abs() * y[l];
+        }
+    }
+    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        sum += x.abs() * y;
+    }
+    sum
+}
+
+/// `Σ min(aᵢ, 0)·bᵢ` with four accumulators.
+#[inline]
+fn dot_neg(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l].min(0.0) * y[l];
+        }
+    }
+    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        sum += x.min(0.0) * y;
+    }
+    sum
+}
+
 #[inline]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
@@ -686,11 +745,4 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
         sum += a[i] * b[i];
     }
     sum
-}
-
-#[inline]
-fn axpy(a: f64, x: &[f64], y: &mut [f64]) {
-    for (yv, xv) in y.iter_mut().zip(x) {
-        *yv += a * xv;
-    }
 }

@@ -29,6 +29,10 @@
 //! # Ok(()) }
 //! ```
 
+// Index loops over several parallel arrays read more plainly than zipped iterators in the
+// numeric kernels.
+#![allow(clippy::needless_range_loop)]
+
 mod attack;
 mod bab;
 mod bounds;
@@ -132,7 +136,7 @@ impl Default for Options {
 
 impl Options {
     fn check(&self) -> Result<(), VerifyError> {
-        if !(self.timeout > 0.0) {
+        if self.timeout.is_nan() || self.timeout <= 0.0 {
             return Err(VerifyError::Options(format!(
                 "timeout must be positive, got {}",
                 self.timeout
