@@ -30,6 +30,9 @@ pub(crate) struct Node {
     pub unsafe_: f64,
     pub split: usize,
     pub seq: u64,
+    /// Queue key: undecided volume, or (VNN-COMP mode) minus the lowest unsafety seen at the
+    /// box's probe points, so that the search heads for counterexamples.
+    pub key: f64,
 }
 
 impl Node {
@@ -54,8 +57,8 @@ impl PartialOrd for Queued {
 impl Ord for Queued {
     fn cmp(&self, other: &Self) -> Ordering {
         self.0
-            .priority()
-            .total_cmp(&other.0.priority())
+            .key
+            .total_cmp(&other.0.key)
             // Older boxes first among equals.
             .then_with(|| other.0.seq.cmp(&self.0.seq))
     }
@@ -72,6 +75,8 @@ pub(crate) struct Evaluated {
     pub outcome: Outcome,
     /// A confirmed counterexample found while looking at this box.
     pub cex: Option<Counterexample>,
+    /// Lowest unsafety seen at the probe points.
+    pub hint: f64,
 }
 
 /// The state a run ends in.
@@ -220,6 +225,7 @@ impl Problem {
     ) -> Evaluated {
         let outcome = self.evaluate(lo, hi, opts, s, rb);
         let mut cex = None;
+        let mut hint = f64::INFINITY;
         if look {
             match outcome {
                 Outcome::Safe => {}
@@ -228,22 +234,23 @@ impl Problem {
                     cex = self.confirm(&c);
                 }
                 Outcome::Undecided { .. } => {
-                    cex = self.probe(lo, hi, rb);
+                    (cex, hint) = self.probe(lo, hi, rb);
                 }
             }
         }
-        Evaluated { outcome, cex }
+        Evaluated { outcome, cex, hint }
     }
 
     /// Cheap counterexample probes in an undecided box: its centre, and per disjunct the corner
     /// that minimises the sum of the disjunct's upper bound functions.
-    fn probe(&self, lo: &[f64], hi: &[f64], rb: &RowBounds) -> Option<Counterexample> {
+    fn probe(&self, lo: &[f64], hi: &[f64], rb: &RowBounds) -> (Option<Counterexample>, f64) {
         let f = lo.len();
         let fc = f + 1;
         let centre: Vec<f64> = (0..f).map(|i| 0.5 * (lo[i] + hi[i])).collect();
-        if self.phi(&centre) <= 0.0 {
+        let mut best = self.phi(&centre);
+        if best <= 0.0 {
             if let Some(c) = self.confirm(&centre) {
-                return Some(c);
+                return (Some(c), best);
             }
         }
         for d in &self.disjuncts {
@@ -264,13 +271,15 @@ impl Problem {
                     }
                 })
                 .collect();
-            if self.phi(&x) <= 0.0 {
+            let phi = self.phi(&x);
+            best = best.min(phi);
+            if phi <= 0.0 {
                 if let Some(c) = self.confirm(&x) {
-                    return Some(c);
+                    return (Some(c), best);
                 }
             }
         }
-        None
+        (None, best)
     }
 
     /// Relative volume of a box over the free dimensions.
@@ -330,7 +339,7 @@ impl Problem {
                 safe_sum = safe;
                 unsafe_sum = unsafe_;
                 if f > 0 {
-                    heap.push(Queued(Node {
+                    let mut node = Node {
                         lo: root_lo.clone(),
                         hi: root_hi.clone(),
                         vol: 1.0,
@@ -338,7 +347,10 @@ impl Problem {
                         unsafe_,
                         split,
                         seq,
-                    }));
+                        key: 0.0,
+                    };
+                    node.key = if opts.stop_at_decision { 0.0 } else { node.priority() };
+                    heap.push(Queued(node));
                 }
             }
         }
@@ -430,7 +442,8 @@ impl Problem {
                         unsafe_sum += vol * unsafe_;
                         // A box too small to split further stays open for good.
                         let mid = 0.5 * (lo[split] + hi[split]);
-                        let node = Node { lo, hi, vol, safe, unsafe_, split, seq };
+                        let mut node = Node { lo, hi, vol, safe, unsafe_, split, seq, key: 0.0 };
+                        node.key = if opts.stop_at_decision { -ev.hint } else { node.priority() };
                         if node.lo[split] < mid && mid < node.hi[split] {
                             heap.push(Queued(node));
                         } else {
