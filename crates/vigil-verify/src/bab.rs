@@ -315,6 +315,8 @@ impl Problem {
         }
         let root = self.evaluate(&root_lo, &root_hi, opts, &mut s, &mut rb);
         let mut heap = BinaryHeap::new();
+        // Boxes that cannot be split (a point, or at the limit of f64): open for good.
+        let mut stuck: Vec<Node> = Vec::new();
         let mut seq = 0u64;
         // Sums of certified volume; `err` bounds their accumulated rounding.
         let (mut safe_sum, mut unsafe_sum, mut err) = (0.0f64, 0.0f64, 0.0f64);
@@ -338,19 +340,21 @@ impl Problem {
             Outcome::Undecided { safe, unsafe_, split } => {
                 safe_sum = safe;
                 unsafe_sum = unsafe_;
+                let mut node = Node {
+                    lo: root_lo.clone(),
+                    hi: root_hi.clone(),
+                    vol: 1.0,
+                    safe,
+                    unsafe_,
+                    split,
+                    seq,
+                    key: 0.0,
+                };
+                node.key = if opts.stop_at_decision { 0.0 } else { node.priority() };
                 if f > 0 {
-                    let mut node = Node {
-                        lo: root_lo.clone(),
-                        hi: root_hi.clone(),
-                        vol: 1.0,
-                        safe,
-                        unsafe_,
-                        split,
-                        seq,
-                        key: 0.0,
-                    };
-                    node.key = if opts.stop_at_decision { 0.0 } else { node.priority() };
                     heap.push(Queued(node));
+                } else {
+                    stuck.push(node);
                 }
             }
         }
@@ -358,7 +362,6 @@ impl Problem {
         let (mut best_lower, mut best_upper) = (0.0f64, 1.0f64);
         let mut stop = "queue empty";
         let mut rounds = 0u64;
-        let mut stuck: Vec<Node> = Vec::new();
         loop {
             let lower = (unsafe_sum - err).clamp(0.0, 1.0);
             let upper = (1.0 - safe_sum + err).clamp(0.0, 1.0);

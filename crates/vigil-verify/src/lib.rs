@@ -123,7 +123,7 @@ impl Default for Options {
             split: Split::Influence,
             alpha_iters: 0,
             batch: 64,
-            max_queue: 20_000_000,
+            max_queue: 5_000_000,
             attack_samples: 1000,
             attack_starts: 8,
             pgd_steps: 30,

@@ -146,3 +146,16 @@ impl UnwrapRegion for Property {
         self.unsafe_region.disjuncts
     }
 }
+
+#[test]
+fn point_boxes_are_decided_by_their_one_input() {
+    // Every input fixed: nothing to split, volumes over no free dimension (a point is all of
+    // its box).
+    let unsafe_pt = below_property(vec![-0.5, -0.5], vec![-0.5, -0.5], 1, 0.0);
+    let r = verify(&two_d_net(), &unsafe_pt, &Options::default()).unwrap();
+    assert_eq!(r.verdict, Verdict::Sat);
+    assert_eq!((r.violation.lower, r.violation.upper), (1.0, 1.0));
+    let safe_pt = below_property(vec![0.5, 0.5], vec![0.5, 0.5], 1, 0.0);
+    let r = verify(&two_d_net(), &safe_pt, &Options::default()).unwrap();
+    assert_eq!(r.verdict, Verdict::Unsat);
+}
