@@ -1,6 +1,7 @@
 //! `vigil`: the command line of vigil — safe deep reinforcement learning by verifying
 //! task-level properties.
 
+mod check;
 mod envs;
 mod estimate;
 mod inspect;
@@ -19,6 +20,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The main job: sampled violation and formal verification of each property, side by side.
+    Check(check::Args),
     /// Estimate the violation of properties by sampling (the paper's Algorithm 1).
     Estimate(estimate::Args),
     /// Bound the violation of properties formally: sat / unsat / unknown.
@@ -42,6 +45,7 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
+        Command::Check(args) => check::run(args),
         Command::Estimate(args) => estimate::run(args),
         Command::Verify(args) => verify::run(args),
         Command::Inspect(args) => inspect::run(args),

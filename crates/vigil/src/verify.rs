@@ -1,6 +1,7 @@
 //! `vigil verify`: sound verification of properties — sat / unsat / unknown, with sound bounds
 //! on the violation and, optionally, a hybrid probabilistic interval or a VNN-COMP result file.
 
+use crate::output::{emit, emit_json, outln};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -15,7 +16,8 @@ pub struct Args {
     /// is sat).
     #[arg(long)]
     property: PathBuf,
-    /// Wall-clock budget for the whole file, seconds.
+    /// Wall-clock budget, seconds: for the whole file when it is VNN-LIB (one instance, as
+    /// VNN-COMP times it), for each property of a TOML file.
     #[arg(long, default_value_t = 60.0)]
     timeout: f64,
     /// Refine the violation bounds until upper − lower ≤ GAP.
@@ -79,10 +81,12 @@ pub fn run(args: Args) -> Result<()> {
         .map(|p| vigil_verify::Problem::new(&net, p))
         .collect::<Result<Vec<_>, _>>()
         .with_context(|| format!("{} against {}", args.property.display(), args.model.display()))?;
+    let one_instance = args.property.extension().is_some_and(|e| e == "vnnlib");
     let mut reports: Vec<Report> = Vec::new();
     for problem in &problems {
-        let left = args.timeout - start.elapsed().as_secs_f64();
-        let opts = Options { timeout: left.max(1e-3), ..base.clone() };
+        let budget =
+            if one_instance { args.timeout - start.elapsed().as_secs_f64() } else { args.timeout };
+        let opts = Options { timeout: budget.max(1e-3), ..base.clone() };
         let report = problem.verify(&opts)?;
         let sat = report.verdict == Verdict::Sat;
         reports.push(report);
@@ -115,11 +119,12 @@ pub fn run(args: Args) -> Result<()> {
                 "properties": reports,
             })
         };
-        println!("{}", serde_json::to_string_pretty(&json)?);
-        return Ok(());
+        return emit_json(&json);
     }
+    let mut text = String::new();
     for r in &reports {
-        println!(
+        outln!(
+            text,
             "{}: {}  violation ∈ [{:.6}, {:.6}] (sound; gap {:.2e}), midpoint estimate {:.6} \
              (not a bound)  {} boxes, {:.2} s, stopped: {}",
             r.property,
@@ -133,19 +138,24 @@ pub fn run(args: Args) -> Result<()> {
             r.stop
         );
         if let Some(p) = &r.probabilistic {
-            println!(
+            outln!(
+                text,
                 "  probabilistic (holds with probability ≥ {}): violation ∈ [{:.6}, {:.6}] from \
                  {} samples of the undecided {:.4} of the box",
-                p.confidence, p.lower, p.upper, p.samples, p.undecided_volume
+                p.confidence,
+                p.lower,
+                p.upper,
+                p.samples,
+                p.undecided_volume
             );
         }
         if let Some(c) = &r.counterexample {
-            println!("  counterexample x = {:?}", c.inputs);
-            println!("                 y = {:?}", c.outputs);
+            outln!(text, "  counterexample x = {:?}", c.inputs);
+            outln!(text, "                 y = {:?}", c.outputs);
         }
     }
     if reports.len() > 1 {
-        println!("instance: {} ({:.2} s)", verdict.as_str(), seconds);
+        outln!(text, "instance: {} ({:.2} s)", verdict.as_str(), seconds);
     }
-    Ok(())
+    emit(&text)
 }

@@ -221,3 +221,27 @@ fn bad_input_exits_2_with_a_clear_message() {
         &["5 inputs but the network has 13"],
     );
 }
+
+#[test]
+fn check_puts_the_sampled_violation_beside_the_verifier() {
+    let v = json(&vigil(&["check", "--timeout", "0.5", "--samples", "20000", "--json"]));
+    let rows = v["properties"].as_array().unwrap();
+    let names: Vec<&str> = rows.iter().map(|r| r["property"].as_str().unwrap()).collect();
+    assert_eq!(names, ["p_forward", "p_left", "p_right"]);
+    for r in rows {
+        let sampled = r["sampled"]["violation"].as_f64().unwrap();
+        let (lo, hi) = (
+            r["verified"]["violation"]["lower"].as_f64().unwrap(),
+            r["verified"]["violation"]["upper"].as_f64().unwrap(),
+        );
+        assert!(lo <= sampled && sampled <= hi, "{r}");
+        // The untrained policy violates every property on a sizeable part of its box, so
+        // the counterexample search must find one.
+        assert!(sampled > 0.01, "{r}");
+        assert_eq!(r["verified"]["verdict"], "sat", "{r}");
+    }
+    fails_with(
+        &["check", "--confidence", "1.5"],
+        &["--confidence must lie strictly between 0 and 1"],
+    );
+}

@@ -1,0 +1,114 @@
+//! `vigil check`: the main job — for each property, the sampled violation (Algorithm 1 over
+//! the whole box) beside the verifier's answer: verdict, sound bounds and the hybrid
+//! probabilistic interval.
+
+use crate::output::{emit, emit_json, outln};
+use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
+use vigil_spec::ViolationEstimator;
+use vigil_verify::Options;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Policy network: .safetensors or .onnx.
+    #[arg(long, default_value = "examples/nav-policy.safetensors")]
+    model: PathBuf,
+    /// Properties: .vnnlib or .toml.
+    #[arg(long, default_value = "examples/properties/nav.toml")]
+    property: PathBuf,
+    /// Uniform samples per property for the estimate.
+    #[arg(long, default_value_t = 10_000)]
+    samples: usize,
+    /// Verifier budget per property, seconds.
+    #[arg(long, default_value_t = 5.0)]
+    timeout: f64,
+    /// Confidence of the sampled and hybrid intervals.
+    #[arg(long, default_value_t = 0.95)]
+    confidence: f64,
+    /// Seed of the sampling and the counterexample search.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if !(args.confidence > 0.0 && args.confidence < 1.0) {
+        bail!("--confidence must lie strictly between 0 and 1, got {}", args.confidence);
+    }
+    let net = vigil_nn::load(&args.model)?;
+    let properties = vigil_spec::load_properties(&args.property)?;
+    let mut estimator = ViolationEstimator::new(args.samples, args.seed).context("--samples")?;
+    let estimate = estimator
+        .estimate(&net, None, &properties)
+        .with_context(|| format!("{} against {}", args.property.display(), args.model.display()))?;
+    let options = Options {
+        timeout: args.timeout,
+        confidence: Some(args.confidence),
+        seed: args.seed,
+        ..Options::default()
+    };
+    let reports = vigil_verify::verify_all(&net, &properties, &options)?;
+
+    if args.json {
+        let rows: Vec<_> = estimate
+            .active
+            .iter()
+            .zip(&reports)
+            .map(|(e, r)| {
+                serde_json::json!({
+                    "property": e.name,
+                    "sampled": {"samples": e.samples, "violations": e.violations,
+                                "violation": e.violation, "interval": e.interval(args.confidence)},
+                    "verified": r,
+                })
+            })
+            .collect();
+        return emit_json(&serde_json::json!({
+            "model": args.model, "property_file": args.property,
+            "confidence": args.confidence, "properties": rows,
+        }));
+    }
+    let mut text = String::new();
+    let pct = args.confidence * 100.0;
+    outln!(text, "model    {} ({})", args.model.display(), net.shape_string());
+    outln!(text, "property {}", args.property.display());
+    outln!(
+        text,
+        "{:<14} {:>9} {:>20}  {:<8} {:>20} {:>20}",
+        "",
+        "sampled",
+        format!("{pct}% interval"),
+        "verdict",
+        "sound bounds",
+        format!("hybrid {pct}%")
+    );
+    for (e, r) in estimate.active.iter().zip(&reports) {
+        let (lo, hi) = e.interval(args.confidence);
+        let hybrid = r
+            .probabilistic
+            .as_ref()
+            .map_or("-".to_string(), |p| format!("[{:.4}, {:.4}]", p.lower, p.upper));
+        outln!(
+            text,
+            "{:<14} {:>9.4} {:>20}  {:<8} {:>20} {:>20}",
+            e.name,
+            e.violation,
+            format!("[{lo:.4}, {hi:.4}]"),
+            r.verdict.as_str(),
+            format!("[{:.4}, {:.4}]", r.violation.lower, r.violation.upper),
+            hybrid
+        );
+    }
+    outln!(text);
+    outln!(
+        text,
+        "sampled: {} uniform samples per property (Algorithm 1 over the whole box). verdict and \
+         sound bounds: the verifier within {} s per property; sat means a counterexample was found \
+         and re-checked. hybrid: sound where decided, sampled elsewhere (probabilistic).",
+        args.samples,
+        args.timeout
+    );
+    emit(&text)
+}
