@@ -30,14 +30,6 @@ impl Activation {
             Activation::Identity => v,
         }
     }
-
-    pub(crate) fn apply_slice(self, values: &mut [f32]) {
-        match self {
-            Activation::Relu => values.iter_mut().for_each(|v| *v = v.max(0.0)),
-            Activation::Tanh => values.iter_mut().for_each(|v| *v = v.tanh()),
-            Activation::Identity => {}
-        }
-    }
 }
 
 /// `y = activation(W x + b)`, with `W` stored `outputs × inputs` row-major (PyTorch's layout).
@@ -89,20 +81,34 @@ impl Dense {
     pub(crate) fn forward_rows(&self, x: &[f32], rows: usize, y: &mut [f32]) {
         debug_assert_eq!(x.len(), rows * self.inputs);
         debug_assert_eq!(y.len(), rows * self.outputs);
-        for row in y.chunks_exact_mut(self.outputs) {
-            row.copy_from_slice(&self.bias);
-        }
-        // y = bias + x · Wᵀ, with W stored outputs × inputs.
+        // y = x · Wᵀ, with W stored outputs × inputs; then bias and activation in one pass.
         matmul(
             rows,
             self.outputs,
             self.inputs,
             y,
-            true,
+            false,
             View::rows(x, self.inputs),
             View::transposed(&self.weight, self.inputs),
         );
-        self.activation.apply_slice(y);
+        let bias = self.bias.as_slice();
+        match self.activation {
+            Activation::Relu => {
+                for row in y.chunks_exact_mut(self.outputs) {
+                    row.iter_mut().zip(bias).for_each(|(v, b)| *v = (*v + b).max(0.0));
+                }
+            }
+            Activation::Tanh => {
+                for row in y.chunks_exact_mut(self.outputs) {
+                    row.iter_mut().zip(bias).for_each(|(v, b)| *v = (*v + b).tanh());
+                }
+            }
+            Activation::Identity => {
+                for row in y.chunks_exact_mut(self.outputs) {
+                    row.iter_mut().zip(bias).for_each(|(v, b)| *v += b);
+                }
+            }
+        }
     }
 }
 
