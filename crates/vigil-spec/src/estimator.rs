@@ -165,6 +165,12 @@ impl ViolationEstimator {
                     net.inputs()
                 )));
             }
+            if let Some(i) = s.iter().position(|v| !v.is_finite()) {
+                return Err(SpecError::Invalid(format!(
+                    "state value {i} is {}, expected a finite number",
+                    s[i]
+                )));
+            }
         }
         for p in properties {
             p.check_dims(net.inputs(), net.outputs())?;

@@ -187,6 +187,11 @@ fn bad_input_exits_2_with_a_clear_message() {
         &["estimate", "--model", model, "--property", prop, "--state", "0.5,0.5"],
         &["state has 2 values but the network has 13 inputs"],
     );
+    let nan_state = "1,1,1,1,1,NaN,1,1,1,1,1,0.5,0";
+    fails_with(
+        &["estimate", "--model", model, "--property", prop, "--state", nan_state],
+        &["state value 5 is NaN, expected a finite number"],
+    );
     fails_with(&["inspect", "--model", "missing.onnx"], &["missing.onnx"]);
 
     let garbage = temp_file("garbage.onnx", b"\x08\x07this is not protobuf\xff\xff");
