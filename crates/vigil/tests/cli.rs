@@ -1,47 +1,18 @@
 //! `vigil estimate` and `vigil inspect` end to end: results on the shipped example and the
 //! shared benchmark network, and exit code 2 with a clear message for every kind of bad input.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn shared_data() -> PathBuf {
-    let p = repo().join("../shared/data");
-    assert!(
-        p.is_dir(),
-        "shared test data not found at {} (shared/ must sit beside the repository)",
-        p.display()
-    );
-    p
-}
-
-fn vigil(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vigil")).args(args).current_dir(repo()).output().unwrap()
-}
-
-fn json(out: &Output) -> serde_json::Value {
-    assert!(out.status.success(), "vigil failed: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("stdout is one JSON document")
-}
+use common::{assert_fails, json, shared_data, temp_path, vigil};
+use std::path::PathBuf;
 
 /// Exit code 2, a message on stderr containing every needle, and no panic.
 fn fails_with(args: &[&str], needles: &[&str]) {
-    let out = vigil(args);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "args {args:?}: stderr {stderr}");
-    assert!(!stderr.contains("panicked"), "args {args:?} panicked: {stderr}");
-    for n in needles {
-        assert!(stderr.contains(n), "args {args:?}: expected {n:?} in: {stderr}");
-    }
+    assert_fails(args, &vigil(args), needles);
 }
 
 fn temp_file(name: &str, contents: &[u8]) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("vigil-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join(name);
+    let path = temp_path("cli", name);
     std::fs::write(&path, contents).unwrap();
     path
 }

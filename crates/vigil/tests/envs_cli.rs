@@ -1,23 +1,19 @@
 //! `vigil envs`, `vigil rollout`, `vigil render` end to end.
 
 use std::io::Cursor;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
+
+mod common;
+
+use common::{assert_fails, repo, temp_path, vigil_in};
 
 const TASKS: [&str; 5] =
     ["fixed-obs-t", "fixed-obs-nt", "dynamic-obs-t", "dynamic-obs-nt", "evaluation-nt"];
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 fn vigil(args: &[&str]) -> Output {
     // Run from a temporary directory so that built-in task names cannot come from files.
-    Command::new(env!("CARGO_BIN_EXE_vigil"))
-        .args(args)
-        .current_dir(std::env::temp_dir())
-        .output()
-        .unwrap()
+    vigil_in(&std::env::temp_dir(), args)
 }
 
 fn ok(out: &Output) -> String {
@@ -26,19 +22,7 @@ fn ok(out: &Output) -> String {
 }
 
 fn fails_with(args: &[&str], needles: &[&str]) {
-    let out = vigil(args);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "args {args:?}: stderr {stderr}");
-    assert!(!stderr.contains("panicked"), "args {args:?} panicked: {stderr}");
-    for n in needles {
-        assert!(stderr.contains(n), "args {args:?}: expected {n:?} in: {stderr}");
-    }
-}
-
-fn temp_path(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("vigil-envs-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    assert_fails(args, &vigil(args), needles);
 }
 
 #[test]
@@ -155,7 +139,7 @@ fn decode_png(path: &Path) -> (u32, u32, Vec<u8>) {
 
 #[test]
 fn render_writes_png_svg_and_gif() {
-    let png_path = temp_path("ep.png");
+    let png_path = temp_path("envs-cli", "ep.png");
     let args = |out: &Path| {
         vec![
             "render".to_string(),
@@ -183,14 +167,14 @@ fn render_writes_png_svg_and_gif() {
     pixels.iter().for_each(|&p| seen[p as usize] = true);
     assert!(seen.iter().filter(|s| **s).count() >= 6);
 
-    let svg_path = temp_path("ep.svg");
+    let svg_path = temp_path("envs-cli", "ep.svg");
     run(&svg_path);
     let svg = std::fs::read_to_string(&svg_path).unwrap();
     assert!(svg.starts_with("<?xml") && svg.trim_end().ends_with("</svg>"));
     assert!(svg.contains("<circle") && svg.contains("<line") && svg.contains("step 60"));
 
     // The GIF has one frame per step (61 with the start); played to the end it shows the PNG.
-    let gif_path = temp_path("ep.gif");
+    let gif_path = temp_path("envs-cli", "ep.gif");
     run(&gif_path);
     let file = std::fs::File::open(&gif_path).unwrap();
     let mut opts = gif::DecodeOptions::new();
@@ -217,7 +201,7 @@ fn render_writes_png_svg_and_gif() {
 #[test]
 fn render_highlights_an_active_property() {
     // A random walk in fixed-obs-nt soon comes close to something; find such a step.
-    let svg_path = temp_path("active.svg");
+    let svg_path = temp_path("envs-cli", "active.svg");
     let out = svg_path.to_str().unwrap();
     let render = |step: u32| {
         let s = step.to_string();
@@ -247,7 +231,7 @@ fn render_highlights_an_active_property() {
 #[test]
 fn render_with_a_model() {
     let model = repo().join("examples/nav-policy.safetensors");
-    let out = temp_path("model.png");
+    let out = temp_path("envs-cli", "model.png");
     ok(&vigil(&[
         "render",
         "--env",
@@ -283,13 +267,13 @@ fn unknown_tasks_and_bad_task_files_exit_2_naming_the_problem() {
         );
     }
     let text = vigil_env_task_text().replace("size = [0.5, 0.5]", "size = [-0.5, 0.5]");
-    let bad = temp_path("bad-size.toml");
+    let bad = temp_path("envs-cli", "bad-size.toml");
     std::fs::write(&bad, text).unwrap();
     fails_with(
         &["rollout", "--env", bad.to_str().unwrap()],
         &["bad-size.toml", "arena.boxes[2].size[0]", "positive"],
     );
-    let typo = temp_path("typo.toml");
+    let typo = temp_path("envs-cli", "typo.toml");
     std::fs::write(&typo, vigil_env_task_text().replace("max_steps = 500", "max_step = 500"))
         .unwrap();
     fails_with(&["envs", "--env", typo.to_str().unwrap()], &["typo.toml", "max_step"]);
@@ -303,7 +287,7 @@ fn unknown_tasks_and_bad_task_files_exit_2_naming_the_problem() {
 
 #[test]
 fn a_copied_task_file_runs() {
-    let path = temp_path("copy.toml");
+    let path = temp_path("envs-cli", "copy.toml");
     std::fs::write(&path, vigil_env_task_text().replace("max_steps = 500", "max_steps = 25"))
         .unwrap();
     let v =

@@ -2,30 +2,12 @@
 //! VNN-COMP result file, the probabilistic interval, and exit code 2 with a clear message for
 //! bad input.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn data() -> PathBuf {
-    let p = repo().join("../shared/data");
-    assert!(p.is_dir(), "shared test data not found at {}", p.display());
-    p
-}
+use common::{assert_fails, json, shared_data, vigil};
 
 fn path(rel: &str) -> String {
-    data().join(rel).display().to_string()
-}
-
-fn vigil(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vigil")).args(args).current_dir(repo()).output().unwrap()
-}
-
-fn json(out: &Output) -> serde_json::Value {
-    assert!(out.status.success(), "vigil failed: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("stdout is one JSON document")
+    shared_data().join(rel).display().to_string()
 }
 
 const NET_1_1: &str = "acasxu/onnx/ACASXU_run2a_1_1_batch_2000.onnx";
@@ -116,13 +98,7 @@ fn text_output_labels_bounds_and_estimates() {
 }
 
 fn fails_with(args: &[&str], needles: &[&str]) {
-    let out = vigil(args);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "args {args:?}: stderr {stderr}");
-    assert!(!stderr.contains("panicked"), "args {args:?} panicked: {stderr}");
-    for n in needles {
-        assert!(stderr.contains(n), "args {args:?}: expected {n:?} in: {stderr}");
-    }
+    assert_fails(args, &vigil(args), needles);
 }
 
 #[test]

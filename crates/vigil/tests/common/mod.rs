@@ -1,0 +1,53 @@
+//! What the command-line tests share: running the binary, reading its JSON, and checking that
+//! bad input fails cleanly.
+#![allow(dead_code)] // each test file uses a different part
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// `shared/data`, which sits beside the repository (also in CI).
+pub fn shared_data() -> PathBuf {
+    let p = repo().join("../shared/data");
+    assert!(
+        p.is_dir(),
+        "shared test data not found at {} (shared/ must sit beside the repository)",
+        p.display()
+    );
+    p
+}
+
+/// Runs `vigil` with `args` in `dir`.
+pub fn vigil_in(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vigil")).args(args).current_dir(dir).output().unwrap()
+}
+
+/// Runs `vigil` from the repository root (so `examples/...` paths resolve).
+pub fn vigil(args: &[&str]) -> Output {
+    vigil_in(&repo(), args)
+}
+
+pub fn json(out: &Output) -> serde_json::Value {
+    assert!(out.status.success(), "vigil failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("stdout is one JSON document")
+}
+
+/// Exit code 2, a message on stderr containing every needle, and no panic.
+pub fn assert_fails(args: &[&str], out: &Output, needles: &[&str]) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "args {args:?}: stderr {stderr}");
+    assert!(!stderr.contains("panicked"), "args {args:?} panicked: {stderr}");
+    for n in needles {
+        assert!(stderr.contains(n), "args {args:?}: expected {n:?} in: {stderr}");
+    }
+}
+
+/// A fresh path in a per-process temporary directory named after `tag`.
+pub fn temp_path(tag: &str, name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vigil-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
