@@ -69,10 +69,10 @@ fn forward_loops(net: &Network, x: &[f32], rows: usize, out: &mut [f32]) {
     for r in 0..rows {
         a[..13].copy_from_slice(&x[r * 13..(r + 1) * 13]);
         for layer in net.layers() {
-            for o in 0..layer.outputs {
-                let w = &layer.weight[o * layer.inputs..(o + 1) * layer.inputs];
+            let rows = layer.weight.chunks_exact(layer.inputs);
+            for ((y, w), bias) in b.iter_mut().zip(rows).zip(&layer.bias) {
                 let dot: f32 = w.iter().zip(&a[..layer.inputs]).map(|(w, v)| w * v).sum();
-                b[o] = layer.activation.apply(dot + layer.bias[o]);
+                *y = layer.activation.apply(dot + bias);
             }
             std::mem::swap(&mut a, &mut b);
         }
