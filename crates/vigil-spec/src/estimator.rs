@@ -62,7 +62,8 @@ impl Estimate {
 }
 
 /// Reusable estimator: owns its sample buffers, network workspace and random stream, so that
-/// calling it at every training step allocates nothing after the first call.
+/// [`ViolationEstimator::penalty`], called at every training step, allocates nothing after the
+/// first call.
 pub struct ViolationEstimator {
     samples: usize,
     rng: Xoshiro256PlusPlus,
@@ -121,6 +122,30 @@ impl Sampler<'_> {
     }
 }
 
+/// Errors unless the state and every property fit the network.
+fn check_inputs(
+    net: &Network,
+    state: Option<&[f32]>,
+    properties: &[Property],
+) -> Result<(), SpecError> {
+    if let Some(s) = state {
+        if s.len() != net.inputs() {
+            return Err(SpecError::Invalid(format!(
+                "the state has {} values but the network has {} inputs",
+                s.len(),
+                net.inputs()
+            )));
+        }
+        if let Some(i) = s.iter().position(|v| !v.is_finite()) {
+            return Err(SpecError::Invalid(format!(
+                "state value {i} is {}, expected a finite number",
+                s[i]
+            )));
+        }
+    }
+    properties.iter().try_for_each(|p| p.check_dims(net.inputs(), net.outputs()))
+}
+
 /// A well-mixed seed for chunk `chunk` of a call seeded with `base` (SplitMix64 finaliser).
 fn chunk_seed(base: u64, chunk: u64) -> u64 {
     let mut z = base ^ chunk.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
@@ -157,24 +182,7 @@ impl ViolationEstimator {
         state: Option<&[f32]>,
         properties: &[Property],
     ) -> Result<Estimate, SpecError> {
-        if let Some(s) = state {
-            if s.len() != net.inputs() {
-                return Err(SpecError::Invalid(format!(
-                    "the state has {} values but the network has {} inputs",
-                    s.len(),
-                    net.inputs()
-                )));
-            }
-            if let Some(i) = s.iter().position(|v| !v.is_finite()) {
-                return Err(SpecError::Invalid(format!(
-                    "state value {i} is {}, expected a finite number",
-                    s[i]
-                )));
-            }
-        }
-        for p in properties {
-            p.check_dims(net.inputs(), net.outputs())?;
-        }
+        check_inputs(net, state, properties)?;
         let mut active = Vec::new();
         for (index, property) in properties.iter().enumerate() {
             if state.is_some_and(|s| !property.input.contains(s)) {
@@ -197,6 +205,27 @@ impl ViolationEstimator {
             samples,
             violations,
             active,
+        })
+    }
+
+    /// The violation alone — the reward penalty of a training step — without building an
+    /// [`Estimate`]: the same number as `estimate(..).violation` for the same stream position.
+    pub fn penalty(
+        &mut self,
+        net: &Network,
+        state: &[f32],
+        properties: &[Property],
+    ) -> Result<f64, SpecError> {
+        check_inputs(net, Some(state), properties)?;
+        let (mut active, mut violations) = (0u64, 0u64);
+        for property in properties.iter().filter(|p| p.input.contains(state)) {
+            violations += self.count(net, property);
+            active += 1;
+        }
+        Ok(if active == 0 {
+            0.0
+        } else {
+            violations as f64 / (active * self.samples as u64) as f64
         })
     }
 

@@ -109,6 +109,14 @@ fn only_properties_containing_the_state_count() {
     let mean = (e.active[0].violation + e.active[1].violation) / 2.0;
     assert!((e.violation - mean).abs() < 1e-12);
 
+    // The training-loop form gives the same number from the same stream position.
+    let mut a = ViolationEstimator::new(5_000, 9).unwrap();
+    let mut b = ViolationEstimator::new(5_000, 9).unwrap();
+    for state in [[0.5f32, 0.5], [0.9, 0.1], [2.0, 2.0]] {
+        let full = a.estimate(&net, Some(&state), &props).unwrap().violation;
+        assert_eq!(b.penalty(&net, &state, &props).unwrap(), full);
+    }
+
     // Outside every box: violation 0 and no active property.
     let e = est.estimate(&net, Some(&[1.5, 0.5]), &props).unwrap();
     assert!(e.active.is_empty());
