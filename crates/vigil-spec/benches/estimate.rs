@@ -38,6 +38,19 @@ fn estimate(c: &mut Criterion) {
         });
     }
     group.finish();
+
+    // The training-loop call: the penalty at one state inside p_forward.
+    let mut state = [1.0f32; 13];
+    state[5] = 0.01;
+    state[11] = 0.5;
+    let mut group = c.benchmark_group("penalty at a state in p_forward");
+    for m in [100usize, 1_000] {
+        let mut est = ViolationEstimator::new(m, 0).unwrap();
+        group.bench_with_input(BenchmarkId::from_parameter(m), &m, |b, _| {
+            b.iter(|| black_box(est.penalty(&net, &state, &props).unwrap()))
+        });
+    }
+    group.finish();
 }
 
 criterion_group!(benches, estimate);
