@@ -111,7 +111,14 @@ fn acas_instance(net_name: &str, prop: &str, timeout: f64) -> (Verdict, f64, u64
     let net = vigil_nn::load(&root.join("onnx").join(format!("{net_name}.onnx"))).expect("network");
     let props = vigil_spec::load_properties(&root.join("vnnlib").join(format!("{prop}.vnnlib")))
         .expect("property");
-    let opts = Options { timeout, stop_at_decision: true, ..Options::default() };
+    let mut opts = Options { timeout, stop_at_decision: true, ..Options::default() };
+    // Overrides for experiments (not used by the documented commands).
+    if let Ok(v) = std::env::var("VB_ALPHA") {
+        opts.decision_alpha_iters = v.parse().expect("VB_ALPHA");
+    }
+    if std::env::var("VB_WIDEST").is_ok() {
+        opts.split = Split::Widest;
+    }
     let reports = verify_all(&net, &props, &opts).expect("verify");
     let secs = start.elapsed().as_secs_f64();
     let boxes: u64 = reports.iter().map(|r| r.boxes).sum();
@@ -248,8 +255,11 @@ fn nav(long: f64) -> String {
             ("interval bisection (ProVe)", Method::Interval, Split::Widest),
         ] {
             for budget in [1.5, long] {
-                let opts =
+                let mut opts =
                     Options { timeout: budget, gap: 0.0, method, split, ..Options::default() };
+                if let Ok(v) = std::env::var("VB_ALPHA") {
+                    opts.alpha_iters = v.parse().expect("VB_ALPHA");
+                }
                 let r = &verify_all(&net, &props, &opts).expect("verify")[0];
                 let v = &r.violation;
                 assert!(

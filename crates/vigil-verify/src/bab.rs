@@ -8,6 +8,7 @@
 
 use crate::attack::{uniform, Counterexample};
 use crate::bounds::{Method, RowBounds, Scratch};
+use crate::cover::refutes;
 use crate::problem::Problem;
 use crate::volume::frac_negative;
 use crate::{Options, Split};
@@ -108,11 +109,24 @@ impl Problem {
         s: &mut Scratch,
         rb: &mut RowBounds,
     ) -> Outcome {
-        self.bound_box(lo, hi, opts.method, opts.alpha_iters, s, rb);
+        let alpha =
+            if opts.stop_at_decision { opts.decision_alpha_iters } else { opts.alpha_iters };
+        self.bound_box(lo, hi, opts.method, alpha, s, rb);
         let f = lo.len();
         let fc = f + 1;
-        // Entirely safe: every disjunct has a row with lower bound > 0.
-        let safe = self.disjuncts.iter().all(|d| d.clone().any(|r| rb.lo[r] > 0.0));
+        // Entirely safe: every disjunct has a row with lower bound > 0, or its rows' lower
+        // functions are positive together (`crate::cover`).
+        let safe = self.disjuncts.iter().all(|d| {
+            d.clone().any(|r| rb.lo[r] > 0.0)
+                || (opts.method == Method::Linear && f > 0 && {
+                    let fns: Vec<&[f64]> = d
+                        .clone()
+                        .filter(|&r| rb.hi[r] > 0.0)
+                        .map(|r| &rb.lo_fn[r * fc..(r + 1) * fc])
+                        .collect();
+                    fns.len() >= 2 && refutes(&fns, f, &mut s.cover)
+                })
+        });
         if safe {
             return Outcome::Safe;
         }

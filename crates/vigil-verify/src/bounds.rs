@@ -97,6 +97,7 @@ pub(crate) struct Scratch {
     lo_a: Vec<f64>,
     zmax: Vec<f64>,
     unst: Vec<f64>,
+    pub(crate) cover: crate::cover::CoverScratch,
 }
 
 impl Problem {

@@ -36,6 +36,7 @@
 mod attack;
 mod bab;
 mod bounds;
+mod cover;
 mod problem;
 pub mod vnncomp;
 mod volume;
@@ -94,6 +95,11 @@ pub struct Options {
     pub split: Split,
     /// Rounds of ReLU-slope optimisation for rows the first back-substitution leaves open.
     pub alpha_iters: usize,
+    /// The same, used instead of `alpha_iters` when [`Options::stop_at_decision`] is set. A
+    /// decision needs every box proven, and tighter bounds on fewer boxes pay there (ACAS Xu
+    /// props 1–4: 221 s with one timeout → see BENCHMARKS-verify.md); volume runs gain more
+    /// from many cheap boxes (the nav slice's 1.5 s gap: 0.036 without, 0.115 with 2 rounds).
+    pub decision_alpha_iters: usize,
     /// Boxes popped per round (fixed, so results do not depend on the thread count).
     pub batch: usize,
     /// Stop when this many boxes are open (memory guard; 0 = no limit).
@@ -122,6 +128,7 @@ impl Default for Options {
             method: Method::Linear,
             split: Split::Influence,
             alpha_iters: 0,
+            decision_alpha_iters: 2,
             batch: 64,
             max_queue: 5_000_000,
             attack_samples: 1000,

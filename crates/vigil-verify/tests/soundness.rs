@@ -37,6 +37,7 @@ fn check_box(
     hidden: usize,
     depth: usize,
     method: Method,
+    decision: bool,
 ) -> Result<(), TestCaseError> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let outputs = 1 + (uniform(&mut rng) * 3.0) as usize;
@@ -57,7 +58,8 @@ fn check_box(
         Property::new("random", BoxRegion::new(lo, hi).unwrap(), random_region(outputs, &mut rng));
     let problem = Problem::new(&net, &prop).unwrap();
     let (rlo, rhi) = problem.root_box();
-    let opts = Options { method, ..Options::default() };
+    // VNN-COMP mode bounds with optimised ReLU slopes (`decision_alpha_iters`).
+    let opts = Options { method, stop_at_decision: decision, ..Options::default() };
     let cert = problem.certify(&rlo, &rhi, &opts);
     let n = 400;
     let (mut safe_hits, mut unsafe_hits) = (0usize, 0usize);
@@ -122,12 +124,17 @@ proptest! {
 
     #[test]
     fn certificates_never_contradict_samples(seed in any::<u64>(), inputs in 1usize..5, hidden in 2usize..10, depth in 1usize..4) {
-        check_box(seed, inputs, hidden, depth, Method::Linear)?;
+        check_box(seed, inputs, hidden, depth, Method::Linear, false)?;
+    }
+
+    #[test]
+    fn decision_mode_certificates_never_contradict_samples(seed in any::<u64>(), inputs in 1usize..5, hidden in 2usize..10, depth in 1usize..4) {
+        check_box(seed, inputs, hidden, depth, Method::Linear, true)?;
     }
 
     #[test]
     fn interval_certificates_never_contradict_samples(seed in any::<u64>(), inputs in 1usize..5, hidden in 2usize..10, depth in 1usize..3) {
-        check_box(seed, inputs, hidden, depth, Method::Interval)?;
+        check_box(seed, inputs, hidden, depth, Method::Interval, false)?;
     }
 }
 
@@ -151,6 +158,15 @@ fn whole_runs_bound_the_sampled_violation() {
                 ..Options::default()
             })
             .unwrap();
+        // The same problem in VNN-COMP mode (other bounds, other queue order).
+        let d = problem
+            .verify(&Options {
+                max_boxes: Some(3000),
+                timeout: 30.0,
+                stop_at_decision: true,
+                ..Options::default()
+            })
+            .unwrap();
         let (rlo, rhi) = problem.root_box();
         let n = 20_000u64;
         let mut k = 0u64;
@@ -165,9 +181,22 @@ fn whole_runs_bound_the_sampled_violation() {
         let (plo, phi) = vigil_spec::stats::clopper_pearson(k, n, 0.9999);
         let v = &r.violation;
         assert!(v.lower <= phi && plo <= v.upper, "seed {seed}: sampled [{plo}, {phi}] vs {v:?}");
-        if r.verdict == vigil_verify::Verdict::Unsat {
-            assert_eq!(k, 0, "seed {seed}: proven unsat but a sample is unsafe");
+        for r in [&r, &d] {
+            if r.verdict == vigil_verify::Verdict::Unsat {
+                assert_eq!(k, 0, "seed {seed}: proven unsat but a sample is unsafe");
+            }
+            if let Some(c) = &r.counterexample {
+                assert!(prop.unsafe_region.contains(&net.forward(&c.inputs).unwrap()));
+            }
         }
+        assert!(
+            r.verdict == d.verdict
+                || r.verdict == vigil_verify::Verdict::Unknown
+                || d.verdict == vigil_verify::Verdict::Unknown,
+            "seed {seed}: {:?} vs {:?} in VNN-COMP mode",
+            r.verdict,
+            d.verdict
+        );
         if let Some(c) = &r.counterexample {
             assert!(prop.input.contains(&c.inputs));
             assert!(prop.unsafe_region.contains(&net.forward(&c.inputs).unwrap()));
