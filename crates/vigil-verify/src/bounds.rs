@@ -98,6 +98,10 @@ pub(crate) struct Scratch {
     zmax: Vec<f64>,
     unst: Vec<f64>,
     pub(crate) cover: crate::cover::CoverScratch,
+    best_lo: Vec<f64>,
+    best_fn: Vec<f64>,
+    cur_fn: Vec<f64>,
+    cur_lo: Vec<f64>,
 }
 
 impl Problem {
@@ -249,9 +253,8 @@ impl Problem {
                         s.mag[j] += s.sym_m[c * p + j].abs() + s.sym_d[c * p + j].abs();
                     }
                 }
-                s.next_m.clear();
+                // Every entry is written below: no zeroing (it showed as 8% memset).
                 s.next_m.resize(fc * n, 0.0);
-                s.next_d.clear();
                 s.next_d.resize(fc * n, 0.0);
                 for i in 0..n {
                     let w = layer.row(i);
@@ -406,10 +409,16 @@ impl Problem {
                 }
             }
         }
-        let mut best_lo = vec![f64::NEG_INFINITY; rr];
-        let mut best_fn = vec![0.0; rr * (f + 1)];
-        let mut cur = vec![0.0; rr * (f + 1)];
-        let mut cur_lo = vec![0.0; rr];
+        let mut best_lo = std::mem::take(&mut s.best_lo);
+        let mut best_fn = std::mem::take(&mut s.best_fn);
+        let mut cur = std::mem::take(&mut s.cur_fn);
+        let mut cur_lo = std::mem::take(&mut s.cur_lo);
+        best_lo.clear();
+        best_lo.resize(rr, f64::NEG_INFINITY);
+        best_fn.clear();
+        best_fn.resize(rr * (f + 1), 0.0);
+        cur.resize(rr * (f + 1), 0.0);
+        cur_lo.resize(rr, 0.0);
         let mut lr = 0.5;
         for it in 0..=alpha_iters {
             let need_grad = it < alpha_iters;
@@ -458,6 +467,10 @@ impl Problem {
                 out.hi_fn[r * (f + 1) + c] = -best_fn[(m + r) * (f + 1) + c];
             }
         }
+        s.best_lo = best_lo;
+        s.best_fn = best_fn;
+        s.cur_fn = cur;
+        s.cur_lo = cur_lo;
     }
 
     /// One back-substitution pass for the spec rows with the current slopes. Writes each
@@ -571,7 +584,7 @@ impl Problem {
             }
             // Affine: const += Λ·b, Λ ← Λ W.
             let p = layer.cols;
-            s.lam_next.clear();
+            // dgemm with beta = 0 overwrites every entry: no zeroing needed.
             s.lam_next.resize(rr * p, 0.0);
             // Λ_next = Λ·W as one small GEMM (rr × n times n × p).
             // SAFETY: the slices hold rr·n, n·p and rr·p elements and the strides are their
