@@ -37,7 +37,9 @@ fn main() {
         "acas" => acas(flag("--results").map(PathBuf::from), flag("--only")),
         "nav" => nav(flag("--long").map(|s| s.parse().expect("--long SECONDS")).unwrap_or(60.0)),
         _ => {
-            eprintln!("usage: verify_bench acas [--out FILE] [--results DIR] | nav [--out FILE] [--long S]");
+            eprintln!(
+                "usage: verify_bench acas [--all] [--out FILE] [--results DIR] | nav [--out FILE] [--long S]"
+            );
             std::process::exit(2);
         }
     };

@@ -15,10 +15,12 @@
 //! ([`Problem`]); boxes are bounded by interval arithmetic, forward symbolic intervals and
 //! CROWN-style back-substitution with optimisable ReLU slopes (`bounds`), with rounding error
 //! bounded and added at every step; boxes are split in a priority queue by undecided volume
-//! (`bab`), in parallel with rayon and deterministically for a given box budget; the linear
-//! bounds of a box that is not decided as a whole still certify the part of it where they
-//! are conclusive (`volume`); counterexamples are searched by sampling and projected gradient
-//! descent (`attack`). With [`Options::confidence`] a hybrid, clearly probabilistic interval
+//! (`bab`), in parallel with rayon and deterministically for a given box budget (in VNN-COMP
+//! mode with [`Options::decision_alpha_iters`] rounds of slope optimisation; a disjunct is
+//! refuted on a box also when its rows' lower bounds are positive only together, `cover`);
+//! the linear bounds of a box that is not decided as a whole still certify the part of it
+//! where they are conclusive (`volume`); counterexamples are searched by sampling and
+//! projected gradient descent (`attack`). With [`Options::confidence`] a hybrid, clearly probabilistic interval
 //! is added: the sound decided volume plus a Clopper–Pearson interval for the undecided rest.
 //!
 //! ```no_run
