@@ -99,7 +99,7 @@ pub struct Options {
     pub alpha_iters: usize,
     /// The same, used instead of `alpha_iters` when [`Options::stop_at_decision`] is set. A
     /// decision needs every box proven, and tighter bounds on fewer boxes pay there (ACAS Xu
-    /// props 1–4: 221 s with one timeout → see BENCHMARKS-verify.md); volume runs gain more
+    /// props 1–4: 221 s with one timeout → see BENCHMARKS.md); volume runs gain more
     /// from many cheap boxes (the nav slice's 1.5 s gap: 0.036 without, 0.115 with 2 rounds).
     pub decision_alpha_iters: usize,
     /// Boxes popped per round (fixed, so results do not depend on the thread count).
@@ -312,7 +312,8 @@ impl Problem {
         confidence: f64,
         opts: &Options,
     ) -> Probabilistic {
-        let open_vol: f64 = run.open.iter().map(|n| n.vol).sum();
+        // fold from +0.0: an empty float `sum()` is -0.0, which would print as such.
+        let open_vol = run.open.iter().fold(0.0, |acc, n| acc + n.vol);
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x5EED_CAFE_F00D_D00D);
         let (mut k, mut n) = (0u64, 0u64);
         if !run.open.is_empty() && open_vol > 0.0 {
