@@ -33,9 +33,7 @@ fn shared_data() -> PathBuf {
 
 /// A fresh scratch directory for one test.
 fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("onnx_roundtrip")
-        .join(name);
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("onnx_roundtrip").join(name);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
@@ -46,16 +44,12 @@ fn scratch(name: &str) -> PathBuf {
 fn python_check(args: &[&str]) {
     let python = std::env::var("VIGIL_PYTHON").unwrap_or_else(|_| "python3".into());
     let script = manifest_dir().join("tests/onnx_check.py");
-    let out = Command::new(&python)
-        .arg(&script)
-        .args(args)
-        .output()
-        .unwrap_or_else(|e| {
-            panic!(
-                "cannot run `{python}` ({e}); this test needs python3 with onnxruntime, onnx and \
+    let out = Command::new(&python).arg(&script).args(args).output().unwrap_or_else(|e| {
+        panic!(
+            "cannot run `{python}` ({e}); this test needs python3 with onnxruntime, onnx and \
              numpy: pip install onnxruntime onnx numpy"
-            )
-        });
+        )
+    });
     assert!(
         out.status.success(),
         "{} {} failed ({}); it needs python3 with onnxruntime, onnx and numpy (pip install \
@@ -75,10 +69,7 @@ fn write_f32(path: &Path, values: &[f32]) {
 
 fn read_f32(path: &Path) -> Vec<f32> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    bytes
-        .chunks_exact(4)
-        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        .collect()
+    bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
 }
 
 /// Uniform in [lo, hi).
@@ -96,8 +87,7 @@ fn network(sizes: &[usize], hidden: Activation, normalized: bool, seed: u64) -> 
     let mut net = Network::random(sizes, hidden, Activation::Identity, init, seed);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x5eed);
     for (_, bias) in net.layers_mut() {
-        bias.iter_mut()
-            .for_each(|b| *b = uniform(&mut rng, -0.5, 0.5));
+        bias.iter_mut().for_each(|b| *b = uniform(&mut rng, -0.5, 0.5));
     }
     if !normalized {
         return net;
@@ -115,16 +105,9 @@ fn exported_networks() -> Vec<(&'static str, Network)> {
     let mut policy = network(&[13, 64, 64, 6], Activation::Relu, false, 1);
     policy.metadata = Metadata {
         input_names: (0..13).map(|i| format!("obs_{i}")).collect(),
-        output_names: [
-            "left",
-            "soft_left",
-            "forward",
-            "soft_right",
-            "right",
-            "stop",
-        ]
-        .map(String::from)
-        .to_vec(),
+        output_names: ["left", "soft_left", "forward", "soft_right", "right", "stop"]
+            .map(String::from)
+            .to_vec(),
         description: "13-64-64-6 navigation policy".into(),
     };
     // Tanh on the output layer too.
@@ -134,23 +117,11 @@ fn exported_networks() -> Vec<(&'static str, Network)> {
     let tanh_out = Network::with_normalization(layers, tanh_out.normalization().cloned()).unwrap();
     vec![
         ("policy_13_64_64_6", policy),
-        (
-            "policy_13_64_64_6_normalized",
-            network(&[13, 64, 64, 6], Activation::Relu, true, 2),
-        ),
-        (
-            "tanh_8_32_32_2",
-            network(&[8, 32, 32, 2], Activation::Tanh, false, 3),
-        ),
+        ("policy_13_64_64_6_normalized", network(&[13, 64, 64, 6], Activation::Relu, true, 2)),
+        ("tanh_8_32_32_2", network(&[8, 32, 32, 2], Activation::Tanh, false, 3)),
         ("tanh_output_normalized", tanh_out),
-        (
-            "linear_5_1",
-            network(&[5, 1], Activation::Identity, false, 6),
-        ),
-        (
-            "relu_deep_normalized",
-            network(&[5, 50, 50, 50, 50, 5], Activation::Relu, true, 7),
-        ),
+        ("linear_5_1", network(&[5, 1], Activation::Identity, false, 6)),
+        ("relu_deep_normalized", network(&[5, 50, 50, 50, 50, 5], Activation::Relu, true, 7)),
     ]
 }
 
@@ -161,11 +132,7 @@ fn random_rows(rng: &mut Xoshiro256PlusPlus, rows: usize, n: usize, lo: f32, hi:
 /// Largest |ours - theirs| over all rows; `ours` is vigil's single-input forward.
 fn max_diff(net: &Network, x: &[f32], theirs: &[f32], label: &str) -> f32 {
     let (n_in, n_out) = (net.inputs(), net.outputs());
-    assert_eq!(
-        theirs.len() * n_in,
-        x.len() * n_out,
-        "{label}: output size from onnxruntime"
-    );
+    assert_eq!(theirs.len() * n_in, x.len() * n_out, "{label}: output size from onnxruntime");
     let mut worst = 0f32;
     for (row, expected) in x.chunks_exact(n_in).zip(theirs.chunks_exact(n_out)) {
         let ours = net.forward(row).unwrap();
@@ -199,12 +166,7 @@ fn export_then_import_is_exact() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     names.sort();
-    assert!(
-        names
-            .iter()
-            .all(|n| n.ends_with(".onnx") && !n.starts_with('.')),
-        "{names:?}"
-    );
+    assert!(names.iter().all(|n| n.ends_with(".onnx") && !n.starts_with('.')), "{names:?}");
     assert_eq!(names.len(), exported_networks().len());
 }
 
@@ -229,11 +191,7 @@ fn onnxruntime_agrees_with_our_exports() {
         inputs.push(x);
     }
     let manifest_path = dir.join("manifest.json");
-    std::fs::write(
-        &manifest_path,
-        serde_json::json!({ "models": manifest }).to_string(),
-    )
-    .unwrap();
+    std::fs::write(&manifest_path, serde_json::json!({ "models": manifest }).to_string()).unwrap();
     python_check(&["eval", manifest_path.to_str().unwrap()]);
 
     let mut worst = 0f32;
@@ -241,10 +199,7 @@ fn onnxruntime_agrees_with_our_exports() {
         let theirs = read_f32(&dir.join(format!("{name}.y.f32")));
         let diff = max_diff(net, x, &theirs, name);
         eprintln!("{name}: max |vigil - onnxruntime| = {diff:.3e}");
-        assert!(
-            diff < TOLERANCE,
-            "{name}: max abs difference {diff} vs onnxruntime"
-        );
+        assert!(diff < TOLERANCE, "{name}: max abs difference {diff} vs onnxruntime");
         worst = worst.max(diff);
     }
     eprintln!("vigil exports vs onnxruntime: max abs difference {worst:.3e}");
@@ -265,12 +220,7 @@ fn acasxu_networks_match_onnxruntime() {
         .filter(|p| p.extension().is_some_and(|x| x == "onnx"))
         .collect();
     models.sort();
-    assert_eq!(
-        models.len(),
-        45,
-        "expected the 45 ACAS Xu networks in {}",
-        onnx_dir.display()
-    );
+    assert_eq!(models.len(), 45, "expected the 45 ACAS Xu networks in {}", onnx_dir.display());
     let nav = data.join("nav/random-13-64-64-6.onnx");
     models.push(nav.clone());
 
@@ -285,17 +235,12 @@ fn acasxu_networks_match_onnxruntime() {
         if is_nav {
             assert_eq!(net.shape_string(), "13 -> 64 -> 64 -> 6");
         } else {
-            assert_eq!(
-                net.shape_string(),
-                "5 -> 50 -> 50 -> 50 -> 50 -> 50 -> 50 -> 5"
-            );
+            assert_eq!(net.shape_string(), "5 -> 50 -> 50 -> 50 -> 50 -> 50 -> 50 -> 5");
             let acts: Vec<Activation> = net.layers().iter().map(|l| l.activation).collect();
             assert_eq!(acts[..6], [Activation::Relu; 6]);
             assert_eq!(acts[6], Activation::Identity);
             // MATLAB's input `Sub` of a zero mean image becomes a normalisation.
-            let norm = net
-                .normalization()
-                .expect("the Sub becomes a normalisation");
+            let norm = net.normalization().expect("the Sub becomes a normalisation");
             assert_eq!(norm.std, vec![1.0; 5]);
         }
         let x: Vec<f32> = if is_nav {
@@ -308,11 +253,7 @@ fn acasxu_networks_match_onnxruntime() {
         };
         let input = dir.join(format!("{i}.x.f32"));
         write_f32(&input, &x);
-        let row_shape: Vec<usize> = if is_nav {
-            vec![1, 13]
-        } else {
-            vec![1, 1, 1, 5]
-        };
+        let row_shape: Vec<usize> = if is_nav { vec![1, 13] } else { vec![1, 1, 1, 5] };
         manifest.push(serde_json::json!({
             "model": model, "input": input, "rows": rows,
             "output": dir.join(format!("{i}.y.f32")), "row_shape": row_shape, "check": false,
@@ -320,21 +261,14 @@ fn acasxu_networks_match_onnxruntime() {
         cases.push((model.clone(), net, x, dir.join(format!("{i}.y.f32"))));
     }
     let manifest_path = dir.join("manifest.json");
-    std::fs::write(
-        &manifest_path,
-        serde_json::json!({ "models": manifest }).to_string(),
-    )
-    .unwrap();
+    std::fs::write(&manifest_path, serde_json::json!({ "models": manifest }).to_string()).unwrap();
     python_check(&["eval", manifest_path.to_str().unwrap()]);
 
     let (mut worst_acas, mut worst_model) = (0f32, String::new());
     for (model, net, x, output) in &cases {
         let label = model.file_name().unwrap().to_string_lossy().into_owned();
         let diff = max_diff(net, x, &read_f32(output), &label);
-        assert!(
-            diff < TOLERANCE,
-            "{label}: max abs difference {diff} vs onnxruntime"
-        );
+        assert!(diff < TOLERANCE, "{label}: max abs difference {diff} vs onnxruntime");
         if model == &nav {
             eprintln!("{label}: max |vigil - onnxruntime| = {diff:.3e} over {rows} inputs");
         } else if diff > worst_acas {
@@ -371,24 +305,13 @@ fn hand_built_models_match_onnxruntime() {
             continue;
         }
         let net = result.unwrap_or_else(|e| panic!("{name}: {e}"));
-        assert_eq!(
-            net.inputs() as u64,
-            entry["inputs"].as_u64().unwrap(),
-            "{name}"
-        );
-        assert_eq!(
-            net.outputs() as u64,
-            entry["outputs"].as_u64().unwrap(),
-            "{name}"
-        );
+        assert_eq!(net.inputs() as u64, entry["inputs"].as_u64().unwrap(), "{name}");
+        assert_eq!(net.outputs() as u64, entry["outputs"].as_u64().unwrap(), "{name}");
         let x = read_f32(Path::new(entry["input"].as_str().unwrap()));
         let y = read_f32(Path::new(entry["output"].as_str().unwrap()));
         let diff = max_diff(&net, &x, &y, name);
         eprintln!("{name}: max |vigil - onnxruntime| = {diff:.3e}");
-        assert!(
-            diff < TOLERANCE,
-            "{name}: max abs difference {diff} vs onnxruntime"
-        );
+        assert!(diff < TOLERANCE, "{name}: max abs difference {diff} vs onnxruntime");
         // What vigil re-exports computes the same function.
         let again = onnx::from_bytes(&onnx::to_bytes(&net), model).unwrap();
         assert_eq!(again, net, "{name}: re-export");
@@ -436,10 +359,7 @@ mod pb {
 /// `x [N, 2] -> MatMul(W [2, 2]) -> <op> -> y`, encoded field by field.
 fn hand_encoded_model(op: &str, node_name: &str) -> Vec<u8> {
     use pb::*;
-    let weight: Vec<u8> = [1.0f32, -2.0, 3.0, 0.5]
-        .iter()
-        .flat_map(|v| v.to_le_bytes())
-        .collect();
+    let weight: Vec<u8> = [1.0f32, -2.0, 3.0, 0.5].iter().flat_map(|v| v.to_le_bytes()).collect();
     // TensorProto: dims = 1, data_type = 2, name = 8, raw_data = 9
     let tensor = msg(
         5,
@@ -450,41 +370,16 @@ fn hand_encoded_model(op: &str, node_name: &str) -> Vec<u8> {
         }],
     );
     // NodeProto: input = 1, output = 2, name = 3, op_type = 4
-    let matmul = msg(
-        1,
-        &[
-            str(1, "x"),
-            str(1, "W"),
-            str(2, "h"),
-            str(3, "mm"),
-            str(4, "MatMul"),
-        ],
-    );
-    let second = msg(
-        1,
-        &[str(1, "h"), str(2, "y"), str(3, node_name), str(4, op)],
-    );
+    let matmul = msg(1, &[str(1, "x"), str(1, "W"), str(2, "h"), str(3, "mm"), str(4, "MatMul")]);
+    let second = msg(1, &[str(1, "h"), str(2, "y"), str(3, node_name), str(4, op)]);
     // ValueInfoProto: name = 1, type = 2 { tensor_type = 1 { elem_type = 1, shape = 2 {
     // dim = 1 { dim_value = 1 | dim_param = 2 } } } }
     let value = |field, name: &str| {
         let shape = msg(2, &[msg(1, &[str(2, "N")]), msg(1, &[num(1, 2)])]);
-        msg(
-            field,
-            &[str(1, name), msg(2, &[msg(1, &[num(1, 1), shape])])],
-        )
+        msg(field, &[str(1, name), msg(2, &[msg(1, &[num(1, 1), shape])])])
     };
     // GraphProto: node = 1, name = 2, initializer = 5, input = 11, output = 12
-    let graph = msg(
-        7,
-        &[
-            matmul,
-            second,
-            str(2, "g"),
-            tensor,
-            value(11, "x"),
-            value(12, "y"),
-        ],
-    );
+    let graph = msg(7, &[matmul, second, str(2, "g"), tensor, value(11, "x"), value(12, "y")]);
     // ModelProto: ir_version = 1, graph = 7, opset_import = 8 { version = 2 }
     [num(1, 7), graph, msg(8, &[num(2, 13)])].concat()
 }
@@ -513,11 +408,7 @@ fn errors_name_the_problem() {
     let garbage = b"definitely not a protobuf \xff\xff\xff";
     let err = onnx::from_bytes(garbage, Path::new("garbage.onnx")).unwrap_err();
     assert!(matches!(err, NnError::Format { .. }), "{err}");
-    assert!(
-        err.to_string()
-            .starts_with("garbage.onnx: not an ONNX model"),
-        "{err}"
-    );
+    assert!(err.to_string().starts_with("garbage.onnx: not an ONNX model"), "{err}");
 
     let missing = scratch("errors").join("no_such_model.onnx");
     let err = onnx::load(&missing).unwrap_err();
@@ -535,11 +426,7 @@ fn corrupt_bytes_never_panic() {
     small.metadata.input_names = vec!["a".into(), "b".into(), "c".into()];
     let acas =
         std::fs::read(shared_data().join("acasxu/onnx/ACASXU_run2a_1_1_batch_2000.onnx")).unwrap();
-    let bases = [
-        onnx::to_bytes(&small),
-        hand_encoded_model("Relu", "r"),
-        acas,
-    ];
+    let bases = [onnx::to_bytes(&small), hand_encoded_model("Relu", "r"), acas];
     let (mut ok, mut err) = (0usize, 0usize);
     let mut check = |bytes: &[u8]| match onnx::from_bytes(bytes, Path::new("fuzz.onnx")) {
         Ok(net) => {

@@ -37,10 +37,7 @@ fn acas(k: usize) -> Vec<Property> {
 }
 
 fn nav_files() -> Vec<PathBuf> {
-    vec![
-        data().join("nav/p_forward.vnnlib"),
-        data().join("nav/p_forward_slice5.vnnlib"),
-    ]
+    vec![data().join("nav/p_forward.vnnlib"), data().join("nav/p_forward_slice5.vnnlib")]
 }
 
 fn row(n: usize, entries: &[(usize, f64)], rhs: f64) -> Halfspace {
@@ -68,12 +65,7 @@ fn row_set(c: &Conjunction) -> Vec<(Vec<u64>, u64)> {
 
 fn vnn_err(text: &str) -> (usize, usize, String) {
     match vnnlib::parse(text, Path::new("t.vnnlib")) {
-        Err(SpecError::Parse {
-            line,
-            column,
-            message,
-            path,
-        }) => {
+        Err(SpecError::Parse { line, column, message, path }) => {
             assert_eq!(path, Path::new("t.vnnlib"));
             (line, column, message)
         }
@@ -114,25 +106,17 @@ fn acas_prop_1_box_and_row() {
     assert_eq!(p.input.lo, vec![0.6, -0.5, -0.5, 0.45, -0.5]);
     assert_eq!(p.input.hi, vec![0.679857769, 0.5, 0.5, 0.5, -0.45]);
     assert_eq!(p.unsafe_region.disjuncts.len(), 1);
-    assert_eq!(
-        p.unsafe_region.disjuncts[0].rows,
-        vec![row(5, &[(0, -1.0)], -3.991125645861615)]
-    );
+    assert_eq!(p.unsafe_region.disjuncts[0].rows, vec![row(5, &[(0, -1.0)], -3.991125645861615)]);
 }
 
 #[test]
 fn acas_prop_3_is_coc_minimal() {
     // (assert (<= Y_0 Y_j)) for j = 1..4: y0 - yj <= 0, in the file's order.
     let p = &acas(3)[0];
-    let expected: Vec<Halfspace> = (1..5)
-        .map(|j| row(5, &[(0, 1.0), (j, -1.0)], 0.0))
-        .collect();
+    let expected: Vec<Halfspace> = (1..5).map(|j| row(5, &[(0, 1.0), (j, -1.0)], 0.0)).collect();
     assert_eq!(p.unsafe_region.disjuncts.len(), 1);
     assert_eq!(p.unsafe_region.disjuncts[0].rows, expected);
-    assert_eq!(
-        p.input.lo,
-        vec![-0.303531156, -0.009549297, 0.493380324, 0.3, 0.3]
-    );
+    assert_eq!(p.input.lo, vec![-0.303531156, -0.009549297, 0.493380324, 0.3, 0.3]);
     assert_eq!(p.input.hi, vec![-0.298552812, 0.009549297, 0.5, 0.5, 0.5]);
     // The output (0, 1, 1, 1, 1) has COC minimal: unsafe; (1, 0, 1, 1, 1) does not.
     assert!(p.unsafe_region.contains(&[0.0, 1.0, 1.0, 1.0, 1.0]));
@@ -152,28 +136,13 @@ fn acas_prop_6_gives_two_boxes() {
     let props = acas(6);
     assert_eq!(props[0].name, "prop_6#0");
     assert_eq!(props[1].name, "prop_6#1");
-    assert_eq!(
-        props[0].input.lo,
-        vec![-0.129289109, 0.11140846, -0.499999896, -0.5, -0.5]
-    );
-    assert_eq!(
-        props[0].input.hi,
-        vec![0.700434925, 0.499999896, -0.499204121, 0.5, 0.5]
-    );
-    assert_eq!(
-        props[1].input.lo,
-        vec![-0.129289109, -0.499999896, -0.499999896, -0.5, -0.5]
-    );
-    assert_eq!(
-        props[1].input.hi,
-        vec![0.700434925, -0.11140846, -0.499204121, 0.5, 0.5]
-    );
+    assert_eq!(props[0].input.lo, vec![-0.129289109, 0.11140846, -0.499999896, -0.5, -0.5]);
+    assert_eq!(props[0].input.hi, vec![0.700434925, 0.499999896, -0.499204121, 0.5, 0.5]);
+    assert_eq!(props[1].input.lo, vec![-0.129289109, -0.499999896, -0.499999896, -0.5, -0.5]);
+    assert_eq!(props[1].input.hi, vec![0.700434925, -0.11140846, -0.499204121, 0.5, 0.5]);
     // Both boxes share the output disjunction "COC is not minimal": (<= Y_j Y_0), j = 1..4.
-    let expected: Vec<Conjunction> = (1..5)
-        .map(|j| Conjunction {
-            rows: vec![row(5, &[(j, 1.0), (0, -1.0)], 0.0)],
-        })
-        .collect();
+    let expected: Vec<Conjunction> =
+        (1..5).map(|j| Conjunction { rows: vec![row(5, &[(j, 1.0), (0, -1.0)], 0.0)] }).collect();
     for p in &props {
         assert_eq!(p.unsafe_region.disjuncts, expected);
     }
@@ -182,14 +151,8 @@ fn acas_prop_6_gives_two_boxes() {
 #[test]
 fn acas_output_disjunctions() {
     // prop_k -> (number of disjuncts, rows per disjunct), read off the files.
-    for (k, disjuncts, rows) in [
-        (2, 1, 4),
-        (5, 4, 1),
-        (7, 2, 3),
-        (8, 3, 2),
-        (9, 4, 1),
-        (10, 4, 1),
-    ] {
+    for (k, disjuncts, rows) in [(2, 1, 4), (5, 4, 1), (7, 2, 3), (8, 3, 2), (9, 4, 1), (10, 4, 1)]
+    {
         let p = &acas(k)[0];
         assert_eq!(p.unsafe_region.disjuncts.len(), disjuncts, "prop_{k}");
         for c in &p.unsafe_region.disjuncts {
@@ -198,9 +161,7 @@ fn acas_output_disjunctions() {
     }
     // prop_7: (and (<= Y_4 Y_0) (<= Y_4 Y_1) (<= Y_4 Y_2)) is the second disjunct.
     let p = &acas(7)[0];
-    let expected: Vec<Halfspace> = (0..3)
-        .map(|j| row(5, &[(4, 1.0), (j, -1.0)], 0.0))
-        .collect();
+    let expected: Vec<Halfspace> = (0..3).map(|j| row(5, &[(4, 1.0), (j, -1.0)], 0.0)).collect();
     assert_eq!(p.unsafe_region.disjuncts[1].rows, expected);
 }
 
@@ -213,10 +174,7 @@ fn nav_files_are_argmax_forward() {
         let p = &props[0];
         p.check_dims(13, 6).unwrap();
         assert_eq!(p.unsafe_region.disjuncts.len(), 1);
-        assert_eq!(
-            row_set(&p.unsafe_region.disjuncts[0]),
-            row_set(&argmax.disjuncts[0])
-        );
+        assert_eq!(row_set(&p.unsafe_region.disjuncts[0]), row_set(&argmax.disjuncts[0]));
         assert_eq!((p.input.lo[5], p.input.hi[5]), (0.0, 0.05));
         assert_eq!((p.input.lo[11], p.input.hi[11]), (-1.0, 1.0));
     }
@@ -271,13 +229,9 @@ fn vnnlib_round_trip_awkward_numbers_and_rows() {
     let several = OutputRegion::new(
         n,
         vec![
-            Conjunction {
-                rows: rows[..3].to_vec(),
-            },
+            Conjunction { rows: rows[..3].to_vec() },
             Conjunction { rows: vec![] },
-            Conjunction {
-                rows: rows[3..].to_vec(),
-            },
+            Conjunction { rows: rows[3..].to_vec() },
         ],
     )
     .unwrap();
@@ -307,27 +261,16 @@ fn writer_uses_readable_rows() {
     let p = &acas(7)[0];
     let text = vnnlib::write(p);
     assert!(text.contains("(assert (or\n"));
-    assert!(
-        text.contains("    (and (<= Y_3 Y_0) (<= Y_3 Y_1) (<= Y_3 Y_2))\n"),
-        "{text}"
-    );
+    assert!(text.contains("    (and (<= Y_3 Y_0) (<= Y_3 Y_1) (<= Y_3 Y_2))\n"), "{text}");
     assert!(text.contains("(declare-const X_4 Real)\n"));
     assert!(text.contains("(assert (>= X_0 -0.328422877))\n"));
     let text = vnnlib::write(&acas(1)[0]);
-    assert!(
-        text.contains("(assert (>= Y_0 3.991125645861615))\n"),
-        "{text}"
-    );
+    assert!(text.contains("(assert (>= Y_0 3.991125645861615))\n"), "{text}");
     let general = Property::new(
         "g",
         BoxRegion::new(vec![0.0], vec![1.0]).unwrap(),
-        OutputRegion::new(
-            2,
-            vec![Conjunction {
-                rows: vec![row(2, &[(0, 2.0), (1, -0.5)], 1.0)],
-            }],
-        )
-        .unwrap(),
+        OutputRegion::new(2, vec![Conjunction { rows: vec![row(2, &[(0, 2.0), (1, -0.5)], 1.0)] }])
+            .unwrap(),
     );
     assert!(vnnlib::write(&general).contains("(assert (<= (+ (* 2.0 Y_0) (* -0.5 Y_1)) 1.0))"));
 }
@@ -378,10 +321,7 @@ fn input_bounds_on_either_side_and_scaled() {
 #[test]
 fn no_output_atoms_means_everything_unsafe() {
     let p = &vnn_ok(&format!("{HEADER}{BOX}"))[0];
-    assert_eq!(
-        p.unsafe_region.disjuncts,
-        vec![Conjunction { rows: vec![] }]
-    );
+    assert_eq!(p.unsafe_region.disjuncts, vec![Conjunction { rows: vec![] }]);
     assert!(p.unsafe_region.contains(&[5.0, -3.0, 0.0]));
     assert_eq!(p.unsafe_region.outputs, 3);
 }
@@ -418,9 +358,7 @@ fn errors_name_line_and_column() {
     let (l, c, m) = vnn_err("(declare-const X_0 Real))\n");
     assert_eq!((l, c), (1, 25), "{m}");
     // Unknown operator inside a formula.
-    let (l, c, m) = vnn_err(&format!(
-        "{HEADER}{BOX}(assert (and (<= Y_0 1) (foo Y_1 2)))"
-    ));
+    let (l, c, m) = vnn_err(&format!("{HEADER}{BOX}(assert (and (<= Y_0 1) (foo Y_1 2)))"));
     assert_eq!((l, c), (10, 26), "{m}");
     assert!(m.contains("`foo`"), "{m}");
     // Unknown operator inside a term.
@@ -464,9 +402,7 @@ fn errors_name_line_and_column() {
 #[test]
 fn semantic_errors_name_the_place() {
     // Mixing inputs and outputs: reported at the comparison.
-    let (l, c, m) = vnn_err(&format!(
-        "{HEADER}{BOX}(assert (or (<= Y_0 1)\n  (<= X_0 Y_0)))"
-    ));
+    let (l, c, m) = vnn_err(&format!("{HEADER}{BOX}(assert (or (<= Y_0 1)\n  (<= X_0 Y_0)))"));
     assert_eq!((l, c), (11, 3), "{m}");
     assert!(m.contains("mixes inputs"), "{m}");
     // Two inputs in one comparison.
@@ -478,9 +414,8 @@ fn semantic_errors_name_the_place() {
     assert_eq!((l, c), (10, 14), "{m}");
     assert!(m.contains("constant factors"), "{m}");
     // An input without an upper bound: reported at its declaration, naming it.
-    let (l, c, m) = vnn_err(&format!(
-        "{HEADER}(assert (>= X_0 0)) (assert (<= X_0 1)) (assert (>= X_1 0))"
-    ));
+    let (l, c, m) =
+        vnn_err(&format!("{HEADER}(assert (>= X_0 0)) (assert (<= X_0 1)) (assert (>= X_1 0))"));
     assert_eq!((l, c), (2, 16), "{m}");
     assert!(m.contains("`X_1` has no upper bound"), "{m}");
     let (_, _, m) = vnn_err(&format!("{HEADER}(assert (>= X_0 0)) (assert (<= X_0 1))"));
@@ -523,11 +458,7 @@ fn deep_nesting_is_an_error_not_a_crash() {
     let text = format!("{HEADER}{BOX}(assert {}", "(".repeat(100_000));
     let (_, _, m) = vnn_err(&text);
     assert!(m.contains("nesting"), "{m}");
-    let text = format!(
-        "{HEADER}{BOX}(assert (<= Y_0 {}1{}))",
-        "(- ".repeat(150),
-        ")".repeat(150)
-    );
+    let text = format!("{HEADER}{BOX}(assert (<= Y_0 {}1{}))", "(- ".repeat(150), ")".repeat(150));
     assert_eq!(vnn_ok(&text)[0].unsafe_region.disjuncts[0].rows[0].rhs, 1.0);
 }
 
@@ -588,12 +519,7 @@ fn random_mutations_never_panic() {
 
 fn toml_err(text: &str) -> (usize, usize, String) {
     match toml_format::parse(text, Path::new("t.toml")) {
-        Err(SpecError::Parse {
-            line,
-            column,
-            message,
-            ..
-        }) => (line, column, message),
+        Err(SpecError::Parse { line, column, message, .. }) => (line, column, message),
         Err(other) => panic!("expected a parse error, got {other}"),
         Ok(p) => panic!("expected an error, got {p:?}"),
     }
@@ -618,11 +544,7 @@ fn nav_expected() -> Vec<Property> {
             OutputRegion::argmax_in(6, unsafe_set).unwrap(),
         )
     };
-    vec![
-        build("p_forward", 5, &[4]),
-        build("p_left", 3, &[0, 1]),
-        build("p_right", 7, &[2, 3]),
-    ]
+    vec![build("p_forward", 5, &[4]), build("p_left", 3, &[0, 1]), build("p_right", 7, &[2, 3])]
 }
 
 #[test]
@@ -647,12 +569,7 @@ fn example_vnnlib_files_match_the_toml() {
         if bless {
             std::fs::write(&path, &text).unwrap();
         }
-        assert_eq!(
-            read(&path),
-            text,
-            "{} is stale: rerun with VIGIL_BLESS=1",
-            path.display()
-        );
+        assert_eq!(read(&path), text, "{} is stale: rerun with VIGIL_BLESS=1", path.display());
         assert_eq!(parse_file(&path), vec![p]);
     }
 }
@@ -662,11 +579,7 @@ fn toml_round_trip() {
     let mut all: Vec<Property> = (1..=10).flat_map(acas).collect();
     all.extend(nav_toml());
     let input = BoxRegion::new(vec![-1e-300, 0.1 + 0.2], vec![5e-324, 1e300]).unwrap();
-    all.push(Property::new(
-        "near",
-        input.clone(),
-        OutputRegion::near(&[0.1, -0.7], 0.05).unwrap(),
-    ));
+    all.push(Property::new("near", input.clone(), OutputRegion::near(&[0.1, -0.7], 0.05).unwrap()));
     all.push(Property::new(
         "everything \"quoted\"\\",
         input.clone(),
@@ -674,9 +587,7 @@ fn toml_round_trip() {
             2,
             vec![
                 Conjunction { rows: vec![] },
-                Conjunction {
-                    rows: vec![row(2, &[(0, 1.0)], 1.0)],
-                },
+                Conjunction { rows: vec![row(2, &[(0, 1.0)], 1.0)] },
             ],
         )
         .unwrap(),
@@ -684,11 +595,7 @@ fn toml_round_trip() {
     // A region that looks like argmax_in at first glance but has one row changed.
     let mut almost = OutputRegion::argmax_is(3, 1).unwrap();
     almost.disjuncts[0].rows[1].rhs = 0.25;
-    all.push(Property::new(
-        "almost",
-        BoxRegion::new(vec![0.0], vec![1.0]).unwrap(),
-        almost,
-    ));
+    all.push(Property::new("almost", BoxRegion::new(vec![0.0], vec![1.0]).unwrap(), almost));
     let text = toml_format::to_string(&all);
     let back =
         toml_format::parse(&text, Path::new("all.toml")).unwrap_or_else(|e| panic!("{e}\n{text}"));
@@ -696,10 +603,7 @@ fn toml_round_trip() {
     // The arg-max regions use the short forms, the others the general one.
     let nav_text = toml_format::to_string(&nav_toml());
     assert!(nav_text.contains("unsafe.argmax = 4\n"), "{nav_text}");
-    assert!(
-        nav_text.contains("unsafe.argmax_in = [0, 1]\n"),
-        "{nav_text}"
-    );
+    assert!(nav_text.contains("unsafe.argmax_in = [0, 1]\n"), "{nav_text}");
     assert!(!nav_text.contains("unsafe.any"));
     assert!(toml_format::to_string(&acas(1)).contains("[[property.unsafe.any]]"));
 }
@@ -724,16 +628,10 @@ unsafe.any = [ { rows = [ { coeffs = [1.0, -1.0, 0.0], rhs = 0.0 } ] }, { rows =
 "#;
     let props = toml_format::parse(text, Path::new("t.toml")).unwrap();
     assert_eq!(props[0].input.lo, vec![0.0, -1.0]);
-    assert_eq!(
-        props[0].unsafe_region,
-        OutputRegion::near(&[0.0, 0.5], 0.1).unwrap()
-    );
+    assert_eq!(props[0].unsafe_region, OutputRegion::near(&[0.0, 0.5], 0.1).unwrap());
     assert_eq!(props[1].input.hi, vec![1.0, 2.0]);
     assert_eq!(props[1].unsafe_region.disjuncts.len(), 2);
-    assert_eq!(
-        props[1].unsafe_region.disjuncts[0].rows,
-        vec![row(3, &[(0, 1.0), (1, -1.0)], 0.0)]
-    );
+    assert_eq!(props[1].unsafe_region.disjuncts[0].rows, vec![row(3, &[(0, 1.0), (1, -1.0)], 0.0)]);
 }
 
 const P_LEFT_HEAD: &str = "# comment\n[[property]]\nname = \"p_left\"\ninputs = 13\noutputs = 6\n";
