@@ -50,7 +50,8 @@ pub struct RolloutArgs {
     /// Use the task's continuous-action variant ((v, ω) in [−1, 1]²).
     #[arg(long)]
     continuous: bool,
-    #[arg(long, default_value_t = 10)]
+    /// Episodes to run (at least 1).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
     episodes: u64,
     /// Episode k is reset with seed S + k (so `vigil render --seed S+k` draws it).
     #[arg(long, default_value_t = 0)]
@@ -361,7 +362,7 @@ pub fn rollout(args: RolloutArgs) -> Result<()> {
     }
     let secs = start.elapsed().as_secs_f64();
     let sps = if secs > 0.0 { steps as f64 / secs } else { 0.0 };
-    let n = results.len().max(1) as f64;
+    let n = results.len() as f64;
     let mean = |f: &dyn Fn(&EpisodeResult) -> f64| results.iter().map(f).sum::<f64>() / n;
     if args.json {
         let episodes: Vec<_> = results

@@ -55,6 +55,9 @@ pub fn run(args: Args) -> Result<()> {
     if args.timeout.is_nan() || args.timeout <= 0.0 {
         bail!("--timeout must be positive, got {}", args.timeout);
     }
+    if args.confidence.is_some() && args.samples == 0 {
+        bail!("--confidence needs --samples of at least 1");
+    }
     let start = Instant::now();
     let net = vigil_nn::load(&args.model)
         .with_context(|| format!("loading the model {}", args.model.display()))?;

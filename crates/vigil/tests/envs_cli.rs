@@ -249,6 +249,10 @@ fn render_with_a_model() {
 
 #[test]
 fn unknown_tasks_and_bad_task_files_exit_2_naming_the_problem() {
+    fails_with(
+        &["rollout", "--env", "fixed-obs-nt", "--episodes", "0"],
+        &["--episodes", "0 is not in 1.."],
+    );
     for cmd in [
         &["rollout", "--env", "fixed-obs"][..],
         &["envs", "--env", "fixed-obs"],

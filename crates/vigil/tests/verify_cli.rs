@@ -103,6 +103,12 @@ fn fails_with(args: &[&str], needles: &[&str]) {
 
 #[test]
 fn bad_input_gets_a_clear_error() {
+    let slice = path("nav/p_forward_slice5.vnnlib");
+    let net = path("nav/random-13-64-64-6.onnx");
+    fails_with(
+        &["verify", "--model", &net, "--property", &slice, "--confidence", "0.9", "--samples", "0"],
+        &["--confidence needs --samples of at least 1"],
+    );
     // A 13-input property against a 5-input network.
     fails_with(
         &["verify", "--model", &path(NET_1_1), "--property", &path("nav/p_forward.vnnlib")],
