@@ -97,11 +97,6 @@ pub struct RenderArgs {
     fps: f64,
 }
 
-/// The model loader (one line to switch).
-fn load_model(path: &Path) -> Result<Network> {
-    vigil_nn::model::load(path).with_context(|| format!("cannot load model {}", path.display()))
-}
-
 fn load_task(name: &str, continuous: bool) -> Result<NavEnv> {
     let mut cfg = TaskConfig::load(name)?;
     if continuous {
@@ -167,7 +162,10 @@ impl Policy for Driver {
     }
 }
 
-fn check_model(net: &Network, env: &NavEnv, path: &Path) -> Result<()> {
+/// The network at `path` (.safetensors or .onnx), checked against the task's spaces.
+fn load_model(path: &Path, env: &NavEnv) -> Result<Network> {
+    let net =
+        vigil_nn::load(path).with_context(|| format!("cannot load model {}", path.display()))?;
     let inputs = env.observation_space().dim();
     if net.inputs() != inputs {
         bail!(
@@ -190,7 +188,7 @@ fn check_model(net: &Network, env: &NavEnv, path: &Path) -> Result<()> {
             env.action_space().describe()
         );
     }
-    Ok(())
+    Ok(net)
 }
 
 fn property_json(p: &vigil_spec::Property, env: &NavEnv) -> serde_json::Value {
@@ -324,14 +322,7 @@ struct EpisodeResult {
 
 pub fn rollout(args: RolloutArgs) -> Result<()> {
     let mut env = load_task(&args.env, args.continuous)?;
-    let model = match &args.model {
-        Some(p) => {
-            let net = load_model(p)?;
-            check_model(&net, &env, p)?;
-            Some(net)
-        }
-        None => None,
-    };
+    let model = args.model.as_deref().map(|p| load_model(p, &env)).transpose()?;
     let mut results = Vec::new();
     let mut text = String::new();
     let mut steps = 0u64;
@@ -490,14 +481,7 @@ pub fn render(args: RenderArgs) -> Result<()> {
         bail!("--fps {}: must lie in (0, 100]", args.fps);
     }
     let mut env = load_task(&args.env, args.continuous)?;
-    let model = match &args.model {
-        Some(p) => {
-            let net = load_model(p)?;
-            check_model(&net, &env, p)?;
-            Some(net)
-        }
-        None => None,
-    };
+    let model = args.model.as_deref().map(|p| load_model(p, &env)).transpose()?;
     let mut policy = Driver::new(&env, model.as_ref(), args.policy, args.seed);
     let ep = record(&mut env, &mut policy, args.seed, args.max_steps);
     let view = View::new(&ep.frames[0].scene, args.size);

@@ -22,7 +22,7 @@ fn estimate_on_the_shared_network_matches_its_known_violation() {
     let data = shared_data();
     let model = data.join("nav/random-13-64-64-6.onnx");
     let prop = data.join("nav/p_forward.vnnlib");
-    let out = vigil(&[
+    let args = [
         "estimate",
         "--model",
         model.to_str().unwrap(),
@@ -33,8 +33,8 @@ fn estimate_on_the_shared_network_matches_its_known_violation() {
         "--seed",
         "5",
         "--json",
-    ]);
-    let v = json(&out);
+    ];
+    let v = json(&vigil(&args));
     assert_eq!(v["property"], "p_forward");
     assert_eq!(v["samples"], 400_000);
     let violation = v["violation"].as_f64().unwrap();
@@ -44,18 +44,7 @@ fn estimate_on_the_shared_network_matches_its_known_violation() {
     assert_eq!(v["violations"].as_u64().unwrap() as f64 / 400_000.0, violation);
     assert!(v["seconds"].as_f64().unwrap() > 0.0);
     // Same seed, same answer.
-    let again = json(&vigil(&[
-        "estimate",
-        "--model",
-        model.to_str().unwrap(),
-        "--property",
-        prop.to_str().unwrap(),
-        "--samples",
-        "400000",
-        "--seed",
-        "5",
-        "--json",
-    ]));
+    let again = json(&vigil(&args));
     assert_eq!(again["violations"], v["violations"]);
 }
 
