@@ -54,8 +54,10 @@ pub struct Estimate {
 }
 
 impl Estimate {
-    /// Exact (Clopper–Pearson) interval of the pooled violation at `confidence`: with equal
-    /// samples per property, the pooled count is binomial in the mean violation.
+    /// Clopper–Pearson interval of the pooled violation at `confidence`. With equal samples
+    /// per property the pooled count is a sum of binomials whose variance is at most that of
+    /// one binomial in the mean violation, so the interval is exact for one property and
+    /// conservative for several.
     pub fn interval(&self, confidence: f64) -> (f64, f64) {
         clopper_pearson(self.violations, self.samples, confidence)
     }
