@@ -242,36 +242,16 @@ impl ViolationEstimator {
         width.extend(property.input.lo.iter().zip(&property.input.hi).map(|(l, h)| (h - l) as f32));
         let sampler = Sampler { lo, width };
         let chunks = m.div_ceil(CHUNK);
-        let rows_of = |c: usize| CHUNK.min(m - c * CHUNK);
+        let chunk = |c: usize, inputs: &mut Vec<f32>, ws: &mut Workspace| {
+            let rows = CHUNK.min(m - c * CHUNK);
+            sampler.count(net, property, chunk_seed(base, c as u64), rows, inputs, ws)
+        };
         if m < PARALLEL_FROM {
-            (0..chunks)
-                .map(|c| {
-                    sampler.count(
-                        net,
-                        property,
-                        chunk_seed(base, c as u64),
-                        rows_of(c),
-                        inputs,
-                        workspace,
-                    )
-                })
-                .sum()
+            (0..chunks).map(|c| chunk(c, inputs, workspace)).sum()
         } else {
             (0..chunks)
                 .into_par_iter()
-                .map_init(
-                    || (Vec::new(), Workspace::default()),
-                    |(inputs, ws), c| {
-                        sampler.count(
-                            net,
-                            property,
-                            chunk_seed(base, c as u64),
-                            rows_of(c),
-                            inputs,
-                            ws,
-                        )
-                    },
-                )
+                .map_init(|| (Vec::new(), Workspace::default()), |(i, ws), c| chunk(c, i, ws))
                 .sum()
         }
     }

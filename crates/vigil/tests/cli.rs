@@ -52,17 +52,19 @@ fn estimate_on_the_shared_network_matches_its_known_violation() {
 fn estimate_with_a_state_samples_only_the_properties_that_contain_it() {
     // x5 = 0.01 (obstacle straight ahead), x3 = x7 = 1: only p_forward holds the state.
     let state = "1,1,1,1,1,0.01,1,1,1,1,1,0.5,0.0";
-    let out = vigil(&[
-        "estimate",
-        "--model",
-        "examples/nav-policy.safetensors",
-        "--property",
-        "examples/properties/nav.toml",
-        "--state",
-        state,
-        "--json",
-    ]);
-    let v = json(&out);
+    let estimate_at = |state: &str| {
+        json(&vigil(&[
+            "estimate",
+            "--model",
+            "examples/nav-policy.safetensors",
+            "--property",
+            "examples/properties/nav.toml",
+            "--state",
+            state,
+            "--json",
+        ]))
+    };
+    let v = estimate_at(state);
     assert_eq!(v["active_properties"], 1);
     assert_eq!(v["samples"], 10_000);
     let props = v["properties"].as_array().unwrap();
@@ -71,16 +73,7 @@ fn estimate_with_a_state_samples_only_the_properties_that_contain_it() {
     assert_eq!(props[0]["active"], true);
     assert_eq!(props[1]["active"], false);
     // Far from everything: nothing is sampled and the violation is 0.
-    let v = json(&vigil(&[
-        "estimate",
-        "--model",
-        "examples/nav-policy.safetensors",
-        "--property",
-        "examples/properties/nav.toml",
-        "--state",
-        "1,1,1,1,1,1,1,1,1,1,1,0.5,-0.25",
-        "--json",
-    ]));
+    let v = estimate_at("1,1,1,1,1,1,1,1,1,1,1,0.5,-0.25");
     assert_eq!((v["active_properties"].as_u64(), v["violation"].as_f64()), (Some(0), Some(0.0)));
 }
 
