@@ -128,6 +128,25 @@ impl Normalization {
     }
 }
 
+/// Errors unless `norm` has one finite mean and one finite non-zero std per input.
+fn check_normalization(norm: &Normalization, inputs: usize) -> Result<(), NnError> {
+    if norm.mean.len() != inputs || norm.std.len() != inputs {
+        return Err(NnError::Shape(format!(
+            "normalisation has {} means and {} stds for {} inputs",
+            norm.mean.len(),
+            norm.std.len(),
+            inputs
+        )));
+    }
+    if let Some(i) = norm.std.iter().position(|s| !(s.is_finite() && *s != 0.0)) {
+        return Err(NnError::Shape(format!(
+            "normalisation std of input {i} is {}, expected a finite non-zero number",
+            norm.std[i]
+        )));
+    }
+    Ok(())
+}
+
 /// Descriptive data carried with a model file.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Metadata {
@@ -187,20 +206,7 @@ impl Network {
             }
         }
         if let Some(norm) = &normalization {
-            if norm.mean.len() != first.inputs || norm.std.len() != first.inputs {
-                return Err(NnError::Shape(format!(
-                    "normalisation has {} means and {} stds for {} inputs",
-                    norm.mean.len(),
-                    norm.std.len(),
-                    first.inputs
-                )));
-            }
-            if let Some(i) = norm.std.iter().position(|s| !(s.is_finite() && *s != 0.0)) {
-                return Err(NnError::Shape(format!(
-                    "normalisation std of input {i} is {}, expected a finite non-zero number",
-                    norm.std[i]
-                )));
-            }
+            check_normalization(norm, first.inputs)?;
         }
         Ok(Network { layers, normalization, metadata: Metadata::default() })
     }
@@ -216,6 +222,19 @@ impl Network {
 
     pub fn normalization(&self) -> Option<&Normalization> {
         self.normalization.as_ref()
+    }
+
+    /// Replaces the input normalisation (e.g. a learner's running observation statistics);
+    /// checked as in [`Network::with_normalization`].
+    pub fn set_normalization(
+        &mut self,
+        normalization: Option<Normalization>,
+    ) -> Result<(), NnError> {
+        if let Some(norm) = &normalization {
+            check_normalization(norm, self.inputs())?;
+        }
+        self.normalization = normalization;
+        Ok(())
     }
 
     pub fn inputs(&self) -> usize {

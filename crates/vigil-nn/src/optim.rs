@@ -2,6 +2,7 @@
 
 use crate::backward::Gradients;
 use crate::network::Network;
+use crate::NnError;
 
 #[derive(Clone, Debug)]
 pub struct Adam {
@@ -19,7 +20,12 @@ pub struct Adam {
 impl Adam {
     /// PyTorch's defaults (β = (0.9, 0.999)) with CleanRL's PPO epsilon 1e-5.
     pub fn new(net: &Network, lr: f32) -> Self {
-        let n = net.parameter_count();
+        Self::for_parameters(net.parameter_count(), lr)
+    }
+
+    /// An optimiser for `n` plain parameters (e.g. a Gaussian policy's log standard deviations),
+    /// stepped with [`Adam::step_slice`].
+    pub fn for_parameters(n: usize, lr: f32) -> Self {
         Adam {
             lr,
             beta1: 0.9,
@@ -42,11 +48,52 @@ impl Adam {
         self.step
     }
 
+    /// The optimiser's state — step count, first and second moments — for checkpoints.
+    pub fn state(&self) -> (u32, &[f32], &[f32]) {
+        (self.step, &self.m, &self.v)
+    }
+
+    /// Restores a state saved by [`Adam::state`].
+    pub fn restore_state(&mut self, step: u32, m: &[f32], v: &[f32]) -> Result<(), NnError> {
+        if m.len() != self.m.len() || v.len() != self.v.len() {
+            return Err(NnError::Shape(format!(
+                "optimiser state holds {} and {} moments, expected {} each",
+                m.len(),
+                v.len(),
+                self.m.len()
+            )));
+        }
+        self.step = step;
+        self.m.copy_from_slice(m);
+        self.v.copy_from_slice(v);
+        Ok(())
+    }
+
     /// One update of `net` from `grads` (the gradient of the loss to minimise). Returns the
     /// gradient norm before clipping.
     pub fn step(&mut self, net: &mut Network, grads: &Gradients) -> f32 {
         assert_eq!(self.m.len(), net.parameter_count(), "optimiser was made for another network");
         let norm = grads.norm();
+        let params = net.layers_mut().flat_map(|(w, b)| w.iter_mut().chain(b.iter_mut()));
+        self.update(params, grads.values(), norm);
+        norm
+    }
+
+    /// One update of plain parameters from their gradients; returns the gradient norm.
+    pub fn step_slice(&mut self, params: &mut [f32], grads: &[f32]) -> f32 {
+        assert_eq!(self.m.len(), params.len(), "optimiser was made for another parameter count");
+        assert_eq!(params.len(), grads.len(), "one gradient per parameter");
+        let norm = grads.iter().map(|g| (*g as f64).powi(2)).sum::<f64>().sqrt() as f32;
+        self.update(params.iter_mut(), grads.iter(), norm);
+        norm
+    }
+
+    fn update<'p, 'g>(
+        &mut self,
+        params: impl Iterator<Item = &'p mut f32>,
+        grads: impl Iterator<Item = &'g f32>,
+        norm: f32,
+    ) {
         let clip = match self.max_grad_norm {
             Some(max) if norm > max => max / (norm + 1e-6),
             _ => 1.0,
@@ -57,14 +104,12 @@ impl Adam {
         let correction2 = 1.0 - self.beta2.powi(t);
         let step_size = self.lr / correction1;
         let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
-        let params = net.layers_mut().flat_map(|(w, b)| w.iter_mut().chain(b.iter_mut()));
-        for (((p, g), m), v) in params.zip(grads.values()).zip(&mut self.m).zip(&mut self.v) {
+        for (((p, g), m), v) in params.zip(grads).zip(&mut self.m).zip(&mut self.v) {
             let g = g * clip;
             *m = b1 * *m + (1.0 - b1) * g;
             *v = b2 * *v + (1.0 - b2) * g * g;
             *p -= step_size * *m / ((*v / correction2).sqrt() + eps);
         }
-        norm
     }
 }
 
