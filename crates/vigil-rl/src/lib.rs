@@ -6,6 +6,7 @@
 //! checkpoints, `final.safetensors` / `final.onnx`).
 
 pub mod logger;
+pub mod tensorboard;
 
 /// Everything that can go wrong configuring, running or resuming a learner.
 #[derive(Debug, thiserror::Error)]
