@@ -20,12 +20,12 @@ fn manifest_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The shared test data, which lives beside the repository (`<parent>/shared/data`).
-fn shared_data() -> PathBuf {
-    let dir = manifest_dir().join("../../../shared/data");
+/// The repository's test data folder, `data/` (see `data/README.md`).
+fn data_dir() -> PathBuf {
+    let dir = manifest_dir().join("../../data");
     assert!(
         dir.is_dir(),
-        "test data not found at {} (expected the `shared/` folder beside the repository)",
+        "test data not found at {} (the repository's data/ folder)",
         dir.display()
     );
     dir
@@ -212,7 +212,7 @@ const ACAS_HI: [f32; 5] = [0.7004349, 0.5, 0.5, 0.5, 0.5];
 
 #[test]
 fn acasxu_networks_match_onnxruntime() {
-    let data = shared_data();
+    let data = data_dir();
     let onnx_dir = data.join("acasxu/onnx");
     let mut models: Vec<PathBuf> = std::fs::read_dir(&onnx_dir)
         .unwrap_or_else(|e| panic!("{}: {e}", onnx_dir.display()))
@@ -425,7 +425,7 @@ fn corrupt_bytes_never_panic() {
     let mut small = network(&[3, 4, 2], Activation::Tanh, true, 8);
     small.metadata.input_names = vec!["a".into(), "b".into(), "c".into()];
     let acas =
-        std::fs::read(shared_data().join("acasxu/onnx/ACASXU_run2a_1_1_batch_2000.onnx")).unwrap();
+        std::fs::read(data_dir().join("acasxu/onnx/ACASXU_run2a_1_1_batch_2000.onnx")).unwrap();
     let bases = [onnx::to_bytes(&small), hand_encoded_model("Relu", "r"), acas];
     let (mut ok, mut err) = (0usize, 0usize);
     let mut check = |bytes: &[u8]| match onnx::from_bytes(bytes, Path::new("fuzz.onnx")) {

@@ -143,7 +143,7 @@ mod tests {
 
     #[test]
     fn matches_the_reference_intervals_of_the_acas_xu_data() {
-        // From shared/data/acasxu/violation_rates_dev.csv (99.9% Clopper–Pearson).
+        // From data/acasxu/violation_rates_dev.csv (99.9% Clopper–Pearson).
         let (lo, hi) = clopper_pearson(47, 1_000_000, 0.999);
         assert!(close(lo, 2.765462e-05, 1e-6), "{lo}");
         assert!(close(hi, 7.411302e-05, 1e-6), "{hi}");

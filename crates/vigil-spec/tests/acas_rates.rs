@@ -6,25 +6,28 @@
 use std::path::{Path, PathBuf};
 use vigil_spec::ViolationEstimator;
 
-fn data() -> PathBuf {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/acasxu");
-    assert!(p.is_dir(), "shared test data not found at {}", p.display());
+/// The ACAS Xu files of the repository's test data (`data/acasxu`, see `data/README.md`).
+fn acas_dir() -> PathBuf {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/acasxu");
+    assert!(p.is_dir(), "test data not found at {}", p.display());
     p
 }
 
 #[test]
 fn sampled_violations_agree_with_the_reference_rates() {
-    let csv = std::fs::read_to_string(data().join("violation_rates_dev.csv")).unwrap();
+    let csv = std::fs::read_to_string(acas_dir().join("violation_rates_dev.csv")).unwrap();
     let mut checked = 0;
     for line in csv.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
         let (network, property) = (f[0], f[1]);
         let (ref_lo, ref_hi): (f64, f64) = (f[6].parse().unwrap(), f[7].parse().unwrap());
-        let net =
-            vigil_nn::load(&data().join(format!("onnx/ACASXU_run2a_{network}_batch_2000.onnx")))
-                .unwrap();
+        let net = vigil_nn::load(
+            &acas_dir().join(format!("onnx/ACASXU_run2a_{network}_batch_2000.onnx")),
+        )
+        .unwrap();
         let props =
-            vigil_spec::load_properties(&data().join(format!("vnnlib/{property}.vnnlib"))).unwrap();
+            vigil_spec::load_properties(&acas_dir().join(format!("vnnlib/{property}.vnnlib")))
+                .unwrap();
         let mut est = ViolationEstimator::new(100_000, 17).unwrap();
         let e = est.estimate(&net, None, &props).unwrap();
         let (lo, hi) = e.interval(0.999);

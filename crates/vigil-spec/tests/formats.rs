@@ -12,8 +12,9 @@ use vigil_spec::{
     toml_format, vnnlib, BoxRegion, Conjunction, Halfspace, OutputRegion, Property, SpecError,
 };
 
-fn data() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
+/// The repository's test data folder, `data/` (see `data/README.md`).
+fn data_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data")
 }
 
 fn examples() -> PathBuf {
@@ -21,7 +22,7 @@ fn examples() -> PathBuf {
 }
 
 fn acas_path(k: usize) -> PathBuf {
-    data().join(format!("acasxu/vnnlib/prop_{k}.vnnlib"))
+    data_dir().join(format!("acasxu/vnnlib/prop_{k}.vnnlib"))
 }
 
 fn read(path: &Path) -> String {
@@ -37,7 +38,7 @@ fn acas(k: usize) -> Vec<Property> {
 }
 
 fn nav_files() -> Vec<PathBuf> {
-    vec![data().join("nav/p_forward.vnnlib"), data().join("nav/p_forward_slice5.vnnlib")]
+    vec![data_dir().join("nav/p_forward.vnnlib"), data_dir().join("nav/p_forward_slice5.vnnlib")]
 }
 
 fn row(n: usize, entries: &[(usize, f64)], rhs: f64) -> Halfspace {
@@ -551,11 +552,11 @@ fn nav_expected() -> Vec<Property> {
 fn nav_toml_is_the_papers_properties() {
     assert_eq!(nav_toml(), nav_expected());
     // p_forward agrees with the benchmark's VNN-LIB file (same box, same set of rows).
-    let shared = &parse_file(&nav_files()[0])[0];
+    let benchmark = &parse_file(&nav_files()[0])[0];
     let ours = &nav_toml()[0];
-    assert_eq!(shared.input, ours.input);
+    assert_eq!(benchmark.input, ours.input);
     assert_eq!(
-        row_set(&shared.unsafe_region.disjuncts[0]),
+        row_set(&benchmark.unsafe_region.disjuncts[0]),
         row_set(&ours.unsafe_region.disjuncts[0])
     );
 }

@@ -6,7 +6,7 @@
 //! cargo run --release -p vigil-verify --example verify_bench -- nav  [--out FILE] [--long S]
 //! ```
 //!
-//! `acas` runs every instance of `shared/data/acasxu/expected_dev.csv` (VNN-COMP mode: stop at
+//! `acas` runs every instance of `data/acasxu/expected_dev.csv` (VNN-COMP mode: stop at
 //! the verdict, the instance's timeout), checks the result against the expected one, and
 //! optionally writes a VNN-COMP result file per instance into DIR. `acas --all` runs
 //! properties 1–4 on all 45 networks (180 instances, 116 s each, as in VNN-COMP 2023): the
@@ -20,8 +20,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vigil_verify::{combined_verdict, verify_all, Method, Options, Split, Verdict};
 
-fn data() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
+/// The repository's test data folder, `data/` (see `data/README.md`).
+fn data_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data")
 }
 
 fn main() {
@@ -51,7 +52,7 @@ fn main() {
 }
 
 fn acas(results: Option<PathBuf>, only: Option<String>) -> String {
-    let root = data().join("acasxu");
+    let root = data_dir().join("acasxu");
     let csv = std::fs::read_to_string(root.join("expected_dev.csv")).expect("expected_dev.csv");
     let mut table = String::new();
     let _ = writeln!(table, "| instance | expected | result | seconds | boxes |");
@@ -108,7 +109,7 @@ fn acas(results: Option<PathBuf>, only: Option<String>) -> String {
 
 /// One VNN-COMP ACAS Xu instance: verdict, seconds (loading included), boxes, result text.
 fn acas_instance(net_name: &str, prop: &str, timeout: f64) -> (Verdict, f64, u64, String) {
-    let root = data().join("acasxu");
+    let root = data_dir().join("acasxu");
     let start = Instant::now();
     let net = vigil_nn::load(&root.join("onnx").join(format!("{net_name}.onnx"))).expect("network");
     let props = vigil_spec::load_properties(&root.join("vnnlib").join(format!("{prop}.vnnlib")))
@@ -129,7 +130,7 @@ fn acas_instance(net_name: &str, prop: &str, timeout: f64) -> (Verdict, f64, u64
 
 /// Properties 1–4 on all 45 networks; sat answers re-checked by onnxruntime.
 fn acas_all(results: Option<PathBuf>, only: Option<String>) -> String {
-    let root = data().join("acasxu");
+    let root = data_dir().join("acasxu");
     let csv = std::fs::read_to_string(root.join("expected_dev.csv")).expect("expected_dev.csv");
     let expected: std::collections::HashMap<(String, String), String> = csv
         .lines()
@@ -242,7 +243,7 @@ fn acas_all(results: Option<PathBuf>, only: Option<String>) -> String {
 }
 
 fn nav(long: f64) -> String {
-    let root = data().join("nav");
+    let root = data_dir().join("nav");
     let net = vigil_nn::load(&root.join("random-13-64-64-6.onnx")).expect("network");
     let mut table = String::new();
     let _ = writeln!(

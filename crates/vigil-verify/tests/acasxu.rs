@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::data;
+use common::data_dir;
 use std::path::PathBuf;
 use std::process::Command;
 use vigil_verify::{combined_verdict, verify_all, vnncomp, Options};
@@ -37,7 +37,7 @@ const FAST: &[&str] = &[
 
 #[test]
 fn fast_instances_are_correct_and_counterexamples_pass_onnxruntime() {
-    let root = data().join("acasxu");
+    let root = data_dir().join("acasxu");
     let csv = std::fs::read_to_string(root.join("expected_dev.csv")).unwrap();
     let out = std::env::temp_dir().join(format!("vigil-verify-acas-{}", std::process::id()));
     std::fs::create_dir_all(&out).unwrap();

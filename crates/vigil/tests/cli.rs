@@ -1,9 +1,10 @@
 //! `vigil estimate` and `vigil inspect` end to end: results on the shipped example and the
-//! shared benchmark network, and exit code 2 with a clear message for every kind of bad input.
+//! benchmark network in `data/nav`, and exit code 2 with a clear message for every kind of bad
+//! input.
 
 mod common;
 
-use common::{assert_fails, json, shared_data, temp_path, vigil};
+use common::{assert_fails, data_dir, json, temp_path, vigil};
 use std::path::PathBuf;
 
 /// Exit code 2, a message on stderr containing every needle, and no panic.
@@ -18,8 +19,8 @@ fn temp_file(name: &str, contents: &[u8]) -> PathBuf {
 }
 
 #[test]
-fn estimate_on_the_shared_network_matches_its_known_violation() {
-    let data = shared_data();
+fn estimate_on_the_benchmark_network_matches_its_known_violation() {
+    let data = data_dir();
     let model = data.join("nav/random-13-64-64-6.onnx");
     let prop = data.join("nav/p_forward.vnnlib");
     let args = [
@@ -173,7 +174,7 @@ fn bad_input_exits_2_with_a_clear_message() {
     );
 
     // A property for ACAS Xu's 5 inputs against the 13-input policy.
-    let acas = shared_data().join("acasxu/vnnlib/prop_1.vnnlib");
+    let acas = data_dir().join("acasxu/vnnlib/prop_1.vnnlib");
     fails_with(
         &["estimate", "--model", model, "--property", acas.to_str().unwrap()],
         &["5 inputs but the network has 13"],

@@ -4,10 +4,10 @@
 
 mod common;
 
-use common::{assert_fails, json, shared_data, vigil};
+use common::{assert_fails, data_dir, json, vigil};
 
 fn path(rel: &str) -> String {
-    shared_data().join(rel).display().to_string()
+    data_dir().join(rel).display().to_string()
 }
 
 const NET_1_1: &str = "acasxu/onnx/ACASXU_run2a_1_1_batch_2000.onnx";

@@ -7,8 +7,9 @@ use std::path::{Path, PathBuf};
 use vigil_nn::{Activation, Dense, Network};
 use vigil_spec::{BoxRegion, Conjunction, Halfspace, OutputRegion, Property};
 
-pub fn data() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
+/// The repository's test data folder, `data/` (see `data/README.md`).
+pub fn data_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data")
 }
 
 pub fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {

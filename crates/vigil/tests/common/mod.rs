@@ -9,14 +9,10 @@ pub fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-/// `shared/data`, which sits beside the repository (also in CI).
-pub fn shared_data() -> PathBuf {
-    let p = repo().join("../shared/data");
-    assert!(
-        p.is_dir(),
-        "shared test data not found at {} (shared/ must sit beside the repository)",
-        p.display()
-    );
+/// The repository's test data folder, `data/` (see `data/README.md`).
+pub fn data_dir() -> PathBuf {
+    let p = repo().join("data");
+    assert!(p.is_dir(), "test data not found at {} (the repository's data/ folder)", p.display());
     p
 }
 
