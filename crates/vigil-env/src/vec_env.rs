@@ -115,6 +115,53 @@ impl<E: Env> VecEnv<E> {
         &self.obs
     }
 
+    /// The episode index of each environment: environment `i` runs the episode reset with
+    /// `episode_seed(seed, i, episodes()[i])`.
+    pub fn episodes(&self) -> &[u64] {
+        &self.episodes
+    }
+
+    /// Puts environment `i` at the point of its episode `episode` reached by `actions` (one
+    /// action, or `action_dim` values per step): a checkpointed run rebuilds its environments
+    /// this way, since `reset(seed)` and the same actions reproduce an episode bit for bit.
+    /// Errors if the actions end the episode before they are all replayed.
+    pub fn restore(
+        &mut self,
+        i: usize,
+        episode: u64,
+        actions: Actions<'_>,
+    ) -> Result<(), EnvError> {
+        let (d, ad) = (self.obs_dim, self.action_dim);
+        let Some(env) = self.envs.get_mut(i) else {
+            return Err(EnvError::Mismatch(format!(
+                "no environment {i} in a batch of {}",
+                self.episodes.len()
+            )));
+        };
+        self.episodes[i] = episode;
+        let obs = env.reset(episode_seed(self.seed, i, episode));
+        self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
+        let steps = match actions {
+            Actions::Discrete(a) => a.len(),
+            Actions::Continuous(a) => a.len() / ad.max(1),
+        };
+        for t in 0..steps {
+            let action = match actions {
+                Actions::Discrete(a) => Action::Discrete(a[t]),
+                Actions::Continuous(a) => Action::Continuous(&a[t * ad..(t + 1) * ad]),
+            };
+            let step = env.step(action);
+            if step.done() && t + 1 < steps {
+                return Err(EnvError::Mismatch(format!(
+                    "replaying environment {i}: the episode ended after {} of {steps} actions",
+                    t + 1
+                )));
+            }
+            self.obs[i * d..(i + 1) * d].copy_from_slice(step.obs);
+        }
+        Ok(())
+    }
+
     /// Restarts every environment at episode 0 of its seed sequence.
     pub fn reset(&mut self) -> &[f32] {
         let d = self.obs_dim;
