@@ -9,7 +9,10 @@
 //! - [`backward`]: parameter and input gradients; [`Adam`] with global gradient-norm clipping;
 //!   [`init`]: orthogonal and Xavier initialisation.
 //! - Model files: [`safetensors_io`] (native: safetensors with a JSON metadata header) and
-//!   [`onnx`] (import and export of the MatMul/Gemm/Add/Relu/Tanh subset).
+//!   [`onnx`] (import and export of the MatMul/Gemm/Add/Relu/Tanh subset); both loaders reject
+//!   non-finite parameters ([`Network::new`] does). [`model::write_output`] writes a file
+//!   atomically unless it is a device, FIFO or other special file.
+//! - [`text`]: names and quoted input made safe to print (escaped, bounded).
 //!
 //! ```
 //! use vigil_nn::{Activation, Network, Init, Workspace};
@@ -28,6 +31,7 @@ pub mod network;
 pub mod onnx;
 pub mod optim;
 pub mod safetensors_io;
+pub mod text;
 
 pub use backward::{Gradients, Tape};
 pub use init::Init;
@@ -42,6 +46,9 @@ use std::path::PathBuf;
 pub enum NnError {
     #[error("shape mismatch: {0}")]
     Shape(String),
+    /// A parameter that is NaN or infinite (or a normalisation that divides by zero).
+    #[error("invalid parameter: {0}")]
+    Parameter(String),
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
     #[error("{}: {message}", path.display())]

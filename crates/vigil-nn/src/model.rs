@@ -32,18 +32,62 @@ pub fn load(path: &Path) -> Result<Network, NnError> {
     }
 }
 
-/// Saves a network as `.safetensors` or `.onnx`, atomically.
+/// Saves a network as `.safetensors` or `.onnx`, atomically (see [`write_output`]).
 pub fn save(net: &Network, path: &Path) -> Result<(), NnError> {
     let bytes = match format_of(path)? {
         Format::Safetensors => safetensors_io::to_bytes(net),
         Format::Onnx => onnx::to_bytes(net),
     };
-    write_atomic(path, &bytes)
+    write_output(path, &bytes)
+}
+
+/// Writes an output file the way every vigil command should: **atomically** (a temporary file
+/// beside it, synced, then renamed over it — see [`write_atomic`]) when `path` does not exist
+/// or is a regular file, so that a killed or failing job leaves the old file or the new one,
+/// never a torn one; **directly** when `path` is anything else — a device such as
+/// `/dev/stdout`, a FIFO, a socket — which a rename would replace instead of writing to. A
+/// symbolic link is followed: written through when it points at a special file (or at
+/// nothing), and the file it points at is replaced atomically when that is a regular file, so
+/// the link itself stays.
+pub fn write_output(path: &Path, bytes: &[u8]) -> Result<(), NnError> {
+    let io = |source| NnError::Io { path: path.to_path_buf(), source };
+    let is_link = std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink());
+    match std::fs::metadata(path) {
+        Ok(meta) if meta.is_dir() => Err(io(std::io::Error::new(
+            std::io::ErrorKind::IsADirectory,
+            "is a directory, expected a file path",
+        ))),
+        Ok(meta) if meta.is_file() => {
+            if is_link {
+                let target = std::fs::canonicalize(path).map_err(io)?;
+                write_atomic(&target, bytes).map_err(|e| match e {
+                    NnError::Io { source, .. } => io(source),
+                    other => other,
+                })
+            } else {
+                write_atomic(path, bytes)
+            }
+        }
+        Ok(_) => write_direct(path, bytes, false).map_err(io),
+        Err(_) if is_link => write_direct(path, bytes, true).map_err(io),
+        Err(_) => write_atomic(path, bytes),
+    }
+}
+
+/// Opens `path` for writing without replacing it and writes `bytes`; `create` makes the file a
+/// dangling link points at.
+fn write_direct(path: &Path, bytes: &[u8], create: bool) -> std::io::Result<()> {
+    let mut file =
+        std::fs::OpenOptions::new().write(true).create(create).truncate(create).open(path)?;
+    file.write_all(bytes)?;
+    file.flush()
 }
 
 /// Writes `bytes` to a temporary file beside `path`, syncs it and renames it over `path`, so
-/// that readers (and a killed writer) only ever see a complete file.
+/// that readers (and a killed writer) only ever see a complete file. Replaces whatever `path`
+/// is, special files included: output paths chosen by a user go through [`write_output`].
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), NnError> {
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let io = |source| NnError::Io { path: path.to_path_buf(), source };
     let name = path.file_name().ok_or_else(|| NnError::Format {
         path: path.to_path_buf(),
@@ -51,7 +95,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), NnError> {
     })?;
     let mut tmp_name = std::ffi::OsString::from(".");
     tmp_name.push(name);
-    tmp_name.push(format!(".tmp{}", std::process::id()));
+    let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    tmp_name.push(format!(".tmp{}-{n}", std::process::id()));
     let tmp = path.with_file_name(tmp_name);
     let result = (|| {
         let mut file = std::fs::File::create(&tmp)?;

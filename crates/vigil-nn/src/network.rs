@@ -55,10 +55,14 @@ impl Dense {
                 "a layer needs at least one input and one output, got {inputs} -> {outputs}"
             )));
         }
-        if weight.len() != inputs * outputs {
+        let Some(count) = inputs.checked_mul(outputs) else {
             return Err(NnError::Shape(format!(
-                "weight of a {inputs} -> {outputs} layer must hold {} values, got {}",
-                inputs * outputs,
+                "a {inputs} -> {outputs} layer has more weights than fit in memory"
+            )));
+        };
+        if weight.len() != count {
+            return Err(NnError::Shape(format!(
+                "weight of a {inputs} -> {outputs} layer must hold {count} values, got {}",
                 weight.len()
             )));
         }
@@ -138,11 +142,38 @@ fn check_normalization(norm: &Normalization, inputs: usize) -> Result<(), NnErro
             inputs
         )));
     }
+    if let Some(i) = norm.mean.iter().position(|m| !m.is_finite()) {
+        return Err(NnError::Parameter(format!(
+            "normalisation mean of input {i} is {}, expected a finite number",
+            norm.mean[i]
+        )));
+    }
     if let Some(i) = norm.std.iter().position(|s| !(s.is_finite() && *s != 0.0)) {
-        return Err(NnError::Shape(format!(
+        return Err(NnError::Parameter(format!(
             "normalisation std of input {i} is {}, expected a finite non-zero number",
             norm.std[i]
         )));
+    }
+    Ok(())
+}
+
+/// Errors unless every weight and bias of every layer is finite, naming the first that is not.
+fn check_parameters(layers: &[Dense]) -> Result<(), NnError> {
+    for (k, layer) in layers.iter().enumerate() {
+        if let Some(j) = layer.weight.iter().position(|v| !v.is_finite()) {
+            let (o, i) = (j / layer.inputs.max(1), j % layer.inputs.max(1));
+            return Err(NnError::Parameter(format!(
+                "layer {k} weight [{o}, {i}] (output {o}, input {i}) is {}, expected a finite \
+                 number",
+                layer.weight[j]
+            )));
+        }
+        if let Some(j) = layer.bias.iter().position(|v| !v.is_finite()) {
+            return Err(NnError::Parameter(format!(
+                "layer {k} bias [{j}] is {}, expected a finite number",
+                layer.bias[j]
+            )));
+        }
     }
     Ok(())
 }
@@ -188,6 +219,10 @@ impl Network {
         Self::with_normalization(layers, None)
     }
 
+    /// Every way of building or loading a network ends here, so this is where parameters are
+    /// checked: shapes must chain, every weight, bias and normalisation mean must be finite and
+    /// every normalisation std finite and non-zero. (A NaN parameter makes outputs NaN, and NaN
+    /// compares false, so such a policy would look safe to every check downstream.)
     pub fn with_normalization(
         layers: Vec<Dense>,
         normalization: Option<Normalization>,
@@ -208,6 +243,7 @@ impl Network {
         if let Some(norm) = &normalization {
             check_normalization(norm, first.inputs)?;
         }
+        check_parameters(&layers)?;
         Ok(Network { layers, normalization, metadata: Metadata::default() })
     }
 

@@ -23,6 +23,7 @@ use std::path::Path;
 
 use prost::Message;
 
+use crate::text::excerpt;
 use crate::{Activation, Dense, Metadata, Network, NnError, Normalization};
 use proto::tensor_shape_proto::{dimension, Dimension};
 use proto::{
@@ -41,6 +42,15 @@ const MAX_FEATURES: usize = 1 << 20;
 /// Largest width of an identity layer synthesised for an activation that follows no affine map
 /// (the layer is width × width).
 const MAX_IDENTITY_WIDTH: usize = 4096;
+/// Most parameters (weights and biases) an imported network may have, whatever the file.
+pub const MAX_PARAMETERS: usize = 1 << 26;
+/// Parameters an import may build beyond one per byte of the file. A file's own weights take at
+/// least 4 bytes each, so a network built from a file of `n` bytes has at most `n / 4`
+/// parameters read from it; the rest of the budget, `(1 << 20) + n` parameters in all, is for
+/// the layers the importer synthesises (an identity layer for an activation that follows no
+/// affine map, e.g. `Tanh` after `Tanh`) and for weights used by several nodes. A 4 KB file
+/// cannot make the importer build gigabytes of layers.
+pub const PARAMETERS_BEYOND_FILE: usize = 1 << 20;
 
 /// Reads an ONNX model file.
 pub fn load(path: &Path) -> Result<Network, NnError> {
@@ -54,7 +64,7 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Network, NnError> {
     let model = ModelProto::decode(bytes).map_err(|e| {
         format_error(path, format!("not an ONNX model: protobuf decoding failed ({e})"))
     })?;
-    import(&model, path)
+    import(&model, path, bytes.len())
 }
 
 /// Writes `net` as an ONNX model, atomically: a temporary file in the same directory, then a
@@ -268,9 +278,34 @@ struct Chain {
     normalization: Option<(Vec<f64>, Vec<f64>)>,
     layers: Vec<Dense>,
     pending: Pending,
+    /// Parameters the import may still build (see [`PARAMETERS_BEYOND_FILE`]).
+    budget: usize,
+    /// The budget the import started with, for messages.
+    limit: usize,
 }
 
 impl Chain {
+    /// Takes `count` parameters from the budget before they are allocated.
+    fn charge(&mut self, count: Option<usize>, what: &str, ctx: &NodeCtx) -> Result<(), NnError> {
+        match count {
+            Some(n) if n <= self.budget => {
+                self.budget -= n;
+                Ok(())
+            }
+            _ => Err(ctx.error(format!(
+                "{what} would take the network past {} parameters, the most this {}-byte file \
+                 may build (at most {MAX_PARAMETERS}, and {PARAMETERS_BEYOND_FILE} plus one per \
+                 byte of the file)",
+                self.limit,
+                self.file_bytes()
+            ))),
+        }
+    }
+
+    fn file_bytes(&self) -> usize {
+        self.limit.saturating_sub(PARAMETERS_BEYOND_FILE)
+    }
+
     fn width(&self) -> usize {
         self.features.iter().product()
     }
@@ -311,17 +346,38 @@ impl NodeCtx<'_> {
 struct Importer<'m> {
     path: &'m Path,
     constants: HashMap<&'m str, Constant<'m>>,
+    /// Every value name defined so far, with what defined it: ONNX graphs assign each value
+    /// once (static single assignment), and a second assignment would silently shadow the first.
+    defined: HashMap<&'m str, String>,
 }
 
-fn import(model: &ModelProto, path: &Path) -> Result<Network, NnError> {
+fn import(model: &ModelProto, path: &Path, file_bytes: usize) -> Result<Network, NnError> {
     let graph =
         model.graph.as_ref().ok_or_else(|| format_error(path, "not an ONNX model: no graph"))?;
-    let mut imp = Importer { path, constants: HashMap::new() };
+    let mut imp = Importer { path, constants: HashMap::new(), defined: HashMap::new() };
     for tensor in &graph.initializer {
         if tensor.name.is_empty() {
             return Err(format_error(path, "an initializer has no name"));
         }
-        imp.constants.insert(&tensor.name, Constant::Tensor(tensor));
+        if imp.constants.insert(&tensor.name, Constant::Tensor(tensor)).is_some() {
+            return Err(format_error(
+                path,
+                format!("initializer `{}` is defined twice", excerpt(&tensor.name)),
+            ));
+        }
+        imp.defined.insert(&tensor.name, "an initializer".into());
+    }
+    for input in &graph.input {
+        // ACAS Xu lists its weights as graph inputs too: an input may share an initializer's
+        // name (the initializer is its value), but not another input's.
+        if !imp.constants.contains_key(input.name.as_str())
+            && imp.defined.insert(&input.name, "a graph input".into()).is_some()
+        {
+            return Err(format_error(
+                path,
+                format!("graph input `{}` is declared twice", excerpt(&input.name)),
+            ));
+        }
     }
 
     let dynamic: Vec<&ValueInfoProto> =
@@ -349,7 +405,11 @@ fn import(model: &ModelProto, path: &Path) -> Result<Network, NnError> {
         normalization: None,
         layers: Vec::new(),
         pending: Pending::None,
+        budget: 0,
+        limit: 0,
     };
+    chain.limit = MAX_PARAMETERS.min(PARAMETERS_BEYOND_FILE.saturating_add(file_bytes));
+    chain.budget = chain.limit;
     for (index, node) in graph.node.iter().enumerate() {
         imp.node(&mut chain, node, index)?;
     }
@@ -369,7 +429,8 @@ fn import(model: &ModelProto, path: &Path) -> Result<Network, NnError> {
             format!(
                 "graph output `{}` is not the end of the chain of layers (the last node computes \
                  `{}`)",
-                output.name, chain.current
+                excerpt(&output.name),
+                excerpt(&chain.current)
             ),
         ));
     }
@@ -419,6 +480,12 @@ fn finish(mut chain: Chain, end: &NodeCtx) -> Result<Network, NnError> {
 /// Ends the pending affine map with `activation`, appending a dense layer.
 fn close_layer(chain: &mut Chain, activation: Activation, ctx: &NodeCtx) -> Result<(), NnError> {
     let width = chain.width();
+    if !matches!(chain.pending, Pending::Full { .. }) {
+        // The identity (or diagonal) layer is synthesised: it is charged here, file-backed
+        // layers when their map starts.
+        let count = width.checked_mul(width).and_then(|n| n.checked_add(width));
+        chain.charge(count, &format!("an element-wise layer of width {width}"), ctx)?;
+    }
     let pending = std::mem::replace(&mut chain.pending, Pending::None);
     let (inputs, outputs, weight, bias) = match pending {
         Pending::Full { inputs, outputs, weight, bias } => (inputs, outputs, weight, bias),
@@ -614,7 +681,9 @@ impl<'m> Importer<'m> {
             qualified = format!("{}.{}", node.domain, node.op_type);
             qualified.as_str()
         };
-        let ctx = NodeCtx { path: self.path, op, label: node_label(node, index) };
+        let op_text = excerpt(op);
+        let ctx =
+            NodeCtx { path: self.path, op: &op_text, label: excerpt(&node_label(node, index)) };
         let known = matches!(
             op,
             "Constant"
@@ -636,6 +705,13 @@ impl<'m> Importer<'m> {
             [one] if !one.is_empty() => one.as_str(),
             _ => return Err(ctx.error("expected exactly one output")),
         };
+        if let Some(by) = self.defined.get(output) {
+            return Err(ctx.error(format!(
+                "assigns `{}`, which {by} already defines (an ONNX graph assigns each value once)",
+                excerpt(output)
+            )));
+        }
+        self.defined.insert(output, format!("node `{}`", ctx.label));
         if op == "Constant" {
             let value = self.constant_node(node, &ctx)?;
             self.constants.insert(output, value);
@@ -714,9 +790,10 @@ impl<'m> Importer<'m> {
             Ok(Operand::Constant(name))
         } else {
             Err(ctx.error(format!(
-                "reads `{name}`, which is neither the previous value `{}` nor an initializer or \
+                "reads `{}`, which is neither the previous value `{}` nor an initializer or \
                  constant (missing initializer, or a graph that is not one chain of layers)",
-                chain.current
+                excerpt(name),
+                excerpt(&chain.current)
             )))
         }
     }
@@ -784,10 +861,20 @@ impl<'m> Importer<'m> {
                 dims_string(&dims)
             ))
         };
+        let raw_error = |width: usize| {
+            let expected = count.checked_mul(width).map_or("more".to_string(), |b| b.to_string());
+            ctx.error(format!(
+                "tensor `{}` of shape {} should hold {expected} bytes of raw data ({count} values \
+                 of {width} bytes) but holds {} bytes",
+                excerpt(name),
+                dims_string(&dims),
+                t.raw_data.len()
+            ))
+        };
         let data: Vec<f32> = match t.data_type {
             data_type::FLOAT if !t.raw_data.is_empty() => {
-                if t.raw_data.len() / 4 != count || t.raw_data.len() % 4 != 0 {
-                    return Err(count_error(t.raw_data.len() / 4));
+                if count.checked_mul(4) != Some(t.raw_data.len()) {
+                    return Err(raw_error(4));
                 }
                 t.raw_data
                     .chunks_exact(4)
@@ -801,8 +888,8 @@ impl<'m> Importer<'m> {
                 t.float_data.clone()
             }
             data_type::DOUBLE if !t.raw_data.is_empty() => {
-                if t.raw_data.len() / 8 != count || t.raw_data.len() % 8 != 0 {
-                    return Err(count_error(t.raw_data.len() / 8));
+                if count.checked_mul(8) != Some(t.raw_data.len()) {
+                    return Err(raw_error(8));
                 }
                 t.raw_data
                     .chunks_exact(8)
@@ -852,7 +939,14 @@ impl<'m> Importer<'m> {
                 .collect()
         };
         if values.len() != count || t.raw_data.len() % 8 != 0 {
-            return Err(ctx.error(format!("tensor `{name}` should hold {count} int64 values")));
+            return Err(ctx.error(format!(
+                "tensor `{}` should hold {count} int64 values ({} bytes of raw data), found {} \
+                 values in {} bytes",
+                excerpt(name),
+                count.saturating_mul(8),
+                values.len(),
+                t.raw_data.len()
+            )));
         }
         Ok(values)
     }
@@ -904,6 +998,8 @@ impl<'m> Importer<'m> {
             )));
         };
         self.check_layer_input(chain, inputs, name, &w.dims, ctx)?;
+        let count = inputs.checked_mul(outputs).and_then(|n| n.checked_add(outputs));
+        chain.charge(count, &format!("a {inputs} -> {outputs} layer"), ctx)?;
         // ONNX stores [in, out]; vigil keeps [out, in].
         let mut weight = vec![0.0; inputs * outputs];
         for i in 0..inputs {
@@ -969,6 +1065,8 @@ impl<'m> Importer<'m> {
         };
         let (inputs, outputs) = if trans_b { (d1, d0) } else { (d0, d1) };
         self.check_layer_input(chain, inputs, b_name, &b.dims, ctx)?;
+        let count = inputs.checked_mul(outputs).and_then(|n| n.checked_add(outputs));
+        chain.charge(count, &format!("a {inputs} -> {outputs} layer"), ctx)?;
         let mut weight = vec![0.0; inputs * outputs];
         for o in 0..outputs {
             for i in 0..inputs {
@@ -1146,3 +1244,6 @@ fn metadata(model: &ModelProto, net: &Network, path: &Path) -> Result<Metadata, 
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod hardening_tests;

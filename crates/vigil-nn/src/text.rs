@@ -1,0 +1,104 @@
+//! Text read from files and command lines, made safe to print: names and quoted input go
+//! through [`printable`] (control characters escaped, so a name cannot break a line or drive
+//! the terminal) and, inside error messages, through [`excerpt`] (also cut to
+//! [`EXCERPT_CHARS`] characters, so that a 1 MB literal is not echoed whole).
+//!
+//! ```
+//! use vigil_nn::text::{excerpt, printable};
+//! assert_eq!(printable("p\n\u{1b}[31mred"), "p\\n\\u{1b}[31mred");
+//! assert_eq!(excerpt(&"9".repeat(1000)).chars().count(), vigil_nn::text::EXCERPT_CHARS + 1);
+//! ```
+
+use std::borrow::Cow;
+use std::fmt::Write as _;
+
+/// Longest quotation of input in an error message, in characters (an ellipsis marks a cut).
+pub const EXCERPT_CHARS: usize = 64;
+
+/// Characters that are escaped: control characters (newlines, escape sequences, ...) and the
+/// invisible formatting characters that reorder or hide text (bidirectional overrides,
+/// zero-width characters, the byte-order mark).
+fn needs_escape(c: char) -> bool {
+    c.is_control()
+        || matches!(c, '\u{200b}'..='\u{200f}' | '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}' | '\u{feff}')
+}
+
+fn push_escaped(out: &mut String, c: char) {
+    match c {
+        '\n' => out.push_str("\\n"),
+        '\r' => out.push_str("\\r"),
+        '\t' => out.push_str("\\t"),
+        c => {
+            let _ = write!(out, "\\u{{{:x}}}", c as u32);
+        }
+    }
+}
+
+/// `s` with control and invisible formatting characters escaped (`\n`, `\u{1b}`): one line,
+/// no terminal escapes. Borrowed when there is nothing to escape.
+pub fn printable(s: &str) -> Cow<'_, str> {
+    if !s.chars().any(needs_escape) {
+        return Cow::Borrowed(s);
+    }
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        if needs_escape(c) {
+            push_escaped(&mut out, c);
+        } else {
+            out.push(c);
+        }
+    }
+    Cow::Owned(out)
+}
+
+/// [`printable`] cut to at most [`EXCERPT_CHARS`] characters, with `…` appended when cut: for
+/// quoting input (a literal, a name) inside an error message.
+pub fn excerpt(s: &str) -> String {
+    let mut out = String::new();
+    let mut count = 0;
+    let mut piece = String::new();
+    for c in s.chars() {
+        piece.clear();
+        if needs_escape(c) {
+            push_escaped(&mut piece, c);
+        } else {
+            piece.push(c);
+        }
+        let n = piece.chars().count();
+        if count + n > EXCERPT_CHARS {
+            out.push('…');
+            return out;
+        }
+        out.push_str(&piece);
+        count += n;
+    }
+    out
+}
+
+/// A whole message made fit for one line of a terminal: [`printable`], and cut to `max_chars`
+/// characters with `…` when longer. The command line passes every error through it last.
+pub fn one_line(s: &str, max_chars: usize) -> String {
+    let p = printable(s);
+    if p.chars().count() <= max_chars {
+        return p.into_owned();
+    }
+    let mut out: String = p.chars().take(max_chars).collect();
+    out.push('…');
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn escapes_and_cuts() {
+        assert!(matches!(printable("plain name"), Cow::Borrowed(_)));
+        assert_eq!(printable("a\tb\r\n"), "a\\tb\\r\\n");
+        assert_eq!(printable("x\u{202e}y"), "x\\u{202e}y");
+        assert_eq!(excerpt("short"), "short");
+        let long = excerpt(&"\n".repeat(100));
+        assert!(long.ends_with('…') && long.chars().count() <= EXCERPT_CHARS + 1, "{long}");
+        assert_eq!(one_line("ab\ncd", 3), "ab\\…");
+    }
+}
