@@ -27,6 +27,10 @@ use std::path::{Path, PathBuf};
 pub enum SpecError {
     #[error("invalid property: {0}")]
     Invalid(String),
+    /// A bad argument that is not part of a property: a sample count of 0, a state of the
+    /// wrong length or with a non-finite value.
+    #[error("invalid argument: {0}")]
+    Argument(String),
     #[error("{}:{line}:{column}: {message}", path.display())]
     Parse { path: PathBuf, line: usize, column: usize, message: String },
     #[error("{}: {source}", path.display())]
@@ -37,9 +41,35 @@ pub enum SpecError {
 
 /// Reads the properties of a `.vnnlib` or `.toml` file.
 pub fn load_properties(path: &Path) -> Result<Vec<Property>, SpecError> {
+    read_properties(path, None)
+}
+
+/// [`load_properties`] for a network with `inputs` inputs and `outputs` outputs: a property of
+/// other dimensions is an error, found as early as the format allows (before its box and
+/// region are built).
+pub fn load_properties_for(
+    path: &Path,
+    inputs: usize,
+    outputs: usize,
+) -> Result<Vec<Property>, SpecError> {
+    let properties = read_properties(path, Some((inputs, outputs)))?;
+    properties.iter().try_for_each(|p| p.check_dims(inputs, outputs)).map_err(|e| {
+        let message = match e {
+            SpecError::Invalid(m) => m,
+            other => other.to_string(),
+        };
+        SpecError::File { path: path.to_path_buf(), message }
+    })?;
+    Ok(properties)
+}
+
+fn read_properties(
+    path: &Path,
+    network: Option<(usize, usize)>,
+) -> Result<Vec<Property>, SpecError> {
     let parse = match path.extension().and_then(|e| e.to_str()) {
-        Some("vnnlib") => vnnlib::parse,
-        Some("toml") => toml_format::parse,
+        Some("vnnlib") => vnnlib::parse_for,
+        Some("toml") => toml_format::parse_for,
         _ => {
             return Err(SpecError::File {
                 path: path.to_path_buf(),
@@ -49,5 +79,5 @@ pub fn load_properties(path: &Path) -> Result<Vec<Property>, SpecError> {
     };
     let text = std::fs::read_to_string(path)
         .map_err(|source| SpecError::Io { path: path.to_path_buf(), source })?;
-    parse(&text, path)
+    parse(&text, path, network)
 }

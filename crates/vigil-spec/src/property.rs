@@ -5,9 +5,84 @@
 //! outputs satisfy it is a counterexample).
 
 use crate::SpecError;
+use vigil_nn::text::excerpt;
+
+/// Most inputs of a box and outputs of an unsafe region. Far above any policy vigil checks, and
+/// checked before anything of that size is allocated (a property file's `inputs = 10^19` is an
+/// error, not an abort).
+pub const MAX_DIMS: usize = 1 << 20;
+/// Most constraint rows of one file's unsafe regions, all disjuncts together.
+pub const MAX_ROWS: usize = 1 << 20;
+/// Most row coefficients (rows × outputs) of one file's unsafe regions: 2^24 f64, 128 MiB.
+/// "arg-max is k" over `m` outputs takes `(m − 1) · m`, so arg-max properties work up to 4096
+/// outputs.
+pub const MAX_COEFFICIENTS: usize = 1 << 24;
+
+/// Errors unless `rows` rows over `outputs` outputs fit [`MAX_ROWS`] and [`MAX_COEFFICIENTS`].
+/// Called before such rows are built.
+pub fn check_region_size(rows: usize, outputs: usize) -> Result<(), SpecError> {
+    if rows > MAX_ROWS {
+        return Err(SpecError::Invalid(format!(
+            "the unsafe region would have {rows} rows (at most {MAX_ROWS} supported)"
+        )));
+    }
+    match rows.checked_mul(outputs) {
+        Some(n) if n <= MAX_COEFFICIENTS => Ok(()),
+        _ => Err(SpecError::Invalid(format!(
+            "the unsafe region would have {rows} rows × {outputs} outputs of coefficients (at \
+             most {MAX_COEFFICIENTS} supported)"
+        ))),
+    }
+}
+
+/// The numbers a property file may still expand to: [`MAX_COEFFICIENTS`] in all, counting
+/// two per box input and one per row coefficient, over every property of the file. Parsers
+/// take from it before they allocate, so that a small file repeating a large property cannot
+/// take gigabytes.
+#[derive(Debug)]
+pub struct SizeBudget {
+    left: usize,
+}
+
+impl Default for SizeBudget {
+    fn default() -> Self {
+        SizeBudget { left: MAX_COEFFICIENTS }
+    }
+}
+
+impl SizeBudget {
+    /// Takes `count` numbers (`None`: more than fit in a `usize`) for `what`.
+    pub fn take(&mut self, count: Option<usize>, what: &str) -> Result<(), SpecError> {
+        match count {
+            Some(n) if n <= self.left => {
+                self.left -= n;
+                Ok(())
+            }
+            _ => Err(SpecError::Invalid(format!(
+                "{what} would take the file past {MAX_COEFFICIENTS} numbers (box bounds and row \
+                 coefficients of all its properties), the most supported"
+            ))),
+        }
+    }
+}
+
+/// Errors unless `n` inputs or outputs (`what`) is between 1 and [`MAX_DIMS`].
+pub fn check_dim(what: &str, n: usize) -> Result<(), SpecError> {
+    if n == 0 {
+        return Err(SpecError::Invalid(format!("{what} must be at least 1")));
+    }
+    if n > MAX_DIMS {
+        return Err(SpecError::Invalid(format!(
+            "{what} = {n} is more than the {MAX_DIMS} supported"
+        )));
+    }
+    Ok(())
+}
 
 /// An axis-aligned box `lo[i] <= x[i] <= hi[i]`. Bounds are f64 so that decimal bounds read
-/// from a file are kept as written; zero-width intervals fix an input.
+/// from a file are kept as written; zero-width intervals fix an input. Networks compute in f32
+/// and the estimator samples in f32, so every bound and every width `hi − lo` must be finite
+/// in f32 too (at most 3.4e38): a box of ±3e38 would have an infinite f32 width.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BoxRegion {
     pub lo: Vec<f64>,
@@ -26,6 +101,12 @@ impl BoxRegion {
         if lo.is_empty() {
             return Err(SpecError::Invalid("box has no dimensions".into()));
         }
+        if lo.len() > MAX_DIMS {
+            return Err(SpecError::Invalid(format!(
+                "box has {} dimensions (at most {MAX_DIMS} supported)",
+                lo.len()
+            )));
+        }
         for (i, (l, h)) in lo.iter().zip(&hi).enumerate() {
             if !(l.is_finite() && h.is_finite()) {
                 return Err(SpecError::Invalid(format!(
@@ -37,6 +118,22 @@ impl BoxRegion {
                     "input {i} has an empty interval: lower bound {l} > upper bound {h}"
                 )));
             }
+            let (l32, h32) = (*l as f32, *h as f32);
+            if !(l32.is_finite() && h32.is_finite()) {
+                return Err(SpecError::Invalid(format!(
+                    "input {i} has a bound beyond the f32 range [{l:e}, {h:e}] (networks take \
+                     f32 inputs: bounds must lie within ±{:e})",
+                    f32::MAX
+                )));
+            }
+            if !((h - l) as f32).is_finite() || !(h32 - l32).is_finite() {
+                return Err(SpecError::Invalid(format!(
+                    "input {i} spans [{l:e}, {h:e}], whose width {:e} overflows f32 (the \
+                     estimator samples in f32: widths must be at most {:e})",
+                    h - l,
+                    f32::MAX
+                )));
+            }
         }
         Ok(BoxRegion { lo, hi })
     }
@@ -45,12 +142,23 @@ impl BoxRegion {
         self.lo.len()
     }
 
+    /// Whether the f32 point `x` lies in the box as f32 inputs see it: each value is compared
+    /// with the bounds rounded to the nearest f32. Rounding is monotone, so every f32 point of
+    /// the exact box is inside, and so is an f32 state typed as a bound (`0.05f32` in
+    /// `[0, 0.05]`, although `0.05f32 as f64 > 0.05`); the box grows by at most half an f32
+    /// step at each edge. For a state read as f64, [`BoxRegion::contains_f64`] is exact.
     pub fn contains(&self, x: &[f32]) -> bool {
         x.len() == self.dim()
-            && x.iter().zip(self.lo.iter().zip(&self.hi)).all(|(v, (l, h))| {
-                let v = *v as f64;
-                *l <= v && v <= *h
-            })
+            && x.iter()
+                .zip(self.lo.iter().zip(&self.hi))
+                .all(|(v, (l, h))| (*l as f32) <= *v && *v <= (*h as f32))
+    }
+
+    /// Whether `x` lies in the box, compared exactly in f64 (the precision the bounds are
+    /// stored in): a state typed exactly on an edge is inside.
+    pub fn contains_f64(&self, x: &[f64]) -> bool {
+        x.len() == self.dim()
+            && x.iter().zip(self.lo.iter().zip(&self.hi)).all(|(v, (l, h))| *l <= *v && *v <= *h)
     }
 
     /// Product of the non-zero widths: the volume of the box over its free dimensions.
@@ -111,6 +219,8 @@ impl OutputRegion {
         if disjuncts.is_empty() {
             return Err(SpecError::Invalid("unsafe region has no disjuncts".into()));
         }
+        check_dim("outputs", outputs)?;
+        check_region_size(disjuncts.iter().map(|c| c.rows.len()).sum(), outputs)?;
         for (d, conj) in disjuncts.iter().enumerate() {
             for (r, row) in conj.rows.iter().enumerate() {
                 if row.coeffs.len() != outputs {
@@ -140,6 +250,8 @@ impl OutputRegion {
         if set.is_empty() {
             return Err(SpecError::Invalid("arg-max set is empty".into()));
         }
+        check_dim("outputs", outputs)?;
+        check_region_size(set.len().saturating_mul(outputs - 1), outputs)?;
         let mut disjuncts = Vec::with_capacity(set.len());
         for &k in set {
             if k >= outputs {
@@ -171,6 +283,8 @@ impl OutputRegion {
             )));
         }
         let n = point.len();
+        check_dim("the number of outputs near the point", n)?;
+        check_region_size(2 * n, n)?;
         let mut rows = Vec::with_capacity(2 * n);
         for (j, &p) in point.iter().enumerate() {
             let mut up = vec![0.0; n];
@@ -183,10 +297,24 @@ impl OutputRegion {
         Self::new(n, vec![Conjunction { rows }])
     }
 
-    /// Is this output unsafe?
+    /// Is this output unsafe? Defined for **finite** outputs only. A NaN coordinate makes
+    /// every comparison false, so a row over it never holds and a NaN output is *not* in a
+    /// region with rows (while a conjunction of zero rows holds for any output): a caller that
+    /// counts `!contains(y)` as safe must first reject non-finite outputs as an error — a
+    /// network that outputs NaN is broken, not safe. [`OutputRegion::contains_finite`] does
+    /// both in one call.
     #[inline]
     pub fn contains(&self, y: &[f32]) -> bool {
         self.disjuncts.iter().any(|c| c.holds(y))
+    }
+}
+
+impl OutputRegion {
+    /// `Some(contains(y))` when every output is finite, `None` otherwise (a non-finite output
+    /// is an error for the caller, never "safe").
+    #[inline]
+    pub fn contains_finite(&self, y: &[f32]) -> Option<bool> {
+        y.iter().all(|v| v.is_finite()).then(|| self.contains(y))
     }
 }
 
@@ -209,14 +337,15 @@ impl Property {
         if self.input.dim() != inputs {
             return Err(SpecError::Invalid(format!(
                 "property `{}` has {} inputs but the network has {inputs}",
-                self.name,
+                excerpt(&self.name),
                 self.input.dim()
             )));
         }
         if self.unsafe_region.outputs != outputs {
             return Err(SpecError::Invalid(format!(
                 "property `{}` constrains {} outputs but the network has {outputs}",
-                self.name, self.unsafe_region.outputs
+                excerpt(&self.name),
+                self.unsafe_region.outputs
             )));
         }
         Ok(())

@@ -55,8 +55,12 @@
 //! The unsafe forms are `unsafe.argmax = k`, `unsafe.argmax_in = [k, ...]`,
 //! `unsafe.near = { point = [...], radius = r }` and `unsafe.any = [{ rows = [...] }, ...]`
 //! (written inline or, as above, as `[[property.unsafe.any]]` tables); exactly one must be given.
-//! Unknown keys are errors, and so are duplicate property names. Integers are accepted where
-//! numbers are expected (`[0, 1]`).
+//! Unknown keys are errors, and so are duplicate property names and an input listed twice in
+//! `input.bounds` (`1` and `"01"`). Integers are accepted where numbers are expected (`[0, 1]`).
+//! `inputs` and `outputs` are at most [`MAX_DIMS`](crate::property::MAX_DIMS), and a file expands
+//! to at most [`MAX_COEFFICIENTS`](crate::property::MAX_COEFFICIENTS) numbers (box bounds and row
+//! coefficients), both checked before anything is allocated. A leading UTF-8 byte-order mark
+//! is skipped.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -65,7 +69,9 @@ use std::path::Path;
 use serde::Deserialize;
 use toml::Spanned;
 
+use crate::property::{check_dim, SizeBudget};
 use crate::{BoxRegion, Conjunction, Halfspace, OutputRegion, Property, SpecError};
+use vigil_nn::text::{excerpt, one_line};
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -139,13 +145,27 @@ fn line_column(text: &str, at: usize) -> (usize, usize) {
 
 /// Parses every `[[property]]` of a TOML file. `path` names the file in errors.
 pub fn parse(text: &str, path: &Path) -> Result<Vec<Property>, SpecError> {
+    parse_for(text, path, None)
+}
+
+/// [`parse`], checking each property against a network's `(inputs, outputs)` before its box
+/// and region are built, so that a mismatch is reported as one and costs nothing.
+pub fn parse_for(
+    text: &str,
+    path: &Path,
+    network: Option<(usize, usize)>,
+) -> Result<Vec<Property>, SpecError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let at = |offset: usize, message: String| {
         let (line, column) = line_column(text, offset);
         SpecError::Parse { path: path.to_path_buf(), line, column, message }
     };
-    let raw: RawFile = toml::from_str(text).map_err(|e| match e.span() {
-        Some(span) => at(span.start, e.message().to_string()),
-        None => SpecError::File { path: path.to_path_buf(), message: e.message().to_string() },
+    let raw: RawFile = toml::from_str(text).map_err(|e| {
+        let message = one_line(e.message().trim(), 300);
+        match e.span() {
+            Some(span) => at(span.start, message),
+            None => SpecError::File { path: path.to_path_buf(), message },
+        }
     })?;
     if raw.property.is_empty() {
         return Err(SpecError::File {
@@ -154,16 +174,53 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<Property>, SpecError> {
         });
     }
     let mut out: Vec<Property> = Vec::with_capacity(raw.property.len());
+    let mut budget = SizeBudget::default();
     for spanned in raw.property {
         let start = spanned.span().start;
         let raw = spanned.into_inner();
-        let p = build(&raw).map_err(|m| at(start, format!("property `{}`: {m}", raw.name)))?;
-        if out.iter().any(|q| q.name == p.name) {
-            return Err(at(start, format!("property name `{}` is used twice", p.name)));
+        let name = excerpt(&raw.name);
+        if out.iter().any(|q| q.name == raw.name) {
+            return Err(at(start, format!("property name `{name}` is used twice")));
         }
+        if let Some((n, m)) = network {
+            if raw.inputs != n || raw.outputs != m {
+                return Err(at(
+                    start,
+                    format!(
+                        "property `{name}` has {} inputs and {} outputs but the network has {n} \
+                         and {m}",
+                        raw.inputs, raw.outputs
+                    ),
+                ));
+            }
+        }
+        let p =
+            build(&raw, &mut budget).map_err(|m| at(start, format!("property `{name}`: {m}")))?;
         out.push(p);
     }
     Ok(out)
+}
+
+/// The message of an error, without the `invalid property: ` prefix (the caller names the
+/// property).
+fn message(e: SpecError) -> String {
+    match e {
+        SpecError::Invalid(m) => m,
+        other => other.to_string(),
+    }
+}
+
+/// Rows the unsafe region will have (saturating), before it is built.
+fn region_rows(raw: &RawUnsafe, m: usize) -> usize {
+    if raw.argmax.is_some() {
+        m - 1
+    } else if let Some(set) = &raw.argmax_in {
+        set.len().saturating_mul(m - 1)
+    } else if let Some(near) = &raw.near {
+        near.point.len().saturating_mul(2)
+    } else {
+        raw.any.iter().flatten().map(|c| c.rows.len()).fold(0, usize::saturating_add)
+    }
 }
 
 fn invalid(field: &str) -> impl Fn(SpecError) -> String + '_ {
@@ -173,18 +230,17 @@ fn invalid(field: &str) -> impl Fn(SpecError) -> String + '_ {
     }
 }
 
-fn build(raw: &RawProperty) -> Result<Property, String> {
+fn build(raw: &RawProperty, budget: &mut SizeBudget) -> Result<Property, String> {
     if raw.name.trim().is_empty() {
         return Err("name is empty".into());
     }
     let (n, m) = (raw.inputs, raw.outputs);
-    if n == 0 {
-        return Err("inputs must be at least 1".into());
-    }
-    if m == 0 {
-        return Err("outputs must be at least 1".into());
-    }
+    check_dim("inputs", n).map_err(message)?;
+    check_dim("outputs", m).map_err(message)?;
+    budget.take(n.checked_mul(2), &format!("a box of {n} inputs")).map_err(message)?;
     let input = build_box(&raw.input, n)?;
+    let rows = region_rows(&raw.unsafe_region, m);
+    budget.take(rows.checked_mul(m), &format!("{rows} rows over {m} outputs")).map_err(message)?;
     let region = build_region(&raw.unsafe_region, m)?;
     Ok(Property::new(raw.name.clone(), input, region))
 }
@@ -218,13 +274,20 @@ fn build_box(raw: &RawInput, n: usize) -> Result<BoxRegion, String> {
                 };
                 let default = default.as_deref().map(|d| pair("input.default", d)).transpose()?;
                 let mut set: Vec<Option<(f64, f64)>> = vec![default; n];
+                let mut keys: BTreeMap<usize, &str> = BTreeMap::new();
                 for (key, b) in bounds.iter().flatten() {
-                    let i: usize = key
-                        .trim()
-                        .parse()
-                        .map_err(|_| format!("input.bounds key `{key}` is not an input index"))?;
+                    let i: usize = key.trim().parse().map_err(|_| {
+                        format!("input.bounds key `{}` is not an input index", excerpt(key))
+                    })?;
                     if i >= n {
                         return Err(format!("input.bounds key {i} is out of range for {n} inputs"));
+                    }
+                    if let Some(first) = keys.insert(i, key) {
+                        return Err(format!(
+                            "input.bounds lists input {i} twice (keys `{}` and `{}`)",
+                            excerpt(first),
+                            excerpt(key)
+                        ));
                     }
                     set[i] = Some(pair(&format!("input.bounds key {i}"), b)?);
                 }

@@ -30,6 +30,11 @@
 //! so ACAS Xu's `prop_6` (a union of two boxes) yields two properties. Properties are named after
 //! the file stem, with `#k` appended when there are several.
 //!
+//! Sizes are bounded before anything is built: at most [`MAX_DNF_TERMS`] terms and
+//! [`MAX_DNF_ENTRIES`] entries in the normal form, and the properties of one file at most
+//! [`MAX_COEFFICIENTS`] numbers (box bounds and dense row coefficients) and
+//! [`MAX_ROWS`](crate::property::MAX_ROWS) rows. A leading UTF-8 byte-order mark is skipped.
+//!
 //! Errors are [`SpecError::Parse`] with the 1-based line and column (in characters) of the
 //! offending token; semantic errors point at the comparison, or for an unbounded input at its
 //! declaration. No input makes the parser panic.
@@ -43,10 +48,19 @@ use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
+use crate::property::{check_region_size, MAX_COEFFICIENTS};
 use crate::{BoxRegion, Conjunction, Halfspace, OutputRegion, Property, SpecError};
+use vigil_nn::text::excerpt;
 
 /// The largest disjunctive normal form accepted (guards against exponential blow-up).
 pub const MAX_DNF_TERMS: usize = 10_000;
+
+/// The most entries (input bounds, and output rows counted as one plus their non-zero
+/// coefficients) the disjunctive normal form may hold over all its terms. Each assertion is
+/// added to every term, so an `or` of 10⁴ boxes followed by 10⁵ output assertions would copy
+/// 10⁹ rows; the size is computed before the copy is made, and past this limit the assertion
+/// that would cross it is an error.
+pub const MAX_DNF_ENTRIES: usize = 1 << 21;
 
 /// Deepest parenthesis nesting accepted (keeps the recursive evaluation off the stack limit).
 const MAX_DEPTH: usize = 200;
@@ -54,7 +68,18 @@ const MAX_DEPTH: usize = 200;
 /// Parses a VNN-LIB file into one property per distinct input box. `path` names the file in
 /// errors and gives the properties their names.
 pub fn parse(text: &str, path: &Path) -> Result<Vec<Property>, SpecError> {
-    Parser { path }.run(text)
+    parse_for(text, path, None)
+}
+
+/// [`parse`], checking the declared inputs and outputs against a network's `(inputs,
+/// outputs)` before the properties are built.
+pub fn parse_for(
+    text: &str,
+    path: &Path,
+    network: Option<(usize, usize)>,
+) -> Result<Vec<Property>, SpecError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    Parser { path }.run(text, network)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -206,6 +231,11 @@ struct Term {
 }
 
 impl Term {
+    /// Entries held: one per bound, one per row plus its coefficients.
+    fn size(&self) -> usize {
+        self.bounds.len() + self.rows.iter().map(|(c, _)| 1 + c.len()).sum::<usize>()
+    }
+
     fn join(&self, other: &Term) -> Term {
         let mut t = self.clone();
         t.bounds.extend_from_slice(&other.bounds);
@@ -235,7 +265,7 @@ impl Parser<'_> {
         }
     }
 
-    fn run(&self, text: &str) -> Result<Vec<Property>, SpecError> {
+    fn run(&self, text: &str, network: Option<(usize, usize)>) -> Result<Vec<Property>, SpecError> {
         let exprs = self.read_sexprs(text)?;
         let mut decls = Decls { pos: HashMap::new() };
         // The conjunction of all assertions, kept in DNF as assertions are read.
@@ -245,9 +275,10 @@ impl Parser<'_> {
             let (items, pos) = match e {
                 SExpr::List(items, pos) => (items, *pos),
                 SExpr::Atom(a, pos) => {
-                    return Err(
-                        self.err(*pos, format!("expected a command in parentheses, found `{a}`"))
-                    )
+                    return Err(self.err(
+                        *pos,
+                        format!("expected a command in parentheses, found `{}`", excerpt(a)),
+                    ))
                 }
             };
             let (head, head_pos) = match items.first() {
@@ -268,7 +299,10 @@ impl Parser<'_> {
                 _ => {
                     return Err(self.err(
                         head_pos,
-                        format!("unknown command `{head}` (expected `declare-const` or `assert`)"),
+                        format!(
+                            "unknown command `{}` (expected `declare-const` or `assert`)",
+                            excerpt(head)
+                        ),
                     ))
                 }
             }
@@ -279,7 +313,18 @@ impl Parser<'_> {
         if !asserted {
             return Err(self.err(end, "the file has no `assert`"));
         }
-        self.properties(dnf, n_in, n_out, &decls)
+        if let Some((ni, no)) = network {
+            if (ni, no) != (n_in, n_out) {
+                return Err(self.err(
+                    end,
+                    format!(
+                        "the file declares {n_in} inputs and {n_out} outputs but the network has \
+                         {ni} inputs and {no} outputs"
+                    ),
+                ));
+            }
+        }
+        self.properties(dnf, n_in, n_out, &decls, end)
     }
 
     /// Builds the s-expression trees with an explicit stack, so deep nesting cannot overflow.
@@ -332,7 +377,10 @@ impl Parser<'_> {
         let var = parse_var_name(name).ok_or_else(|| {
             self.err(
                 name_pos,
-                format!("variable `{name}` must be named X_<i> (input) or Y_<j> (output)"),
+                format!(
+                    "variable `{}` must be named X_<i> (input) or Y_<j> (output)",
+                    excerpt(name)
+                ),
             )
         })?;
         match &items[2] {
@@ -340,7 +388,11 @@ impl Parser<'_> {
             SExpr::Atom(s, p) => {
                 return Err(self.err(
                     *p,
-                    format!("variable `{name}` has sort `{s}`; only `Real` is supported"),
+                    format!(
+                        "variable `{}` has sort `{}`; only `Real` is supported",
+                        excerpt(name),
+                        excerpt(s)
+                    ),
                 ))
             }
             other => return Err(self.err(other.pos(), "expected the sort `Real`")),
@@ -348,7 +400,12 @@ impl Parser<'_> {
         if let Some(prev) = decls.pos.get(&var) {
             return Err(self.err(
                 name_pos,
-                format!("`{name}` is declared twice (first at {}:{})", prev.line, prev.column),
+                format!(
+                    "`{}` is declared twice (first at {}:{})",
+                    excerpt(name),
+                    prev.line,
+                    prev.column
+                ),
             ));
         }
         decls.pos.insert(var, name_pos);
@@ -386,9 +443,10 @@ impl Parser<'_> {
         let (items, pos) = match e {
             SExpr::List(items, pos) => (items, *pos),
             SExpr::Atom(a, pos) => {
-                return Err(
-                    self.err(*pos, format!("expected a formula such as (<= X_0 1.0), found `{a}`"))
-                )
+                return Err(self.err(
+                    *pos,
+                    format!("expected a formula such as (<= X_0 1.0), found `{}`", excerpt(a)),
+                ))
             }
         };
         let (head, head_pos) = match items.first() {
@@ -411,8 +469,14 @@ impl Parser<'_> {
                     return Err(self.err(head_pos, "`or` needs at least one argument"));
                 }
                 let mut acc = Vec::new();
+                let mut size = 0usize;
                 for a in args {
-                    acc.extend(self.formula(a, decls)?);
+                    let f = self.formula(a, decls)?;
+                    size = size.saturating_add(f.iter().map(Term::size).sum::<usize>());
+                    if size > MAX_DNF_ENTRIES {
+                        return Err(self.too_big(head_pos, size, acc.len() + f.len()));
+                    }
+                    acc.extend(f);
                     if acc.len() > MAX_DNF_TERMS {
                         return Err(self.too_many(head_pos));
                     }
@@ -421,9 +485,10 @@ impl Parser<'_> {
             }
             "<=" | ">=" | "<" | ">" | "=" => {
                 if args.len() < 2 {
-                    return Err(
-                        self.err(head_pos, format!("`{head}` needs at least two arguments"))
-                    );
+                    return Err(self.err(
+                        head_pos,
+                        format!("`{}` needs at least two arguments", excerpt(head)),
+                    ));
                 }
                 let terms: Vec<Lin> =
                     args.iter().map(|a| self.term(a, decls)).collect::<Result<_, _>>()?;
@@ -448,7 +513,10 @@ impl Parser<'_> {
                 }
                 Ok(vec![t])
             }
-            _ => Err(self.err(head_pos, format!("unknown operator `{head}` in a formula"))),
+            _ => {
+                Err(self
+                    .err(head_pos, format!("unknown operator `{}` in a formula", excerpt(head))))
+            }
         }
     }
 
@@ -515,7 +583,10 @@ impl Parser<'_> {
                 let args: Vec<Lin> =
                     items[1..].iter().map(|a| self.term(a, decls)).collect::<Result<_, _>>()?;
                 if args.is_empty() {
-                    return Err(self.err(head_pos, format!("`{head}` needs at least one argument")));
+                    return Err(self.err(
+                        head_pos,
+                        format!("`{}` needs at least one argument", excerpt(head)),
+                    ));
                 }
                 let out = match head {
                     "+" => {
@@ -560,9 +631,10 @@ impl Parser<'_> {
                         acc
                     }
                     _ => {
-                        return Err(
-                            self.err(head_pos, format!("unknown operator `{head}` in a term"))
-                        )
+                        return Err(self.err(
+                            head_pos,
+                            format!("unknown operator `{}` in a term", excerpt(head)),
+                        ))
                     }
                 };
                 Ok(out)
@@ -573,16 +645,19 @@ impl Parser<'_> {
     fn leaf(&self, a: &str, pos: Pos, decls: &Decls) -> Result<Lin, SpecError> {
         let first = a.chars().next().unwrap_or(' ');
         if first.is_ascii_digit() || first == '-' || first == '+' || first == '.' {
-            return parse_number(a)
-                .map(Lin::constant)
-                .ok_or_else(|| self.err(pos, format!("`{a}` is not a valid finite number")));
+            return parse_number(a).map(Lin::constant).ok_or_else(|| {
+                self.err(pos, format!("`{}` is not a valid finite number", excerpt(a)))
+            });
         }
         match parse_var_name(a) {
             Some(v) if decls.pos.contains_key(&v) => Ok(Lin::var(v)),
-            Some(_) => Err(self.err(pos, format!("undeclared variable `{a}`"))),
+            Some(_) => Err(self.err(pos, format!("undeclared variable `{}`", excerpt(a)))),
             None => Err(self.err(
                 pos,
-                format!("unknown symbol `{a}` (expected a number or a declared X_i / Y_j)"),
+                format!(
+                    "unknown symbol `{}` (expected a number or a declared X_i / Y_j)",
+                    excerpt(a)
+                ),
             )),
         }
     }
@@ -591,6 +666,14 @@ impl Parser<'_> {
     fn product(&self, mut a: Vec<Term>, b: &[Term], pos: Pos) -> Result<Vec<Term>, SpecError> {
         if a.len().saturating_mul(b.len()) > MAX_DNF_TERMS {
             return Err(self.too_many(pos));
+        }
+        // Size of the product, before it is built: every term of `a` joined with every term
+        // of `b`.
+        let size_a: usize = a.iter().map(Term::size).sum();
+        let size_b: usize = b.iter().map(Term::size).sum();
+        let size = b.len().saturating_mul(size_a).saturating_add(a.len().saturating_mul(size_b));
+        if size > MAX_DNF_ENTRIES {
+            return Err(self.too_big(pos, size, a.len() * b.len()));
         }
         if let [only] = b {
             // The common case (one more bound or row): extend in place, so that a file of n
@@ -604,6 +687,17 @@ impl Parser<'_> {
         Ok(a.iter().flat_map(|x| b.iter().map(move |y| x.join(y))).collect())
     }
 
+    fn too_big(&self, pos: Pos, size: usize, terms: usize) -> SpecError {
+        self.err(
+            pos,
+            format!(
+                "the disjunctive normal form would hold {size} bounds and row entries over \
+                 {terms} terms (at most {MAX_DNF_ENTRIES}: every assertion is copied into every \
+                 term of an `or` before it)"
+            ),
+        )
+    }
+
     fn too_many(&self, pos: Pos) -> SpecError {
         self.err(pos, format!("the disjunctive normal form has more than {MAX_DNF_TERMS} terms"))
     }
@@ -614,9 +708,28 @@ impl Parser<'_> {
         n_in: usize,
         n_out: usize,
         decls: &Decls,
+        end: Pos,
     ) -> Result<Vec<Property>, SpecError> {
-        // (box, disjuncts) in order of first appearance.
+        // Everything below is dense: check its size before building it.
+        let rows: usize = dnf.iter().map(|t| t.rows.len()).sum();
+        check_region_size(rows, n_out).map_err(|e| self.err(end, strip_invalid(e)))?;
+        let numbers = dnf
+            .len()
+            .checked_mul(2 * n_in)
+            .and_then(|b| rows.checked_mul(n_out).and_then(|c| c.checked_add(b)));
+        if numbers.is_none_or(|n| n > MAX_COEFFICIENTS) {
+            return Err(self.err(
+                end,
+                format!(
+                    "the properties would hold {} box bounds and {rows} rows × {n_out} outputs \
+                     of coefficients, more than the {MAX_COEFFICIENTS} numbers supported",
+                    dnf.len().saturating_mul(2 * n_in)
+                ),
+            ));
+        }
+        // (box, disjuncts) in order of first appearance; boxes found by their bits.
         let mut groups: Vec<(Vec<f64>, Vec<f64>, Vec<Conjunction>)> = Vec::new();
+        let mut index: HashMap<Vec<u64>, usize> = HashMap::new();
         let mut contradiction = None;
         for term in dnf {
             let mut lo = vec![f64::NEG_INFINITY; n_in];
@@ -657,9 +770,14 @@ impl Parser<'_> {
                 })
                 .collect();
             let conj = Conjunction { rows };
-            match groups.iter_mut().find(|(l, h, _)| *l == lo && *h == hi) {
-                Some((_, _, d)) => d.push(conj),
-                None => groups.push((lo, hi, vec![conj])),
+            // +0.0 and -0.0 are one bound.
+            let key: Vec<u64> = lo.iter().chain(&hi).map(|v| (v + 0.0).to_bits()).collect();
+            match index.get(&key) {
+                Some(&g) => groups[g].2.push(conj),
+                None => {
+                    index.insert(key, groups.len());
+                    groups.push((lo, hi, vec![conj]));
+                }
             }
         }
         if groups.is_empty() {
@@ -675,20 +793,28 @@ impl Parser<'_> {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "property".into());
         let several = groups.len() > 1;
-        let file = |e: SpecError| SpecError::File {
-            path: self.path.to_path_buf(),
-            message: e.to_string(),
-        };
         groups
             .into_iter()
             .enumerate()
             .map(|(k, (lo, hi, disjuncts))| {
                 let name = if several { format!("{stem}#{k}") } else { stem.clone() };
+                let file = |e: SpecError| SpecError::File {
+                    path: self.path.to_path_buf(),
+                    message: format!("property `{}`: {}", excerpt(&name), strip_invalid(e)),
+                };
                 let input = BoxRegion::new(lo, hi).map_err(file)?;
                 let region = OutputRegion::new(n_out, disjuncts).map_err(file)?;
                 Ok(Property::new(name, input, region))
             })
             .collect()
+    }
+}
+
+/// The message of a validation error without its `invalid property: ` prefix.
+fn strip_invalid(e: SpecError) -> String {
+    match e {
+        SpecError::Invalid(m) => m,
+        other => other.to_string(),
     }
 }
 

@@ -213,7 +213,7 @@ fn vnnlib_round_trip_awkward_numbers_and_rows() {
     let n = 3;
     let input = BoxRegion::new(
         vec![-1e-300, 0.1 + 0.2, -123456789.125],
-        vec![5e-324, 1e300, -123456789.125],
+        vec![5e-324, 3.0e38, -123456789.125],
     )
     .unwrap();
     let rows = vec![
@@ -579,7 +579,7 @@ fn example_vnnlib_files_match_the_toml() {
 fn toml_round_trip() {
     let mut all: Vec<Property> = (1..=10).flat_map(acas).collect();
     all.extend(nav_toml());
-    let input = BoxRegion::new(vec![-1e-300, 0.1 + 0.2], vec![5e-324, 1e300]).unwrap();
+    let input = BoxRegion::new(vec![-1e-300, 0.1 + 0.2], vec![5e-324, 3.0e38]).unwrap();
     all.push(Property::new("near", input.clone(), OutputRegion::near(&[0.1, -0.7], 0.05).unwrap()));
     all.push(Property::new(
         "everything \"quoted\"\\",
