@@ -246,16 +246,70 @@ pub fn verify(
     Problem::new(network, property)?.verify(opts)
 }
 
-/// Verifies each property in turn (each gets the full budget).
+/// Verifies each property in turn (each gets the full budget). Every property is checked
+/// ([`Problem::check`]) before any is run; each is compiled only when its turn comes, so that
+/// memory does not grow with the number of properties.
 pub fn verify_all(
     network: &Network,
     properties: &[Property],
     opts: &Options,
 ) -> Result<Vec<Report>, VerifyError> {
     opts.check()?;
-    let problems: Vec<Problem> =
-        properties.iter().map(|p| Problem::new(network, p)).collect::<Result<_, _>>()?;
-    problems.iter().map(|p| p.verify(opts)).collect()
+    properties.iter().try_for_each(|p| Problem::check(network, p))?;
+    properties.iter().map(|p| Problem::new(network, p)?.verify(opts)).collect()
+}
+
+/// Verifies `properties` as **one instance** (a VNN-LIB file whose input region is a union of
+/// boxes, as VNN-COMP times it): `opts.timeout` is the budget of the whole instance, shared
+/// over the boxes in order — each box gets what is left — and once it has run out the
+/// remaining boxes are not started (their reports say `unknown`, stopped by `timeout`, with no
+/// boxes bounded and the trivial bounds [0, 1]). With [`Options::stop_at_decision`] the run
+/// ends at the first `sat` box, which decides the instance. Every property is checked before
+/// any is run, and each is compiled only when its turn comes.
+pub fn verify_instance(
+    network: &Network,
+    properties: &[Property],
+    opts: &Options,
+) -> Result<Vec<Report>, VerifyError> {
+    opts.check()?;
+    properties.iter().try_for_each(|p| Problem::check(network, p))?;
+    let start = std::time::Instant::now();
+    let mut reports = Vec::with_capacity(properties.len());
+    for property in properties {
+        let left = opts.timeout - start.elapsed().as_secs_f64();
+        if left <= 0.0 {
+            reports.push(Report::not_started(property, "timeout"));
+            continue;
+        }
+        let report =
+            Problem::new(network, property)?.verify(&Options { timeout: left, ..opts.clone() })?;
+        let sat = report.verdict == Verdict::Sat;
+        reports.push(report);
+        if sat && opts.stop_at_decision {
+            break; // one counterexample decides the instance
+        }
+    }
+    Ok(reports)
+}
+
+impl Report {
+    /// The report of a property the budget ran out before: `unknown`, nothing bounded, the
+    /// trivial sound bounds [0, 1].
+    pub fn not_started(property: &Property, stop: &str) -> Report {
+        Report {
+            property: property.name.clone(),
+            verdict: Verdict::Unknown,
+            counterexample: None,
+            violation: Violation { lower: 0.0, upper: 1.0, gap: 1.0, midpoint_estimate: 0.5 },
+            probabilistic: None,
+            boxes: 0,
+            safe_boxes: 0,
+            unsafe_boxes: 0,
+            open_boxes: 0,
+            seconds: 0.0,
+            stop: stop.to_string(),
+        }
+    }
 }
 
 /// The verdict of a list of properties that together form one instance (a VNN-LIB file whose

@@ -76,24 +76,17 @@ pub struct Problem {
 }
 
 impl Problem {
-    /// Compiles `property` against `network`. Errors on mismatched dimensions, an empty
-    /// unsafe region or activations the relaxation does not support.
-    pub fn new(network: &Network, property: &Property) -> Result<Problem, VerifyError> {
+    /// The checks of [`Problem::new`] without compiling anything: dimensions, a non-empty
+    /// unsafe region, finite non-empty intervals, supported activations. Cheap, so that a list
+    /// of properties can be checked before time is spent on any of them.
+    pub fn check(network: &Network, property: &Property) -> Result<(), VerifyError> {
         property.check_dims(network.inputs(), network.outputs())?;
+        let name = || vigil_nn::text::excerpt(&property.name);
         let region = &property.unsafe_region;
         if region.disjuncts.is_empty() {
             return Err(VerifyError::Property {
-                name: property.name.clone(),
+                name: name(),
                 message: "the unsafe region has no disjuncts".into(),
-            });
-        }
-        if let Some(d) = region.disjuncts.iter().position(|c| c.rows.is_empty()) {
-            return Err(VerifyError::Property {
-                name: property.name.clone(),
-                message: format!(
-                    "disjunct {d} of the unsafe region has no constraints (every output would be \
-                     unsafe)"
-                ),
             });
         }
         let input = &property.input;
@@ -101,7 +94,7 @@ impl Problem {
             let (l, h) = (input.lo[i], input.hi[i]);
             if !(l.is_finite() && h.is_finite()) || l > h {
                 return Err(VerifyError::Property {
-                    name: property.name.clone(),
+                    name: name(),
                     message: format!("input {i} has an empty or non-finite interval [{l}, {h}]"),
                 });
             }
@@ -114,6 +107,20 @@ impl Problem {
                 });
             }
         }
+        Ok(())
+    }
+
+    /// Compiles `property` against `network`. Errors on mismatched dimensions, an empty
+    /// unsafe region or activations the relaxation does not support ([`Problem::check`]).
+    ///
+    /// A disjunct with no rows (VNN-LIB: a term of the normal form with no output constraint,
+    /// or a file with no `Y` assertion) holds for every output: the whole box is unsafe. It
+    /// becomes the one row `0·y − 1 ≤ 0`, which holds everywhere, so the ordinary machinery
+    /// proves the box unsafe and reports a counterexample re-checked by a forward pass.
+    pub fn new(network: &Network, property: &Property) -> Result<Problem, VerifyError> {
+        Self::check(network, property)?;
+        let region = &property.unsafe_region;
+        let input = &property.input;
 
         // f32 -> f64 is exact; everything after this is f64 with the error bounds of
         // `crate::bounds`.
@@ -163,6 +170,11 @@ impl Problem {
             for row in &conj.rows {
                 c.extend_from_slice(&row.coeffs);
                 rhs.push(row.rhs);
+            }
+            if conj.rows.is_empty() {
+                // Always true: 0·y ≤ 1, i.e. g = −1 ≤ 0 (exact in every rounding mode).
+                c.extend(std::iter::repeat_n(0.0, n_out));
+                rhs.push(1.0);
             }
             disjuncts.push(start..rhs.len());
         }
