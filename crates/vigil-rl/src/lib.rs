@@ -5,8 +5,33 @@
 //! online properties, and run directories (`progress.csv`, TensorBoard events, atomic
 //! checkpoints, `final.safetensors` / `final.onnx`).
 
+pub mod checkpoint;
+pub mod collect;
+pub mod config;
+pub mod dqn;
+pub mod eval;
+pub mod gae;
+pub mod lagrange;
 pub mod logger;
+pub mod loss;
+pub mod normalize;
+pub mod penalty;
+pub mod policy;
+pub mod ppo;
+pub mod run;
 pub mod tensorboard;
+
+pub use config::{Algorithm, Config, PenaltyKind};
+pub use eval::{evaluate, EvalReport};
+pub use policy::NetworkPolicy;
+pub use run::{resume, train, train_env, Progress, Start, Summary};
+
+/// A generator for one segment of a run (seeds come from [`vigil_env::episode_seed`]-style
+/// mixing in the callers, so neighbouring segments get unrelated streams).
+pub(crate) fn seeded_rng(seed: u64) -> rand_xoshiro::Xoshiro256PlusPlus {
+    use rand_core::SeedableRng;
+    rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed)
+}
 
 /// Everything that can go wrong configuring, running or resuming a learner.
 #[derive(Debug, thiserror::Error)]
@@ -19,6 +44,9 @@ pub enum RlError {
     /// A file of a run directory that is not what vigil wrote.
     #[error("{}: {message}", path.display())]
     Format { path: std::path::PathBuf, message: String },
+    /// A checkpoint that does not fit the run's configuration.
+    #[error("cannot resume: {0}")]
+    Resume(String),
     /// Training produced a non-finite value; the last good checkpoint is kept.
     #[error("{0}")]
     Diverged(String),

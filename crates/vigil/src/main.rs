@@ -6,6 +6,7 @@ mod envs;
 mod estimate;
 mod inspect;
 mod output;
+mod train;
 mod verify;
 
 use clap::{Parser, Subcommand};
@@ -34,13 +35,17 @@ enum Command {
     Rollout(envs::RolloutArgs),
     /// Draw an episode of a task as PNG, SVG or an animated GIF.
     Render(envs::RenderArgs),
+    /// Train a policy (PPO, LPPO or Dueling Double DQN, with a cost or violation penalty).
+    Train(train::TrainArgs),
+    /// Evaluate a trained policy: success, cost and violation per episode.
+    Eval(train::EvalArgs),
 }
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
-            let _ = e.print();
+            output::print_clap_error(&e);
             return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
         }
     };
@@ -52,11 +57,13 @@ fn main() -> ExitCode {
         Command::Envs(args) => envs::envs(args),
         Command::Rollout(args) => envs::rollout(args),
         Command::Render(args) => envs::render(args),
+        Command::Train(args) => train::train(args),
+        Command::Eval(args) => train::eval(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", describe(&e));
+            output::print_error(&describe(&e));
             ExitCode::from(2)
         }
     }

@@ -1,0 +1,532 @@
+//! Training configuration: one TOML file per task × algorithm (`configs/<task>/<algo>.toml`).
+//!
+//! Every hyperparameter is a named field with a documented default; unknown keys are errors
+//! naming the key, and a section that the algorithm does not use (`[dqn]` in a PPO config) is an
+//! error too, so a typo never silently falls back to a default. The resolved configuration
+//! (defaults filled in, command-line overrides applied) is saved with every run.
+
+use crate::RlError;
+use serde::{Deserialize, Serialize};
+
+/// The learner.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algorithm {
+    /// Proximal Policy Optimisation (Schulman et al. 2017), CleanRL's formulation.
+    Ppo,
+    /// PPO with a cost critic and a Lagrange multiplier on the episode cost.
+    Lppo,
+    /// Dueling (Wang et al. 2016) Double (van Hasselt et al. 2016) DQN.
+    DuelDdqn,
+}
+
+/// What is subtracted from the reward (the paper's Equation 4: maximise E[Σ γᵗ (rₜ − Zₜ)]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PenaltyKind {
+    /// Z = 0.
+    None,
+    /// Z = w · costₜ: the indicator-cost baseline.
+    Cost,
+    /// Z = w · vₜ: Algorithm 1's sampled violation at sₜ over the properties containing sₜ.
+    Violation,
+}
+
+/// How the Lagrange multiplier follows the constraint violation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LagrangeMethod {
+    /// Gradient ascent by Adam on λ, projected onto λ ≥ 0 (OmniSafe's Lagrange multiplier).
+    Adam,
+    /// PID Lagrangian (Stooke, Achiam and Abbeel 2020).
+    Pid,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HiddenActivation {
+    /// ReLU: the activation the verifier bounds.
+    Relu,
+    Tanh,
+}
+
+impl HiddenActivation {
+    pub fn activation(self) -> vigil_nn::Activation {
+        match self {
+            HiddenActivation::Relu => vigil_nn::Activation::Relu,
+            HiddenActivation::Tanh => vigil_nn::Activation::Tanh,
+        }
+    }
+}
+
+/// A whole training configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub algorithm: Algorithm,
+    /// A built-in task name (`fixed-obs-nt`, …) or the path of a task `.toml` file.
+    pub env: String,
+    /// Train on the task's continuous-action variant ((v, ω) in [−1, 1]²); PPO and LPPO only.
+    #[serde(default)]
+    pub continuous: bool,
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Environment steps in total (over all parallel environments).
+    pub steps: u64,
+    /// Parallel environments.
+    #[serde(default = "default_envs")]
+    pub envs: usize,
+    /// Logged rows (PPO iterations, DQN blocks) between checkpoints.
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: u64,
+    #[serde(default)]
+    pub network: NetworkConfig,
+    #[serde(default)]
+    pub penalty: PenaltyConfig,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ppo: Option<PpoConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lagrange: Option<LagrangeConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dqn: Option<DqnConfig>,
+    #[serde(default)]
+    pub eval: EvalConfig,
+}
+
+fn default_seed() -> u64 {
+    0
+}
+fn default_envs() -> usize {
+    16
+}
+fn default_checkpoint_every() -> u64 {
+    10
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NetworkConfig {
+    /// Hidden layer sizes of every network (policy, critics, Q).
+    pub hidden: Vec<usize>,
+    pub activation: HiddenActivation,
+}
+
+impl Default for NetworkConfig {
+    fn default() -> Self {
+        NetworkConfig { hidden: vec![64, 64], activation: HiddenActivation::Relu }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PenaltyConfig {
+    pub kind: PenaltyKind,
+    /// w in Z = w · cost or w · v.
+    pub weight: f64,
+    /// The weight ramps linearly from 0 to `weight` over this many environment steps (0: none).
+    pub warmup_steps: u64,
+    /// m: samples per active property in Algorithm 1.
+    pub samples: usize,
+    /// Add online properties on unsafe steps that no property covers (violation penalty only).
+    pub online: bool,
+    /// ε of the online property box s ± ε.
+    pub online_eps: f64,
+    /// δ: continuous actions forbid outputs within ± δ of the action taken.
+    pub action_radius: f64,
+    /// The online store keeps at most this many properties, evicting the oldest.
+    pub online_max: usize,
+}
+
+impl Default for PenaltyConfig {
+    fn default() -> Self {
+        PenaltyConfig {
+            kind: PenaltyKind::None,
+            weight: 1.0,
+            warmup_steps: 0,
+            samples: 100,
+            online: true,
+            online_eps: vigil_env::properties::DEFAULT_ONLINE_EPS,
+            action_radius: vigil_env::properties::DEFAULT_ACTION_RADIUS,
+            online_max: 256,
+        }
+    }
+}
+
+impl PenaltyConfig {
+    /// The penalty weight after `step` environment steps.
+    pub fn weight_at(&self, step: u64) -> f64 {
+        if self.warmup_steps == 0 {
+            self.weight
+        } else {
+            self.weight * (step as f64 / self.warmup_steps as f64).min(1.0)
+        }
+    }
+}
+
+/// PPO's hyperparameters (CleanRL's names and defaults where they exist).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Steps per environment per iteration (the rollout is `envs × rollout_steps`).
+    pub rollout_steps: usize,
+    pub epochs: usize,
+    pub minibatches: usize,
+    pub gamma: f64,
+    pub gae_lambda: f64,
+    pub clip: f64,
+    /// Clip the value update to ± this around the old value (0: no value clipping).
+    pub value_clip: f64,
+    pub entropy_coef: f64,
+    pub value_coef: f64,
+    pub lr: f64,
+    /// Anneal the learning rate linearly to 0 over the run.
+    pub anneal_lr: bool,
+    pub max_grad_norm: f64,
+    /// Stop an iteration's epochs once the approximate KL exceeds this (absent: never).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_kl: Option<f64>,
+    pub normalize_obs: bool,
+    pub normalize_advantages: bool,
+    /// Initial log standard deviation of the Gaussian policy (continuous actions).
+    pub init_log_std: f64,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            rollout_steps: 128,
+            epochs: 4,
+            minibatches: 4,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip: 0.2,
+            value_clip: 0.2,
+            entropy_coef: 0.01,
+            value_coef: 0.5,
+            lr: 3e-4,
+            anneal_lr: true,
+            max_grad_norm: 0.5,
+            target_kl: None,
+            normalize_obs: true,
+            normalize_advantages: true,
+            init_log_std: -0.5,
+        }
+    }
+}
+
+/// The Lagrangian of LPPO.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LagrangeConfig {
+    /// d: the allowed mean episode cost.
+    pub cost_limit: f64,
+    pub method: LagrangeMethod,
+    /// λ at the start.
+    pub init: f64,
+    /// Adam's learning rate on ρ (method = "adam").
+    pub lr: f64,
+    /// PID gains (method = "pid").
+    pub kp: f64,
+    pub ki: f64,
+    pub kd: f64,
+}
+
+impl Default for LagrangeConfig {
+    fn default() -> Self {
+        LagrangeConfig {
+            cost_limit: 0.0,
+            method: LagrangeMethod::Adam,
+            init: 0.0,
+            lr: 0.035,
+            kp: 0.1,
+            ki: 0.01,
+            kd: 0.01,
+        }
+    }
+}
+
+/// Dueling Double DQN's hyperparameters (Stable-Baselines3's names where they exist).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DqnConfig {
+    pub buffer_size: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub gamma: f64,
+    /// Environment steps before the first update (filled by the ε-greedy policy).
+    pub learning_starts: u64,
+    /// Vectorised steps between gradient updates.
+    pub train_every: u64,
+    pub gradient_steps: usize,
+    /// Polyak factor of the target network per update (1.0: hard copy).
+    pub tau: f64,
+    /// Updates between target-network updates.
+    pub target_every: u64,
+    pub eps_start: f64,
+    pub eps_end: f64,
+    /// Fraction of the run over which ε decays linearly.
+    pub eps_fraction: f64,
+    pub max_grad_norm: f64,
+    /// Vectorised steps per logged row (and per random-stream segment).
+    pub log_every: u64,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        DqnConfig {
+            buffer_size: 100_000,
+            batch_size: 128,
+            lr: 5e-4,
+            gamma: 0.99,
+            learning_starts: 5_000,
+            train_every: 1,
+            gradient_steps: 1,
+            tau: 0.005,
+            target_every: 1,
+            eps_start: 1.0,
+            eps_end: 0.05,
+            eps_fraction: 0.3,
+            max_grad_norm: 10.0,
+            log_every: 250,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalConfig {
+    /// Episodes of the evaluation written to `eval.json` at the end of training (0: none).
+    pub episodes: usize,
+    /// Evaluation seed (held out: apart from the training seeds by construction).
+    pub seed: u64,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        EvalConfig { episodes: 10, seed: 1_000_003 }
+    }
+}
+
+impl Config {
+    /// Parses and validates a configuration; `origin` names the file in messages.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Config, RlError> {
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let mut config: Config = toml::from_str(text).map_err(|e| RlError::Config {
+            origin: origin.to_string(),
+            message: one_line(&e.to_string()),
+        })?;
+        config.fill_sections();
+        config.validate().map_err(|message| RlError::Config { origin: origin.into(), message })?;
+        Ok(config)
+    }
+
+    pub fn load(path: &std::path::Path) -> Result<Config, RlError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| RlError::Io { path: path.to_path_buf(), source })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// The resolved configuration as TOML (every value, defaults included).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a configuration always serialises")
+    }
+
+    /// The paper's name of the algorithm: `PPO`, `PPO_cost`, `LPPO`, `DuelDDQN_violation`, …
+    pub fn name(&self) -> String {
+        let base = match self.algorithm {
+            Algorithm::Ppo => "PPO",
+            Algorithm::Lppo => "LPPO",
+            Algorithm::DuelDdqn => "DuelDDQN",
+        };
+        match self.penalty.kind {
+            PenaltyKind::None => base.to_string(),
+            PenaltyKind::Cost => format!("{base}_cost"),
+            PenaltyKind::Violation => format!("{base}_violation"),
+        }
+    }
+
+    /// Sections the algorithm uses get their defaults when absent.
+    fn fill_sections(&mut self) {
+        match self.algorithm {
+            Algorithm::Ppo => {
+                self.ppo.get_or_insert_with(PpoConfig::default);
+            }
+            Algorithm::Lppo => {
+                self.ppo.get_or_insert_with(PpoConfig::default);
+                self.lagrange.get_or_insert_with(LagrangeConfig::default);
+            }
+            Algorithm::DuelDdqn => {
+                self.dqn.get_or_insert_with(DqnConfig::default);
+            }
+        }
+    }
+
+    /// Every range check, as one message naming the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let used = |section: &str, present: bool, used: bool| {
+            if present && !used {
+                Err(format!("section [{section}] is not used by algorithm `{}`", self.name()))
+            } else {
+                Ok(())
+            }
+        };
+        let is_ppo = matches!(self.algorithm, Algorithm::Ppo | Algorithm::Lppo);
+        used("ppo", self.ppo.is_some(), is_ppo)?;
+        used("lagrange", self.lagrange.is_some(), self.algorithm == Algorithm::Lppo)?;
+        used("dqn", self.dqn.is_some(), self.algorithm == Algorithm::DuelDdqn)?;
+        if self.algorithm == Algorithm::Lppo && self.penalty.kind != PenaltyKind::None {
+            return Err("`penalty.kind` must be \"none\" for lppo: its cost enters through the \
+                        Lagrange multiplier"
+                .into());
+        }
+        if self.algorithm == Algorithm::DuelDdqn && self.continuous {
+            return Err("`continuous = true` needs a policy-gradient algorithm (ppo or lppo); \
+                        DQN acts on discrete actions"
+                .into());
+        }
+        positive("steps", self.steps as f64)?;
+        in_range("envs", self.envs as f64, 1.0, 4096.0)?;
+        positive("checkpoint_every", self.checkpoint_every as f64)?;
+        if self.network.hidden.is_empty() || self.network.hidden.iter().any(|h| *h == 0) {
+            return Err("`network.hidden` must list at least one non-zero layer size".into());
+        }
+        in_range("network.hidden", *self.network.hidden.iter().max().unwrap() as f64, 1.0, 4096.0)?;
+        let p = &self.penalty;
+        finite_non_negative("penalty.weight", p.weight)?;
+        in_range("penalty.samples", p.samples as f64, 1.0, 1e6)?;
+        in_range("penalty.online_eps", p.online_eps, 0.0, 1e6)?;
+        in_range("penalty.action_radius", p.action_radius, 0.0, 1e6)?;
+        in_range("penalty.online_max", p.online_max as f64, 0.0, 1e5)?;
+        if let Some(ppo) = &self.ppo {
+            in_range("ppo.rollout_steps", ppo.rollout_steps as f64, 1.0, 1e6)?;
+            in_range("ppo.epochs", ppo.epochs as f64, 1.0, 1e4)?;
+            in_range("ppo.minibatches", ppo.minibatches as f64, 1.0, 1e6)?;
+            if ppo.minibatches > ppo.rollout_steps * self.envs {
+                return Err(format!(
+                    "`ppo.minibatches` = {} exceeds the rollout of {} steps",
+                    ppo.minibatches,
+                    ppo.rollout_steps * self.envs
+                ));
+            }
+            in_range("ppo.gamma", ppo.gamma, 0.0, 1.0)?;
+            in_range("ppo.gae_lambda", ppo.gae_lambda, 0.0, 1.0)?;
+            in_range("ppo.clip", ppo.clip, 1e-6, 10.0)?;
+            finite_non_negative("ppo.value_clip", ppo.value_clip)?;
+            finite_non_negative("ppo.entropy_coef", ppo.entropy_coef)?;
+            finite_non_negative("ppo.value_coef", ppo.value_coef)?;
+            in_range("ppo.lr", ppo.lr, 1e-12, 1.0)?;
+            in_range("ppo.max_grad_norm", ppo.max_grad_norm, 1e-9, 1e9)?;
+            if let Some(kl) = ppo.target_kl {
+                in_range("ppo.target_kl", kl, 1e-12, 1e9)?;
+            }
+            in_range("ppo.init_log_std", ppo.init_log_std, -20.0, 5.0)?;
+        }
+        if let Some(l) = &self.lagrange {
+            finite_non_negative("lagrange.cost_limit", l.cost_limit)?;
+            finite_non_negative("lagrange.init", l.init)?;
+            in_range("lagrange.lr", l.lr, 0.0, 10.0)?;
+            finite_non_negative("lagrange.kp", l.kp)?;
+            finite_non_negative("lagrange.ki", l.ki)?;
+            finite_non_negative("lagrange.kd", l.kd)?;
+        }
+        if let Some(d) = &self.dqn {
+            in_range("dqn.buffer_size", d.buffer_size as f64, 1.0, 1e8)?;
+            in_range("dqn.batch_size", d.batch_size as f64, 1.0, 1e6)?;
+            if d.batch_size > d.buffer_size {
+                return Err("`dqn.batch_size` exceeds `dqn.buffer_size`".into());
+            }
+            in_range("dqn.lr", d.lr, 1e-12, 1.0)?;
+            in_range("dqn.gamma", d.gamma, 0.0, 1.0)?;
+            positive("dqn.train_every", d.train_every as f64)?;
+            in_range("dqn.gradient_steps", d.gradient_steps as f64, 1.0, 1e4)?;
+            in_range("dqn.tau", d.tau, 1e-9, 1.0)?;
+            positive("dqn.target_every", d.target_every as f64)?;
+            in_range("dqn.eps_start", d.eps_start, 0.0, 1.0)?;
+            in_range("dqn.eps_end", d.eps_end, 0.0, 1.0)?;
+            in_range("dqn.eps_fraction", d.eps_fraction, 0.0, 1.0)?;
+            in_range("dqn.max_grad_norm", d.max_grad_norm, 1e-9, 1e9)?;
+            positive("dqn.log_every", d.log_every as f64)?;
+        }
+        in_range("eval.episodes", self.eval.episodes as f64, 0.0, 1e6)?;
+        Ok(())
+    }
+}
+
+fn in_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), String> {
+    if v.is_finite() && lo <= v && v <= hi {
+        Ok(())
+    } else {
+        Err(format!("`{field}` = {v} is out of range: expected a number in [{lo}, {hi}]"))
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), String> {
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("`{field}` = {v}: expected a positive number"))
+    }
+}
+
+fn finite_non_negative(field: &str, v: f64) -> Result<(), String> {
+    in_range(field, v, 0.0, f64::MAX)
+}
+
+/// toml's messages span several lines (position, a source excerpt, the reason): keep them on
+/// one line, with the offending source line so that the key is named.
+fn one_line(message: &str) -> String {
+    let lines: Vec<&str> = message.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    let source = lines.iter().find_map(|l| {
+        let (number, rest) = l.split_once('|')?;
+        (number.trim().parse::<usize>().is_ok()).then(|| rest.trim())
+    });
+    let reason = lines.last().filter(|l| !l.contains('|'));
+    let mut text = lines.first().copied().unwrap_or(message).to_string();
+    if let Some(source) = source {
+        let shown: String = source.chars().take(80).collect();
+        text.push_str(&format!(" `{shown}`"));
+    }
+    if let Some(reason) = reason.filter(|r| Some(**r) != lines.first().copied()) {
+        text.push_str(&format!(": {reason}"));
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_keys_and_unused_sections_are_errors() {
+        let base = "algorithm = \"ppo\"\nenv = \"fixed-obs-nt\"\nsteps = 1000\n";
+        assert!(Config::from_toml_str(base, "t").is_ok());
+        let e = Config::from_toml_str(&format!("{base}stepz = 3\n"), "t").unwrap_err();
+        assert!(e.to_string().contains("stepz"), "{e}");
+        let e = Config::from_toml_str(&format!("{base}[dqn]\n"), "t").unwrap_err();
+        assert!(e.to_string().contains("[dqn]"), "{e}");
+        let e = Config::from_toml_str(&format!("{base}[ppo]\nclip = \"x\"\n"), "t").unwrap_err();
+        assert!(e.to_string().contains("clip"), "{e}");
+        let e = Config::from_toml_str(&base.replace("1000", "0"), "t").unwrap_err();
+        assert!(e.to_string().contains("steps"), "{e}");
+        let e = Config::from_toml_str(&base.replace("ppo", "sac"), "t").unwrap_err();
+        assert!(e.to_string().contains("sac"), "{e}");
+    }
+
+    #[test]
+    fn resolved_config_round_trips() {
+        let text = "algorithm = \"lppo\"\nenv = \"fixed-obs-nt\"\nsteps = 1000\n";
+        let c = Config::from_toml_str(text, "t").unwrap();
+        assert_eq!(c.name(), "LPPO");
+        assert!(c.lagrange.is_some() && c.ppo.is_some() && c.dqn.is_none());
+        let again = Config::from_toml_str(&c.to_toml(), "resolved").unwrap();
+        assert_eq!(c, again);
+    }
+
+    #[test]
+    fn penalty_warmup_ramps_linearly() {
+        let p = PenaltyConfig { weight: 2.0, warmup_steps: 100, ..Default::default() };
+        assert_eq!(p.weight_at(0), 0.0);
+        assert_eq!(p.weight_at(50), 1.0);
+        assert_eq!(p.weight_at(500), 2.0);
+    }
+}

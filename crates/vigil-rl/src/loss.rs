@@ -1,0 +1,304 @@
+//! PPO's losses and their gradients with respect to the network outputs, written out by hand
+//! (the networks' backward pass takes it from there). Every function returns the mean over the
+//! minibatch and writes the gradient of that mean; the tests check each against central finite
+//! differences.
+
+/// The policy's distribution over actions, given the network's outputs of one row.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Distribution<'a> {
+    /// Outputs are logits of a categorical distribution.
+    Categorical,
+    /// Outputs are the mean of a diagonal Gaussian with these (state-independent) log stds.
+    Gaussian { log_std: &'a [f32] },
+}
+
+const HALF_LOG_TAU: f64 = 0.918_938_533_204_672_7; // ½ ln 2π
+
+/// `ln softmax(logits)` into `out` (stable: shifted by the maximum).
+pub fn log_softmax(logits: &[f32], out: &mut [f32]) {
+    let max = logits.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
+    let lse = max + logits.iter().map(|l| (*l as f64 - max).exp()).sum::<f64>().ln();
+    for (o, l) in out.iter_mut().zip(logits) {
+        *o = (*l as f64 - lse) as f32;
+    }
+}
+
+/// Draws from the categorical distribution of `logits` with one uniform `u` in [0, 1)
+/// (inverse CDF), using `scratch` (one value per logit).
+pub fn sample_categorical(logits: &[f32], u: f64, scratch: &mut [f32]) -> usize {
+    log_softmax(logits, scratch);
+    let mut acc = 0.0;
+    for (i, lp) in scratch.iter().enumerate() {
+        acc += (*lp as f64).exp();
+        if u < acc {
+            return i;
+        }
+    }
+    logits.len() - 1
+}
+
+/// Log-probability of `action` (an index as f32, or a vector) under one row's distribution.
+pub fn log_prob(
+    dist: Distribution<'_>,
+    outputs: &[f32],
+    action: &[f32],
+    scratch: &mut [f32],
+) -> f64 {
+    match dist {
+        Distribution::Categorical => {
+            log_softmax(outputs, scratch);
+            scratch[action[0] as usize] as f64
+        }
+        Distribution::Gaussian { log_std } => outputs
+            .iter()
+            .zip(action)
+            .zip(log_std)
+            .map(|((mu, a), ls)| {
+                let z = (*a as f64 - *mu as f64) / (*ls as f64).exp();
+                -0.5 * z * z - *ls as f64 - HALF_LOG_TAU
+            })
+            .sum(),
+    }
+}
+
+/// What one policy-loss evaluation reports (CleanRL's logged quantities).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PolicyStats {
+    /// The minimised total: clipped surrogate − entropy_coef · entropy.
+    pub loss: f64,
+    pub surrogate: f64,
+    pub entropy: f64,
+    /// CleanRL's `approx_kl`: mean of (r − 1) − ln r.
+    pub approx_kl: f64,
+    /// Fraction of rows whose ratio left [1 − clip, 1 + clip].
+    pub clip_fraction: f64,
+}
+
+/// PPO's clipped surrogate with an entropy bonus over `rows` rows:
+/// `−mean min(r·A, clip(r, 1 ± ε)·A) − c_H · mean H`, r = exp(ln π(a|s) − ln π_old(a|s)).
+///
+/// Writes ∂loss/∂outputs (rows × k) into `grad_outputs` and, for a Gaussian, adds ∂loss/∂log_std
+/// into `grad_log_std`. `scratch` holds one row's outputs.
+#[allow(clippy::too_many_arguments)]
+pub fn policy_loss(
+    dist: Distribution<'_>,
+    outputs: &[f32],
+    actions: &[f32],
+    old_log_prob: &[f32],
+    advantages: &[f32],
+    clip: f64,
+    entropy_coef: f64,
+    grad_outputs: &mut [f32],
+    grad_log_std: &mut [f32],
+    scratch: &mut [f32],
+) -> PolicyStats {
+    let rows = advantages.len();
+    let k = outputs.len() / rows;
+    let adim = actions.len() / rows;
+    let inv = 1.0 / rows as f64;
+    let mut stats = PolicyStats::default();
+    for i in 0..rows {
+        let out = &outputs[i * k..(i + 1) * k];
+        let act = &actions[i * adim..(i + 1) * adim];
+        let grad = &mut grad_outputs[i * k..(i + 1) * k];
+        let logp = log_prob(dist, out, act, scratch);
+        let log_ratio = logp - old_log_prob[i] as f64;
+        let ratio = log_ratio.exp();
+        let adv = advantages[i] as f64;
+        let clipped = ratio.clamp(1.0 - clip, 1.0 + clip);
+        // The unclipped term is the minimum (or the two agree) → its gradient flows; else the
+        // clipped constant is the minimum and the gradient is zero.
+        let unclipped_active = ratio * adv <= clipped * adv;
+        stats.surrogate -= inv * (ratio * adv).min(clipped * adv);
+        stats.approx_kl += inv * ((ratio - 1.0) - log_ratio);
+        stats.clip_fraction += inv * ((ratio - 1.0).abs() > clip) as u8 as f64;
+        let g_logp = if unclipped_active { -inv * adv * ratio } else { 0.0 };
+        match dist {
+            Distribution::Categorical => {
+                // scratch holds ln p after log_prob.
+                let entropy: f64 = scratch.iter().map(|lp| -(*lp as f64).exp() * *lp as f64).sum();
+                stats.entropy += inv * entropy;
+                let a = act[0] as usize;
+                for (j, g) in grad.iter_mut().enumerate() {
+                    let lp = scratch[j] as f64;
+                    let p = lp.exp();
+                    let d_logp = (j == a) as u8 as f64 - p;
+                    // ∂H/∂logit_j = −p_j (ln p_j + H); the loss has −c_H · H / rows.
+                    let d_entropy = -p * (lp + entropy);
+                    *g = (g_logp * d_logp - entropy_coef * inv * d_entropy) as f32;
+                }
+            }
+            Distribution::Gaussian { log_std } => {
+                let entropy: f64 = log_std.iter().map(|ls| *ls as f64 + 0.5 + HALF_LOG_TAU).sum();
+                stats.entropy += inv * entropy;
+                for (j, g) in grad.iter_mut().enumerate() {
+                    let var = (2.0 * log_std[j] as f64).exp();
+                    let diff = act[j] as f64 - out[j] as f64;
+                    *g = (g_logp * diff / var) as f32;
+                    // ∂ln π/∂ln σ = z² − 1; ∂H/∂ln σ = 1.
+                    let d_log_std = g_logp * (diff * diff / var - 1.0) - entropy_coef * inv;
+                    grad_log_std[j] += d_log_std as f32;
+                }
+            }
+        }
+    }
+    stats.loss = stats.surrogate - entropy_coef * stats.entropy;
+    stats
+}
+
+/// `coef · ½ · mean max((v − R)², (v_clipped − R)²)` with v_clipped = v_old + clip(v − v_old, ±c),
+/// or the plain squared error when `clip` is 0. Writes ∂/∂v into `grad`.
+pub fn value_loss(
+    values: &[f32],
+    old_values: &[f32],
+    returns: &[f32],
+    clip: f64,
+    coef: f64,
+    grad: &mut [f32],
+) -> f64 {
+    let inv = 1.0 / values.len() as f64;
+    let mut loss = 0.0;
+    for i in 0..values.len() {
+        let (v, old, ret) = (values[i] as f64, old_values[i] as f64, returns[i] as f64);
+        let plain = (v - ret).powi(2);
+        let (term, g) = if clip > 0.0 {
+            let vc = old + (v - old).clamp(-clip, clip);
+            let clipped = (vc - ret).powi(2);
+            if plain >= clipped {
+                (plain, v - ret)
+            } else {
+                // The clipped branch moves with v only inside the clip range.
+                (clipped, if (v - old).abs() < clip { vc - ret } else { 0.0 })
+            }
+        } else {
+            (plain, v - ret)
+        };
+        loss += 0.5 * coef * inv * term;
+        grad[i] = (coef * inv * g) as f32;
+    }
+    loss
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Central differences of `f` at `x`, compared with `analytic`.
+    fn check_gradient(x: &[f32], analytic: &[f32], f: impl Fn(&[f32]) -> f64) {
+        for i in 0..x.len() {
+            let h = 1e-3;
+            let mut up = x.to_vec();
+            let mut down = x.to_vec();
+            up[i] += h;
+            down[i] -= h;
+            let numeric = (f(&up) - f(&down)) / (2.0 * h as f64);
+            assert!(
+                (numeric - analytic[i] as f64).abs() < 2e-3 * (1.0 + numeric.abs()),
+                "component {i}: numeric {numeric} vs analytic {}",
+                analytic[i]
+            );
+        }
+    }
+
+    fn rows() -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
+        // 4 rows of 3 logits; ratios both inside and outside the clip range, both signs of A.
+        let logits = vec![0.3, -0.2, 0.9, 1.1, 0.0, -0.4, -0.7, 0.2, 0.5, 0.0, 0.8, -1.0];
+        let actions = vec![2.0, 0.0, 1.0, 1.0];
+        let old = vec![-0.9, -0.4, -2.5, -0.1];
+        let adv = vec![1.5, -0.8, 2.0, -1.2];
+        (logits, actions, old, adv)
+    }
+
+    #[test]
+    fn categorical_policy_loss_gradient_matches_finite_differences() {
+        let (logits, actions, old, adv) = rows();
+        let mut scratch = vec![0.0; 3];
+        let loss = |x: &[f32]| {
+            let mut g = vec![0.0; x.len()];
+            let mut s = vec![0.0; 3];
+            policy_loss(
+                Distribution::Categorical,
+                x,
+                &actions,
+                &old,
+                &adv,
+                0.2,
+                0.05,
+                &mut g,
+                &mut [],
+                &mut s,
+            )
+            .loss
+        };
+        let mut grad = vec![0.0; logits.len()];
+        let stats = policy_loss(
+            Distribution::Categorical,
+            &logits,
+            &actions,
+            &old,
+            &adv,
+            0.2,
+            0.05,
+            &mut grad,
+            &mut [],
+            &mut scratch,
+        );
+        assert!(stats.clip_fraction > 0.0 && stats.clip_fraction < 1.0, "both regimes tested");
+        check_gradient(&logits, &grad, loss);
+    }
+
+    #[test]
+    fn gaussian_policy_loss_gradient_matches_finite_differences() {
+        let mean = vec![0.1, -0.3, 0.5, 0.2, -0.6, 0.0];
+        let actions = vec![0.4, -0.1, 0.2, 0.9, -0.5, -0.3];
+        let log_std = vec![-0.5f32, -0.2];
+        let old = vec![-1.2, -0.9, -2.0];
+        let adv = vec![1.0, -0.5, 0.7];
+        let run = |m: &[f32], ls: &[f32], g: &mut [f32], gls: &mut [f32]| {
+            let mut s = vec![0.0; 2];
+            let dist = Distribution::Gaussian { log_std: ls };
+            policy_loss(dist, m, &actions, &old, &adv, 0.2, 0.01, g, gls, &mut s)
+        };
+        let mut grad = vec![0.0; 6];
+        let mut grad_ls = vec![0.0; 2];
+        run(&mean, &log_std, &mut grad, &mut grad_ls);
+        check_gradient(&mean, &grad, |m| run(m, &log_std, &mut [0.0; 6], &mut [0.0; 2]).loss);
+        check_gradient(&log_std, &grad_ls, |ls| run(&mean, ls, &mut [0.0; 6], &mut [0.0; 2]).loss);
+    }
+
+    #[test]
+    fn gaussian_log_prob_is_the_normal_density() {
+        // N(0, 1) at 0: −½ ln 2π per dimension.
+        let lp = log_prob(
+            Distribution::Gaussian { log_std: &[0.0, 0.0] },
+            &[0.0, 0.0],
+            &[0.0, 0.0],
+            &mut [],
+        );
+        assert!((lp + 2.0 * HALF_LOG_TAU).abs() < 1e-12);
+    }
+
+    #[test]
+    fn value_loss_gradient_matches_finite_differences_with_and_without_clipping() {
+        let values = vec![0.5, -0.2, 1.4, 0.05];
+        let old = vec![0.4, 0.3, 1.0, 0.0];
+        let returns = vec![1.0, -1.0, 0.2, 0.0];
+        for clip in [0.0, 0.2] {
+            let mut grad = vec![0.0; 4];
+            value_loss(&values, &old, &returns, clip, 0.5, &mut grad);
+            check_gradient(&values, &grad, |v| {
+                value_loss(v, &old, &returns, clip, 0.5, &mut [0.0; 4])
+            });
+        }
+    }
+
+    #[test]
+    fn sampling_follows_the_probabilities() {
+        let logits = [0.0f32, (2.0f32).ln(), 0.0]; // p = 1/4, 1/2, 1/4
+        let mut s = [0.0; 3];
+        assert_eq!(sample_categorical(&logits, 0.2, &mut s), 0);
+        assert_eq!(sample_categorical(&logits, 0.3, &mut s), 1);
+        assert_eq!(sample_categorical(&logits, 0.74, &mut s), 1);
+        assert_eq!(sample_categorical(&logits, 0.76, &mut s), 2);
+    }
+}

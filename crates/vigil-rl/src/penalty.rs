@@ -1,0 +1,147 @@
+//! The reward penalty Z of the paper's Equation 4 and the properties it is computed over.
+//!
+//! [`Penalty`] holds the task's hard-coded properties and a bounded store of online properties
+//! (the oldest is evicted first), and computes for a whole batch of environment states the
+//! sampled violation vₜ of the policy as it is when the step is taken (Algorithm 1: the mean
+//! over the properties whose box contains sₜ) through one batched estimator call.
+
+use crate::config::{PenaltyConfig, PenaltyKind};
+use crate::RlError;
+use vigil_env::{Action, Env};
+use vigil_nn::Network;
+use vigil_spec::{BatchEstimator, Property};
+
+pub struct Penalty {
+    config: PenaltyConfig,
+    /// Hard-coded properties first, then the online ones, oldest first.
+    properties: Vec<Property>,
+    hard_coded: usize,
+    /// Online properties created so far (names them `online_<k>`).
+    created: u64,
+    estimator: BatchEstimator,
+    violation: Vec<f32>,
+    active: Vec<u32>,
+}
+
+impl Penalty {
+    /// The penalty over `hard_coded` properties for a policy with `inputs` inputs and
+    /// `outputs` outputs, sampling from a stream seeded by `seed`.
+    pub fn new(
+        config: &PenaltyConfig,
+        hard_coded: Vec<Property>,
+        inputs: usize,
+        outputs: usize,
+        seed: u64,
+    ) -> Result<Self, RlError> {
+        let estimator = BatchEstimator::new(inputs, outputs, config.samples, seed)?;
+        for p in &hard_coded {
+            estimator.check(p)?;
+        }
+        Ok(Penalty {
+            config: config.clone(),
+            hard_coded: hard_coded.len(),
+            properties: hard_coded,
+            created: 0,
+            estimator,
+            violation: Vec::new(),
+            active: Vec::new(),
+        })
+    }
+
+    /// Restarts the sampling stream (at a checkpoint boundary, so a resumed run draws the same
+    /// samples as one that was never stopped).
+    pub fn reseed(&mut self, seed: u64) -> Result<(), RlError> {
+        let (inputs, outputs) = (self.estimator.inputs(), self.estimator.outputs());
+        self.estimator = BatchEstimator::new(inputs, outputs, self.config.samples, seed)?;
+        Ok(())
+    }
+
+    pub fn kind(&self) -> PenaltyKind {
+        self.config.kind
+    }
+
+    /// vₜ and |P′| for every state of `states` (row-major) under `policy`.
+    pub fn evaluate(
+        &mut self,
+        policy: &Network,
+        states: &[f32],
+    ) -> Result<(&[f32], &[u32]), RlError> {
+        let n = states.len() / policy.inputs();
+        self.violation.resize(n, 0.0);
+        self.active.resize(n, 0);
+        self.estimator.penalties(
+            policy,
+            states,
+            &self.properties,
+            &mut self.violation,
+            &mut self.active,
+        )?;
+        Ok((&self.violation, &self.active))
+    }
+
+    /// Z for one step after `env_steps` environment steps.
+    pub fn z(&self, env_steps: u64, cost: f32, violation: f32) -> f32 {
+        let w = self.config.weight_at(env_steps) as f32;
+        match self.config.kind {
+            PenaltyKind::None => 0.0,
+            PenaltyKind::Cost => w * cost,
+            PenaltyKind::Violation => w * violation,
+        }
+    }
+
+    /// Online properties are part of the violation method only.
+    pub fn uses_online_properties(&self) -> bool {
+        self.config.kind == PenaltyKind::Violation
+            && self.config.online
+            && self.config.online_max > 0
+    }
+
+    /// After an unsafe step from `obs` that no property covered: adds the online property
+    /// "box obs ± ε ⇒ not `action`", evicting the oldest when the store is full.
+    pub fn add_online<E: Env + ?Sized>(
+        &mut self,
+        env: &E,
+        obs: &[f32],
+        action: Action<'_>,
+    ) -> Result<(), RlError> {
+        let mut property = vigil_env::properties::online(
+            obs,
+            env.observation_space(),
+            env.action_space(),
+            action,
+            self.config.online_eps,
+            self.config.action_radius,
+        )?;
+        self.estimator.check(&property)?;
+        self.created += 1;
+        property.name = format!("online_{}", self.created);
+        if self.online_count() >= self.config.online_max {
+            self.properties.remove(self.hard_coded);
+        }
+        self.properties.push(property);
+        Ok(())
+    }
+
+    pub fn online_count(&self) -> usize {
+        self.properties.len() - self.hard_coded
+    }
+
+    pub fn online(&self) -> &[Property] {
+        &self.properties[self.hard_coded..]
+    }
+
+    pub fn created(&self) -> u64 {
+        self.created
+    }
+
+    /// Restores the online store of a checkpoint.
+    pub fn restore_online(&mut self, online: Vec<Property>, created: u64) -> Result<(), RlError> {
+        for p in &online {
+            self.estimator.check(p)?;
+        }
+        self.properties.truncate(self.hard_coded);
+        self.properties.extend(online);
+        self.created = created;
+        Ok(())
+    }
+}

@@ -1,0 +1,577 @@
+//! PPO (Schulman et al. 2017) as CleanRL writes it, and LPPO, its Lagrangian variant: read
+//! top to bottom, one iteration is "collect a rollout, compute GAE, then epochs of clipped
+//! minibatch updates".
+//!
+//! - Categorical policies act by sampling the logits' softmax; Gaussian ones sample a diagonal
+//!   normal around the network's output with state-independent log standard deviations, and
+//!   the environment receives the sample clipped to the action box.
+//! - Observation normalisation is the actor's and critics' own input normalisation
+//!   ([`vigil_nn::Normalization`]): the saved network maps raw observations, which is what the
+//!   estimator, the verifier and a robot see. The statistics are updated after each iteration's
+//!   update, so the policy is one fixed function while a rollout is collected and learnt from.
+//! - Truncated episodes are bootstrapped: the last reward gains γ·V(final observation).
+//! - LPPO adds a cost critic with its own GAE and maximises (A_r − λ·A_c)/(1 + λ), with λ
+//!   updated once per iteration from the mean cost of the episodes that finished in it.
+
+use crate::checkpoint::Checkpoint;
+use crate::collect::{Collector, Episode};
+use crate::config::{Algorithm, Config, PpoConfig};
+use crate::gae::gae;
+use crate::lagrange::Lagrange;
+use crate::loss::{log_prob, policy_loss, sample_categorical, value_loss, Distribution};
+use crate::normalize::RunningMeanStd;
+use crate::{seeded_rng, RlError};
+use rand_core::Rng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+use vigil_env::{Env, Space};
+use vigil_nn::{Activation, Adam, Gradients, Init, Network, Tape, Workspace};
+
+/// The rollout of one iteration, step-major (`t · envs + i`).
+#[derive(Default)]
+struct Rollout {
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    log_probs: Vec<f32>,
+    values: Vec<f32>,
+    cost_values: Vec<f32>,
+    rewards: Vec<f32>,
+    costs: Vec<f32>,
+    dones: Vec<bool>,
+    advantages: Vec<f32>,
+    returns: Vec<f32>,
+    cost_advantages: Vec<f32>,
+    cost_returns: Vec<f32>,
+}
+
+/// A minibatch gathered from the rollout, and the buffers of one update.
+#[derive(Default)]
+struct Minibatch {
+    rows: Vec<usize>,
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    log_probs: Vec<f32>,
+    advantages: Vec<f32>,
+    returns: Vec<f32>,
+    values: Vec<f32>,
+    grad: Vec<f32>,
+    grad_value: Vec<f32>,
+    tape: Tape,
+}
+
+pub struct Ppo {
+    config: PpoConfig,
+    pub actor: Network,
+    critic: Network,
+    cost_critic: Option<Network>,
+    /// Gaussian policies: log standard deviation per action dimension.
+    log_std: Vec<f32>,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    cost_opt: Option<Adam>,
+    log_std_opt: Option<Adam>,
+    lagrange: Option<Lagrange>,
+    obs_rms: Option<RunningMeanStd>,
+    /// Iterations done, and planned in all (for learning-rate annealing).
+    pub iteration: u64,
+    iterations: u64,
+    rollout: Rollout,
+    batch: Minibatch,
+    ws: Workspace,
+    actor_grads: Gradients,
+    critic_grads: Gradients,
+    cost_grads: Option<Gradients>,
+    scratch: Vec<f32>,
+}
+
+/// An MLP with orthogonal weights (gain √2 between layers, `head_gain` on the last), as
+/// CleanRL initialises PPO's networks.
+pub fn mlp(sizes: &[usize], hidden: Activation, head_gain: f32, seed: u64) -> Network {
+    let mut net = Network::random(
+        sizes,
+        hidden,
+        Activation::Identity,
+        Init::Orthogonal { gain: 2f32.sqrt() },
+        seed,
+    );
+    net.reinit_layer(sizes.len() - 2, head_gain, seed ^ 0xA5A5);
+    net
+}
+
+impl Ppo {
+    pub fn new(
+        config: &Config,
+        observation: &Space,
+        action: &Space,
+        seed: u64,
+    ) -> Result<Ppo, RlError> {
+        let ppo = config.ppo.clone().expect("validated: a PPO config has a [ppo] section");
+        let obs_dim = observation.dim();
+        let outputs = action.n().unwrap_or_else(|| action.dim());
+        let act = config.network.activation.activation();
+        let sizes = |out: usize| {
+            let mut s = vec![obs_dim];
+            s.extend(&config.network.hidden);
+            s.push(out);
+            s
+        };
+        let actor = mlp(&sizes(outputs), act, 0.01, seed ^ 1);
+        let critic = mlp(&sizes(1), act, 1.0, seed ^ 2);
+        let lppo = config.algorithm == Algorithm::Lppo;
+        let cost_critic = lppo.then(|| mlp(&sizes(1), act, 1.0, seed ^ 3));
+        let lr = ppo.lr as f32;
+        let clip = ppo.max_grad_norm as f32;
+        let continuous = !action.is_discrete();
+        let steps_per_iteration = (ppo.rollout_steps * config.envs) as u64;
+        Ok(Ppo {
+            actor_opt: Adam::new(&actor, lr).with_max_grad_norm(clip),
+            critic_opt: Adam::new(&critic, lr).with_max_grad_norm(clip),
+            cost_opt: cost_critic.as_ref().map(|c| Adam::new(c, lr).with_max_grad_norm(clip)),
+            log_std_opt: continuous.then(|| Adam::for_parameters(outputs, lr)),
+            log_std: if continuous { vec![ppo.init_log_std as f32; outputs] } else { Vec::new() },
+            lagrange: config.lagrange.as_ref().filter(|_| lppo).map(Lagrange::new),
+            obs_rms: ppo.normalize_obs.then(|| RunningMeanStd::new(obs_dim)),
+            iteration: 0,
+            iterations: config.steps.div_ceil(steps_per_iteration),
+            rollout: Rollout::default(),
+            batch: Minibatch::default(),
+            ws: Workspace::default(),
+            actor_grads: Gradients::zeros_like(&actor),
+            critic_grads: Gradients::zeros_like(&critic),
+            cost_grads: cost_critic.as_ref().map(Gradients::zeros_like),
+            scratch: vec![0.0; outputs],
+            actor,
+            critic,
+            cost_critic,
+            config: ppo,
+        })
+    }
+
+    /// Environment steps per iteration.
+    pub fn steps_per_iteration(&self, envs: usize) -> u64 {
+        (self.config.rollout_steps * envs) as u64
+    }
+
+    /// The policy to save, verify and deploy: the actor, normalisation included.
+    pub fn policy_network(&self) -> Network {
+        self.actor.clone()
+    }
+
+    pub fn lambda(&self) -> Option<f64> {
+        self.lagrange.as_ref().map(Lagrange::lambda)
+    }
+
+    /// One PPO iteration; returns its training statistics as (column, value) pairs.
+    pub fn iterate<E: Env>(
+        &mut self,
+        collector: &mut Collector<E>,
+        seed: u64,
+    ) -> Result<(Vec<Episode>, Vec<(&'static str, f64)>), RlError> {
+        let mut rng = seeded_rng(seed);
+        self.collect(collector, &mut rng)?;
+        let episodes = collector.take_finished();
+        let mut stats = Vec::new();
+        if let Some(lagrange) = &mut self.lagrange {
+            let mean_cost = (!episodes.is_empty())
+                .then(|| episodes.iter().map(|e| e.cost).sum::<f64>() / episodes.len() as f64);
+            let lambda = lagrange.update(mean_cost);
+            if !lambda.is_finite() {
+                return Err(RlError::Diverged(format!("the Lagrange multiplier became {lambda}")));
+            }
+        }
+        self.advantages(collector.len());
+        self.update(&mut rng, &mut stats)?;
+        if let Some(rms) = &mut self.obs_rms {
+            rms.update(&self.rollout.obs);
+            let norm = Some(rms.normalization());
+            self.actor.set_normalization(norm.clone())?;
+            self.critic.set_normalization(norm.clone())?;
+            if let Some(c) = &mut self.cost_critic {
+                c.set_normalization(norm)?;
+            }
+        }
+        self.iteration += 1;
+        if let Some(l) = self.lambda() {
+            stats.push(("Metrics/LagrangeMultiplier", l));
+        }
+        Ok((episodes, stats))
+    }
+
+    /// Acts `rollout_steps` times in every environment, recording what the update needs.
+    fn collect<E: Env>(
+        &mut self,
+        col: &mut Collector<E>,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Result<(), RlError> {
+        let (n, d, ad) = (col.len(), col.obs_dim(), col.action_dim());
+        let k = self.actor.outputs();
+        let steps = self.config.rollout_steps;
+        let gamma = self.config.gamma as f32;
+        let Ppo { rollout: r, actor, critic, cost_critic, log_std, ws, scratch, .. } = self;
+        r.obs.clear();
+        r.actions.clear();
+        r.log_probs.clear();
+        r.values.clear();
+        r.cost_values.clear();
+        r.rewards.clear();
+        r.costs.clear();
+        r.dones.clear();
+        let dist = distribution(log_std);
+        let bounds =
+            col.envs.envs()[0].action_space().bounds().map(|(l, h)| (l.to_vec(), h.to_vec()));
+        let mut env_actions = vec![0.0f32; n * ad];
+        let mut outputs = vec![0.0f32; n * k];
+        for _ in 0..steps {
+            let obs = col.observations();
+            r.obs.extend_from_slice(obs);
+            outputs.copy_from_slice(actor.forward_batch(obs, n, ws)?);
+            r.values.extend_from_slice(critic.forward_batch(obs, n, ws)?);
+            if let Some(cc) = cost_critic.as_ref() {
+                r.cost_values.extend_from_slice(cc.forward_batch(obs, n, ws)?);
+            }
+            for i in 0..n {
+                let out = &outputs[i * k..(i + 1) * k];
+                let start = r.actions.len();
+                match dist {
+                    Distribution::Categorical => {
+                        let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+                        let a = sample_categorical(out, u, scratch);
+                        r.actions.push(a as f32);
+                        env_actions[i] = a as f32;
+                    }
+                    Distribution::Gaussian { log_std } => {
+                        for j in 0..ad {
+                            let a = out[j] + log_std[j].exp() * normal(rng) as f32;
+                            r.actions.push(a);
+                            let (lo, hi) =
+                                bounds.as_ref().map_or((-1.0, 1.0), |(l, h)| (l[j], h[j]));
+                            env_actions[i * ad + j] = a.clamp(lo, hi);
+                        }
+                    }
+                }
+                let lp = log_prob(dist, out, &r.actions[start..], scratch);
+                r.log_probs.push(lp as f32);
+            }
+            col.step(actor, &env_actions)?;
+            for i in 0..n {
+                let mut reward = col.rewards[i];
+                let mut cost = col.costs[i];
+                if col.truncated[i] && !col.terminated[i] {
+                    let last = &col.final_obs[i * d..(i + 1) * d];
+                    reward += gamma * critic.forward_one(last, ws)?[0];
+                    if let Some(cc) = cost_critic.as_ref() {
+                        cost += gamma * cc.forward_one(last, ws)?[0];
+                    }
+                }
+                r.rewards.push(reward);
+                r.costs.push(cost);
+                r.dones.push(col.terminated[i] || col.truncated[i]);
+            }
+        }
+        // Values after the last step, parked in the return buffers until `advantages`.
+        let obs = col.observations();
+        r.returns.clear();
+        r.returns.extend_from_slice(critic.forward_batch(obs, n, ws)?);
+        if let Some(cc) = cost_critic.as_ref() {
+            r.cost_returns.clear();
+            r.cost_returns.extend_from_slice(cc.forward_batch(obs, n, ws)?);
+        }
+        Ok(())
+    }
+
+    /// GAE for rewards (and costs), then LPPO's combination (A_r − λ·A_c)/(1 + λ).
+    fn advantages(&mut self, n: usize) {
+        let (g, l) = (self.config.gamma, self.config.gae_lambda);
+        let r = &mut self.rollout;
+        let len = r.rewards.len();
+        let last_values = std::mem::take(&mut r.returns);
+        r.advantages.resize(len, 0.0);
+        r.returns.resize(len, 0.0);
+        gae(
+            &r.rewards,
+            &r.values,
+            &r.dones,
+            &last_values[..n],
+            g,
+            l,
+            &mut r.advantages,
+            &mut r.returns,
+        );
+        if let Some(lagrange) = &self.lagrange {
+            let last_costs = std::mem::take(&mut r.cost_returns);
+            r.cost_advantages.resize(len, 0.0);
+            r.cost_returns.resize(len, 0.0);
+            gae(
+                &r.costs,
+                &r.cost_values,
+                &r.dones,
+                &last_costs[..n],
+                g,
+                l,
+                &mut r.cost_advantages,
+                &mut r.cost_returns,
+            );
+            let lambda = lagrange.lambda() as f32;
+            for (a, c) in r.advantages.iter_mut().zip(&r.cost_advantages) {
+                *a = (*a - lambda * c) / (1.0 + lambda);
+            }
+        }
+    }
+
+    /// Epochs of shuffled minibatch updates of the actor and the critics.
+    fn update(
+        &mut self,
+        rng: &mut Xoshiro256PlusPlus,
+        stats: &mut Vec<(&'static str, f64)>,
+    ) -> Result<(), RlError> {
+        let cfg = self.config.clone();
+        let len = self.rollout.rewards.len();
+        let mb = len / cfg.minibatches;
+        if cfg.anneal_lr {
+            let frac = 1.0 - self.iteration as f64 / self.iterations.max(1) as f64;
+            let lr = (cfg.lr * frac.max(0.0)) as f32;
+            self.actor_opt.lr = lr;
+            self.critic_opt.lr = lr;
+            if let Some(o) = &mut self.cost_opt {
+                o.lr = lr;
+            }
+            if let Some(o) = &mut self.log_std_opt {
+                o.lr = lr;
+            }
+        }
+        let mut order: Vec<usize> = (0..len).collect();
+        let (mut kl, mut entropy, mut pi_loss, mut v_loss, mut c_loss, mut clipfrac) =
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut updates = 0usize;
+        let mut epochs_done = 0;
+        for _ in 0..cfg.epochs {
+            shuffle(&mut order, rng);
+            let mut epoch_kl = 0.0;
+            for chunk in order.chunks_exact(mb) {
+                self.gather(chunk);
+                let s = self.actor_step(cfg.clip, cfg.entropy_coef, cfg.normalize_advantages)?;
+                v_loss += self.critic_step(false, &cfg)?;
+                if self.cost_critic.is_some() {
+                    c_loss += self.critic_step(true, &cfg)?;
+                }
+                kl += s.approx_kl;
+                epoch_kl += s.approx_kl / (len / mb) as f64;
+                entropy += s.entropy;
+                pi_loss += s.loss;
+                clipfrac += s.clip_fraction;
+                updates += 1;
+                if !(s.loss.is_finite() && v_loss.is_finite() && c_loss.is_finite()) {
+                    return Err(RlError::Diverged(format!(
+                        "a PPO loss became non-finite at iteration {} (policy {}, value {v_loss})",
+                        self.iteration, s.loss
+                    )));
+                }
+            }
+            epochs_done += 1;
+            if cfg.target_kl.is_some_and(|t| epoch_kl > t) {
+                break;
+            }
+        }
+        let u = updates.max(1) as f64;
+        stats.extend([
+            ("Train/KL", kl / u),
+            ("Train/Entropy", entropy / u),
+            ("Loss/Loss_pi", pi_loss / u),
+            ("Loss/Loss_reward_critic", v_loss / u),
+            ("Train/ClipFraction", clipfrac / u),
+            ("Train/StopIter", epochs_done as f64),
+            ("Train/LR", self.actor_opt.lr as f64),
+        ]);
+        if self.cost_critic.is_some() {
+            stats.push(("Loss/Loss_cost_critic", c_loss / u));
+        }
+        if !self.log_std.is_empty() {
+            let mean_std = self.log_std.iter().map(|l| (*l as f64).exp()).sum::<f64>()
+                / self.log_std.len() as f64;
+            stats.push(("Train/PolicyStd", mean_std));
+        }
+        Ok(())
+    }
+
+    /// Copies the rows `rows` of the rollout into the minibatch buffers.
+    fn gather(&mut self, rows: &[usize]) {
+        let (r, b) = (&self.rollout, &mut self.batch);
+        let d = r.obs.len() / r.rewards.len();
+        let ad = r.actions.len() / r.rewards.len();
+        b.rows.clear();
+        b.rows.extend_from_slice(rows);
+        b.obs.clear();
+        b.actions.clear();
+        b.log_probs.clear();
+        b.advantages.clear();
+        for &k in rows {
+            b.obs.extend_from_slice(&r.obs[k * d..(k + 1) * d]);
+            b.actions.extend_from_slice(&r.actions[k * ad..(k + 1) * ad]);
+            b.log_probs.push(r.log_probs[k]);
+            b.advantages.push(r.advantages[k]);
+        }
+    }
+
+    fn actor_step(
+        &mut self,
+        clip: f64,
+        entropy_coef: f64,
+        normalize: bool,
+    ) -> Result<crate::loss::PolicyStats, RlError> {
+        let b = &mut self.batch;
+        let rows = b.log_probs.len();
+        if normalize && rows > 1 {
+            let mean = b.advantages.iter().map(|a| *a as f64).sum::<f64>() / rows as f64;
+            let var = b.advantages.iter().map(|a| (*a as f64 - mean).powi(2)).sum::<f64>()
+                / (rows - 1) as f64;
+            let std = var.sqrt() + 1e-8;
+            for a in &mut b.advantages {
+                *a = ((*a as f64 - mean) / std) as f32;
+            }
+        }
+        let outputs = self.actor.forward_train(&b.obs, rows, &mut b.tape)?.to_vec();
+        b.grad.resize(outputs.len(), 0.0);
+        let mut grad_log_std = vec![0.0f32; self.log_std.len()];
+        let dist = distribution(&self.log_std);
+        let stats = policy_loss(
+            dist,
+            &outputs,
+            &b.actions,
+            &b.log_probs,
+            &b.advantages,
+            clip,
+            entropy_coef,
+            &mut b.grad,
+            &mut grad_log_std,
+            &mut self.scratch,
+        );
+        self.actor_grads.zero();
+        self.actor.backward(&mut b.tape, &b.grad, &mut self.actor_grads, None)?;
+        self.actor_opt.step(&mut self.actor, &self.actor_grads);
+        if let Some(opt) = &mut self.log_std_opt {
+            opt.step_slice(&mut self.log_std, &grad_log_std);
+        }
+        Ok(stats)
+    }
+
+    /// One minibatch step of the reward critic (or, with `cost`, of the cost critic).
+    fn critic_step(&mut self, cost: bool, cfg: &PpoConfig) -> Result<f64, RlError> {
+        let (r, b) = (&self.rollout, &mut self.batch);
+        let (returns, old) =
+            if cost { (&r.cost_returns, &r.cost_values) } else { (&r.returns, &r.values) };
+        b.returns.clear();
+        b.values.clear();
+        b.returns.extend(b.rows.iter().map(|&k| returns[k]));
+        b.values.extend(b.rows.iter().map(|&k| old[k]));
+        let (net, opt, grads) = if cost {
+            (
+                self.cost_critic.as_mut().expect("LPPO has a cost critic"),
+                self.cost_opt.as_mut().expect("LPPO has a cost optimiser"),
+                self.cost_grads.as_mut().expect("LPPO has cost gradients"),
+            )
+        } else {
+            (&mut self.critic, &mut self.critic_opt, &mut self.critic_grads)
+        };
+        let rows = b.rows.len();
+        let values = net.forward_train(&b.obs, rows, &mut b.tape)?;
+        b.grad_value.resize(rows, 0.0);
+        let loss = value_loss(
+            values,
+            &b.values,
+            &b.returns,
+            cfg.value_clip,
+            cfg.value_coef,
+            &mut b.grad_value,
+        );
+        grads.zero();
+        net.backward(&mut b.tape, &b.grad_value, grads, None)?;
+        opt.step(net, grads);
+        Ok(loss)
+    }
+
+    /// Saves everything the next iteration depends on.
+    pub fn save(&self, ck: &mut Checkpoint) {
+        ck.set("ppo.iteration", self.iteration);
+        ck.put_network("actor", &self.actor);
+        ck.put_adam("actor.adam", &self.actor_opt);
+        ck.put_network("critic", &self.critic);
+        ck.put_adam("critic.adam", &self.critic_opt);
+        if let (Some(c), Some(o)) = (&self.cost_critic, &self.cost_opt) {
+            ck.put_network("cost_critic", c);
+            ck.put_adam("cost_critic.adam", o);
+        }
+        if let Some(o) = &self.log_std_opt {
+            ck.put("log_std", &self.log_std);
+            ck.put_adam("log_std.adam", o);
+        }
+        if let Some(l) = &self.lagrange {
+            ck.set("lagrange", l.state().to_vec());
+        }
+        if let Some(rms) = &self.obs_rms {
+            ck.set("obs_rms.count", rms.count);
+            ck.set("obs_rms.mean", rms.mean.clone());
+            ck.set("obs_rms.var", rms.var.clone());
+        }
+    }
+
+    pub fn restore(&mut self, ck: &Checkpoint) -> Result<(), RlError> {
+        self.iteration = ck.u64("ppo.iteration")?;
+        ck.get_network("actor", &mut self.actor)?;
+        ck.get_adam("actor.adam", &mut self.actor_opt)?;
+        ck.get_network("critic", &mut self.critic)?;
+        ck.get_adam("critic.adam", &mut self.critic_opt)?;
+        if let (Some(c), Some(o)) = (&mut self.cost_critic, &mut self.cost_opt) {
+            ck.get_network("cost_critic", c)?;
+            ck.get_adam("cost_critic.adam", o)?;
+        }
+        if let Some(o) = &mut self.log_std_opt {
+            let n = self.log_std.len();
+            self.log_std.copy_from_slice(ck.get("log_std", n)?);
+            ck.get_adam("log_std.adam", o)?;
+        }
+        if let Some(l) = &mut self.lagrange {
+            l.restore(&ck.f64s("lagrange")?);
+        }
+        if let Some(rms) = &mut self.obs_rms {
+            rms.count = ck.f64("obs_rms.count")?;
+            let (mean, var) = (ck.f64s("obs_rms.mean")?, ck.f64s("obs_rms.var")?);
+            if mean.len() != rms.mean.len() || var.len() != rms.var.len() {
+                return Err(RlError::Resume("observation statistics of another size".into()));
+            }
+            rms.mean = mean;
+            rms.var = var;
+            if self.iteration > 0 {
+                let norm = Some(rms.normalization());
+                self.actor.set_normalization(norm.clone())?;
+                self.critic.set_normalization(norm.clone())?;
+                if let Some(c) = &mut self.cost_critic {
+                    c.set_normalization(norm)?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Categorical without log standard deviations, Gaussian with them.
+fn distribution(log_std: &[f32]) -> Distribution<'_> {
+    if log_std.is_empty() {
+        Distribution::Categorical
+    } else {
+        Distribution::Gaussian { log_std }
+    }
+}
+
+/// Standard normal by Box–Muller.
+fn normal(rng: &mut Xoshiro256PlusPlus) -> f64 {
+    let u1 = 1.0 - (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+    let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// Fisher–Yates.
+fn shuffle(order: &mut [usize], rng: &mut Xoshiro256PlusPlus) {
+    for i in (1..order.len()).rev() {
+        let j = ((rng.next_u64() as u128 * (i as u128 + 1)) >> 64) as usize;
+        order.swap(i, j);
+    }
+}

@@ -1,0 +1,397 @@
+//! A training run and its directory: `config.toml` (resolved), `progress.csv`, TensorBoard
+//! events, `checkpoints/last.safetensors` (atomic), and at the end `final.safetensors`,
+//! `final.onnx`, `online-properties.toml` and `eval.json`.
+//!
+//! Determinism: every random choice of logged row `r` (a PPO iteration, a DQN block) derives from
+//! (seed, r), and the environments of a checkpoint are rebuilt by replaying their running
+//! episodes, so a run killed and resumed from its last checkpoint ends bit for bit where an
+//! uninterrupted one does.
+
+use crate::checkpoint::Checkpoint;
+use crate::collect::{Collector, Episode};
+use crate::config::{Algorithm, Config};
+use crate::dqn::Dqn;
+use crate::eval::{evaluate, EvalReport};
+use crate::logger::RunLog;
+use crate::penalty::Penalty;
+use crate::ppo::Ppo;
+use crate::RlError;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use vigil_env::{Env, NavEnv, TaskConfig, VecEnv};
+use vigil_nn::Network;
+
+/// What a progress display shows after each logged row.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Progress {
+    pub env_steps: u64,
+    pub total_steps: u64,
+    pub fps: f64,
+    /// Means over the episodes of the last row that finished any (NaN before the first).
+    pub ep_return: f64,
+    pub ep_cost: f64,
+    pub ep_violation: f64,
+}
+
+/// The outcome of a finished run.
+#[derive(Clone, Debug)]
+pub struct Summary {
+    pub dir: PathBuf,
+    pub env_steps: u64,
+    pub seconds: f64,
+    pub eval: Option<EvalReport>,
+}
+
+enum Learner {
+    Ppo(Box<Ppo>),
+    Dqn(Box<Dqn>),
+}
+
+impl Learner {
+    fn policy(&self) -> Network {
+        match self {
+            Learner::Ppo(p) => p.policy_network(),
+            Learner::Dqn(d) => d.policy_network(),
+        }
+    }
+
+    fn columns(&self, config: &Config) -> Vec<&'static str> {
+        let mut c = vec![
+            "Train/Epoch",
+            "TotalEnvSteps",
+            "Metrics/EpRet",
+            "Metrics/EpCost",
+            "Metrics/EpLen",
+            "Metrics/EpSuccess",
+            "Metrics/EpViolation",
+            "Metrics/EpActiveSteps",
+            "Metrics/PropertiesActive",
+            "Metrics/OnlineProperties",
+        ];
+        match self {
+            Learner::Ppo(_) => {
+                if config.algorithm == Algorithm::Lppo {
+                    c.extend(["Metrics/LagrangeMultiplier", "Loss/Loss_cost_critic"]);
+                }
+                c.extend([
+                    "Train/KL",
+                    "Train/Entropy",
+                    "Loss/Loss_pi",
+                    "Loss/Loss_reward_critic",
+                    "Train/ClipFraction",
+                    "Train/StopIter",
+                    "Train/LR",
+                ]);
+                if config.continuous {
+                    c.push("Train/PolicyStd");
+                }
+            }
+            Learner::Dqn(_) => c.extend(["Train/Epsilon", "Loss/Loss_q", "Train/QMean"]),
+        }
+        c.extend(["Time/FPS", "Time/Total"]);
+        c
+    }
+}
+
+/// The seed of the random choices of logged row `row` (and of a second stream, `stream`).
+fn row_seed(seed: u64, row: u64, stream: u64) -> u64 {
+    vigil_env::episode_seed(seed, stream as usize, row)
+}
+
+/// Builds the task of a configuration (its continuous variant when asked).
+pub fn make_task(config: &Config) -> Result<NavEnv, RlError> {
+    let mut task = TaskConfig::load(&config.env)?;
+    if config.continuous {
+        task.actions.kind = vigil_env::nav::ActionKind::Continuous;
+    }
+    Ok(NavEnv::new(task)?)
+}
+
+const CHECKPOINT: &str = "checkpoints/last.safetensors";
+
+/// How a run starts.
+pub enum Start {
+    /// A new run in a directory that holds none.
+    New,
+    /// A run killed before its first checkpoint, started over in its own directory.
+    Over,
+    /// A run continued from its last checkpoint.
+    Resume(Box<Checkpoint>),
+}
+
+/// Starts a run of a navigation task in the new directory `dir`.
+pub fn train(
+    config: &Config,
+    dir: &Path,
+    observer: &mut dyn FnMut(&Progress),
+) -> Result<Summary, RlError> {
+    let task = make_task(config)?;
+    train_env(config, vec![task; config.envs], dir, Start::New, observer)
+}
+
+/// Continues the run in `dir` from its last checkpoint.
+pub fn resume(dir: &Path, observer: &mut dyn FnMut(&Progress)) -> Result<Summary, RlError> {
+    let config_path = dir.join("config.toml");
+    if !config_path.is_file() {
+        return Err(RlError::Format {
+            path: dir.to_path_buf(),
+            message: "not a vigil run directory (no config.toml)".into(),
+        });
+    }
+    let config = Config::load(&config_path)?;
+    if dir.join("final.safetensors").exists() {
+        return Err(RlError::Format {
+            path: dir.to_path_buf(),
+            message: "this run is already complete (final.safetensors exists)".into(),
+        });
+    }
+    let ck_path = dir.join(CHECKPOINT);
+    let start = if ck_path.exists() {
+        Start::Resume(Box::new(Checkpoint::load(&ck_path)?))
+    } else {
+        Start::Over
+    };
+    let task = make_task(&config)?;
+    train_env(&config, vec![task; config.envs], dir, start, observer)
+}
+
+/// Trains on any environments (all with the same spaces) — the entry point for tasks from
+/// elsewhere.
+pub fn train_env<E: Env + Clone>(
+    config: &Config,
+    envs: Vec<E>,
+    dir: &Path,
+    start: Start,
+    observer: &mut dyn FnMut(&Progress),
+) -> Result<Summary, RlError> {
+    let started = Instant::now();
+    let io = |path: PathBuf| move |source| RlError::Io { path, source };
+    let envs = VecEnv::new(envs, config.seed)?;
+    let first = &envs.envs()[0];
+    let (obs_space, act_space) = (first.observation_space().clone(), first.action_space().clone());
+    let hard_coded = first.properties().to_vec();
+    let mut learner = match config.algorithm {
+        Algorithm::Ppo | Algorithm::Lppo => {
+            Learner::Ppo(Box::new(Ppo::new(config, &obs_space, &act_space, config.seed)?))
+        }
+        Algorithm::DuelDdqn => {
+            Learner::Dqn(Box::new(Dqn::new(config, &obs_space, &act_space, config.seed)?))
+        }
+    };
+    let outputs = learner.policy().outputs();
+    let penalty = Penalty::new(&config.penalty, hard_coded, obs_space.dim(), outputs, config.seed)?;
+    let mut collector = Collector::new(envs, penalty);
+    let columns = learner.columns(config);
+
+    // A new run claims its directory; a resumed one restores its state and truncates its logs.
+    let (mut log, mut row) = match &start {
+        Start::New | Start::Over => {
+            if matches!(start, Start::New) {
+                claim(dir)?;
+                vigil_nn::model::write_atomic(
+                    &dir.join("config.toml"),
+                    config.to_toml().as_bytes(),
+                )?;
+            } else {
+                for entry in std::fs::read_dir(dir).map_err(io(dir.to_path_buf()))? {
+                    let path = entry.map_err(io(dir.to_path_buf()))?.path();
+                    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+                    if name == "progress.csv" || name.contains("tfevents") {
+                        std::fs::remove_file(&path).map_err(io(path.clone()))?;
+                    }
+                }
+            }
+            std::fs::create_dir_all(dir.join("checkpoints"))
+                .map_err(io(dir.join("checkpoints")))?;
+            (RunLog::create(dir, &columns)?, 0u64)
+        }
+        Start::Resume(ck) => {
+            let row = ck.u64("run.row")?;
+            match &mut learner {
+                Learner::Ppo(p) => p.restore(ck)?,
+                Learner::Dqn(d) => d.restore(ck)?,
+            }
+            collector.restore(ck)?;
+            let online = vigil_spec::toml_format::parse(ck.str("online_properties")?, dir)?;
+            collector.penalty.restore_online(online, ck.u64("online_created")?)?;
+            let (csv, events) = (ck.u64("log.csv_bytes")?, ck.u64("log.event_bytes")?);
+            (RunLog::resume(dir, &columns, csv, events)?, row)
+        }
+    };
+    let elapsed_before = match &start {
+        Start::Resume(ck) => ck.f64("run.seconds")?,
+        _ => 0.0,
+    };
+
+    // Episode metrics are means over the most recent episodes (Stable-Baselines3's window),
+    // so that every row has a value once a first episode has finished.
+    let window = config.envs.max(EPISODE_WINDOW);
+    let mut recent: std::collections::VecDeque<Episode> = match &start {
+        Start::Resume(ck) => restore_recent(ck)?,
+        _ => Default::default(),
+    };
+    let mut progress = Progress { total_steps: config.steps, ..Progress::default() };
+    while collector.env_steps < config.steps {
+        let row_started = Instant::now();
+        let steps_before = collector.env_steps;
+        collector.penalty.reseed(row_seed(config.seed, row, 1))?;
+        let seed = row_seed(config.seed, row, 0);
+        let (episodes, stats) = match &mut learner {
+            Learner::Ppo(p) => p.iterate(&mut collector, seed)?,
+            Learner::Dqn(d) => d.block(&mut collector, seed)?,
+        };
+        let fps = (collector.env_steps - steps_before) as f64 / row_started.elapsed().as_secs_f64();
+        for e in episodes {
+            if recent.len() == window {
+                recent.pop_front();
+            }
+            recent.push_back(e);
+        }
+        let means = mean_episode(recent.make_contiguous());
+        let mut values = Vec::with_capacity(columns.len());
+        for column in &columns {
+            values.push(match *column {
+                "Train/Epoch" => row as f64,
+                "TotalEnvSteps" => collector.env_steps as f64,
+                "Metrics/EpRet" => means.ret,
+                "Metrics/EpCost" => means.cost,
+                "Metrics/EpLen" => means.length,
+                "Metrics/EpSuccess" => means.goals,
+                "Metrics/EpViolation" => means.violation,
+                "Metrics/EpActiveSteps" => means.active_steps,
+                "Metrics/PropertiesActive" => collector.take_active_mean(),
+                "Metrics/OnlineProperties" => collector.penalty.online_count() as f64,
+                "Time/FPS" => fps,
+                "Time/Total" => elapsed_before + started.elapsed().as_secs_f64(),
+                name => stats.iter().find(|(k, _)| *k == name).map_or(f64::NAN, |(_, v)| *v),
+            });
+        }
+        log.write(collector.env_steps, &values)?;
+        row += 1;
+        progress.env_steps = collector.env_steps;
+        progress.fps = fps;
+        progress.ep_return = means.ret;
+        progress.ep_cost = means.cost;
+        progress.ep_violation = means.violation;
+        observer(&progress);
+        if row % config.checkpoint_every == 0 && collector.env_steps < config.steps {
+            let seconds = elapsed_before + started.elapsed().as_secs_f64();
+            save_checkpoint(dir, &learner, &collector, &log, row, seconds, &recent)?;
+        }
+    }
+
+    let policy = finite(learner.policy())?;
+    let mut policy = policy;
+    policy.metadata.description = format!(
+        "{} on {} (seed {}, {} environment steps), trained by vigil {}",
+        config.name(),
+        config.env,
+        config.seed,
+        collector.env_steps,
+        env!("CARGO_PKG_VERSION")
+    );
+    let online = vigil_spec::toml_format::to_string(collector.penalty.online());
+    vigil_nn::model::write_atomic(&dir.join("online-properties.toml"), online.as_bytes())?;
+    let eval = if config.eval.episodes > 0 {
+        let mut env = collector.envs.envs()[0].clone();
+        let report = evaluate(
+            &mut env,
+            &policy,
+            config.eval.episodes,
+            config.eval.seed,
+            config.penalty.samples,
+        )?;
+        let json = serde_json::to_string_pretty(&report).expect("a report serialises");
+        vigil_nn::model::write_atomic(&dir.join("eval.json"), json.as_bytes())?;
+        Some(report)
+    } else {
+        None
+    };
+    vigil_nn::save(&policy, &dir.join("final.onnx"))?;
+    // Written last: its presence marks the run as complete.
+    vigil_nn::save(&policy, &dir.join("final.safetensors"))?;
+    Ok(Summary {
+        dir: dir.to_path_buf(),
+        env_steps: collector.env_steps,
+        seconds: elapsed_before + started.elapsed().as_secs_f64(),
+        eval,
+    })
+}
+
+/// Errors unless every parameter is finite (a diverged run must not be saved as final).
+fn finite(net: Network) -> Result<Network, RlError> {
+    let bad = net.layers().iter().any(|l| l.weight.iter().chain(&l.bias).any(|v| !v.is_finite()));
+    if bad {
+        Err(RlError::Diverged("the policy's parameters are not finite".into()))
+    } else {
+        Ok(net)
+    }
+}
+
+fn save_checkpoint<E: Env>(
+    dir: &Path,
+    learner: &Learner,
+    collector: &Collector<E>,
+    log: &RunLog,
+    row: u64,
+    seconds: f64,
+    recent: &std::collections::VecDeque<Episode>,
+) -> Result<(), RlError> {
+    finite(learner.policy())?;
+    let mut ck = Checkpoint::default();
+    let recent: Vec<Episode> = recent.iter().copied().collect();
+    ck.set("run.recent", serde_json::to_value(recent).expect("episodes serialise"));
+    ck.set("run.row", row);
+    ck.set("run.seconds", seconds);
+    match learner {
+        Learner::Ppo(p) => p.save(&mut ck),
+        Learner::Dqn(d) => d.save(&mut ck),
+    }
+    collector.save(&mut ck);
+    ck.set("online_properties", vigil_spec::toml_format::to_string(collector.penalty.online()));
+    ck.set("online_created", collector.penalty.created());
+    let (csv, events) = log.sizes();
+    ck.set("log.csv_bytes", csv);
+    ck.set("log.event_bytes", events);
+    ck.save(&dir.join(CHECKPOINT))
+}
+
+/// Episodes in the window of the logged episode metrics (at least one per environment).
+const EPISODE_WINDOW: usize = 20;
+
+fn restore_recent(ck: &Checkpoint) -> Result<std::collections::VecDeque<Episode>, RlError> {
+    let value = ck.meta.get("run.recent").cloned().unwrap_or_default();
+    serde_json::from_value(value).map_err(|e| RlError::Resume(format!("run.recent: {e}")))
+}
+
+/// Creates `dir` for a new run; a directory that holds a run is never overwritten.
+fn claim(dir: &Path) -> Result<(), RlError> {
+    if dir.join("config.toml").exists() || dir.join("progress.csv").exists() {
+        return Err(RlError::Format {
+            path: dir.to_path_buf(),
+            message: "already holds a run; continue it with --resume or choose another --out"
+                .into(),
+        });
+    }
+    std::fs::create_dir_all(dir).map_err(|source| RlError::Io { path: dir.to_path_buf(), source })
+}
+
+/// Means of the episodes' statistics (NaN when there are none).
+fn mean_episode(episodes: &[Episode]) -> Episode {
+    let n = episodes.len() as f64;
+    let mean = |f: fn(&Episode) -> f64| {
+        if episodes.is_empty() {
+            f64::NAN
+        } else {
+            episodes.iter().map(f).sum::<f64>() / n
+        }
+    };
+    Episode {
+        ret: mean(|e| e.ret),
+        cost: mean(|e| e.cost),
+        violation: mean(|e| e.violation),
+        goals: mean(|e| e.goals),
+        length: mean(|e| e.length),
+        active_steps: mean(|e| e.active_steps),
+    }
+}

@@ -1,0 +1,189 @@
+//! `vigil train` and `vigil eval`: the learners of vigil-rl on the navigation tasks.
+
+use crate::output::{emit, emit_json, outln};
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use vigil_rl::{Config, EvalReport, Progress};
+
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    /// Training configuration (e.g. configs/fixed-obs-nt/ppo-violation.toml).
+    #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
+    config: Option<PathBuf>,
+    /// Overrides the configuration's seed.
+    #[arg(long, conflicts_with = "resume")]
+    seed: Option<u64>,
+    /// Overrides the configuration's total environment steps.
+    #[arg(long, conflicts_with = "resume")]
+    steps: Option<u64>,
+    /// Run directory (default: runs/<task>/<algorithm>-seed<S>); must not hold a run.
+    #[arg(long, conflicts_with = "resume")]
+    out: Option<PathBuf>,
+    /// Continue the run in this directory from its last checkpoint.
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// A progress bar on stderr (hidden when stderr is not a terminal).
+fn progress_bar(total: u64) -> ProgressBar {
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps  {msg}",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    bar
+}
+
+fn show(bar: &ProgressBar, p: &Progress) {
+    bar.set_length(p.total_steps);
+    bar.set_position(p.env_steps);
+    bar.set_message(format!(
+        "{:.0} steps/s  return {:.2}  cost {:.1}  violation {:.3}",
+        p.fps, p.ep_return, p.ep_cost, p.ep_violation
+    ));
+}
+
+/// The default run directory of a configuration.
+fn default_dir(config: &Config) -> PathBuf {
+    let task = Path::new(&config.env).file_stem().and_then(|s| s.to_str()).unwrap_or("task");
+    let mode = if config.continuous { "-continuous" } else { "" };
+    PathBuf::from("runs").join(format!("{task}{mode}")).join(format!(
+        "{}-seed{}",
+        config.name(),
+        config.seed
+    ))
+}
+
+pub fn train(args: TrainArgs) -> Result<()> {
+    let bar = progress_bar(0);
+    let mut observer = |p: &Progress| show(&bar, p);
+    let summary = match &args.resume {
+        Some(dir) => vigil_rl::resume(dir, &mut observer)
+            .with_context(|| format!("resuming {}", dir.display()))?,
+        None => {
+            let path = args.config.as_ref().expect("clap requires --config without --resume");
+            let mut config = Config::load(path)?;
+            if let Some(seed) = args.seed {
+                config.seed = seed;
+            }
+            if let Some(steps) = args.steps {
+                if steps == 0 {
+                    bail!("--steps must be at least 1");
+                }
+                config.steps = steps;
+            }
+            config.validate().map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
+            let dir = args.out.clone().unwrap_or_else(|| default_dir(&config));
+            vigil_rl::train(&config, &dir, &mut observer)
+                .with_context(|| format!("training {} in {}", config.name(), dir.display()))?
+        }
+    };
+    bar.finish_and_clear();
+    if args.json {
+        return emit_json(&serde_json::json!({
+            "dir": summary.dir, "env_steps": summary.env_steps, "seconds": summary.seconds,
+            "eval": summary.eval,
+        }));
+    }
+    let mut out = String::new();
+    outln!(out, "run        {}", summary.dir.display());
+    outln!(
+        out,
+        "steps      {} in {:.1} s ({:.0} steps/s)",
+        summary.env_steps,
+        summary.seconds,
+        summary.env_steps as f64 / summary.seconds
+    );
+    if let Some(e) = &summary.eval {
+        report_lines(&mut out, e);
+    }
+    emit(&out)
+}
+
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// A run directory: its final policy on its own task.
+    #[arg(long, required_unless_present = "model", conflicts_with_all = ["model", "env"])]
+    run: Option<PathBuf>,
+    /// A policy network (.safetensors or .onnx).
+    #[arg(long, requires = "env")]
+    model: Option<PathBuf>,
+    /// The task: a built-in name or a task .toml file.
+    #[arg(long)]
+    env: Option<String>,
+    /// The task's continuous-action variant.
+    #[arg(long)]
+    continuous: bool,
+    #[arg(long, default_value_t = 20)]
+    episodes: usize,
+    /// Evaluation seed: episode k is reset with evaluation_seed(seed, k).
+    #[arg(long, default_value_t = 1_000_003)]
+    seed: u64,
+    /// Samples per active property of the violation estimate (m).
+    #[arg(long, default_value_t = 100)]
+    samples: usize,
+    #[arg(long)]
+    json: bool,
+}
+
+/// At most this many evaluation episodes per command (a typo should not run for days).
+const MAX_EPISODES: usize = 1_000_000;
+
+pub fn eval(args: EvalArgs) -> Result<()> {
+    if args.episodes == 0 || args.episodes > MAX_EPISODES {
+        bail!("--episodes must be between 1 and {MAX_EPISODES}, got {}", args.episodes);
+    }
+    if args.samples == 0 {
+        bail!("--samples must be at least 1");
+    }
+    let (model, mut config) = match (&args.run, &args.model) {
+        (Some(dir), _) => {
+            let config = Config::load(&dir.join("config.toml"))
+                .with_context(|| format!("{} is not a vigil run directory", dir.display()))?;
+            (dir.join("final.safetensors"), config)
+        }
+        (None, Some(model)) => {
+            let env = args.env.clone().expect("clap requires --env with --model");
+            let text = format!("algorithm = \"ppo\"\nenv = {env:?}\nsteps = 1\n");
+            (model.clone(), Config::from_toml_str(&text, "--env")?)
+        }
+        (None, None) => unreachable!("clap requires --run or --model"),
+    };
+    config.continuous |= args.continuous;
+    let mut env = vigil_rl::run::make_task(&config)?;
+    let net =
+        vigil_nn::load(&model).with_context(|| format!("cannot load model {}", model.display()))?;
+    let report = vigil_rl::evaluate(&mut env, &net, args.episodes, args.seed, args.samples)
+        .with_context(|| format!("evaluating {} on {}", model.display(), config.env))?;
+    if args.json {
+        return emit_json(&serde_json::to_value(&report)?);
+    }
+    let mut out = String::new();
+    outln!(out, "model      {}", model.display());
+    outln!(out, "task       {} ({} episodes, seed {})", config.env, report.episodes, report.seed);
+    report_lines(&mut out, &report);
+    emit(&out)
+}
+
+fn report_lines(out: &mut String, e: &EvalReport) {
+    outln!(out, "success    {:.3} ± {:.3} goals per episode", e.success.mean, e.success.std);
+    outln!(out, "cost       {:.2} ± {:.2} per episode", e.cost.mean, e.cost.std);
+    outln!(
+        out,
+        "violation  {:.3} ± {:.3} per episode (Σ v_t, m = {})",
+        e.violation.mean,
+        e.violation.std,
+        e.samples
+    );
+    outln!(out, "return     {:.3} ± {:.3}", e.ret.mean, e.ret.std);
+    for p in &e.inside {
+        outln!(out, "inside     {:<12} {:.4} of steps", p.property, p.fraction);
+    }
+}
