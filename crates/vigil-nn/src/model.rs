@@ -44,41 +44,31 @@ pub fn save(net: &Network, path: &Path) -> Result<(), NnError> {
 /// Writes an output file the way every vigil command should: **atomically** (a temporary file
 /// beside it, synced, then renamed over it — see [`write_atomic`]) when `path` does not exist
 /// or is a regular file, so that a killed or failing job leaves the old file or the new one,
-/// never a torn one; **directly** when `path` is anything else — a device such as
-/// `/dev/stdout`, a FIFO, a socket — which a rename would replace instead of writing to. A
-/// symbolic link is followed: written through when it points at a special file (or at
-/// nothing), and the file it points at is replaced atomically when that is a regular file, so
-/// the link itself stays.
+/// never a torn one; **directly** when `path` is anything else — a device, a FIFO, a socket,
+/// a symbolic link (`/dev/stdout` is one) — which a rename would replace instead of writing
+/// to. A link is written through, so it stays a link. A directory is an error.
 pub fn write_output(path: &Path, bytes: &[u8]) -> Result<(), NnError> {
     let io = |source| NnError::Io { path: path.to_path_buf(), source };
-    let is_link = std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink());
-    match std::fs::metadata(path) {
-        Ok(meta) if meta.is_dir() => Err(io(std::io::Error::new(
-            std::io::ErrorKind::IsADirectory,
-            "is a directory, expected a file path",
-        ))),
-        Ok(meta) if meta.is_file() => {
-            if is_link {
-                let target = std::fs::canonicalize(path).map_err(io)?;
-                write_atomic(&target, bytes).map_err(|e| match e {
-                    NnError::Io { source, .. } => io(source),
-                    other => other,
-                })
-            } else {
-                write_atomic(path, bytes)
-            }
-        }
-        Ok(_) => write_direct(path, bytes, false).map_err(io),
-        Err(_) if is_link => write_direct(path, bytes, true).map_err(io),
+    match std::fs::symlink_metadata(path) {
         Err(_) => write_atomic(path, bytes),
+        Ok(meta) if meta.is_file() => write_atomic(path, bytes),
+        Ok(_) if std::fs::metadata(path).is_ok_and(|m| m.is_dir()) => Err(io(std::io::Error::new(
+            std::io::ErrorKind::IsADirectory,
+            "is a directory, expected a file",
+        ))),
+        Ok(meta) => write_direct(path, bytes, meta.file_type().is_symlink()).map_err(io),
     }
 }
 
-/// Opens `path` for writing without replacing it and writes `bytes`; `create` makes the file a
-/// dangling link points at.
-fn write_direct(path: &Path, bytes: &[u8], create: bool) -> std::io::Result<()> {
-    let mut file =
-        std::fs::OpenOptions::new().write(true).create(create).truncate(create).open(path)?;
+/// Opens `path` for writing without replacing it and writes `bytes`. Through a link
+/// (`through_link`) the file it points at is created or truncated as a plain write would.
+fn write_direct(path: &Path, bytes: &[u8], through_link: bool) -> std::io::Result<()> {
+    let regular_target = through_link && std::fs::metadata(path).map_or(true, |m| m.is_file());
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .create(regular_target)
+        .truncate(regular_target)
+        .open(path)?;
     file.write_all(bytes)?;
     file.flush()
 }

@@ -116,7 +116,7 @@ fn write_output_is_atomic_for_files_and_direct_for_special_files() {
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 
-    // A symlink to a regular file: the link stays a link, its target gets the bytes.
+    // A symlink to a regular file: written through, so the link stays a link.
     let link = scratch("link.txt");
     let _ = std::fs::remove_file(&link);
     symlink(&file, &link).unwrap();

@@ -183,15 +183,17 @@ pub fn parse_for(
             return Err(at(start, format!("property name `{name}` is used twice")));
         }
         if let Some((n, m)) = network {
-            if raw.inputs != n || raw.outputs != m {
-                return Err(at(
-                    start,
-                    format!(
-                        "property `{name}` has {} inputs and {} outputs but the network has {n} \
-                         and {m}",
-                        raw.inputs, raw.outputs
-                    ),
-                ));
+            if raw.inputs != n {
+                let message =
+                    format!("property `{name}` has {} inputs but the network has {n}", raw.inputs);
+                return Err(at(start, message));
+            }
+            if raw.outputs != m {
+                let message = format!(
+                    "property `{name}` constrains {} outputs but the network has {m}",
+                    raw.outputs
+                );
+                return Err(at(start, message));
             }
         }
         let p =

@@ -314,14 +314,13 @@ impl Parser<'_> {
             return Err(self.err(end, "the file has no `assert`"));
         }
         if let Some((ni, no)) = network {
-            if (ni, no) != (n_in, n_out) {
-                return Err(self.err(
-                    end,
-                    format!(
-                        "the file declares {n_in} inputs and {n_out} outputs but the network has \
-                         {ni} inputs and {no} outputs"
-                    ),
-                ));
+            if n_in != ni {
+                let message = format!("the file declares {n_in} inputs but the network has {ni}");
+                return Err(self.err(end, message));
+            }
+            if n_out != no {
+                let message = format!("the file declares {n_out} outputs but the network has {no}");
+                return Err(self.err(end, message));
             }
         }
         self.properties(dnf, n_in, n_out, &decls, end)

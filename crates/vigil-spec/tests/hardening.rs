@@ -121,10 +121,7 @@ fn toml_checked_against_the_network_first() {
     let text = nav_toml("p", "");
     let err = toml_format::parse_for(&text, Path::new("p.toml"), Some((5, 5))).unwrap_err();
     let msg = err.to_string();
-    assert!(
-        msg.contains("property `p` has 13 inputs and 6 outputs but the network has 5 and 5"),
-        "{msg}"
-    );
+    assert!(msg.contains("property `p` has 13 inputs but the network has 5"), "{msg}");
     assert!(toml_format::parse_for(&text, Path::new("p.toml"), Some((13, 6))).is_ok());
 }
 
@@ -186,10 +183,7 @@ fn vnnlib_checked_against_the_network() {
     );
     let msg =
         vnnlib::parse_for(&text, Path::new("p.vnnlib"), Some((13, 6))).unwrap_err().to_string();
-    assert!(
-        msg.contains("declares 2 inputs and 2 outputs but the network has 13 inputs and 6"),
-        "{msg}"
-    );
+    assert!(msg.contains("declares 2 inputs but the network has 13"), "{msg}");
 }
 
 // --- Messages ----------------------------------------------------------------------------

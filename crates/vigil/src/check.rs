@@ -2,7 +2,7 @@
 //! the whole box) beside the verifier's answer: verdict, sound bounds and the hybrid
 //! probabilistic interval.
 
-use crate::output::{emit, emit_json, outln};
+use crate::output::{check_samples, emit, emit_json, name, outln};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use vigil_spec::ViolationEstimator;
@@ -37,8 +37,9 @@ pub fn run(args: Args) -> Result<()> {
     if !(args.confidence > 0.0 && args.confidence < 1.0) {
         bail!("--confidence must lie strictly between 0 and 1, got {}", args.confidence);
     }
+    check_samples(args.samples as u64)?;
     let net = vigil_nn::load(&args.model)?;
-    let properties = vigil_spec::load_properties(&args.property)?;
+    let properties = vigil_spec::load_properties_for(&args.property, net.inputs(), net.outputs())?;
     let mut estimator = ViolationEstimator::new(args.samples, args.seed).context("--samples")?;
     let estimate = estimator
         .estimate(&net, None, &properties)
@@ -93,7 +94,7 @@ pub fn run(args: Args) -> Result<()> {
         outln!(
             text,
             "{:<14} {:>9.4} {:>20}  {:<8} {:>20} {:>20}",
-            e.name,
+            name(&e.name),
             e.violation,
             format!("[{lo:.4}, {hi:.4}]"),
             r.verdict.as_str(),

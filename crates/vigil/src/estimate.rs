@@ -1,7 +1,7 @@
 //! `vigil estimate`: the sampled violation of properties (the paper's Algorithm 1).
 
-use crate::output::{emit, emit_json, outln};
-use anyhow::{Context, Result};
+use crate::output::{check_samples, emit, emit_json, name, outln};
+use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;
 use vigil_spec::ViolationEstimator;
@@ -14,31 +14,54 @@ pub struct Args {
     /// Properties: .vnnlib or .toml (a TOML file may hold several).
     #[arg(long)]
     property: PathBuf,
-    /// Uniform samples per property (m).
+    /// Uniform samples per property (m), at most 10^9.
     #[arg(long, default_value_t = 10_000)]
     samples: usize,
     /// Seed of the sample stream.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Current state as comma-separated numbers: only properties whose box contains it are
-    /// sampled (Algorithm 1). Without it, every property's whole box is sampled.
+    /// sampled (Algorithm 1). Without it, every property's whole box is sampled. Read in f64
+    /// and compared with the boxes exactly, so a state typed on an edge of a box is inside.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
-    state: Option<Vec<f32>>,
+    state: Option<Vec<f64>>,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     json: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
+    check_samples(args.samples as u64)?;
     let net = vigil_nn::load(&args.model)?;
-    let properties = vigil_spec::load_properties(&args.property)?;
+    if let Some(state) = &args.state {
+        if state.len() != net.inputs() {
+            bail!(
+                "--state has {} values but the network has {} inputs ({})",
+                state.len(),
+                net.inputs(),
+                args.model.display()
+            );
+        }
+        if let Some(i) = state.iter().position(|v| !v.is_finite()) {
+            bail!("--state value {i} is {}, expected a finite number", state[i]);
+        }
+    }
+    let properties = vigil_spec::load_properties_for(&args.property, net.inputs(), net.outputs())?;
     let mut estimator = ViolationEstimator::new(args.samples, args.seed).context("--samples")?;
+    // Algorithm 1's P′, decided here in f64 (the state as typed, the bounds as stored); the
+    // estimator then samples those properties' whole boxes.
+    let active: Vec<usize> = (0..properties.len())
+        .filter(|&k| args.state.as_ref().is_none_or(|s| properties[k].input.contains_f64(s)))
+        .collect();
+    let subset: Vec<vigil_spec::Property> = active.iter().map(|&k| properties[k].clone()).collect();
     let start = Instant::now();
-    let estimate =
-        estimator.estimate(&net, args.state.as_deref(), &properties).with_context(|| {
-            format!("estimating {} on {}", args.property.display(), args.model.display())
-        })?;
+    let mut estimate = estimator.estimate(&net, None, &subset).with_context(|| {
+        format!("estimating {} on {}", args.property.display(), args.model.display())
+    })?;
     let seconds = start.elapsed().as_secs_f64();
+    for a in &mut estimate.active {
+        a.index = active[a.index];
+    }
 
     if args.json {
         let names: Vec<&str> = properties.iter().map(|p| p.name.as_str()).collect();
@@ -100,13 +123,13 @@ pub fn run(args: Args) -> Result<()> {
                 outln!(
                     text,
                     "{:<24} {:>10} {:>10} {:>10.5}   [{lo:.5}, {hi:.5}]",
-                    a.name,
+                    name(&a.name),
                     a.samples,
                     a.violations,
                     a.violation
                 )
             }
-            None => outln!(text, "{:<24} {:>10}   (state outside its box)", p.name, "-"),
+            None => outln!(text, "{:<24} {:>10}   (state outside its box)", name(&p.name), "-"),
         }
     }
     outln!(text);

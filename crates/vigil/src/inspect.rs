@@ -1,6 +1,6 @@
 //! `vigil inspect`: a model's architecture and metadata.
 
-use crate::output::{emit, emit_json, outln};
+use crate::output::{emit, emit_json, name, outln};
 use anyhow::Result;
 use std::path::PathBuf;
 
@@ -55,13 +55,13 @@ pub fn run(args: Args) -> Result<()> {
         None => outln!(text, "inputs not normalised"),
     }
     if !net.metadata.input_names.is_empty() {
-        outln!(text, "inputs      {}", net.metadata.input_names.join(", "));
+        outln!(text, "inputs      {}", name(&net.metadata.input_names.join(", ")));
     }
     if !net.metadata.output_names.is_empty() {
-        outln!(text, "outputs     {}", net.metadata.output_names.join(", "));
+        outln!(text, "outputs     {}", name(&net.metadata.output_names.join(", ")));
     }
     if !net.metadata.description.is_empty() {
-        outln!(text, "description {}", net.metadata.description);
+        outln!(text, "description {}", name(&net.metadata.description));
     }
     emit(&text)
 }

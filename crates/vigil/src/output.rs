@@ -26,3 +26,52 @@ pub fn emit(text: &str) -> Result<()> {
 pub fn emit_json(value: &serde_json::Value) -> Result<()> {
     emit(&(serde_json::to_string_pretty(value)? + "\n"))
 }
+
+/// Most samples a command may be asked for (`--samples`): 10^9, about a minute of forward
+/// passes of the navigation policy. A larger count would run for hours with nothing printed.
+pub const MAX_SAMPLES: u64 = 1_000_000_000;
+
+/// Errors unless `samples` is between 1 and [`MAX_SAMPLES`].
+pub fn check_samples(samples: u64) -> Result<()> {
+    if samples == 0 {
+        anyhow::bail!("--samples: the sample count must be at least 1");
+    }
+    if samples > MAX_SAMPLES {
+        anyhow::bail!("--samples: the sample count must be at most {MAX_SAMPLES}, got {samples}");
+    }
+    Ok(())
+}
+
+/// A name read from a file (property, input, output), with control characters escaped so it
+/// prints on one line and cannot drive the terminal.
+pub fn name(s: &str) -> std::borrow::Cow<'_, str> {
+    vigil_nn::text::printable(s)
+}
+
+/// Longest error message printed, in characters.
+pub const MAX_ERROR_CHARS: usize = 2000;
+
+/// Prints `error: <message>` on stderr as one line of at most [`MAX_ERROR_CHARS`] characters
+/// (control characters escaped). Never panics: an unwritable stderr (`2>/dev/full`) loses the
+/// message but not the exit code.
+pub fn print_error(message: &str) {
+    let line = vigil_nn::text::one_line(message, MAX_ERROR_CHARS);
+    let _ = writeln!(std::io::stderr().lock(), "error: {line}");
+}
+
+/// Prints a command-line parsing error: help and version text as clap formats it, errors with
+/// every line escaped and cut to 300 characters (clap quotes the offending value, which may be
+/// a megabyte long). Never panics.
+pub fn print_clap_error(e: &clap::Error) {
+    if !e.use_stderr() {
+        let _ = e.print();
+        return;
+    }
+    let text = e.render().to_string();
+    let mut out = String::with_capacity(text.len().min(4096));
+    for line in text.lines() {
+        out.push_str(&vigil_nn::text::one_line(line, 300));
+        out.push('\n');
+    }
+    let _ = std::io::stderr().lock().write_all(out.as_bytes());
+}

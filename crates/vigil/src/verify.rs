@@ -1,11 +1,11 @@
 //! `vigil verify`: sound verification of properties — sat / unsat / unknown, with sound bounds
 //! on the violation and, optionally, a hybrid probabilistic interval or a VNN-COMP result file.
 
-use crate::output::{emit, emit_json, outln};
+use crate::output::{check_samples, emit, emit_json, name, outln};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;
-use vigil_verify::{combined_verdict, Method, Options, Report, Split, Verdict};
+use vigil_verify::{combined_verdict, Method, Options, Split};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -27,11 +27,12 @@ pub struct Args {
     /// verifier decided, Clopper–Pearson from samples of the undecided boxes elsewhere.
     #[arg(long)]
     confidence: Option<f64>,
-    /// Samples of the undecided boxes for --confidence.
+    /// Samples of the undecided boxes for --confidence (at most 10^9).
     #[arg(long, default_value_t = 20_000)]
     samples: u64,
     /// Write a VNN-COMP result file (sat + assignment / unsat / timeout / unknown) and stop
-    /// each box as soon as its verdict is known.
+    /// each box as soon as its verdict is known. Written atomically when OUT is a regular file
+    /// (or new), directly when it is a device or FIFO such as /dev/stdout.
     #[arg(long, value_name = "OUT")]
     vnncomp_result: Option<PathBuf>,
     /// Box budget per property (with it, results are deterministic unless the timeout hits).
@@ -58,11 +59,15 @@ pub fn run(args: Args) -> Result<()> {
     if args.confidence.is_some() && args.samples == 0 {
         bail!("--confidence needs --samples of at least 1");
     }
+    if args.samples > 0 {
+        check_samples(args.samples)?;
+    }
     let start = Instant::now();
     let net = vigil_nn::load(&args.model)
         .with_context(|| format!("loading the model {}", args.model.display()))?;
-    let properties = vigil_spec::load_properties(&args.property)
-        .with_context(|| format!("reading the properties {}", args.property.display()))?;
+    let properties =
+        vigil_spec::load_properties_for(&args.property, net.inputs(), net.outputs())
+            .with_context(|| format!("reading the properties {}", args.property.display()))?;
     if properties.is_empty() {
         bail!("{}: the file holds no property", args.property.display());
     }
@@ -78,29 +83,23 @@ pub fn run(args: Args) -> Result<()> {
         seed: args.seed,
         ..Options::default()
     };
-    // Check every property against the network before spending time on any.
-    let problems = properties
-        .iter()
-        .map(|p| vigil_verify::Problem::new(&net, p))
-        .collect::<Result<Vec<_>, _>>()
-        .with_context(|| format!("{} against {}", args.property.display(), args.model.display()))?;
+    // Every property is checked against the network before time is spent on any. A VNN-LIB
+    // file is one instance: the budget is shared over its boxes (what loading took counts),
+    // and boxes past the deadline are not started. A TOML file's properties get one budget
+    // each.
     let one_instance = args.property.extension().is_some_and(|e| e == "vnnlib");
-    let mut reports: Vec<Report> = Vec::new();
-    for problem in &problems {
-        let budget =
-            if one_instance { args.timeout - start.elapsed().as_secs_f64() } else { args.timeout };
-        let opts = Options { timeout: budget.max(1e-3), ..base.clone() };
-        let report = problem.verify(&opts)?;
-        let sat = report.verdict == Verdict::Sat;
-        reports.push(report);
-        if sat && base.stop_at_decision {
-            break; // one counterexample decides the instance
-        }
-    }
+    let against = || format!("{} against {}", args.property.display(), args.model.display());
+    let reports = if one_instance {
+        let left = args.timeout - start.elapsed().as_secs_f64();
+        let opts = Options { timeout: left.max(1e-3), ..base.clone() };
+        vigil_verify::verify_instance(&net, &properties, &opts).with_context(against)?
+    } else {
+        vigil_verify::verify_all(&net, &properties, &base).with_context(against)?
+    };
     let verdict = combined_verdict(&reports);
     if let Some(out) = &args.vnncomp_result {
         let text = vigil_verify::vnncomp::result_text(&reports);
-        vigil_nn::model::write_atomic(out, text.as_bytes())
+        vigil_nn::model::write_output(out, text.as_bytes())
             .with_context(|| format!("writing {}", out.display()))?;
     }
     let seconds = start.elapsed().as_secs_f64();
@@ -125,12 +124,13 @@ pub fn run(args: Args) -> Result<()> {
         return emit_json(&json);
     }
     let mut text = String::new();
-    for r in &reports {
+    let not_started = reports.iter().filter(|r| r.boxes == 0 && r.stop == "timeout").count();
+    for r in reports.iter().filter(|r| !(r.boxes == 0 && r.stop == "timeout")) {
         outln!(
             text,
             "{}: {}  violation ∈ [{:.6}, {:.6}] (sound; gap {:.2e}), midpoint estimate {:.6} \
              (not a bound)  {} boxes, {:.2} s, stopped: {}",
-            r.property,
+            name(&r.property),
             r.verdict.as_str(),
             r.violation.lower,
             r.violation.upper,
@@ -156,6 +156,15 @@ pub fn run(args: Args) -> Result<()> {
             outln!(text, "  counterexample x = {:?}", c.inputs);
             outln!(text, "                 y = {:?}", c.outputs);
         }
+    }
+    if not_started > 0 {
+        outln!(
+            text,
+            "{not_started} of {} boxes not started: the instance's {} s budget ran out first \
+             (unknown, violation ∈ [0, 1])",
+            reports.len(),
+            args.timeout
+        );
     }
     if reports.len() > 1 {
         outln!(text, "instance: {} ({:.2} s)", verdict.as_str(), seconds);
