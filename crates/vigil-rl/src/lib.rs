@@ -47,6 +47,9 @@ pub enum RlError {
     /// A checkpoint that does not fit the run's configuration.
     #[error("cannot resume: {0}")]
     Resume(String),
+    /// The observer asked the run to stop; it continues with `--resume` from its last checkpoint.
+    #[error("{}: stopped after {env_steps} environment steps; continue it with --resume", dir.display())]
+    Interrupted { dir: std::path::PathBuf, env_steps: u64 },
     /// Training produced a non-finite value; the last good checkpoint is kept.
     #[error("{0}")]
     Diverged(String),

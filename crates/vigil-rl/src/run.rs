@@ -17,6 +17,7 @@ use crate::penalty::Penalty;
 use crate::ppo::Ppo;
 use crate::RlError;
 use std::path::{Path, PathBuf};
+use std::ops::ControlFlow;
 use std::time::Instant;
 use vigil_env::{Env, NavEnv, TaskConfig, VecEnv};
 use vigil_nn::Network;
@@ -123,14 +124,14 @@ pub enum Start {
 pub fn train(
     config: &Config,
     dir: &Path,
-    observer: &mut dyn FnMut(&Progress),
+    observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Summary, RlError> {
     let task = make_task(config)?;
     train_env(config, vec![task; config.envs], dir, Start::New, observer)
 }
 
 /// Continues the run in `dir` from its last checkpoint.
-pub fn resume(dir: &Path, observer: &mut dyn FnMut(&Progress)) -> Result<Summary, RlError> {
+pub fn resume(dir: &Path, observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>) -> Result<Summary, RlError> {
     let config_path = dir.join("config.toml");
     if !config_path.is_file() {
         return Err(RlError::Format {
@@ -162,7 +163,7 @@ pub fn train_env<E: Env + Clone>(
     envs: Vec<E>,
     dir: &Path,
     start: Start,
-    observer: &mut dyn FnMut(&Progress),
+    observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Summary, RlError> {
     let started = Instant::now();
     let io = |path: PathBuf| move |source| RlError::Io { path, source };
@@ -212,7 +213,12 @@ pub fn train_env<E: Env + Clone>(
                 Learner::Dqn(d) => d.restore(ck)?,
             }
             collector.restore(ck)?;
-            let online = vigil_spec::toml_format::parse(ck.str("online_properties")?, dir)?;
+            let text = ck.str("online_properties")?;
+            let online = if text.trim().is_empty() {
+                Vec::new()
+            } else {
+                vigil_spec::toml_format::parse(text, &dir.join(CHECKPOINT))?
+            };
             collector.penalty.restore_online(online, ck.u64("online_created")?)?;
             let (csv, events) = (ck.u64("log.csv_bytes")?, ck.u64("log.event_bytes")?);
             (RunLog::resume(dir, &columns, csv, events)?, row)
@@ -273,10 +279,13 @@ pub fn train_env<E: Env + Clone>(
         progress.ep_return = means.ret;
         progress.ep_cost = means.cost;
         progress.ep_violation = means.violation;
-        observer(&progress);
+        let stop = observer(&progress).is_break();
         if row % config.checkpoint_every == 0 && collector.env_steps < config.steps {
             let seconds = elapsed_before + started.elapsed().as_secs_f64();
             save_checkpoint(dir, &learner, &collector, &log, row, seconds, &recent)?;
+        }
+        if stop {
+            return Err(RlError::Interrupted { dir: dir.to_path_buf(), env_steps: collector.env_steps });
         }
     }
 

@@ -63,7 +63,10 @@ fn default_dir(config: &Config) -> PathBuf {
 
 pub fn train(args: TrainArgs) -> Result<()> {
     let bar = progress_bar(0);
-    let mut observer = |p: &Progress| show(&bar, p);
+    let mut observer = |p: &Progress| {
+        show(&bar, p);
+        std::ops::ControlFlow::Continue(())
+    };
     let summary = match &args.resume {
         Some(dir) => vigil_rl::resume(dir, &mut observer)
             .with_context(|| format!("resuming {}", dir.display()))?,

@@ -1,0 +1,195 @@
+//! Run directories: determinism by seed, resume after an interruption, the files a run leaves
+//! (read back by TensorBoard's own reader), LPPO's λ, online properties, and the penalty
+//! against a direct call of the estimator.
+
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use vigil_rl::{Config, RlError};
+
+fn run_dir(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("vigil-rl-runs").join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn config(algorithm: &str, penalty: &str, steps: u64) -> Config {
+    let text = format!(
+        "algorithm = \"{algorithm}\"\nenv = \"fixed-obs-nt\"\nsteps = {steps}\nenvs = 4\n\
+         checkpoint_every = 3\n[eval]\nepisodes = 2\n{penalty}"
+    );
+    Config::from_toml_str(&text, "test").unwrap()
+}
+
+fn go(_: &vigil_rl::Progress) -> ControlFlow<()> {
+    ControlFlow::Continue(())
+}
+
+/// progress.csv without the wall-clock columns.
+fn progress(dir: &Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let keep: Vec<usize> = (0..header.len()).filter(|&i| !header[i].starts_with("Time/")).collect();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            keep.iter().map(|&i| cells[i].to_string()).collect()
+        })
+        .collect()
+}
+
+fn bytes(path: PathBuf) -> Vec<u8> {
+    std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Trains, stops after `stop_after` rows, resumes, and compares with an uninterrupted run.
+fn resume_equals_uninterrupted(cfg: &Config, name: &str, stop_after: u64) {
+    let (a, b) = (run_dir(&format!("{name}-a")), run_dir(&format!("{name}-b")));
+    vigil_rl::train(cfg, &a, &mut go).unwrap();
+    let mut rows = 0;
+    let stopped = vigil_rl::train(cfg, &b, &mut |_| {
+        rows += 1;
+        if rows == stop_after {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    });
+    assert!(matches!(stopped, Err(RlError::Interrupted { .. })), "{stopped:?}");
+    assert!(!b.join("final.safetensors").exists());
+    vigil_rl::resume(&b, &mut go).unwrap();
+    assert_eq!(progress(&a), progress(&b), "{name}: progress.csv differs after resume");
+    assert_eq!(bytes(a.join("final.safetensors")), bytes(b.join("final.safetensors")));
+    assert_eq!(bytes(a.join("eval.json")), bytes(b.join("eval.json")));
+}
+
+#[test]
+fn ppo_violation_resumes_bit_for_bit_and_repeats_by_seed() {
+    let cfg = config("ppo", "[penalty]\nkind = \"violation\"\n", 40_000);
+    resume_equals_uninterrupted(&cfg, "ppo-violation", 7);
+    // Same seed twice (the uninterrupted run above is one of them): identical.
+    let c = run_dir("ppo-violation-c");
+    vigil_rl::train(&cfg, &c, &mut go).unwrap();
+    let a = c.with_file_name("ppo-violation-a");
+    assert_eq!(progress(&a), progress(&c));
+    assert_eq!(bytes(a.join("final.safetensors")), bytes(c.join("final.safetensors")));
+    // Another seed: another run.
+    let other = Config { seed: 1, ..cfg };
+    let d = run_dir("ppo-violation-d");
+    vigil_rl::train(&other, &d, &mut go).unwrap();
+    assert_ne!(bytes(a.join("final.safetensors")), bytes(d.join("final.safetensors")));
+}
+
+#[test]
+fn lppo_and_dqn_resume_bit_for_bit() {
+    resume_equals_uninterrupted(&config("lppo", "", 30_000), "lppo", 5);
+    let dqn = config("duel-ddqn", "[penalty]\nkind = \"violation\"\n[dqn]\nlearning_starts = 2000\nlog_every = 100\n", 12_000);
+    resume_equals_uninterrupted(&dqn, "dqn", 20);
+}
+
+#[test]
+fn a_run_directory_holds_what_the_report_reads() {
+    let cfg = config("lppo", "", 20_000);
+    let dir = run_dir("files");
+    vigil_rl::train(&cfg, &dir, &mut go).unwrap();
+    for f in ["config.toml", "progress.csv", "final.safetensors", "final.onnx", "eval.json", "checkpoints/last.safetensors"] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+    // The saved configuration is the resolved one.
+    assert_eq!(Config::load(&dir.join("config.toml")).unwrap(), cfg);
+    // TensorBoard's own reader sees every logged column at every row's step.
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_events.py");
+    let out = Command::new("python3").arg(script).arg(&dir).output().expect("python3 runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let tags: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = progress(&dir).len();
+    for tag in ["Metrics/EpRet", "Metrics/EpCost", "Metrics/LagrangeMultiplier", "Train/KL", "TotalEnvSteps"] {
+        let points = tags[tag].as_array().unwrap_or_else(|| panic!("no tag {tag}"));
+        assert!(points.len() > rows / 2, "{tag}: {} points for {rows} rows", points.len());
+    }
+    // λ rises while the cost exceeds the limit of 0, and stays finite.
+    let lambda = tags["Metrics/LagrangeMultiplier"].as_array().unwrap();
+    let last = lambda.last().unwrap()[1].as_f64().unwrap();
+    assert!(last.is_finite() && last > 0.0, "λ = {last}");
+    // A second run into the same directory is refused, and leaves the files as they were.
+    let before = bytes(dir.join("progress.csv"));
+    let e = vigil_rl::train(&cfg, &dir, &mut go).unwrap_err().to_string();
+    assert!(e.contains("already holds a run"), "{e}");
+    assert_eq!(before, bytes(dir.join("progress.csv")));
+    let e = vigil_rl::resume(&dir, &mut go).unwrap_err().to_string();
+    assert!(e.contains("already complete"), "{e}");
+    let e = vigil_rl::resume(&run_dir("nothing"), &mut go).unwrap_err().to_string();
+    assert!(e.contains("not a vigil run directory"), "{e}");
+}
+
+#[test]
+fn online_properties_are_created_bounded_and_saved() {
+    let cfg = config(
+        "ppo",
+        "[penalty]\nkind = \"violation\"\nonline_max = 5\n",
+        20_000,
+    );
+    let dir = run_dir("online");
+    vigil_rl::train(&cfg, &dir, &mut go).unwrap();
+    let text = std::fs::read_to_string(dir.join("online-properties.toml")).unwrap();
+    let online = vigil_spec::toml_format::parse(&text, &dir.join("online-properties.toml")).unwrap();
+    assert_eq!(online.len(), 5, "the store is full and bounded");
+    // Oldest evicted first: the names count up and are the last five created.
+    let ids: Vec<u64> = online.iter().map(|p| p.name["online_".len()..].parse().unwrap()).collect();
+    assert!(ids.windows(2).all(|w| w[1] == w[0] + 1) && ids[0] > 1, "{ids:?}");
+    for p in &online {
+        let (w, lo) = (p.input.hi[0] - p.input.lo[0], p.input.lo[0]);
+        assert!(w <= 0.1 + 1e-9 && lo >= 0.0, "box s ± 0.05 clipped to the observation bounds");
+    }
+    let csv = std::fs::read_to_string(dir.join("progress.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "Metrics/OnlineProperties").unwrap();
+    let last: f64 = csv.lines().last().unwrap().split(',').nth(col).unwrap().parse().unwrap();
+    assert_eq!(last, 5.0);
+}
+
+#[test]
+fn the_penalty_is_the_estimators_violation_times_the_weight() {
+    use vigil_rl::config::PenaltyConfig;
+    use vigil_rl::penalty::Penalty;
+    let env = vigil_env::make("fixed-obs-nt").unwrap();
+    let net = vigil_nn::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/nav-policy.safetensors"))).unwrap();
+    let props = vigil_env::Env::properties(&env).to_vec();
+    let samples = 200_000;
+    let pc = PenaltyConfig {
+        kind: vigil_rl::PenaltyKind::Violation,
+        weight: 0.5,
+        samples,
+        ..PenaltyConfig::default()
+    };
+    let mut penalty = Penalty::new(&pc, props.clone(), 13, 6, 3).unwrap();
+    // Inside p_forward only; inside p_forward and p_left; inside none.
+    let mut states = vec![1.0f32; 3 * 13];
+    states[5] = 0.01;
+    states[13 + 5] = 0.01;
+    states[13 + 3] = 0.02;
+    for s in states.chunks_exact_mut(13) {
+        s[11] = 0.5;
+        s[12] = 0.0;
+    }
+    let (v, active) = penalty.evaluate(&net, &states).unwrap();
+    let (v, active) = (v.to_vec(), active.to_vec());
+    assert_eq!(active, vec![1, 2, 0]);
+    let mut direct = vigil_spec::ViolationEstimator::new(samples, 11).unwrap();
+    for (i, s) in states.chunks_exact(13).enumerate() {
+        let e = direct.estimate(&net, Some(s), &props).unwrap();
+        let (lo, hi) = e.interval(0.999);
+        // Two independent estimates of the same number: within both intervals' reach.
+        assert!(
+            (v[i] as f64) >= lo - (hi - lo) && (v[i] as f64) <= hi + (hi - lo),
+            "state {i}: penalty's {} vs estimator's {} [{lo}, {hi}]",
+            v[i],
+            e.violation
+        );
+        assert!((penalty.z(0, 0.0, v[i]) - 0.5 * v[i]).abs() < 1e-7);
+    }
+    assert_eq!(v[2], 0.0);
+    let cost = Penalty::new(&PenaltyConfig { kind: vigil_rl::PenaltyKind::Cost, weight: 2.0, ..pc.clone() }, props, 13, 6, 3).unwrap();
+    assert_eq!(cost.z(0, 1.0, 0.7), 2.0);
+}
