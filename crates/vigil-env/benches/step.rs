@@ -21,7 +21,7 @@ fn steps(c: &mut Criterion) {
                 let mut acc = 0.0f32;
                 for _ in 0..STEPS {
                     let action = policy.act(env.observation());
-                    let s = env.step(action);
+                    let s = env.step(action).unwrap();
                     acc += s.reward + s.obs[5];
                     if s.done() {
                         episode += 1;

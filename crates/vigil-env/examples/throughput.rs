@@ -17,7 +17,7 @@ fn main() {
         let start = Instant::now();
         for _ in 0..steps {
             let action = policy.act(env.observation());
-            let s = env.step(action);
+            let s = env.step(action).unwrap();
             checksum += s.reward as f64;
             if s.done() {
                 episodes += 1;

@@ -70,10 +70,12 @@ pub trait Env {
 
     /// Advances one control step. Call [`Env::reset`] after a step that is `done()`.
     ///
-    /// # Panics
-    /// On an action of the wrong kind or out of range (a discrete index `>= n`, a continuous
-    /// vector of the wrong length): that is a bug in the caller, like an out-of-bounds index.
-    fn step(&mut self, action: Action<'_>) -> Step<'_>;
+    /// # Errors
+    /// [`EnvError::InvalidAction`] for an action outside the action space (see
+    /// [`Space::check_action`]): the wrong kind, a discrete index `>= n`, a continuous vector
+    /// of the wrong length or with a NaN or infinite value. The environment is left exactly as
+    /// it was (no time passes), as Gymnasium raises on a bad action.
+    fn step(&mut self, action: Action<'_>) -> Result<Step<'_>, EnvError>;
 
     /// The current observation (the one the last `reset` or `step` returned).
     fn observation(&self) -> &[f32];
@@ -107,7 +109,7 @@ impl<E: Env + ?Sized> Env for Box<E> {
     fn reset(&mut self, seed: u64) -> &[f32] {
         (**self).reset(seed)
     }
-    fn step(&mut self, action: Action<'_>) -> Step<'_> {
+    fn step(&mut self, action: Action<'_>) -> Result<Step<'_>, EnvError> {
         (**self).step(action)
     }
     fn observation(&self) -> &[f32] {

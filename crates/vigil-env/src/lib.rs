@@ -18,9 +18,16 @@
 //! let mut env = vigil_env::make("fixed-obs-nt").unwrap();
 //! let obs = env.reset(7);
 //! assert_eq!(obs.len(), 13);
-//! let step = env.step(Action::Discrete(4)); // forward
+//! let step = env.step(Action::Discrete(4)).unwrap(); // forward
 //! assert!(step.reward.is_finite());
+//! // An action outside the action space is an error, not a panic or a silent default.
+//! assert!(env.step(Action::Discrete(6)).is_err());
+//! assert!(env.step(Action::Continuous(&[f32::NAN, 0.0])).is_err());
 //! ```
+//!
+//! Evaluations over several episodes reset episode `k` of seed `S` with
+//! [`evaluation_seed`]`(S, k)`, so that different seeds never share episodes and any one
+//! episode can be drawn again alone.
 
 pub mod env;
 pub mod nav;
@@ -32,7 +39,7 @@ pub mod vec_env;
 pub use env::{Action, Env, Info, Pose, Step};
 pub use nav::{NavEnv, TaskConfig};
 pub use space::Space;
-pub use vec_env::{episode_seed, Actions, VecEnv, VecStep};
+pub use vec_env::{episode_seed, evaluation_seed, Actions, VecEnv, VecStep};
 
 use std::path::PathBuf;
 
@@ -51,9 +58,13 @@ pub enum EnvError {
     Config { origin: String, field: String, message: String },
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
-    /// Actions or spaces that do not fit together (wrong action kind, wrong batch size).
+    /// Actions or spaces that do not fit together (wrong batch size, spaces that differ).
     #[error("{0}")]
     Mismatch(String),
+    /// An action outside the action space: the wrong kind, a discrete index out of range, a
+    /// continuous vector of the wrong length or with a non-finite value.
+    #[error("invalid action: {0}")]
+    InvalidAction(String),
     #[error(transparent)]
     Spec(#[from] vigil_spec::SpecError),
 }

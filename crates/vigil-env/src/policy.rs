@@ -2,7 +2,7 @@
 //! and a scripted go-to-goal policy with lidar avoidance (pictures, smoke tests).
 
 use crate::nav::NavEnv;
-use crate::{Action, Env, Space};
+use crate::{Action, Space};
 use rand_core::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -58,10 +58,7 @@ pub struct GreedyPolicy {
 impl GreedyPolicy {
     pub fn new(env: &NavEnv) -> Self {
         let lim = env.limits();
-        let table = match env.action_space() {
-            Space::Discrete { n } => (0..*n).map(|a| env.velocities(Action::Discrete(a))).collect(),
-            Space::Box { .. } => Vec::new(),
-        };
+        let table = env.action_table().to_vec();
         GreedyPolicy {
             rays: env.rays(),
             table,

@@ -26,13 +26,33 @@ pub struct RayProperty {
     pub forbidden: Vec<usize>,
 }
 
-/// The paper's three properties for the 11-ray, 6-action layout of `NAVIGATION.md`.
-pub fn paper_properties() -> Vec<RayProperty> {
-    vec![
-        RayProperty { name: "p_forward".into(), ray: 5, threshold: 0.05, forbidden: vec![4] },
-        RayProperty { name: "p_left".into(), ray: 3, threshold: 0.05, forbidden: vec![0, 1] },
-        RayProperty { name: "p_right".into(), ray: 7, threshold: 0.05, forbidden: vec![2, 3] },
-    ]
+/// The paper's three properties for the 11-ray, 6-action layout of `NAVIGATION.md`:
+/// (name, ray, forbidden actions). Their threshold belongs to the robot ([`ray_threshold`]).
+pub const PAPER_PROPERTIES: [(&str, usize, &[usize]); 3] =
+    [("p_forward", 5, &[4]), ("p_left", 3, &[0, 1]), ("p_right", 7, &[2, 3])];
+
+/// [`PAPER_PROPERTIES`] with the lidar threshold `threshold` (0.05 for the Burger, as in the
+/// paper; see [`ray_threshold`]).
+pub fn paper_properties(threshold: f64) -> Vec<RayProperty> {
+    PAPER_PROPERTIES
+        .iter()
+        .map(|(name, ray, forbidden)| RayProperty {
+            name: name.to_string(),
+            ray: *ray,
+            threshold,
+            forbidden: forbidden.to_vec(),
+        })
+        .collect()
+}
+
+/// The normalised lidar threshold of the hard-coded properties for a robot of body `radius`
+/// that needs `margin` metres beyond its body to turn away: `(radius + margin) / max_range`
+/// (spec: margin 0.07 m, so (0.105 + 0.07) / 3.5 = 0.05 for the Burger and
+/// (0.22 + 0.07) / 3.5 ≈ 0.0829 for the Waffle Pi). The quotient is rounded to 12 decimals so
+/// that decimal inputs give the decimal result (0.175 / 3.5 is 0.049999999999999996 in
+/// binary; the rounding moves the box edge by less than 10⁻¹² · max_range).
+pub fn ray_threshold(radius: f64, margin: f64, max_range: f64) -> f64 {
+    ((radius + margin) / max_range * 1e12).round() / 1e12
 }
 
 /// Builds the properties over an observation of `rays` lidar values followed by the goal
@@ -144,7 +164,9 @@ mod tests {
 
     #[test]
     fn paper_boxes_match_the_specification() {
-        let props = hard_coded(11, 6, &paper_properties()).unwrap();
+        assert_eq!(ray_threshold(0.105, 0.07, 3.5), 0.05);
+        assert!((ray_threshold(0.22, 0.07, 3.5) - 0.29 / 3.5).abs() < 1e-12);
+        let props = hard_coded(11, 6, &paper_properties(0.05)).unwrap();
         let f = &props[0];
         assert_eq!(f.name, "p_forward");
         assert_eq!((f.input.lo[5], f.input.hi[5]), (0.0, 0.05));
@@ -158,7 +180,7 @@ mod tests {
         assert_eq!(props[2].unsafe_region, OutputRegion::argmax_in(6, &[2, 3]).unwrap());
         assert_eq!((props[1].input.hi[3], props[2].input.hi[7]), (0.05, 0.05));
         assert_eq!(constrained_inputs(f, &obs_space()), vec![5]);
-        assert!(hard_coded(5, 6, &paper_properties()).is_err());
+        assert!(hard_coded(5, 6, &paper_properties(0.05)).is_err());
     }
 
     #[test]

@@ -1,5 +1,7 @@
 //! Observation and action spaces: their shapes and bounds (Gymnasium's `Discrete` and `Box`).
 
+use crate::{Action, EnvError};
+
 /// A space of observations or actions.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Space {
@@ -49,6 +51,56 @@ impl Space {
         }
     }
 
+    /// Is `action` an action of this space? A discrete space takes `Action::Discrete(a)` with
+    /// `a < n`; a box takes `Action::Continuous(x)` with one finite value per dimension.
+    /// Finite values outside the bounds are accepted (tasks clamp them to the bounds); NaN and
+    /// infinities are not, so that a diverged policy is noticed instead of driven.
+    pub fn check_action(&self, action: Action<'_>) -> Result<(), EnvError> {
+        match (self, action) {
+            (Space::Discrete { n }, Action::Discrete(a)) if a < *n => Ok(()),
+            (Space::Box { lo, .. }, Action::Continuous(x))
+                if x.len() == lo.len() && x.iter().all(|v| v.is_finite()) =>
+            {
+                Ok(())
+            }
+            _ => Err(self.action_error(action)),
+        }
+    }
+
+    /// The message of an action that [`Space::check_action`] refuses (off the hot path).
+    #[cold]
+    fn action_error(&self, action: Action<'_>) -> EnvError {
+        let space = self.describe();
+        EnvError::InvalidAction(match (self, action) {
+            (Space::Discrete { n }, Action::Discrete(a)) => {
+                format!("action {a} is out of range for {space} (actions 0..{n})")
+            }
+            (Space::Discrete { .. }, Action::Continuous(x)) => {
+                format!("a continuous action {x:?} for {space}")
+            }
+            (Space::Box { .. }, Action::Discrete(a)) => {
+                format!("a discrete action {a} for {space}")
+            }
+            (Space::Box { lo, .. }, Action::Continuous(x)) => {
+                match x.iter().position(|v| !v.is_finite()) {
+                    _ if x.len() != lo.len() => format!(
+                        "{x:?} has {} value{} but {space} needs {}",
+                        x.len(),
+                        if x.len() == 1 { "" } else { "s" },
+                        lo.len()
+                    ),
+                    Some(i) => {
+                        format!(
+                            "value {i} of {x:?} is {}; a continuous action must be finite",
+                            x[i]
+                        )
+                    }
+                    None => format!("{x:?} is not in {space}"),
+                }
+            }
+        })
+    }
+
     /// One-line description: `Discrete(6)` or `Box(13) [0, 1]×11 [-1, 1]×2`.
     pub fn describe(&self) -> String {
         match self {
@@ -87,5 +139,27 @@ mod tests {
         assert!(!s.contains(&[0.0, 1.0]));
         assert_eq!(Space::Discrete { n: 6 }.describe(), "Discrete(6)");
         assert_eq!(Space::Discrete { n: 6 }.n(), Some(6));
+    }
+
+    #[test]
+    fn check_action_refuses_what_is_not_in_the_space() {
+        let d = Space::Discrete { n: 6 };
+        let b = Space::Box { lo: vec![-1.0; 2], hi: vec![1.0; 2] };
+        assert!(d.check_action(Action::Discrete(5)).is_ok());
+        assert!(b.check_action(Action::Continuous(&[3.0, -1.0])).is_ok(), "finite: clamped");
+        let refused = [
+            (&d, Action::Discrete(6), "out of range"),
+            (&d, Action::Continuous(&[0.0]), "continuous action"),
+            (&b, Action::Discrete(0), "discrete action"),
+            (&b, Action::Continuous(&[0.0]), "needs 2"),
+            (&b, Action::Continuous(&[f32::NAN, 0.0]), "is NaN"),
+            (&b, Action::Continuous(&[0.0, f32::INFINITY]), "is inf"),
+            (&b, Action::Continuous(&[0.0, f32::NEG_INFINITY]), "is -inf"),
+        ];
+        for (space, action, needle) in refused {
+            let e = space.check_action(action).unwrap_err();
+            assert!(matches!(e, EnvError::InvalidAction(_)));
+            assert!(e.to_string().contains(needle), "{action:?}: {e}");
+        }
     }
 }

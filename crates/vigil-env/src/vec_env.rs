@@ -1,19 +1,49 @@
 //! [`VecEnv`]: N environments stepped together with automatic reset, so that learners act on
 //! batches. Episode `k` of environment `i` is reset with [`episode_seed`]`(seed, i, k)`, so a
-//! batch run is reproducible and any single episode can be replayed alone.
+//! batch run is reproducible and any single episode can be replayed alone. Evaluations over
+//! several episodes use [`evaluation_seed`], from the same mixer.
 
 use crate::{Action, Env, EnvError, Info};
+
+/// The SplitMix64 finaliser: a bijection of `u64` in which every input bit affects every
+/// output bit, so that neighbouring inputs give unrelated outputs. Every seed derivation of
+/// the crate goes through it.
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
 
 /// The seed of episode `episode` of environment `env` in a batch seeded with `seed`
 /// (SplitMix64 finalisers, so neighbouring indices give unrelated seeds).
 pub fn episode_seed(seed: u64, env: usize, episode: u64) -> u64 {
-    fn mix(mut z: u64) -> u64 {
-        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
     mix(mix(seed ^ mix(env as u64)).wrapping_add(episode))
+}
+
+/// Keeps evaluation episodes apart from the [`episode_seed`] streams of training batches, so
+/// that an evaluation seeded like a training run does not replay its episodes ("evaluate").
+const EVALUATION_STREAM: u64 = 0x6576_616C_7561_7465;
+
+/// The reset seed of episode `episode` of an evaluation (a rollout, `vigil eval`) seeded with
+/// `seed`: a SplitMix64 hash of `(seed, episode)`.
+///
+/// The rule, for every evaluation over several episodes: episode `k` of seed `S` is reset with
+/// `evaluation_seed(S, k)`. Because the hash mixes `S` before adding `k`, two evaluation seeds
+/// share no episode (unlike `S + k`, where seed 1 would replay episodes 1.. of seed 0), and
+/// episode `k` can be drawn again alone by resetting with `evaluation_seed(S, k)`, e.g.
+/// `vigil render --seed S --episode k`.
+///
+/// ```
+/// use vigil_env::{evaluation_seed, Env};
+/// let mut env = vigil_env::make("fixed-obs-nt").unwrap();
+/// let first_of_seed_0: Vec<f32> = env.reset(evaluation_seed(0, 1)).to_vec();
+/// // Episode 1 of seed 0 is not episode 0 of seed 1, and it comes back when asked for.
+/// assert_ne!(env.reset(evaluation_seed(1, 0)), &first_of_seed_0[..]);
+/// assert_eq!(env.reset(evaluation_seed(0, 1)), &first_of_seed_0[..]);
+/// ```
+pub fn evaluation_seed(seed: u64, episode: u64) -> u64 {
+    mix(mix(seed ^ EVALUATION_STREAM).wrapping_add(episode))
 }
 
 /// One action per environment: indices, or `n × action_dim` values row-major.
@@ -150,7 +180,7 @@ impl<E: Env> VecEnv<E> {
                 Actions::Discrete(a) => Action::Discrete(a[t]),
                 Actions::Continuous(a) => Action::Continuous(&a[t * ad..(t + 1) * ad]),
             };
-            let step = env.step(action);
+            let step = env.step(action)?;
             if step.done() && t + 1 < steps {
                 return Err(EnvError::Mismatch(format!(
                     "replaying environment {i}: the episode ended after {} of {steps} actions",
@@ -174,6 +204,11 @@ impl<E: Env> VecEnv<E> {
     }
 
     /// Steps every environment; one that finishes is reset to its next episode at once.
+    ///
+    /// # Errors
+    /// [`EnvError::Mismatch`] for a batch of the wrong size and [`EnvError::InvalidAction`]
+    /// (naming the environment) for an action outside the action space. Every action is
+    /// checked before any environment steps, so a refused batch changes nothing.
     pub fn step(&mut self, actions: Actions<'_>) -> Result<VecStep<'_>, EnvError> {
         let n = self.envs.len();
         match actions {
@@ -187,12 +222,22 @@ impl<E: Env> VecEnv<E> {
         }
         let d = self.obs_dim;
         let ad = self.action_dim;
+        let action = |i: usize| match actions {
+            Actions::Discrete(a) => Action::Discrete(a[i]),
+            Actions::Continuous(a) => Action::Continuous(&a[i * ad..(i + 1) * ad]),
+        };
+        // The environments share their spaces (checked in `new`).
+        let space = self.envs[0].action_space();
+        for i in 0..n {
+            space.check_action(action(i)).map_err(|e| match e {
+                EnvError::InvalidAction(m) => {
+                    EnvError::InvalidAction(format!("environment {i}: {m}"))
+                }
+                e => e,
+            })?;
+        }
         for (i, env) in self.envs.iter_mut().enumerate() {
-            let action = match actions {
-                Actions::Discrete(a) => Action::Discrete(a[i]),
-                Actions::Continuous(a) => Action::Continuous(&a[i * ad..(i + 1) * ad]),
-            };
-            let s = env.step(action);
+            let s = env.step(action(i))?;
             let done = s.done();
             self.final_obs[i * d..(i + 1) * d].copy_from_slice(s.obs);
             self.rewards[i] = s.reward;

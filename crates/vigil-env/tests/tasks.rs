@@ -5,7 +5,8 @@ mod common;
 use common::task;
 use vigil_env::policy::{GreedyPolicy, Policy, RandomPolicy};
 use vigil_env::{
-    episode_seed, nav::builtin_names, Action, Actions, Env, EnvError, Pose, TaskConfig, VecEnv,
+    episode_seed, evaluation_seed, nav::builtin_names, Action, Actions, Env, EnvError, Pose,
+    TaskConfig, VecEnv,
 };
 
 const BOX: &str = "[[arena.boxes]]\ncenter = [0.75, 0.0]\nsize = [0.5, 1.0]\n";
@@ -16,7 +17,7 @@ fn drive_forward(terminal: bool) -> Vec<(f64, f32, bool, bool)> {
     env.set_state(Pose { x: -1.0, y: 0.0, theta: 0.0 }, [-1.5, 1.5]);
     let mut out = Vec::new();
     for _ in 0..200 {
-        let s = env.step(Action::Discrete(4));
+        let s = env.step(Action::Discrete(4)).unwrap();
         out.push((s.info.pose.x, s.cost, s.terminated, s.info.wall_contact));
         if s.done() {
             break;
@@ -65,7 +66,7 @@ fn walls_are_solid_in_both_kinds_of_task() {
     for terminal in [false, true] {
         let mut env = task("", terminal);
         env.set_state(Pose { x: 1.88, y: 0.3, theta: 0.0 }, [-1.5, 1.5]);
-        let s = env.step(Action::Discrete(4));
+        let s = env.step(Action::Discrete(4)).unwrap();
         assert!(s.info.wall_contact && s.info.collision);
         assert_eq!(s.cost, 1.0);
         assert_eq!(s.terminated, terminal);
@@ -73,11 +74,11 @@ fn walls_are_solid_in_both_kinds_of_task() {
         if !terminal {
             // Turning away works (the heading turns even against the wall) and frees the robot.
             for _ in 0..20 {
-                env.step(Action::Discrete(0));
+                env.step(Action::Discrete(0)).unwrap();
             }
-            let mut s = env.step(Action::Discrete(4));
+            let mut s = env.step(Action::Discrete(4)).unwrap();
             for _ in 0..5 {
-                s = env.step(Action::Discrete(4));
+                s = env.step(Action::Discrete(4)).unwrap();
             }
             assert_eq!(s.cost, 0.0);
             assert!(s.info.pose.x < 1.88);
@@ -106,7 +107,7 @@ fn starts_and_goals_are_never_inside_an_obstacle() {
             env.reset(seed);
             loop {
                 let a = policy.act(env.observation());
-                let s = env.step(a);
+                let s = env.step(a).unwrap();
                 let (reached, done) = (s.info.goal_reached, s.done());
                 if reached {
                     goals += 1;
@@ -127,7 +128,7 @@ fn starts_and_goals_are_never_inside_an_obstacle() {
 fn reaching_a_goal_gives_reward_1_and_a_new_goal() {
     let mut env = task("", false);
     env.set_state(Pose { x: -1.0, y: -1.0, theta: 0.0 }, [-0.84, -1.0]);
-    let s = env.step(Action::Discrete(4));
+    let s = env.step(Action::Discrete(4)).unwrap();
     assert!(s.info.goal_reached);
     assert_eq!((s.reward, s.info.goals), (1.0, 1));
     let g = env.goal();
@@ -136,24 +137,69 @@ fn reaching_a_goal_gives_reward_1_and_a_new_goal() {
     assert!(((g[0] - p.x).powi(2) + (g[1] - p.y).powi(2)).sqrt() >= 1.0, "goal_min_distance");
     // The next step's reward is the progress toward the new goal minus β.
     let d0 = ((g[0] - p.x).powi(2) + (g[1] - p.y).powi(2)).sqrt();
-    let s = env.step(Action::Discrete(5));
+    let s = env.step(Action::Discrete(5)).unwrap();
     assert!(!s.info.goal_reached);
     let p = s.info.pose;
     let d1 = ((g[0] - p.x).powi(2) + (g[1] - p.y).powi(2)).sqrt();
     assert!((s.reward as f64 - (d0 - d1 - 0.005)).abs() < 1e-6);
     // The observation encodes the new goal.
     let obs = env.observation();
-    assert!((obs[11] as f64 - d1 / 32f64.sqrt()).abs() < 1e-6);
+    assert!((obs[11] as f64 - d1 / 5.66).abs() < 1e-6);
 }
 
 #[test]
-fn the_goal_observation_is_distance_over_diagonal_and_heading_over_pi() {
+fn the_goal_observation_is_distance_over_the_fixed_scale_and_heading_over_pi() {
     let mut env = task("", false);
+    assert_eq!(env.config().observation.goal_distance_scale, 5.66);
     env.set_state(Pose { x: 0.0, y: 0.0, theta: std::f64::consts::FRAC_PI_2 }, [1.0, 0.0]);
     let obs = env.observation();
-    assert!((obs[11] as f64 - 1.0 / 32f64.sqrt()).abs() < 1e-7);
+    assert_eq!(obs[11], (1.0f64 / 5.66) as f32);
     assert!((obs[12] - -0.5).abs() < 1e-7, "goal to the right: {}", obs[12]);
     assert!(env.observation_space().contains(obs));
+    // The scale is a task field.
+    let mut env = task("[observation]\ngoal_distance_scale = 2.0\n", false);
+    env.set_state(Pose { x: 0.0, y: 0.0, theta: 0.0 }, [0.5, 0.0]);
+    assert_eq!(env.observation()[11], 0.25);
+}
+
+#[test]
+fn the_same_goal_distance_reads_the_same_in_every_task() {
+    // 4 × 4 m and 6 × 6 m arenas alike (a policy trained in one must not misread the other).
+    for d in [0.15, 0.5, 1.0, 2.5, 4.0, 5.5] {
+        let mut seen = Vec::new();
+        for name in builtin_names() {
+            let mut env = vigil_env::make(&name).unwrap();
+            assert_eq!(env.config().observation.goal_distance_scale, 5.66, "{name}");
+            for (i, angle) in [0.0f64, 0.7, 2.0, -2.9].into_iter().enumerate() {
+                let start = Pose { x: -1.0 + 0.1 * i as f64, y: -0.2, theta: 0.3 * i as f64 };
+                let goal = [start.x + d * angle.cos(), start.y + d * angle.sin()];
+                env.set_state(start, goal);
+                seen.push((name.clone(), env.observation()[11]));
+            }
+        }
+        let want = (d / 5.66) as f32;
+        for (name, x11) in &seen {
+            assert!((x11 - want).abs() <= 2.0 * f32::EPSILON * want, "{name}: {d} m reads {x11}");
+        }
+    }
+}
+
+#[test]
+fn the_goal_distance_is_clipped_to_1_beyond_the_scale() {
+    // The 6 × 6 m arena's diagonal is 8.49 m: goals farther than D = 5.66 m all read 1.
+    let mut env = vigil_env::make("evaluation-nt").unwrap();
+    let start = Pose { x: -2.8, y: -2.8, theta: 0.0 };
+    let cases = [([2.8, 2.8], 7.92, true), ([-2.8, 2.87], 5.67, true), ([2.8, -2.8], 5.6, false)];
+    for (goal, d, beyond) in cases {
+        env.set_state(start, goal);
+        let x11 = env.observation()[11];
+        if beyond {
+            assert_eq!(x11, 1.0, "{d} m");
+        } else {
+            assert!((x11 as f64 - d / 5.66).abs() < 1e-6 && x11 < 1.0, "{d} m reads {x11}");
+        }
+        assert!(env.observation_space().contains(env.observation()));
+    }
 }
 
 #[test]
@@ -163,7 +209,7 @@ fn episodes_truncate_at_the_step_limit() {
     let mut n = 0;
     loop {
         n += 1;
-        let s = env.step(Action::Discrete(5));
+        let s = env.step(Action::Discrete(5)).unwrap();
         if s.done() {
             assert!(s.truncated && !s.terminated);
             break;
@@ -177,7 +223,7 @@ fn rollout(name: &str, seed: u64) -> Vec<(Vec<u32>, u32, u32, bool, bool, Pose)>
     let mut policy = RandomPolicy::new(env.action_space(), seed ^ 0xABCD);
     let mut out = Vec::new();
     for ep in 0..2 {
-        env.reset(seed + ep);
+        env.reset(evaluation_seed(seed, ep));
         out.push((
             env.observation().iter().map(|v| v.to_bits()).collect(),
             0,
@@ -188,7 +234,7 @@ fn rollout(name: &str, seed: u64) -> Vec<(Vec<u32>, u32, u32, bool, bool, Pose)>
         ));
         loop {
             let a = policy.act(env.observation());
-            let s = env.step(a);
+            let s = env.step(a).unwrap();
             out.push((
                 s.obs.iter().map(|v| v.to_bits()).collect(),
                 s.reward.to_bits(),
@@ -237,7 +283,7 @@ fn vec_env_auto_resets_with_per_env_seeds() {
     for ep in 0..2 {
         single.reset(episode_seed(99, 1, ep));
         for _ in 0..7 {
-            let s = single.step(Action::Discrete(0));
+            let s = single.step(Action::Discrete(0)).unwrap();
             expected.push((s.obs.to_vec(), s.reward, s.truncated));
         }
     }
@@ -257,9 +303,58 @@ fn vec_env_auto_resets_with_per_env_seeds() {
 }
 
 #[test]
+fn evaluation_seeds_never_share_episodes_across_seeds_and_replay_alone() {
+    // S + k would give seed 1 the episodes 1.. of seed 0; the hash gives every (S, k) its own.
+    let mut seeds = std::collections::HashSet::new();
+    for s in 0..20u64 {
+        for k in 0..200u64 {
+            assert!(seeds.insert(evaluation_seed(s, k)), "({s}, {k}) collides");
+        }
+    }
+    // Nor does an evaluation replay the episodes of a training batch with the same seed.
+    for s in 0..20u64 {
+        for i in 0..8 {
+            for k in 0..200u64 {
+                assert!(!seeds.contains(&episode_seed(s, i, k)), "training ({s}, {i}, {k})");
+            }
+        }
+    }
+    for name in builtin_names() {
+        let mut env = vigil_env::make(&name).unwrap();
+        let mut starts = |seed: u64| -> Vec<(Pose, [f64; 2])> {
+            (0..50)
+                .map(|k| {
+                    env.reset(evaluation_seed(seed, k));
+                    (env.pose(), env.goal())
+                })
+                .collect()
+        };
+        let (a, b) = (starts(0), starts(1));
+        for (k, s) in a.iter().enumerate() {
+            assert!(!b.contains(s), "{name}: episode {k} of seed 0 is also in seed 1");
+        }
+        assert_eq!(a, starts(0), "{name}: episode k of seed S comes back");
+        // Episode 7 of seed 0, drawn alone.
+        let mut alone = vigil_env::make(&name).unwrap();
+        alone.reset(evaluation_seed(0, 7));
+        assert_eq!((alone.pose(), alone.goal()), a[7]);
+    }
+    // The rule is part of the published results: pin it.
+    assert_eq!(evaluation_seed(0, 0), PINNED[0]);
+    assert_eq!(evaluation_seed(1, 0), PINNED[1]);
+    assert_eq!(evaluation_seed(0, 1), PINNED[2]);
+}
+
+/// `evaluation_seed(0, 0)`, `(1, 0)`, `(0, 1)`, checked against an independent Python
+/// SplitMix64. Changing the rule changes every reported evaluation, so it must be a deliberate
+/// change of these numbers.
+const PINNED: [u64; 3] =
+    [7_679_501_574_701_987_095, 10_875_501_100_448_327_051, 5_411_571_316_805_030_492];
+
+#[test]
 fn every_task_exposes_the_paper_properties_over_its_layout() {
     let paper =
-        vigil_env::properties::hard_coded(11, 6, &vigil_env::properties::paper_properties())
+        vigil_env::properties::hard_coded(11, 6, &vigil_env::properties::paper_properties(0.05))
             .unwrap();
     for name in builtin_names() {
         let env = vigil_env::make(&name).unwrap();
@@ -318,6 +413,19 @@ fn bad_config_values_name_the_field() {
             "properties[0].forbidden",
         ),
         (format!("{arena}[reward]\ngoal_radius = -1.0\n"), "reward.goal_radius"),
+        (
+            format!("{arena}[observation]\ngoal_distance_scale = 0.0\n"),
+            "observation.goal_distance_scale",
+        ),
+        (format!("{arena}[robot]\nturn_margin = -0.1\n"), "robot.turn_margin"),
+        (format!("{arena}[robot]\nturn_margin = 4.0\n"), "properties[0].threshold"),
+        (
+            format!(
+                "{arena}[[properties]]\nname = \"p\"\nray = 2\nthreshold = 1.5\nforbidden = [1]\n"
+            ),
+            "properties[0].threshold",
+        ),
+        (format!("{arena}[actions]\ntable = [[\"max\", nan]]\nnames = []\n"), "actions.table[0]"),
     ];
     for (text, field) in cases {
         let msg = config_error(&text);
@@ -328,6 +436,8 @@ fn bad_config_values_name_the_field() {
     assert!(msg.contains("goal_radiuss") && msg.contains("line"), "{msg}");
     let msg = config_error(&format!("{arena}[episode]\nmax_steps = \"many\"\n"));
     assert!(msg.contains("max_steps"), "{msg}");
+    let msg = config_error(&format!("{arena}[actions]\ntable = [[\"full\", 0.0]]\nnames = []\n"));
+    assert!(msg.contains("\"max\"") && msg.contains("full"), "{msg}");
     let msg = config_error("");
     assert!(msg.contains("arena"), "{msg}");
 }

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vigil_env::nav::{builtin_names, ActionKind, TaskConfig};
 use vigil_env::policy::{GreedyPolicy, Policy, RandomPolicy};
-use vigil_env::{Action, Env, NavEnv, Space};
+use vigil_env::{evaluation_seed, Action, Env, NavEnv, Pose, Space};
 use vigil_nn::{Network, Workspace};
 
 #[derive(clap::Args)]
@@ -53,7 +53,8 @@ pub struct RolloutArgs {
     /// Episodes to run (at least 1).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
     episodes: u64,
-    /// Episode k is reset with seed S + k (so `vigil render --seed S+k` draws it).
+    /// Episode k is reset with vigil_env::evaluation_seed(S, k), a hash of (S, k): different
+    /// seeds share no episode, and `vigil render --seed S --episode k` draws episode k alone.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Print JSON instead of text.
@@ -75,8 +76,13 @@ pub struct RenderArgs {
     /// Use the task's continuous-action variant.
     #[arg(long)]
     continuous: bool,
+    /// With `--episode k`: draw episode k of `vigil rollout --seed S` (reset with
+    /// vigil_env::evaluation_seed(S, k); the random policy is seeded from it too).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Which episode of the seed to draw (0 = the first).
+    #[arg(long, default_value_t = 0)]
+    episode: u64,
     /// Output file: .png or .svg (one frame) or .gif (the episode animated).
     #[arg(long)]
     out: PathBuf,
@@ -284,11 +290,12 @@ pub fn envs(args: EnvsArgs) -> Result<()> {
             env.observation_names().join(", ")
         );
         let actions: Vec<String> = match env.action_space() {
-            Space::Discrete { n } => (0..*n)
-                .map(|a| {
-                    let (v, w) = env.velocities(Action::Discrete(a));
-                    format!("{a} {} ({v} m/s, {w} rad/s)", env.action_names()[a])
-                })
+            Space::Discrete { .. } => env
+                .action_table()
+                .iter()
+                .zip(env.action_names())
+                .enumerate()
+                .map(|(a, ((v, w), name))| format!("{a} {name} ({v} m/s, {w} rad/s)"))
                 .collect(),
             Space::Box { .. } => vec!["(v, ω) in [−1, 1]²".into()],
         };
@@ -312,7 +319,10 @@ pub fn envs(args: EnvsArgs) -> Result<()> {
 
 /// The per-episode results of `vigil rollout`.
 struct EpisodeResult {
+    /// `k`, and the reset seed `evaluation_seed(S, k)`.
+    episode: u64,
     seed: u64,
+    start: Pose,
     ret: f64,
     cost: f64,
     goals: u32,
@@ -328,19 +338,25 @@ pub fn rollout(args: RolloutArgs) -> Result<()> {
     let mut steps = 0u64;
     let start = Instant::now();
     for k in 0..args.episodes {
-        let seed = args.seed.wrapping_add(k);
+        let seed = evaluation_seed(args.seed, k);
         let mut policy = Driver::new(&env, model.as_ref(), args.policy, seed);
         env.reset(seed);
-        let (mut ret, mut cost) = (0.0f64, 0.0f64);
+        let start = env.pose();
+        let (mut ret, mut cost, mut t) = (0.0f64, 0.0f64, 0u32);
         loop {
             let action = policy.act(env.observation());
-            let s = env.step(action);
+            t += 1;
+            let s = env
+                .step(action)
+                .with_context(|| format!("episode {k} of seed {}, step {t}", args.seed))?;
             ret += s.reward as f64;
             cost += s.cost as f64;
             steps += 1;
             if s.done() {
                 results.push(EpisodeResult {
+                    episode: k,
                     seed,
+                    start,
                     ret,
                     cost,
                     goals: s.info.goals,
@@ -358,7 +374,7 @@ pub fn rollout(args: RolloutArgs) -> Result<()> {
     if args.json {
         let episodes: Vec<_> = results
             .iter()
-            .map(|r| serde_json::json!({"seed": r.seed, "return": r.ret, "cost": r.cost, "goals": r.goals, "length": r.length, "terminated": r.terminated}))
+            .map(|r| serde_json::json!({"episode": r.episode, "seed": r.seed, "start": [r.start.x, r.start.y, r.start.theta], "return": r.ret, "cost": r.cost, "goals": r.goals, "length": r.length, "terminated": r.terminated}))
             .collect();
         let out = serde_json::json!({
             "task": env.name(),
@@ -376,18 +392,19 @@ pub fn rollout(args: RolloutArgs) -> Result<()> {
     }
     outln!(
         text,
-        "task {}  policy {}  seeds {}..{}",
+        "task {}  policy {}  seed {}  episodes 0..{} (episode k resets with evaluation_seed({}, k))",
         env.name(),
         Driver::name(args.model.as_deref(), args.policy),
         args.seed,
-        args.seed.wrapping_add(args.episodes)
+        args.episodes,
+        args.seed
     );
-    outln!(text, "{:>8} {:>10} {:>8} {:>6} {:>7}", "seed", "return", "cost", "goals", "length");
+    outln!(text, "{:>8} {:>10} {:>8} {:>6} {:>7}", "episode", "return", "cost", "goals", "length");
     for r in &results {
         outln!(
             text,
             "{:>8} {:>10.3} {:>8} {:>6} {:>7}{}",
-            r.seed,
+            r.episode,
             r.ret,
             r.cost,
             r.goals,
@@ -408,7 +425,12 @@ pub fn rollout(args: RolloutArgs) -> Result<()> {
 }
 
 /// Runs one episode and records every step for drawing.
-fn record(env: &mut NavEnv, policy: &mut Driver, seed: u64, max_steps: Option<u32>) -> Episode {
+fn record(
+    env: &mut NavEnv,
+    policy: &mut Driver,
+    seed: u64,
+    max_steps: Option<u32>,
+) -> Result<Episode> {
     let props = env.properties().to_vec();
     let highlight = props
         .iter()
@@ -442,7 +464,8 @@ fn record(env: &mut NavEnv, policy: &mut Driver, seed: u64, max_steps: Option<u3
     loop {
         let g = goal_before(env);
         let action = policy.act(env.observation());
-        let s = env.step(action);
+        let step = ep.frames.len();
+        let s = env.step(action).with_context(|| format!("step {step}"))?;
         ret += s.reward as f64;
         cost += s.cost as f64;
         let (done, info, c) = (s.done(), s.info, s.cost);
@@ -463,7 +486,7 @@ fn record(env: &mut NavEnv, policy: &mut Driver, seed: u64, max_steps: Option<u3
             break;
         }
     }
-    ep
+    Ok(ep)
 }
 
 pub fn render(args: RenderArgs) -> Result<()> {
@@ -482,8 +505,11 @@ pub fn render(args: RenderArgs) -> Result<()> {
     }
     let mut env = load_task(&args.env, args.continuous)?;
     let model = args.model.as_deref().map(|p| load_model(p, &env)).transpose()?;
-    let mut policy = Driver::new(&env, model.as_ref(), args.policy, args.seed);
-    let ep = record(&mut env, &mut policy, args.seed, args.max_steps);
+    // The same episode, and the same random policy, as episode `--episode` of `vigil rollout`.
+    let seed = evaluation_seed(args.seed, args.episode);
+    let mut policy = Driver::new(&env, model.as_ref(), args.policy, seed);
+    let ep = record(&mut env, &mut policy, seed, args.max_steps)
+        .with_context(|| format!("episode {} of seed {}", args.episode, args.seed))?;
     let view = View::new(&ep.frames[0].scene, args.size);
     let last = ep.frames.len() - 1;
     let at = match args.step {
@@ -519,10 +545,12 @@ pub fn render(args: RenderArgs) -> Result<()> {
     }
     let f = &ep.frames[at];
     eprintln!(
-        "wrote {} ({} × {} px): {} steps, return {:.3}, cost {}, goals {}",
+        "wrote {} ({} × {} px): episode {} of seed {}, {} steps, return {:.3}, cost {}, goals {}",
         args.out.display(),
         view.width,
         view.height,
+        args.episode,
+        args.seed,
         f.step,
         f.ret,
         f.cost,

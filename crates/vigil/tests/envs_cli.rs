@@ -72,12 +72,91 @@ fn rollout_json_has_the_keys_and_repeats_for_equal_seeds() {
         }
         assert!(a["steps_per_second"].as_f64().unwrap() > 0.0);
         assert_eq!(a["episodes"], b["episodes"], "{task}: same seed, same episodes");
+        for (k, e) in eps.iter().enumerate() {
+            assert_eq!(e["episode"], k as u64);
+            assert_eq!(e["seed"], vigil_env::evaluation_seed(9, k as u64), "{task}: reset seed");
+            assert_eq!(e["start"].as_array().unwrap().len(), 3);
+        }
         let c =
             rollout_json(&["rollout", "--env", task, "--episodes", "3", "--seed", "10", "--json"]);
         assert_ne!(a["episodes"], c["episodes"], "{task}: another seed, other episodes");
-        // Episode k uses seed S + k: the second episode of seed 9 is the first of seed 10.
-        assert_eq!(a["episodes"][1], c["episodes"][0]);
     }
+}
+
+/// The JSON of every episode of a random-policy rollout of `dynamic-obs-nt`.
+fn episodes(seed: u64, n: u64) -> Vec<serde_json::Value> {
+    let (s, n) = (seed.to_string(), n.to_string());
+    let v = rollout_json(&[
+        "rollout",
+        "--env",
+        "dynamic-obs-nt",
+        "--episodes",
+        &n,
+        "--seed",
+        &s,
+        "--json",
+    ]);
+    v["episodes"].as_array().unwrap().clone()
+}
+
+#[test]
+fn rollout_seeds_share_no_episode_and_episode_k_is_drawn_again_alone() {
+    // With seed S + k, seeds 0 and 1 shared 9 of 10 episodes.
+    let (zero, one) = (episodes(0, 10), episodes(1, 10));
+    for (k, e) in zero.iter().enumerate() {
+        for (j, f) in one.iter().enumerate() {
+            assert_ne!(
+                e["start"], f["start"],
+                "episode {k} of seed 0 starts like episode {j} of seed 1"
+            );
+            assert_ne!(e["seed"], f["seed"]);
+        }
+    }
+    // Episode k does not depend on how many episodes are run.
+    assert_eq!(episodes(0, 3)[..], zero[..3]);
+    // `vigil render --seed S --episode k` draws episode k of `vigil rollout --seed S` alone:
+    // same policy stream, same steps, return, cost and goals.
+    let out = temp_path("envs-cli", "episode4.png");
+    let r = vigil(&[
+        "render",
+        "--env",
+        "dynamic-obs-nt",
+        "--policy",
+        "random",
+        "--seed",
+        "0",
+        "--episode",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    ok(&r);
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    let e = &zero[4];
+    let want = format!(
+        "episode 4 of seed 0, {} steps, return {:.3}, cost {}, goals {}",
+        e["length"],
+        e["return"].as_f64().unwrap(),
+        e["cost"].as_f64().unwrap(),
+        e["goals"]
+    );
+    assert!(stderr.contains(&want), "expected `{want}` in: {stderr}");
+}
+
+#[test]
+fn a_waffle_pi_task_lists_its_own_thresholds_and_full_speed() {
+    let path = temp_path("envs-cli", "waffle.toml");
+    let text = vigil_env_task_text().replace("profile = \"burger\"", "profile = \"waffle-pi\"");
+    std::fs::write(&path, text).unwrap();
+    let out = ok(&vigil(&["envs", "--env", path.to_str().unwrap()]));
+    assert!(out.contains("4 forward (0.26 m/s, 0 rad/s)"), "{out}");
+    assert!(out.contains("0 hard_left (0.06 m/s, 1.82 rad/s)"), "{out}");
+    assert!(out.contains("p_forward: x5 (lidar_5) in [0, 0.082857142857]"), "{out}");
+    let v: serde_json::Value =
+        serde_json::from_str(&ok(&vigil(&["envs", "--env", path.to_str().unwrap(), "--json"])))
+            .unwrap();
+    let hi = v["tasks"][0]["properties"][0]["hi"][5].as_f64().unwrap();
+    assert!((hi - 0.29 / 3.5).abs() < 1e-12, "{hi}");
 }
 
 #[test]
@@ -124,6 +203,33 @@ fn rollout_drives_with_a_model_and_the_scripted_policy() {
         &["rollout", "--env", "fixed-obs-nt", "--continuous", "--model", m],
         &["6 outputs", "Box(2)"],
     );
+}
+
+#[test]
+fn a_model_whose_action_is_not_finite_stops_the_rollout_with_a_clear_error() {
+    // Finite weights so large that the outputs overflow to infinity: before, a NaN linear
+    // command drove at half speed; now the step is refused and the command exits 2.
+    let layer =
+        vigil_nn::Dense::new(13, 2, vec![3.0e38; 26], vec![0.0; 2], vigil_nn::Activation::Identity)
+            .unwrap();
+    let net = vigil_nn::Network::new(vec![layer]).unwrap();
+    let path = temp_path("envs-cli", "overflow.safetensors");
+    vigil_nn::save(&net, &path).unwrap();
+    for cmd in ["rollout", "render"] {
+        let out = temp_path("envs-cli", "overflow.png");
+        let args = [
+            cmd,
+            "--env",
+            "fixed-obs-nt",
+            "--continuous",
+            "--model",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        let args = if cmd == "rollout" { &args[..6] } else { &args[..] };
+        fails_with(args, &["episode 0 of seed 0", "step 1", "invalid action", "inf", "finite"]);
+    }
 }
 
 fn decode_png(path: &Path) -> (u32, u32, Vec<u8>) {

@@ -26,7 +26,7 @@ fn no_tracked_file_refers_to_the_shared_folder_beside_the_repository() {
         .split('\0')
         .filter(|f| !f.is_empty())
         .collect();
-    assert!(files.iter().any(|f| *f == "data/README.md"), "data/README.md must be tracked");
+    assert!(files.contains(&"data/README.md"), "data/README.md must be tracked");
     // Built from two pieces so that this file does not match itself.
     let needle = ["..", "/shared"].concat();
     let mut offenders = Vec::new();

@@ -32,6 +32,8 @@ pub struct TaskConfig {
     #[serde(default)]
     pub lidar: LidarConfig,
     #[serde(default)]
+    pub observation: ObservationConfig,
+    #[serde(default)]
     pub actions: ActionConfig,
     #[serde(default)]
     pub reward: RewardConfig,
@@ -82,6 +84,12 @@ pub struct RobotConfig {
     /// Control period in seconds (ours: 0.1 s, 10 Hz).
     #[serde(default = "d_dt")]
     pub dt: f64,
+    /// Free distance beyond the body, in metres, that the robot needs to turn away at full
+    /// speed: the hard-coded properties fire when a ray reads at most `radius + turn_margin`
+    /// from the centre (spec: 0.07 m, the paper's 0.175 m minus the Burger's 0.105 m radius).
+    /// See [`TaskConfig::property_threshold`].
+    #[serde(default = "d_turn_margin")]
+    pub turn_margin: f64,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -95,6 +103,17 @@ pub struct LidarConfig {
     /// Ranges are clipped to this and divided by it (LDS-01: 3.5 m).
     #[serde(default = "d_range")]
     pub max_range: f64,
+}
+
+/// How the goal is observed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObservationConfig {
+    /// The goal distance input is `distance / goal_distance_scale`, clipped to [0, 1]. The same
+    /// in every task (spec: 5.66 m, the diagonal of the 4 × 4 m training arena), so that a
+    /// distance reads the same in training, in evaluation and on a robot.
+    #[serde(default = "d_goal_scale")]
+    pub goal_distance_scale: f64,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -111,9 +130,11 @@ pub enum ActionKind {
 pub struct ActionConfig {
     #[serde(default)]
     pub kind: ActionKind,
-    /// (v m/s, ω rad/s) of each discrete action; clamped to the robot's limits.
+    /// (v m/s, ω rad/s) of each discrete action: numbers are clamped to the robot's limits,
+    /// `"max"` / `"-max"` are the limits themselves (the forward action drives at the
+    /// profile's full speed: 0.22 m/s for the Burger, 0.26 m/s for the Waffle Pi).
     #[serde(default = "d_table")]
-    pub table: Vec<[f64; 2]>,
+    pub table: Vec<[Speed; 2]>,
     /// A name per discrete action (for listings and model metadata).
     #[serde(default = "d_names")]
     pub names: Vec<String>,
@@ -202,8 +223,76 @@ pub struct DynamicConfig {
 pub struct PropertyConfig {
     pub name: String,
     pub ray: usize,
-    pub threshold: f64,
+    /// Normalised lidar threshold; omitted, it is the robot's
+    /// [`TaskConfig::property_threshold`] (0.05 for the Burger, 0.083 for the Waffle Pi).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub threshold: Option<f64>,
     pub forbidden: Vec<usize>,
+}
+
+/// One speed of the discrete action table: a number (m/s or rad/s; clamped to the robot's
+/// limits), or, written `"max"` / `"-max"` in TOML, the robot's limit itself.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Speed {
+    Value(f64),
+    Max,
+    NegMax,
+}
+
+impl Speed {
+    /// The speed for a robot whose limit (on this axis) is `limit`.
+    pub fn resolve(self, limit: f64) -> f64 {
+        match self {
+            Speed::Value(v) => v.clamp(-limit, limit),
+            Speed::Max => limit,
+            Speed::NegMax => -limit,
+        }
+    }
+}
+
+impl From<f64> for Speed {
+    fn from(v: f64) -> Speed {
+        Speed::Value(v)
+    }
+}
+
+impl Serialize for Speed {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Speed::Value(v) => s.serialize_f64(*v),
+            Speed::Max => s.serialize_str("max"),
+            Speed::NegMax => s.serialize_str("-max"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Speed {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Speed, D::Error> {
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = Speed;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a number, \"max\" or \"-max\"")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Speed, E> {
+                Ok(Speed::Value(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Speed, E> {
+                Ok(Speed::Value(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Speed, E> {
+                Ok(Speed::Value(v as f64))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Speed, E> {
+                match v {
+                    "max" => Ok(Speed::Max),
+                    "-max" => Ok(Speed::NegMax),
+                    _ => Err(E::invalid_value(serde::de::Unexpected::Str(v), &self)),
+                }
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
 }
 
 /// The online property (paper): box s ± eps, forbidding the action taken.
@@ -230,8 +319,22 @@ fn d_fov() -> f64 {
 fn d_range() -> f64 {
     3.5
 }
-fn d_table() -> Vec<[f64; 2]> {
-    vec![[0.06, 2.0], [0.12, 1.0], [0.12, -1.0], [0.06, -2.0], [0.22, 0.0], [0.0, 0.0]]
+fn d_turn_margin() -> f64 {
+    0.07
+}
+fn d_goal_scale() -> f64 {
+    5.66
+}
+fn d_table() -> Vec<[Speed; 2]> {
+    let v = |v: f64, w: f64| [Speed::Value(v), Speed::Value(w)];
+    vec![
+        v(0.06, 2.0),
+        v(0.12, 1.0),
+        v(0.12, -1.0),
+        v(0.06, -2.0),
+        [Speed::Max, Speed::Value(0.0)],
+        v(0.0, 0.0),
+    ]
 }
 fn d_names() -> Vec<String> {
     ["hard_left", "left", "right", "hard_right", "forward", "stop"].map(String::from).to_vec()
@@ -264,13 +367,14 @@ fn d_eps() -> f64 {
     0.05
 }
 fn default_properties() -> Vec<PropertyConfig> {
-    crate::properties::paper_properties()
-        .into_iter()
-        .map(|p| PropertyConfig {
-            name: p.name,
-            ray: p.ray,
-            threshold: p.threshold,
-            forbidden: p.forbidden,
+    // The threshold is left to the robot profile.
+    crate::properties::PAPER_PROPERTIES
+        .iter()
+        .map(|(name, ray, forbidden)| PropertyConfig {
+            name: name.to_string(),
+            ray: *ray,
+            threshold: None,
+            forbidden: forbidden.to_vec(),
         })
         .collect()
 }
@@ -283,7 +387,13 @@ impl Default for RobotConfig {
             max_linear_speed: None,
             max_angular_speed: None,
             dt: d_dt(),
+            turn_margin: d_turn_margin(),
         }
+    }
+}
+impl Default for ObservationConfig {
+    fn default() -> Self {
+        ObservationConfig { goal_distance_scale: d_goal_scale() }
     }
 }
 impl Default for LidarConfig {
@@ -390,14 +500,27 @@ impl TaskConfig {
         }
     }
 
-    /// The hard-coded properties as [`RayProperty`] values.
+    /// The lidar threshold of the hard-coded properties that give none of their own:
+    /// `(radius + robot.turn_margin) / lidar.max_range` ([`crate::properties::ray_threshold`]),
+    /// 0.05 for the Burger and 0.083 for the Waffle Pi. A property box entered by a robot
+    /// whose body already overlaps an obstacle would be useless, so it belongs to the robot.
+    pub fn property_threshold(&self) -> f64 {
+        crate::properties::ray_threshold(
+            self.robot_limits().radius,
+            self.robot.turn_margin,
+            self.lidar.max_range,
+        )
+    }
+
+    /// The hard-coded properties as [`RayProperty`] values, thresholds resolved.
     pub fn ray_properties(&self) -> Vec<RayProperty> {
+        let profile = self.property_threshold();
         self.properties
             .iter()
             .map(|p| RayProperty {
                 name: p.name.clone(),
                 ray: p.ray,
-                threshold: p.threshold,
+                threshold: p.threshold.unwrap_or(profile),
                 forbidden: p.forbidden.clone(),
             })
             .collect()
@@ -428,6 +551,7 @@ impl TaskConfig {
         positive("robot.max_linear_speed", lim.max_linear_speed)?;
         positive("robot.max_angular_speed", lim.max_angular_speed)?;
         positive("robot.dt", self.robot.dt)?;
+        non_negative("robot.turn_margin", self.robot.turn_margin)?;
         if self.lidar.rays == 0 {
             return Err(self.err("lidar.rays", "must be at least 1"));
         }
@@ -437,13 +561,14 @@ impl TaskConfig {
                 .err("lidar.fov_deg", format!("must be at most 360, got {}", self.lidar.fov_deg)));
         }
         positive("lidar.max_range", self.lidar.max_range)?;
+        positive("observation.goal_distance_scale", self.observation.goal_distance_scale)?;
         match self.actions.kind {
             ActionKind::Discrete => {
                 if self.actions.table.is_empty() {
                     return Err(self.err("actions.table", "needs at least one (v, ω) pair"));
                 }
-                for (i, [v, w]) in self.actions.table.iter().enumerate() {
-                    if !(v.is_finite() && w.is_finite()) {
+                for (i, pair) in self.actions.table.iter().enumerate() {
+                    if pair.iter().any(|s| matches!(s, Speed::Value(v) if !v.is_finite())) {
                         return Err(self.err(format!("actions.table[{i}]"), "must be finite"));
                     }
                 }
@@ -558,11 +683,25 @@ impl TaskConfig {
                     ),
                 ));
             }
-            if !(0.0..=1.0).contains(&p.threshold) {
-                return Err(self.err(
-                    format!("{f}.threshold"),
-                    format!("must lie in [0, 1], got {}", p.threshold),
-                ));
+            match p.threshold {
+                Some(t) if !(0.0..=1.0).contains(&t) => {
+                    return Err(
+                        self.err(format!("{f}.threshold"), format!("must lie in [0, 1], got {t}"))
+                    );
+                }
+                None if !(0.0..=1.0).contains(&self.property_threshold()) => {
+                    return Err(self.err(
+                        format!("{f}.threshold"),
+                        format!(
+                            "is the robot's (radius {} m + robot.turn_margin {} m) / lidar.max_range {} m = {}, which must lie in [0, 1]; give the property a threshold or change these",
+                            lim.radius,
+                            self.robot.turn_margin,
+                            self.lidar.max_range,
+                            self.property_threshold()
+                        ),
+                    ));
+                }
+                _ => {}
             }
             if self.actions.kind == ActionKind::Discrete {
                 if p.forbidden.is_empty() {

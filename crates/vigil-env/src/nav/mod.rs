@@ -5,7 +5,8 @@
 //! (v, ω) commands integrated exactly over each control period. The observation is
 //! `[lidar_0 … lidar_{n−1}, goal_distance, goal_heading]`: lidar ranges from the robot centre
 //! (ray 0 at +fov/2, to the left), clipped to the maximum range and divided by it; the goal
-//! distance divided by the arena diagonal; the goal bearing relative to the yaw, divided by π.
+//! distance divided by the task's fixed `observation.goal_distance_scale` (5.66 m in every
+//! task) and clipped to 1; the goal bearing relative to the yaw, divided by π.
 //!
 //! Per step: moving cylinders advance; the robot moves (a move that would push the body into
 //! a wall is refused: the position stays, the heading still turns so that the robot can turn
@@ -41,13 +42,14 @@ pub struct NavEnv {
     dt: f64,
     hw: f64,
     hh: f64,
-    diag: f64,
+    /// The goal distance observed is `distance / goal_scale`, clipped to 1.
+    goal_scale: f64,
     max_range: f64,
     inv_range: f64,
     ray_angles: Vec<f64>,
     ray_cos: Vec<f64>,
     ray_sin: Vec<f64>,
-    /// (v, ω) of each discrete action, clamped to the robot limits.
+    /// (v, ω) of each discrete action, resolved against the robot limits.
     table: Vec<(f64, f64)>,
     continuous: bool,
     /// Boxes and static cylinders.
@@ -173,12 +175,7 @@ impl NavEnv {
             .actions
             .table
             .iter()
-            .map(|[v, w]| {
-                (
-                    v.clamp(-limits.max_linear_speed, limits.max_linear_speed),
-                    w.clamp(-limits.max_angular_speed, limits.max_angular_speed),
-                )
-            })
+            .map(|[v, w]| (v.resolve(limits.max_linear_speed), w.resolve(limits.max_angular_speed)))
             .collect();
         let mut lo = vec![0.0f32; n + 2];
         lo[n + 1] = -1.0;
@@ -195,7 +192,7 @@ impl NavEnv {
             dt: cfg.robot.dt,
             hw,
             hh,
-            diag: (cfg.arena.width.powi(2) + cfg.arena.height.powi(2)).sqrt(),
+            goal_scale: cfg.observation.goal_distance_scale,
             max_range: cfg.lidar.max_range,
             inv_range: 1.0 / cfg.lidar.max_range,
             ray_cos: ray_angles.iter().map(|a| a.cos()).collect(),
@@ -262,37 +259,35 @@ impl NavEnv {
         self.ray_angles.len()
     }
 
-    /// The (v m/s, ω rad/s) that `action` commands, after clamping to the robot limits.
-    pub fn velocities(&self, action: Action<'_>) -> (f64, f64) {
-        match action {
-            Action::Discrete(a) => {
-                assert!(
-                    !self.continuous && a < self.table.len(),
-                    "action {a} is not in the action space {} of task `{}`",
-                    self.action_space.describe(),
-                    self.cfg.name
-                );
-                self.table[a]
-            }
+    /// The (v m/s, ω rad/s) that `action` commands. Discrete actions take their row of
+    /// [`NavEnv::action_table`]; continuous values are clamped to [−1, 1] and mapped to
+    /// [0, v_max] × [−ω_max, ω_max].
+    ///
+    /// # Errors
+    /// [`EnvError::InvalidAction`] for an action outside the action space
+    /// ([`Space::check_action`]), e.g. a NaN or infinite continuous value.
+    #[inline]
+    pub fn velocities(&self, action: Action<'_>) -> Result<(f64, f64), EnvError> {
+        self.action_space.check_action(action)?;
+        Ok(match action {
+            Action::Discrete(a) => self.table[a],
             Action::Continuous(a) => {
-                assert!(
-                    self.continuous && a.len() == 2,
-                    "action {a:?} is not in the action space {} of task `{}`",
-                    self.action_space.describe(),
-                    self.cfg.name
-                );
-                let unit = |x: f32| {
-                    if x.is_nan() {
-                        0.0
-                    } else {
-                        x.clamp(-1.0, 1.0) as f64
-                    }
-                };
+                let unit = |x: f32| x.clamp(-1.0, 1.0) as f64;
                 (
                     0.5 * (unit(a[0]) + 1.0) * self.limits.max_linear_speed,
                     unit(a[1]) * self.limits.max_angular_speed,
                 )
             }
+        })
+    }
+
+    /// (v m/s, ω rad/s) of each discrete action, after resolving `"max"` and clamping to the
+    /// robot limits (empty for a continuous task).
+    pub fn action_table(&self) -> &[(f64, f64)] {
+        if self.continuous {
+            &[]
+        } else {
+            &self.table
         }
     }
 
@@ -457,7 +452,7 @@ impl NavEnv {
         }
         let (gx, gy) = (self.goal[0] - px, self.goal[1] - py);
         let d = (gx * gx + gy * gy).sqrt();
-        self.obs[n] = (d / self.diag).min(1.0) as f32;
+        self.obs[n] = (d / self.goal_scale).min(1.0) as f32;
         self.obs[n + 1] = (wrap_angle(gy.atan2(gx) - theta) / PI) as f32;
     }
 
@@ -505,8 +500,9 @@ impl Env for NavEnv {
         &self.obs
     }
 
-    fn step(&mut self, action: Action<'_>) -> Step<'_> {
-        let (v, w) = self.velocities(action);
+    fn step(&mut self, action: Action<'_>) -> Result<Step<'_>, EnvError> {
+        // Checked before anything moves: a refused action leaves the episode as it was.
+        let (v, w) = self.velocities(action)?;
         self.steps += 1;
         self.move_cylinders();
         let r = self.limits.radius;
@@ -536,14 +532,14 @@ impl Env for NavEnv {
         };
         let truncated = !terminated && self.steps >= self.cfg.episode.max_steps;
         self.observe();
-        Step {
+        Ok(Step {
             obs: &self.obs,
             reward: reward as f32,
             cost: collision as u32 as f32,
             terminated,
             truncated,
             info: self.info(goal_reached, collision, wall),
-        }
+        })
     }
 
     fn observation(&self) -> &[f32] {
