@@ -1,13 +1,38 @@
 //! The sampled violation estimator: the paper's Algorithm 1.
 //!
 //! Given a network, the current state `s`, properties and a sample count `m`: take the
-//! properties whose input box contains `s` (P′), draw `m` uniform samples from each box,
-//! evaluate them in one batched forward pass, and count the samples whose output lies in the
-//! unsafe region. The violation is `count / (m · |P′|)`; no property contains `s` → 0.
+//! properties whose input box contains `s` (P′), draw `m` uniform samples from each box, count
+//! the samples whose output lies in the unsafe region (ties count, as
+//! [`OutputRegion::contains`](crate::OutputRegion::contains) says). The violation is
+//! `count / (m · |P′|)`; no property contains `s` → 0.
 //!
-//! Sampling is split into fixed-size chunks, each with its own generator seeded from the call's
-//! seed and the chunk's index, so results depend only on the seed — not on the number of
-//! threads. Large sample counts spread chunks over rayon's threads.
+//! Two front ends share one sampling engine:
+//! - [`ViolationEstimator`]: one state (or none: every property's whole box), with per-property
+//!   counts and Clopper–Pearson intervals — what `vigil estimate` and `vigil check` print.
+//! - [`BatchEstimator`]: a batch of states — one call per vectorised environment step, the
+//!   learners' penalty. Prepared once for the network's shape; allocation-free after warm-up.
+//!
+//! **How samples are packed.** A call lists its active (state, property) pairs — for one
+//! state, its active properties — and gives pair `j` the rows `j·m .. (j+1)·m` of one sample
+//! matrix. That matrix is cut into chunks of [`CHUNK`] rows (fewer for networks wider than 64,
+//! [`chunk_rows`]); each chunk is one generator (seeded from the call's draw of the stream and
+//! the chunk's index), one fill of uniforms, one [`Network::forward_batch`] and one pass of
+//! unsafe-region checks, and may hold rows of several pairs. So all the samples of a call go
+//! through the same few batched forward passes, not one pass per property, and results depend
+//! only on the seed and the call order — not on the number of threads. From
+//! [`PARALLEL_FROM`] samples in a call on, chunks are spread over rayon's threads (each GEMM
+//! stays on one thread); below that, the call runs on the calling thread.
+//!
+//! **Precision.** Each sample is `lo + u·(hi − lo)` computed in f64 (the precision the bounds
+//! are stored in) and then rounded to the network's f32, so a box as wide as the whole f32
+//! range is sampled without overflow. A network output that is NaN or infinite is an error
+//! ([`SpecError::Argument`]): it is neither safe nor unsafe, and every comparison with NaN is
+//! false, so counting it would silently call it safe.
+//!
+//! **First call.** Constructing an estimator runs, once per process, a tiny forward pass, so
+//! that `gemm`'s start-up (it reads every CPU's cache sizes from sysfs: about 1 ms here) is
+//! not paid inside the first estimate; [`BatchEstimator::new`] also allocates and writes the
+//! calling thread's sample buffer.
 
 use crate::property::Property;
 use crate::stats::clopper_pearson;
@@ -15,12 +40,20 @@ use crate::SpecError;
 use rand_core::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
-use vigil_nn::{Network, Workspace};
+use std::borrow::Borrow;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use vigil_nn::{Activation, Dense, Network, Workspace};
 
-/// Samples per chunk: one generator and one forward pass each.
-const CHUNK: usize = 8192;
-/// From this many samples per property on, chunks run in parallel.
-const PARALLEL_FROM: usize = 4 * CHUNK;
+/// Rows per chunk: one generator, one forward pass and one round of checks each. Small enough
+/// that a chunk's samples and outputs stay in L2 cache (2,048 × 13 inputs = 104 KiB) and a
+/// first call faults in few fresh pages; large enough to amortise the per-call work of the
+/// GEMMs (four 512-row blocks per chunk). Networks wider than 64 inputs or outputs get
+/// proportionally fewer rows per chunk ([`chunk_rows`]), so a chunk's buffers stay bounded.
+pub const CHUNK: usize = 2048;
+/// Values (rows × the wider of inputs and outputs) a chunk holds at most.
+const CHUNK_VALUES: usize = CHUNK * 64;
+/// From this many samples in one call on, chunks run on rayon's threads.
+pub const PARALLEL_FROM: usize = 4 * 8192;
 
 /// The estimate for one property.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -63,22 +96,159 @@ impl Estimate {
     }
 }
 
-/// Reusable estimator: owns its sample buffers, network workspace and random stream, so that
-/// [`ViolationEstimator::penalty`], called at every training step, allocates nothing after the
-/// first call.
-pub struct ViolationEstimator {
-    samples: usize,
-    rng: Xoshiro256PlusPlus,
-    lo: Vec<f32>,
-    width: Vec<f32>,
-    inputs: Vec<f32>,
-    workspace: Workspace,
+// ---------------------------------------------------------------------------------------------
+// The sampling engine.
+
+/// One active (state, property) pair of a call; pair `j` owns rows `j·m .. (j+1)·m`.
+#[derive(Clone, Copy, Debug)]
+struct Pair {
+    state: usize,
+    property: usize,
 }
 
-/// Uniform floats in [lo, hi] for each input, row after row: first 24-bit uniforms, two per
-/// 64-bit draw, then the affine map per row (two simple passes instead of one with a modulo
-/// in its inner loop).
-fn fill_uniform(rng: &mut Xoshiro256PlusPlus, lo: &[f32], width: &[f32], out: &mut [f32]) {
+/// The unsafe regions of a call's active properties, compiled: the tests `Σⱼ cⱼ·yⱼ <= rhs`
+/// of [`OutputRegion::contains`](crate::OutputRegion::contains), with the same verdict on
+/// every finite output.
+/// - Zero coefficients are left out: for a finite output a zero term changes no sum (at most
+///   the sign of a zero, which `<=` ignores).
+/// - A row `yₐ − y_b <= 0` (every row of an arg-max region) is the f32 comparison
+///   `yₐ <= y_b`: the f64 difference of two f32 numbers is rounded but keeps its sign, and is
+///   zero only when they are equal.
+#[derive(Default)]
+struct Regions {
+    /// (output, coefficient) of every non-zero coefficient of the `Linear` rows.
+    terms: Vec<(usize, f64)>,
+    rows: Vec<Test>,
+    /// Per conjunction: its range of `rows`.
+    conjunctions: Vec<(usize, usize)>,
+    /// Per compiled region: its range of `conjunctions`.
+    regions: Vec<(usize, usize)>,
+    /// Per property of the call: its index in `regions`, or [`Regions::NONE`].
+    of_property: Vec<usize>,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Test {
+    /// `y[a] <= y[b]`.
+    AtMost(usize, usize),
+    /// `Σ terms <= rhs` over a range of `Regions::terms`.
+    Linear(usize, usize, f64),
+}
+
+impl Regions {
+    const NONE: usize = usize::MAX;
+
+    /// Compiles the regions of the properties that some pair samples.
+    fn prepare<P: Borrow<Property>>(&mut self, properties: &[P], pairs: &[Pair]) {
+        self.terms.clear();
+        self.rows.clear();
+        self.conjunctions.clear();
+        self.regions.clear();
+        self.of_property.clear();
+        self.of_property.resize(properties.len(), Self::NONE);
+        for pair in pairs {
+            if self.of_property[pair.property] != Self::NONE {
+                continue;
+            }
+            let region = &properties[pair.property].borrow().unsafe_region;
+            let first = self.conjunctions.len();
+            for conjunction in &region.disjuncts {
+                let first_row = self.rows.len();
+                for row in &conjunction.rows {
+                    let first_term = self.terms.len();
+                    // `zip` in `Halfspace::value` reads at most `outputs` coefficients.
+                    let coeffs = row.coeffs.iter().take(region.outputs).enumerate();
+                    self.terms.extend(coeffs.filter(|(_, c)| **c != 0.0).map(|(j, c)| (j, *c)));
+                    let test = match self.terms[first_term..] {
+                        [(a, 1.0), (b, -1.0)] | [(b, -1.0), (a, 1.0)] if row.rhs == 0.0 => {
+                            self.terms.truncate(first_term);
+                            Test::AtMost(a, b)
+                        }
+                        _ => Test::Linear(first_term, self.terms.len(), row.rhs),
+                    };
+                    self.rows.push(test);
+                }
+                self.conjunctions.push((first_row, self.rows.len()));
+            }
+            self.of_property[pair.property] = self.regions.len();
+            self.regions.push((first, self.conjunctions.len()));
+        }
+    }
+
+    /// Is the finite output `y` in the unsafe region of `property`?
+    #[inline]
+    fn contains(&self, property: usize, y: &[f32]) -> bool {
+        let (c0, c1) = self.regions[self.of_property[property]];
+        // Every row of a conjunction is evaluated (no short cut): which row fails first is
+        // data-dependent, and a mispredicted branch costs more than the few rows left.
+        self.conjunctions[c0..c1].iter().any(|&(r0, r1)| {
+            self.rows[r0..r1].iter().fold(true, |holds, test| {
+                holds
+                    & match *test {
+                        Test::AtMost(a, b) => y[a] <= y[b],
+                        Test::Linear(t0, t1, rhs) => {
+                            let value: f64 =
+                                self.terms[t0..t1].iter().map(|&(j, c)| c * y[j] as f64).sum();
+                            value <= rhs
+                        }
+                    }
+            })
+        })
+    }
+}
+
+/// The buffers of one thread of a call.
+#[derive(Default)]
+struct Slot {
+    /// `chunk_rows × inputs` samples.
+    x: Vec<f32>,
+    /// The f64 lower corner and widths of the box being mapped.
+    lo: Vec<f64>,
+    width: Vec<f64>,
+    workspace: Workspace,
+    /// Unsafe samples per pair.
+    counts: Vec<u64>,
+    /// The first error of this slot, with its chunk index.
+    error: Option<(usize, SpecError)>,
+}
+
+impl Slot {
+    /// A slot whose sample buffer is allocated and written for `rows × inputs` values, so
+    /// that the first call does not pay the page faults.
+    fn with_rows(rows: usize, inputs: usize) -> Slot {
+        let mut slot = Slot::default();
+        slot.reserve(rows, inputs);
+        slot
+    }
+
+    fn reserve(&mut self, rows: usize, inputs: usize) {
+        let len = rows * inputs;
+        if self.x.len() < len {
+            // `resize` writes every value (unlike a zeroed allocation, which maps pages lazily).
+            self.x.resize(len, 0.0);
+        }
+        self.lo.reserve(inputs);
+        self.width.reserve(inputs);
+    }
+}
+
+/// The random stream, the pair list and the per-thread buffers shared by both estimators.
+struct Sampler {
+    /// m: samples per pair.
+    samples: usize,
+    rng: Xoshiro256PlusPlus,
+    pairs: Vec<Pair>,
+    /// Unsafe samples per pair after [`Sampler::run`].
+    counts: Vec<u64>,
+    regions: Regions,
+    /// Slot 0 serves the calling thread; the parallel path uses one per rayon thread.
+    slots: Vec<Slot>,
+    /// Name the state in error messages (the batch estimator).
+    name_states: bool,
+}
+
+/// Uniform floats in [0, 1) on a 2⁻²⁴ grid, two per 64-bit draw.
+fn fill_unit(rng: &mut Xoshiro256PlusPlus, out: &mut [f32]) {
     const SCALE: f32 = 1.0 / (1u32 << 24) as f32;
     let mut pairs = out.chunks_exact_mut(2);
     for pair in &mut pairs {
@@ -89,63 +259,26 @@ fn fill_uniform(rng: &mut Xoshiro256PlusPlus, lo: &[f32], width: &[f32], out: &m
     if let [last] = pairs.into_remainder() {
         *last = (rng.next_u64() >> 40) as f32 * SCALE;
     }
-    for row in out.chunks_exact_mut(lo.len()) {
-        for ((x, l), w) in row.iter_mut().zip(lo).zip(width) {
-            *x = l + *x * w;
+}
+
+/// Maps uniforms in [0, 1) to the box, row after row: `lo + u·width` in f64, rounded to f32.
+fn map_to_box(x: &mut [f32], lo: &[f64], width: &[f64]) {
+    for row in x.chunks_exact_mut(lo.len()) {
+        for ((v, l), w) in row.iter_mut().zip(lo).zip(width) {
+            *v = (l + *v as f64 * w) as f32;
         }
     }
 }
 
-/// The box being sampled, in f32: lower corners and widths.
-struct Sampler<'a> {
-    lo: &'a [f32],
-    width: &'a [f32],
+/// Unsafe outputs among the rows of `y`.
+fn count_unsafe(regions: &Regions, property: usize, y: &[f32], n_out: usize) -> u64 {
+    y.chunks_exact(n_out).filter(|y| regions.contains(property, y)).count() as u64
 }
 
-impl Sampler<'_> {
-    /// Counts the unsafe outputs among `rows` samples drawn from a generator seeded by `seed`.
-    fn count(
-        &self,
-        net: &Network,
-        property: &Property,
-        seed: u64,
-        rows: usize,
-        inputs: &mut Vec<f32>,
-        workspace: &mut Workspace,
-    ) -> u64 {
-        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-        inputs.resize(rows * self.lo.len(), 0.0);
-        fill_uniform(&mut rng, self.lo, self.width, inputs);
-        let outputs = net
-            .forward_batch(inputs, rows, workspace)
-            .expect("the property's dimensions were checked against the network");
-        outputs.chunks_exact(net.outputs()).filter(|y| property.unsafe_region.contains(y)).count()
-            as u64
-    }
-}
-
-/// Errors unless the state and every property fit the network.
-fn check_inputs(
-    net: &Network,
-    state: Option<&[f32]>,
-    properties: &[Property],
-) -> Result<(), SpecError> {
-    if let Some(s) = state {
-        if s.len() != net.inputs() {
-            return Err(SpecError::Invalid(format!(
-                "the state has {} values but the network has {} inputs",
-                s.len(),
-                net.inputs()
-            )));
-        }
-        if let Some(i) = s.iter().position(|v| !v.is_finite()) {
-            return Err(SpecError::Invalid(format!(
-                "state value {i} is {}, expected a finite number",
-                s[i]
-            )));
-        }
-    }
-    properties.iter().try_for_each(|p| p.check_dims(net.inputs(), net.outputs()))
+/// Rows per chunk for a network with `inputs` inputs and `outputs` outputs: [`CHUNK`] up to
+/// 64 of either, fewer beyond (at least one).
+pub fn chunk_rows(inputs: usize, outputs: usize) -> usize {
+    (CHUNK_VALUES / inputs.max(outputs).max(1)).clamp(1, CHUNK)
 }
 
 /// A well-mixed seed for chunk `chunk` of a call seeded with `base` (SplitMix64 finaliser).
@@ -156,24 +289,278 @@ fn chunk_seed(base: u64, chunk: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-impl ViolationEstimator {
-    /// An estimator drawing `samples` points per active property, its stream seeded by `seed`.
-    pub fn new(samples: usize, seed: u64) -> Result<Self, SpecError> {
-        if samples == 0 {
-            return Err(SpecError::Invalid("the sample count must be at least 1".into()));
+/// Runs once per process: one tiny GEMM, so that `gemm`'s one-off start-up — reading the
+/// cache sizes of every CPU from sysfs (about 0.8–1.5 ms here) and picking its kernels — is
+/// paid when an estimator is built, not inside the first estimate.
+fn warm_up_gemm() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // Large enough (64 × 16 outputs > 16²) for `gemm`'s blocked path, which reads the
+        // cache sizes; smaller products take a path that does not.
+        const W: usize = 16;
+        const ROWS: usize = 64;
+        let layer = Dense::new(W, W, vec![0.0; W * W], vec![0.0; W], Activation::Identity)
+            .expect("a valid layer");
+        let net = Network::new(vec![layer]).expect("a valid network");
+        let mut ws = Workspace::default();
+        let _ = net.forward_batch(&[0.0; ROWS * W], ROWS, &mut ws);
+    });
+}
+
+/// What every chunk of one call shares.
+struct Call<'a, P> {
+    net: &'a Network,
+    properties: &'a [P],
+    regions: &'a Regions,
+    pairs: &'a [Pair],
+    /// m: rows per pair.
+    m: usize,
+    /// The call's draw of the stream: chunk `c` is seeded with `chunk_seed(base, c)`.
+    base: u64,
+    chunk_rows: usize,
+    /// Name the state in error messages (the batch estimator).
+    name_states: bool,
+}
+
+impl<P: Borrow<Property>> Call<'_, P> {
+    /// Chunk `chunk`: rows `chunk·chunk_rows ..` of the call's samples, counted into
+    /// `slot.counts`.
+    fn run_chunk(&self, chunk: usize, slot: &mut Slot) -> Result<(), SpecError> {
+        let Call { net, properties, regions, pairs, m, base, chunk_rows, .. } = *self;
+        let (n_in, n_out) = (net.inputs(), net.outputs());
+        let start = chunk * chunk_rows;
+        let rows = chunk_rows.min(pairs.len() * m - start);
+        let Slot { x, lo, width, workspace, counts, .. } = slot;
+        if x.len() < rows * n_in {
+            x.resize(rows * n_in, 0.0);
         }
-        Ok(ViolationEstimator {
+        let x = &mut x[..rows * n_in];
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(chunk_seed(base, chunk as u64));
+        fill_unit(&mut rng, x);
+
+        // (pair, first row, end row) of the chunk's rows, pair by pair.
+        let segments = || {
+            let mut row = 0;
+            std::iter::from_fn(move || {
+                (row < rows).then(|| {
+                    let pair = (start + row) / m;
+                    let end = ((pair + 1) * m - start).min(rows);
+                    let segment = (pair, row, end);
+                    row = end;
+                    segment
+                })
+            })
+        };
+
+        for (pair, begin, end) in segments() {
+            let b = &properties[pairs[pair].property].borrow().input;
+            lo.clear();
+            lo.extend_from_slice(&b.lo);
+            width.clear();
+            width.extend(b.lo.iter().zip(&b.hi).map(|(l, h)| h - l));
+            map_to_box(&mut x[begin * n_in..end * n_in], lo, width);
+        }
+
+        let y = net.forward_batch(x, rows, workspace).map_err(|e| {
+            SpecError::Argument(format!("the forward pass of the samples failed: {e}"))
+        })?;
+        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+            let pair = pairs[(start + i / n_out) / m];
+            return Err(SpecError::Argument(format!(
+                "the network's output {} is {} at a sample of property `{}`{}: a non-finite \
+                 output is neither safe nor unsafe (are the network's weights and the box's \
+                 bounds finite and moderate?)",
+                i % n_out,
+                y[i],
+                properties[pair.property].borrow().name,
+                if self.name_states { format!(" (state {})", pair.state) } else { String::new() },
+            )));
+        }
+        for (pair, begin, end) in segments() {
+            let property = pairs[pair].property;
+            counts[pair] += count_unsafe(regions, property, &y[begin * n_out..end * n_out], n_out);
+        }
+        Ok(())
+    }
+}
+
+impl Sampler {
+    fn new(samples: usize, seed: u64) -> Result<Self, SpecError> {
+        if samples == 0 {
+            return Err(SpecError::Argument("the sample count must be at least 1".into()));
+        }
+        warm_up_gemm();
+        Ok(Sampler {
             samples,
             rng: Xoshiro256PlusPlus::seed_from_u64(seed),
-            lo: Vec::new(),
-            width: Vec::new(),
-            inputs: Vec::new(),
-            workspace: Workspace::default(),
+            pairs: Vec::new(),
+            counts: Vec::new(),
+            regions: Regions::default(),
+            slots: vec![Slot::default()],
+            name_states: false,
         })
     }
 
+    /// Samples every pair of `self.pairs` (`m` rows each) and leaves the unsafe counts in
+    /// `self.counts`. Draws one value of the stream per call, whatever the pairs.
+    fn run<P: Borrow<Property> + Sync>(
+        &mut self,
+        net: &Network,
+        properties: &[P],
+    ) -> Result<(), SpecError> {
+        let base = self.rng.next_u64();
+        let Sampler { samples: m, pairs, counts, regions, slots, name_states, .. } = self;
+        let m = *m;
+        let total = pairs.len().checked_mul(m).ok_or_else(|| {
+            SpecError::Argument(format!(
+                "{} (state, property) pairs of {m} samples each are more samples than can be \
+                 counted",
+                pairs.len()
+            ))
+        })?;
+        counts.clear();
+        counts.resize(pairs.len(), 0);
+        if total == 0 {
+            return Ok(());
+        }
+        regions.prepare(properties, pairs);
+        let rows = chunk_rows(net.inputs(), net.outputs());
+        let chunks = total.div_ceil(rows);
+        let threads =
+            if total < PARALLEL_FROM { 1 } else { rayon::current_num_threads().clamp(1, chunks) };
+        if slots.len() < threads {
+            slots.resize_with(threads, || Slot::with_rows(rows, net.inputs()));
+        }
+        for slot in &mut slots[..threads] {
+            slot.counts.clear();
+            slot.counts.resize(pairs.len(), 0);
+            slot.error = None;
+        }
+        let call = Call {
+            net,
+            properties,
+            regions,
+            pairs,
+            m,
+            base,
+            chunk_rows: rows,
+            name_states: *name_states,
+        };
+        if threads == 1 {
+            let slot = &mut slots[0];
+            for c in 0..chunks {
+                call.run_chunk(c, slot)?;
+            }
+        } else {
+            // Each thread claims the next chunk until none is left. A chunk's samples depend
+            // only on its index and the counts are integer sums, so who runs which chunk does
+            // not change the result; every chunk runs, so the reported error (that of the
+            // lowest chunk) does not depend on timing either.
+            let next = AtomicUsize::new(0);
+            slots[..threads].par_iter_mut().for_each(|slot| loop {
+                let c = next.fetch_add(1, Ordering::Relaxed);
+                if c >= chunks {
+                    break;
+                }
+                if let Err(e) = call.run_chunk(c, slot) {
+                    slot.error.get_or_insert((c, e));
+                }
+            });
+            let first =
+                slots[..threads].iter_mut().filter_map(|s| s.error.take()).min_by_key(|(c, _)| *c);
+            if let Some((_, e)) = first {
+                return Err(e);
+            }
+        }
+        for slot in &slots[..threads] {
+            for (total, c) in counts.iter_mut().zip(&slot.counts) {
+                *total += c;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Errors unless `property` fits a network with `inputs` inputs and `outputs` outputs and its
+/// bounds are numbers the network's f32 inputs can hold.
+fn check_property(property: &Property, inputs: usize, outputs: usize) -> Result<(), SpecError> {
+    property.check_dims(inputs, outputs)?;
+    let range = f32::MAX as f64;
+    let bounds = property.input.lo.iter().zip(&property.input.hi);
+    if let Some((i, (l, h))) =
+        bounds.enumerate().find(|(_, (l, h))| !(-range <= **l && **h <= range))
+    {
+        return Err(SpecError::Invalid(format!(
+            "property `{}`: input {i} has bounds [{l}, {h}], beyond the range of the network's \
+             f32 inputs (±{range:e})",
+            property.name
+        )));
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// One state.
+
+/// Reusable estimator for one state at a time: owns its sample buffers, network workspace and
+/// random stream, so that [`ViolationEstimator::penalty`] allocates nothing after the first
+/// call. Every call draws one value of the stream, so [`ViolationEstimator::estimate`] and
+/// [`ViolationEstimator::penalty`] give the same violation from the same stream position.
+pub struct ViolationEstimator {
+    sampler: Sampler,
+}
+
+/// Errors unless the state and every property fit the network.
+fn check_inputs(
+    net: &Network,
+    state: Option<&[f32]>,
+    properties: &[Property],
+) -> Result<(), SpecError> {
+    if let Some(s) = state {
+        if s.len() != net.inputs() {
+            return Err(SpecError::Argument(format!(
+                "the state has {} values but the network has {} inputs",
+                s.len(),
+                net.inputs()
+            )));
+        }
+        if let Some(i) = s.iter().position(|v| !v.is_finite()) {
+            return Err(SpecError::Argument(format!(
+                "state value {i} is {}, expected a finite number",
+                s[i]
+            )));
+        }
+    }
+    properties.iter().try_for_each(|p| check_property(p, net.inputs(), net.outputs()))
+}
+
+impl ViolationEstimator {
+    /// An estimator drawing `samples` points per active property, its stream seeded by `seed`.
+    pub fn new(samples: usize, seed: u64) -> Result<Self, SpecError> {
+        Ok(ViolationEstimator { sampler: Sampler::new(samples, seed)? })
+    }
+
     pub fn samples(&self) -> usize {
-        self.samples
+        self.sampler.samples
+    }
+
+    /// Lists the properties active at `state` (all of them when `state` is `None`) and
+    /// samples them, leaving one count per active property in `self.sampler.counts`.
+    fn sample(
+        &mut self,
+        net: &Network,
+        state: Option<&[f32]>,
+        properties: &[Property],
+    ) -> Result<(), SpecError> {
+        check_inputs(net, state, properties)?;
+        let pairs = &mut self.sampler.pairs;
+        pairs.clear();
+        pairs.extend(
+            (0..properties.len())
+                .filter(|&k| state.is_none_or(|s| properties[k].input.contains(s)))
+                .map(|property| Pair { state: 0, property }),
+        );
+        self.sampler.run(net, properties)
     }
 
     /// Algorithm 1: the properties whose box contains `state` (all of them when `state` is
@@ -184,24 +571,23 @@ impl ViolationEstimator {
         state: Option<&[f32]>,
         properties: &[Property],
     ) -> Result<Estimate, SpecError> {
-        check_inputs(net, state, properties)?;
-        let mut active = Vec::new();
-        for (index, property) in properties.iter().enumerate() {
-            if state.is_some_and(|s| !property.input.contains(s)) {
-                continue;
-            }
-            let violations = self.count(net, property);
-            let samples = self.samples as u64;
-            active.push(PropertyEstimate {
-                index,
-                name: property.name.clone(),
-                samples,
+        self.sample(net, state, properties)?;
+        let m = self.sampler.samples as u64;
+        let active: Vec<PropertyEstimate> = self
+            .sampler
+            .pairs
+            .iter()
+            .zip(&self.sampler.counts)
+            .map(|(pair, &violations)| PropertyEstimate {
+                index: pair.property,
+                name: properties[pair.property].name.clone(),
+                samples: m,
                 violations,
-                violation: violations as f64 / samples as f64,
-            });
-        }
-        let samples: u64 = active.iter().map(|p| p.samples).sum();
-        let violations: u64 = active.iter().map(|p| p.violations).sum();
+                violation: violations as f64 / m as f64,
+            })
+            .collect();
+        let samples = m * active.len() as u64;
+        let violations: u64 = self.sampler.counts.iter().sum();
         Ok(Estimate {
             violation: if samples == 0 { 0.0 } else { violations as f64 / samples as f64 },
             samples,
@@ -218,41 +604,258 @@ impl ViolationEstimator {
         state: &[f32],
         properties: &[Property],
     ) -> Result<f64, SpecError> {
-        check_inputs(net, Some(state), properties)?;
-        let (mut active, mut violations) = (0u64, 0u64);
-        for property in properties.iter().filter(|p| p.input.contains(state)) {
-            violations += self.count(net, property);
-            active += 1;
+        self.sample(net, Some(state), properties)?;
+        let samples = (self.sampler.samples * self.sampler.pairs.len()) as f64;
+        let violations: u64 = self.sampler.counts.iter().sum();
+        Ok(if samples == 0.0 { 0.0 } else { violations as f64 / samples })
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// A batch of states.
+
+/// Algorithm 1 for a batch of states: prepared once for a network shape (dimension checks,
+/// buffers), then one [`BatchEstimator::penalties`] call per vectorised step. Allocation-free
+/// after the first call (and after any call with more active pairs or rayon threads than
+/// before).
+///
+/// ```
+/// use vigil_nn::{Activation, Init, Network};
+/// use vigil_spec::{BatchEstimator, BoxRegion, OutputRegion, Property};
+///
+/// let net = Network::random(&[2, 8, 2], Activation::Relu, Activation::Identity,
+///                           Init::Orthogonal { gain: 1.0 }, 1);
+/// let left = Property::new("left", BoxRegion::new(vec![0.0, 0.0], vec![0.5, 1.0])?,
+///                          OutputRegion::argmax_is(2, 0)?);
+/// let mut est = BatchEstimator::new(2, 2, 100, 7)?;
+/// est.check(&left)?;
+/// let states = [0.25, 0.5, /* */ 0.75, 0.5]; // two states, the first inside `left`
+/// let (mut violation, mut active) = ([0.0f32; 2], [0u32; 2]);
+/// est.penalties(&net, &states, &[left], &mut violation, &mut active)?;
+/// assert_eq!(active, [1, 0]);
+/// assert_eq!(violation[1], 0.0);
+/// # Ok::<(), vigil_spec::SpecError>(())
+/// ```
+pub struct BatchEstimator {
+    inputs: usize,
+    outputs: usize,
+    sampler: Sampler,
+}
+
+impl BatchEstimator {
+    /// An estimator for networks with `inputs` inputs and `outputs` outputs, drawing `samples`
+    /// uniform points per active (state, property) pair from a stream seeded by `seed`.
+    ///
+    /// Also pays the one-off costs a first call would otherwise pay: the calling thread's
+    /// sample buffer for a full chunk is allocated and written, and `gemm`'s process-wide
+    /// start-up is run once per process.
+    pub fn new(
+        inputs: usize,
+        outputs: usize,
+        samples: usize,
+        seed: u64,
+    ) -> Result<Self, SpecError> {
+        if inputs == 0 || outputs == 0 {
+            return Err(SpecError::Argument(format!(
+                "a batch estimator needs at least one input and one output, got {inputs} and \
+                 {outputs}"
+            )));
         }
-        Ok(if active == 0 {
-            0.0
-        } else {
-            violations as f64 / (active * self.samples as u64) as f64
-        })
+        let mut sampler = Sampler::new(samples, seed)?;
+        sampler.name_states = true;
+        sampler.slots[0].reserve(chunk_rows(inputs, outputs), inputs);
+        Ok(BatchEstimator { inputs, outputs, sampler })
     }
 
-    /// Unsafe samples among `self.samples` uniform draws from the property's box.
-    fn count(&mut self, net: &Network, property: &Property) -> u64 {
-        let base = self.rng.next_u64();
-        let Self { samples: m, lo, width, inputs, workspace, .. } = self;
-        let m = *m;
-        lo.clear();
-        lo.extend(property.input.lo.iter().map(|v| *v as f32));
-        width.clear();
-        width.extend(property.input.lo.iter().zip(&property.input.hi).map(|(l, h)| (h - l) as f32));
-        let sampler = Sampler { lo, width };
-        let chunks = m.div_ceil(CHUNK);
-        let chunk = |c: usize, inputs: &mut Vec<f32>, ws: &mut Workspace| {
-            let rows = CHUNK.min(m - c * CHUNK);
-            sampler.count(net, property, chunk_seed(base, c as u64), rows, inputs, ws)
-        };
-        if m < PARALLEL_FROM {
-            (0..chunks).map(|c| chunk(c, inputs, workspace)).sum()
-        } else {
-            (0..chunks)
-                .into_par_iter()
-                .map_init(|| (Vec::new(), Workspace::default()), |(i, ws), c| chunk(c, i, ws))
-                .sum()
+    pub fn inputs(&self) -> usize {
+        self.inputs
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.outputs
+    }
+
+    /// m: samples per active (state, property) pair.
+    pub fn samples(&self) -> usize {
+        self.sampler.samples
+    }
+
+    /// Errors unless `property` fits this estimator: its box has `inputs` dimensions with
+    /// bounds inside the f32 range, its unsafe region constrains `outputs` outputs. Call it
+    /// once when a property is created or loaded; [`BatchEstimator::penalties`] then only
+    /// re-checks the two dimensions (so a property never checked is an error, never a panic).
+    pub fn check(&self, property: &Property) -> Result<(), SpecError> {
+        check_property(property, self.inputs, self.outputs)
+    }
+
+    /// For each of the `n = states.len() / inputs` states (row-major): the mean sampled
+    /// violation over the properties whose box contains it (0 when none) to `violation[i]`,
+    /// and the number of those properties to `active[i]`.
+    ///
+    /// `properties` is the current list (`&[Property]`, `&[&Property]`, …): it may change
+    /// from call to call, as an online-property store adds and evicts. All samples of all
+    /// active pairs of the call go through one chunked batched forward pass (module docs).
+    ///
+    /// Errors if the network or a property does not fit the estimator, a state value is not
+    /// finite, `violation`/`active` do not hold `n` values, or the network's output is not
+    /// finite at some sample. On error `violation` and `active` are left unspecified.
+    pub fn penalties<P: Borrow<Property> + Sync>(
+        &mut self,
+        net: &Network,
+        states: &[f32],
+        properties: &[P],
+        violation: &mut [f32],
+        active: &mut [u32],
+    ) -> Result<(), SpecError> {
+        let (inputs, outputs) = (self.inputs, self.outputs);
+        if net.inputs() != inputs || net.outputs() != outputs {
+            return Err(SpecError::Argument(format!(
+                "the network has {} inputs and {} outputs but the estimator was prepared for {} \
+                 and {}",
+                net.inputs(),
+                net.outputs(),
+                inputs,
+                outputs
+            )));
+        }
+        if !states.len().is_multiple_of(inputs) {
+            return Err(SpecError::Argument(format!(
+                "the states hold {} values, not a multiple of the network's {inputs} inputs",
+                states.len()
+            )));
+        }
+        let n = states.len() / inputs;
+        if violation.len() != n || active.len() != n {
+            return Err(SpecError::Argument(format!(
+                "{n} states but room for {} violations and {} active counts",
+                violation.len(),
+                active.len()
+            )));
+        }
+        if let Some(i) = states.iter().position(|v| !v.is_finite()) {
+            return Err(SpecError::Argument(format!(
+                "state {} value {} is {}, expected a finite number",
+                i / inputs,
+                i % inputs,
+                states[i]
+            )));
+        }
+        for p in properties {
+            p.borrow().check_dims(inputs, outputs)?;
+        }
+
+        let pairs = &mut self.sampler.pairs;
+        pairs.clear();
+        for (state, s) in states.chunks_exact(inputs).enumerate() {
+            for (property, p) in properties.iter().enumerate() {
+                if p.borrow().input.contains(s) {
+                    pairs.push(Pair { state, property });
+                }
+            }
+        }
+        self.sampler.run(net, properties)?;
+
+        violation.fill(0.0);
+        active.fill(0);
+        let m = self.sampler.samples as f64;
+        let pairs = &self.sampler.pairs;
+        let counts = &self.sampler.counts;
+        let mut j = 0;
+        while j < pairs.len() {
+            let state = pairs[j].state;
+            let end = j + pairs[j..].iter().take_while(|p| p.state == state).count();
+            let unsafe_samples: u64 = counts[j..end].iter().sum();
+            let k = end - j;
+            violation[state] = (unsafe_samples as f64 / (m * k as f64)) as f32;
+            active[state] = u32::try_from(k).unwrap_or(u32::MAX);
+            j = end;
+        }
+        Ok(())
+    }
+}
+
+impl std::fmt::Debug for BatchEstimator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BatchEstimator")
+            .field("inputs", &self.inputs)
+            .field("outputs", &self.outputs)
+            .field("samples", &self.sampler.samples)
+            .finish_non_exhaustive()
+    }
+}
+
+impl std::fmt::Debug for ViolationEstimator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ViolationEstimator")
+            .field("samples", &self.sampler.samples)
+            .finish_non_exhaustive()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{BoxRegion, Conjunction, Halfspace, OutputRegion};
+
+    #[test]
+    fn wide_networks_get_shorter_chunks() {
+        assert_eq!(chunk_rows(13, 6), CHUNK);
+        assert_eq!(chunk_rows(64, 64), CHUNK);
+        assert_eq!(chunk_rows(4096, 6), 32);
+        assert_eq!(chunk_rows(1 << 20, 2), 1);
+    }
+
+    /// The sparse regions give `OutputRegion::contains`'s verdict on every output, ties,
+    /// zeros and extreme magnitudes included.
+    #[test]
+    fn sparse_regions_agree_with_contains() {
+        let custom = OutputRegion::new(
+            3,
+            vec![
+                Conjunction {
+                    rows: vec![
+                        Halfspace { coeffs: vec![0.5, 0.0, -2.0], rhs: 0.25 },
+                        Halfspace { coeffs: vec![0.0, 0.0, 0.0], rhs: 0.0 },
+                    ],
+                },
+                Conjunction { rows: vec![Halfspace { coeffs: vec![0.0, 1.0, 0.0], rhs: -1.0 }] },
+            ],
+        )
+        .unwrap();
+        let regions = [
+            OutputRegion::argmax_is(3, 1).unwrap(),
+            OutputRegion::argmax_in(3, &[0, 2]).unwrap(),
+            OutputRegion::near(&[0.5, -0.5, 0.0], 0.25).unwrap(),
+            custom,
+        ];
+        let unit = BoxRegion::new(vec![0.0], vec![1.0]).unwrap();
+        let props: Vec<Property> =
+            regions.iter().map(|r| Property::new("p", unit.clone(), r.clone())).collect();
+        let pairs: Vec<Pair> =
+            (0..props.len()).map(|property| Pair { state: 0, property }).collect();
+        let mut sparse = Regions::default();
+        sparse.prepare(&props, &pairs);
+
+        let values = [0.0f32, -0.0, 0.25, 0.5, -0.5, 1.0, -1.0, 1e-40, 3e38, -3e38, 0.125];
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
+        for i in 0..40_000 {
+            // Half from a set rich in ties and extremes, half random finite f32 bit patterns.
+            let y: Vec<f32> = (0..3)
+                .map(|_| loop {
+                    let r = rng.next_u64();
+                    let v = if i % 2 == 0 {
+                        values[(r % values.len() as u64) as usize]
+                    } else {
+                        f32::from_bits(r as u32)
+                    };
+                    if v.is_finite() {
+                        break v;
+                    }
+                })
+                .collect();
+            for (k, p) in props.iter().enumerate() {
+                assert_eq!(sparse.contains(k, &y), p.unsafe_region.contains(&y), "{k} {y:?}");
+            }
         }
     }
 }

@@ -17,7 +17,7 @@ pub mod stats;
 pub mod toml_format;
 pub mod vnnlib;
 
-pub use estimator::{Estimate, PropertyEstimate, ViolationEstimator};
+pub use estimator::{BatchEstimator, Estimate, PropertyEstimate, ViolationEstimator};
 pub use property::{BoxRegion, Conjunction, Halfspace, OutputRegion, Property};
 
 use std::path::{Path, PathBuf};
