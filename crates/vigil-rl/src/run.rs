@@ -108,6 +108,15 @@ pub fn make_task(config: &Config) -> Result<NavEnv, RlError> {
     Ok(NavEnv::new(task)?)
 }
 
+/// The names of a task's observation values and actions, saved with the policy.
+fn names(task: &NavEnv) -> vigil_nn::Metadata {
+    vigil_nn::Metadata {
+        input_names: task.observation_names(),
+        output_names: task.action_names(),
+        description: String::new(),
+    }
+}
+
 const CHECKPOINT: &str = "checkpoints/last.safetensors";
 
 /// How a run starts.
@@ -127,7 +136,8 @@ pub fn train(
     observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Summary, RlError> {
     let task = make_task(config)?;
-    train_env(config, vec![task; config.envs], dir, Start::New, observer)
+    let names = names(&task);
+    train_env(config, vec![task; config.envs], dir, Start::New, names, observer)
 }
 
 /// Continues the run in `dir` from its last checkpoint.
@@ -153,16 +163,18 @@ pub fn resume(dir: &Path, observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>
         Start::Over
     };
     let task = make_task(&config)?;
-    train_env(&config, vec![task; config.envs], dir, start, observer)
+    let names = names(&task);
+    train_env(&config, vec![task; config.envs], dir, start, names, observer)
 }
 
 /// Trains on any environments (all with the same spaces) — the entry point for tasks from
-/// elsewhere.
+/// elsewhere. `names` (input and output names, possibly empty) are saved with the policy.
 pub fn train_env<E: Env + Clone>(
     config: &Config,
     envs: Vec<E>,
     dir: &Path,
     start: Start,
+    names: vigil_nn::Metadata,
     observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Summary, RlError> {
     let started = Instant::now();
@@ -289,8 +301,8 @@ pub fn train_env<E: Env + Clone>(
         }
     }
 
-    let policy = finite(learner.policy())?;
-    let mut policy = policy;
+    let mut policy = finite(learner.policy())?;
+    policy.metadata = names;
     policy.metadata.description = format!(
         "{} on {} (seed {}, {} environment steps), trained by vigil {}",
         config.name(),

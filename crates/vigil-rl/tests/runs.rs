@@ -154,7 +154,9 @@ fn the_penalty_is_the_estimators_violation_times_the_weight() {
     use vigil_rl::config::PenaltyConfig;
     use vigil_rl::penalty::Penalty;
     let env = vigil_env::make("fixed-obs-nt").unwrap();
-    let net = vigil_nn::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/nav-policy.safetensors"))).unwrap();
+    // The benchmark's random network: violations well inside (0, 1) (p_forward ≈ 0.275).
+    let data = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/nav/random-13-64-64-6.onnx");
+    let net = vigil_nn::load(Path::new(data)).unwrap();
     let props = vigil_env::Env::properties(&env).to_vec();
     let samples = 200_000;
     let pc = PenaltyConfig {
@@ -190,6 +192,26 @@ fn the_penalty_is_the_estimators_violation_times_the_weight() {
         assert!((penalty.z(0, 0.0, v[i]) - 0.5 * v[i]).abs() < 1e-7);
     }
     assert_eq!(v[2], 0.0);
+    assert!(v[0] > 0.05 && v[0] < 0.95, "a non-trivial violation: {}", v[0]);
     let cost = Penalty::new(&PenaltyConfig { kind: vigil_rl::PenaltyKind::Cost, weight: 2.0, ..pc.clone() }, props, 13, 6, 3).unwrap();
     assert_eq!(cost.z(0, 1.0, 0.7), 2.0);
+}
+
+#[test]
+fn every_shipped_configuration_is_valid() {
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs"));
+    let mut count = 0;
+    for task in std::fs::read_dir(root).unwrap() {
+        for file in std::fs::read_dir(task.unwrap().path()).unwrap() {
+            let path = file.unwrap().path();
+            let config = Config::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            let stem = path.file_stem().unwrap().to_str().unwrap().to_string();
+            let task_name = path.parent().unwrap().file_name().unwrap().to_str().unwrap();
+            assert_eq!(config.env, task_name, "{}", path.display());
+            let want = stem.replace("duel-ddqn", "DuelDDQN").replace("lppo", "LPPO").replace("ppo", "PPO").replace('-', "_");
+            assert_eq!(config.name(), want, "{}", path.display());
+            count += 1;
+        }
+    }
+    assert_eq!(count, 4 * 7, "the seven algorithms on the four training tasks");
 }

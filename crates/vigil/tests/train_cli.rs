@@ -76,3 +76,25 @@ fn bad_input_is_one_clear_line_and_writes_nothing() {
         assert_fails(&args, &vigil(&args), &needles);
     }
 }
+
+/// The README's main job checks `examples/nav-policy.*`: training is deterministic, so the
+/// command the README gives regenerates both files bit for bit (on the same machine).
+#[test]
+fn the_shipped_policy_is_what_its_training_command_produces() {
+    let out_dir = temp_path("example", "run");
+    let _ = std::fs::remove_dir_all(&out_dir);
+    let run = out_dir.display().to_string();
+    let args = ["train", "--config", "configs/fixed-obs-nt/ppo-violation.toml", "--out", &run];
+    let out = vigil(&args);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for (trained, shipped) in [("final.safetensors", "nav-policy.safetensors"), ("final.onnx", "nav-policy.onnx")] {
+        let a = std::fs::read(out_dir.join(trained)).unwrap();
+        let b = std::fs::read(common::repo().join("examples").join(shipped)).unwrap();
+        assert!(
+            a == b,
+            "examples/{shipped} is not what `vigil {}` trains; regenerate it and copy {trained}",
+            args.join(" ")
+        );
+    }
+    std::fs::remove_dir_all(&out_dir).unwrap();
+}
