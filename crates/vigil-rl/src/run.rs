@@ -16,8 +16,8 @@ use crate::logger::RunLog;
 use crate::penalty::Penalty;
 use crate::ppo::Ppo;
 use crate::RlError;
-use std::path::{Path, PathBuf};
 use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vigil_env::{Env, NavEnv, TaskConfig, VecEnv};
 use vigil_nn::Network;
@@ -141,7 +141,10 @@ pub fn train(
 }
 
 /// Continues the run in `dir` from its last checkpoint.
-pub fn resume(dir: &Path, observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>) -> Result<Summary, RlError> {
+pub fn resume(
+    dir: &Path,
+    observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
+) -> Result<Summary, RlError> {
     let config_path = dir.join("config.toml");
     if !config_path.is_file() {
         return Err(RlError::Format {
@@ -297,7 +300,10 @@ pub fn train_env<E: Env + Clone>(
             save_checkpoint(dir, &learner, &collector, &log, row, seconds, &recent)?;
         }
         if stop {
-            return Err(RlError::Interrupted { dir: dir.to_path_buf(), env_steps: collector.env_steps });
+            return Err(RlError::Interrupted {
+                dir: dir.to_path_buf(),
+                env_steps: collector.env_steps,
+            });
         }
     }
 

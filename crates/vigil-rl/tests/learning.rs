@@ -41,8 +41,7 @@ fn greedy_goals(task: &str) -> f64 {
 fn learns(config_text: &str, name: &str) {
     let config = Config::from_toml_str(config_text, name).unwrap();
     let dir = run_dir(name);
-    let summary =
-        vigil_rl::train(&config, &dir, &mut |_| ControlFlow::Continue(())).unwrap();
+    let summary = vigil_rl::train(&config, &dir, &mut |_| ControlFlow::Continue(())).unwrap();
     let net = vigil_nn::load(&dir.join("final.safetensors")).unwrap();
     let mut env = vigil_rl::run::make_task(&config).unwrap();
     let report = vigil_rl::evaluate(&mut env, &net, EPISODES, EVAL_SEED, 100).unwrap();

@@ -7,8 +7,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use vigil_rl::{Config, RlError};
 
+/// A fresh (emptied) run directory.
 fn run_dir(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("vigil-rl-runs").join(name);
+    let dir = run_dir_path(name);
     let _ = std::fs::remove_dir_all(&dir);
     dir
 }
@@ -71,7 +72,7 @@ fn ppo_violation_resumes_bit_for_bit_and_repeats_by_seed() {
     // Same seed twice (the uninterrupted run above is one of them): identical.
     let c = run_dir("ppo-violation-c");
     vigil_rl::train(&cfg, &c, &mut go).unwrap();
-    let a = c.with_file_name("ppo-violation-a");
+    let a = run_dir_path("ppo-violation-a");
     assert_eq!(progress(&a), progress(&c));
     assert_eq!(bytes(a.join("final.safetensors")), bytes(c.join("final.safetensors")));
     // Another seed: another run.
@@ -84,8 +85,27 @@ fn ppo_violation_resumes_bit_for_bit_and_repeats_by_seed() {
 #[test]
 fn lppo_and_dqn_resume_bit_for_bit() {
     resume_equals_uninterrupted(&config("lppo", "", 30_000), "lppo", 5);
-    let dqn = config("duel-ddqn", "[penalty]\nkind = \"violation\"\n[dqn]\nlearning_starts = 2000\nlog_every = 100\n", 12_000);
+    let dqn = config(
+        "duel-ddqn",
+        "[penalty]\nkind = \"violation\"\n[dqn]\nlearning_starts = 2000\nlog_every = 100\n",
+        12_000,
+    );
     resume_equals_uninterrupted(&dqn, "dqn", 20);
+    // The Gaussian policy on the continuous variant, with online properties.
+    let mut continuous = config("ppo", "[penalty]\nkind = \"violation\"\n", 30_000);
+    continuous.continuous = true;
+    resume_equals_uninterrupted(&continuous, "continuous", 5);
+    let text = std::fs::read_to_string(run_dir_path("continuous-a").join("online-properties.toml"))
+        .unwrap();
+    assert!(
+        text.contains("[[property]]"),
+        "unsafe steps of a continuous task add online properties"
+    );
+}
+
+/// The path of a run directory, left as it is.
+fn run_dir_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join("vigil-rl-runs").join(name)
 }
 
 #[test]
@@ -93,7 +113,14 @@ fn a_run_directory_holds_what_the_report_reads() {
     let cfg = config("lppo", "", 20_000);
     let dir = run_dir("files");
     vigil_rl::train(&cfg, &dir, &mut go).unwrap();
-    for f in ["config.toml", "progress.csv", "final.safetensors", "final.onnx", "eval.json", "checkpoints/last.safetensors"] {
+    for f in [
+        "config.toml",
+        "progress.csv",
+        "final.safetensors",
+        "final.onnx",
+        "eval.json",
+        "checkpoints/last.safetensors",
+    ] {
         assert!(dir.join(f).is_file(), "{f} missing");
     }
     // The saved configuration is the resolved one.
@@ -104,7 +131,13 @@ fn a_run_directory_holds_what_the_report_reads() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let tags: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let rows = progress(&dir).len();
-    for tag in ["Metrics/EpRet", "Metrics/EpCost", "Metrics/LagrangeMultiplier", "Train/KL", "TotalEnvSteps"] {
+    for tag in [
+        "Metrics/EpRet",
+        "Metrics/EpCost",
+        "Metrics/LagrangeMultiplier",
+        "Train/KL",
+        "TotalEnvSteps",
+    ] {
         let points = tags[tag].as_array().unwrap_or_else(|| panic!("no tag {tag}"));
         assert!(points.len() > rows / 2, "{tag}: {} points for {rows} rows", points.len());
     }
@@ -125,15 +158,12 @@ fn a_run_directory_holds_what_the_report_reads() {
 
 #[test]
 fn online_properties_are_created_bounded_and_saved() {
-    let cfg = config(
-        "ppo",
-        "[penalty]\nkind = \"violation\"\nonline_max = 5\n",
-        20_000,
-    );
+    let cfg = config("ppo", "[penalty]\nkind = \"violation\"\nonline_max = 5\n", 20_000);
     let dir = run_dir("online");
     vigil_rl::train(&cfg, &dir, &mut go).unwrap();
     let text = std::fs::read_to_string(dir.join("online-properties.toml")).unwrap();
-    let online = vigil_spec::toml_format::parse(&text, &dir.join("online-properties.toml")).unwrap();
+    let online =
+        vigil_spec::toml_format::parse(&text, &dir.join("online-properties.toml")).unwrap();
     assert_eq!(online.len(), 5, "the store is full and bounded");
     // Oldest evicted first: the names count up and are the last five created.
     let ids: Vec<u64> = online.iter().map(|p| p.name["online_".len()..].parse().unwrap()).collect();
@@ -193,7 +223,14 @@ fn the_penalty_is_the_estimators_violation_times_the_weight() {
     }
     assert_eq!(v[2], 0.0);
     assert!(v[0] > 0.05 && v[0] < 0.95, "a non-trivial violation: {}", v[0]);
-    let cost = Penalty::new(&PenaltyConfig { kind: vigil_rl::PenaltyKind::Cost, weight: 2.0, ..pc.clone() }, props, 13, 6, 3).unwrap();
+    let cost = Penalty::new(
+        &PenaltyConfig { kind: vigil_rl::PenaltyKind::Cost, weight: 2.0, ..pc.clone() },
+        props,
+        13,
+        6,
+        3,
+    )
+    .unwrap();
     assert_eq!(cost.z(0, 1.0, 0.7), 2.0);
 }
 
@@ -208,7 +245,11 @@ fn every_shipped_configuration_is_valid() {
             let stem = path.file_stem().unwrap().to_str().unwrap().to_string();
             let task_name = path.parent().unwrap().file_name().unwrap().to_str().unwrap();
             assert_eq!(config.env, task_name, "{}", path.display());
-            let want = stem.replace("duel-ddqn", "DuelDDQN").replace("lppo", "LPPO").replace("ppo", "PPO").replace('-', "_");
+            let want = stem
+                .replace("duel-ddqn", "DuelDDQN")
+                .replace("lppo", "LPPO")
+                .replace("ppo", "PPO")
+                .replace('-', "_");
             assert_eq!(config.name(), want, "{}", path.display());
             count += 1;
         }

@@ -20,7 +20,8 @@ fn train_then_eval_a_run_and_its_model() {
     let out_dir = temp_path("train", "run");
     let _ = std::fs::remove_dir_all(&out_dir);
     let run = out_dir.display().to_string();
-    let summary = json(&vigil(&["train", "--config", &config, "--out", &run, "--seed", "5", "--json"]));
+    let summary =
+        json(&vigil(&["train", "--config", &config, "--out", &run, "--seed", "5", "--json"]));
     assert_eq!(summary["env_steps"], 8192);
     assert!(summary["eval"]["success"]["mean"].is_number());
     let saved = std::fs::read_to_string(out_dir.join("config.toml")).unwrap();
@@ -28,7 +29,16 @@ fn train_then_eval_a_run_and_its_model() {
     let by_run = json(&vigil(&["eval", "--run", &run, "--episodes", "3", "--seed", "9", "--json"]));
     let model = out_dir.join("final.onnx").display().to_string();
     let by_model = json(&vigil(&[
-        "eval", "--model", &model, "--env", "fixed-obs-nt", "--episodes", "3", "--seed", "9", "--json",
+        "eval",
+        "--model",
+        &model,
+        "--env",
+        "fixed-obs-nt",
+        "--episodes",
+        "3",
+        "--seed",
+        "9",
+        "--json",
     ]));
     for key in ["success", "cost", "violation"] {
         assert!(by_run[key]["mean"].is_number() && by_run[key]["std"].is_number(), "{key}");
@@ -69,8 +79,29 @@ fn bad_input_is_one_clear_line_and_writes_nothing() {
         (vec!["train", "--config", &good, "--steps", "0"], vec!["--steps"]),
         (vec!["train", "--resume", "/nonexistent/run"], vec!["not a vigil run directory"]),
         (vec!["train", "--config", "/nonexistent.toml"], vec!["/nonexistent.toml"]),
-        (vec!["eval", "--model", "examples/nav-policy.onnx", "--env", "fixed-obs-nt", "--continuous"], vec!["outputs"]),
-        (vec!["eval", "--model", "examples/nav-policy.onnx", "--env", "fixed-obs-nt", "--episodes", "0"], vec!["--episodes"]),
+        (
+            vec![
+                "eval",
+                "--model",
+                "examples/nav-policy.onnx",
+                "--env",
+                "fixed-obs-nt",
+                "--continuous",
+            ],
+            vec!["outputs"],
+        ),
+        (
+            vec![
+                "eval",
+                "--model",
+                "examples/nav-policy.onnx",
+                "--env",
+                "fixed-obs-nt",
+                "--episodes",
+                "0",
+            ],
+            vec!["--episodes"],
+        ),
         (vec!["eval", "--run", "/nonexistent/run"], vec!["not a vigil run directory"]),
     ] {
         assert_fails(&args, &vigil(&args), &needles);
@@ -87,7 +118,9 @@ fn the_shipped_policy_is_what_its_training_command_produces() {
     let args = ["train", "--config", "configs/fixed-obs-nt/ppo-violation.toml", "--out", &run];
     let out = vigil(&args);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    for (trained, shipped) in [("final.safetensors", "nav-policy.safetensors"), ("final.onnx", "nav-policy.onnx")] {
+    for (trained, shipped) in
+        [("final.safetensors", "nav-policy.safetensors"), ("final.onnx", "nav-policy.onnx")]
+    {
         let a = std::fs::read(out_dir.join(trained)).unwrap();
         let b = std::fs::read(common::repo().join("examples").join(shipped)).unwrap();
         assert!(
