@@ -387,7 +387,7 @@ impl Config {
         positive("steps", self.steps as f64)?;
         in_range("envs", self.envs as f64, 1.0, 4096.0)?;
         positive("checkpoint_every", self.checkpoint_every as f64)?;
-        if self.network.hidden.is_empty() || self.network.hidden.iter().any(|h| *h == 0) {
+        if self.network.hidden.is_empty() || self.network.hidden.contains(&0) {
             return Err("`network.hidden` must list at least one non-zero layer size".into());
         }
         in_range("network.hidden", *self.network.hidden.iter().max().unwrap() as f64, 1.0, 4096.0)?;

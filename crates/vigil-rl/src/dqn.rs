@@ -10,7 +10,7 @@
 //! Q-network whose arg-max is the greedy action.
 
 use crate::checkpoint::Checkpoint;
-use crate::collect::{Collector, Episode};
+use crate::collect::{Collector, Segment};
 use crate::config::{Config, DqnConfig};
 use crate::policy::argmax;
 use crate::ppo::mlp;
@@ -34,8 +34,8 @@ pub fn fold_dueling(net: &Network) -> Network {
             weight[a * inputs + j] = (row(0)[j] as f64 + row(a + 1)[j] as f64 - mean_a) as f32;
         }
     }
-    for a in 0..n {
-        bias[a] = (head.bias[0] as f64 + head.bias[a + 1] as f64 - mean_bias) as f32;
+    for (b, a_bias) in bias.iter_mut().zip(&head.bias[1..]) {
+        *b = (head.bias[0] as f64 + *a_bias as f64 - mean_bias) as f32;
     }
     let mut folded: Vec<Dense> = layers[..layers.len() - 1].to_vec();
     folded.push(
@@ -189,11 +189,7 @@ impl Dqn {
     }
 
     /// `log_every` vectorised steps of acting, storing and learning.
-    pub fn block<E: Env>(
-        &mut self,
-        col: &mut Collector<E>,
-        seed: u64,
-    ) -> Result<(Vec<Episode>, Vec<(&'static str, f64)>), RlError> {
+    pub fn block<E: Env>(&mut self, col: &mut Collector<E>, seed: u64) -> Result<Segment, RlError> {
         let mut rng = seeded_rng(seed);
         let (n, d) = (col.len(), col.obs_dim());
         let mut actions = vec![0.0f32; n];
@@ -225,7 +221,7 @@ impl Dqn {
             }
             let due = col.env_steps >= self.config.learning_starts
                 && self.replay.len >= self.config.batch_size;
-            if due && (col.env_steps / n as u64) % self.config.train_every == 0 {
+            if due && (col.env_steps / n as u64).is_multiple_of(self.config.train_every) {
                 for _ in 0..self.config.gradient_steps {
                     let (loss, q_mean) = self.learn(&mut rng)?;
                     loss_sum += loss;
@@ -239,7 +235,7 @@ impl Dqn {
             stats.push(("Loss/Loss_q", loss_sum / loss_count as f64));
             stats.push(("Train/QMean", q_sum / loss_count as f64));
         }
-        Ok((col.take_finished(), stats))
+        Ok(Segment { episodes: col.take_finished(), stats })
     }
 
     /// One gradient step on a uniformly drawn minibatch; returns (Huber loss, mean Q).
@@ -298,7 +294,7 @@ impl Dqn {
         self.online.backward(&mut self.tape, &self.grad, &mut self.grads, None)?;
         self.opt.step(&mut self.online, &self.grads);
         self.updates += 1;
-        if self.updates % self.config.target_every == 0 {
+        if self.updates.is_multiple_of(self.config.target_every) {
             let tau = self.config.tau as f32;
             let sources: Vec<(Vec<f32>, Vec<f32>)> =
                 self.online.layers().iter().map(|l| (l.weight.clone(), l.bias.clone())).collect();

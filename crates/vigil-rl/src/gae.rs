@@ -19,11 +19,11 @@ pub fn gae(
 ) {
     let n = last_values.len();
     let steps = rewards.len() / n;
-    for i in 0..n {
+    for (i, last_value) in last_values.iter().enumerate() {
         let mut running = 0.0f64;
         for t in (0..steps).rev() {
             let k = t * n + i;
-            let next_value = if t + 1 == steps { last_values[i] } else { values[k + n] } as f64;
+            let next_value = if t + 1 == steps { *last_value } else { values[k + n] } as f64;
             let live = if dones[k] { 0.0 } else { 1.0 };
             let delta = rewards[k] as f64 + gamma * next_value * live - values[k] as f64;
             running = delta + gamma * lambda * live * running;

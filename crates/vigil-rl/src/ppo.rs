@@ -14,7 +14,7 @@
 //!   updated once per iteration from the mean cost of the episodes that finished in it.
 
 use crate::checkpoint::Checkpoint;
-use crate::collect::{Collector, Episode};
+use crate::collect::{Collector, Segment};
 use crate::config::{Algorithm, Config, PpoConfig};
 use crate::gae::gae;
 use crate::lagrange::Lagrange;
@@ -165,7 +165,7 @@ impl Ppo {
         &mut self,
         collector: &mut Collector<E>,
         seed: u64,
-    ) -> Result<(Vec<Episode>, Vec<(&'static str, f64)>), RlError> {
+    ) -> Result<Segment, RlError> {
         let mut rng = seeded_rng(seed);
         self.collect(collector, &mut rng)?;
         let episodes = collector.take_finished();
@@ -193,7 +193,7 @@ impl Ppo {
         if let Some(l) = self.lambda() {
             stats.push(("Metrics/LagrangeMultiplier", l));
         }
-        Ok((episodes, stats))
+        Ok(Segment { episodes, stats })
     }
 
     /// Acts `rollout_steps` times in every environment, recording what the update needs.

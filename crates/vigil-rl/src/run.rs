@@ -8,7 +8,7 @@
 //! uninterrupted one does.
 
 use crate::checkpoint::Checkpoint;
-use crate::collect::{Collector, Episode};
+use crate::collect::{Collector, Episode, Segment};
 use crate::config::{Algorithm, Config};
 use crate::dqn::Dqn;
 use crate::eval::{evaluate, EvalReport};
@@ -257,7 +257,7 @@ pub fn train_env<E: Env + Clone>(
         let steps_before = collector.env_steps;
         collector.penalty.reseed(row_seed(config.seed, row, 1))?;
         let seed = row_seed(config.seed, row, 0);
-        let (episodes, stats) = match &mut learner {
+        let Segment { episodes, stats } = match &mut learner {
             Learner::Ppo(p) => p.iterate(&mut collector, seed)?,
             Learner::Dqn(d) => d.block(&mut collector, seed)?,
         };

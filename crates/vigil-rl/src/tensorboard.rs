@@ -52,7 +52,7 @@ struct Value {
 /// and builds in seconds with no system dependency.
 pub fn masked_crc32c(data: &[u8]) -> u32 {
     let crc = crc32c::crc32c(data);
-    ((crc >> 15) | (crc << 17)).wrapping_add(0xa282_ead8)
+    crc.rotate_right(15).wrapping_add(0xa282_ead8)
 }
 
 /// The first record of an event file: the file version, at `wall_time` (Unix seconds).

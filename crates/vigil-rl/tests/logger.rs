@@ -216,7 +216,7 @@ fn records_match_tensorboards_own_writer() {
     let crc: u32 = 0xE306_9283;
     assert_eq!(
         tensorboard::masked_crc32c(b"123456789"),
-        ((crc >> 15) | (crc << 17)).wrapping_add(0xa282_ead8)
+        crc.rotate_right(15).wrapping_add(0xa282_ead8)
     );
     assert_eq!(tensorboard::masked_crc32c(b"123456789"), 0xc78a_b0e5);
 
