@@ -15,9 +15,11 @@
 //! is the progress toward the goal minus β.
 
 pub mod config;
+pub mod encoding;
 pub mod geometry;
 
 pub use config::{builtin_names, ActionKind, RobotLimits, RobotProfile, TaskConfig};
+pub use encoding::{ActionMap, LaserScan, ObservationEncoder};
 pub use geometry::Obstacles;
 
 use crate::env::{Action, Env, Info, Pose, Step};
@@ -42,15 +44,13 @@ pub struct NavEnv {
     dt: f64,
     hw: f64,
     hh: f64,
-    /// The goal distance observed is `distance / goal_scale`, clipped to 1.
-    goal_scale: f64,
+    /// Ranges, pose and goal → observation (shared with the ROS node).
+    encoder: ObservationEncoder,
     max_range: f64,
-    inv_range: f64,
-    ray_angles: Vec<f64>,
     ray_cos: Vec<f64>,
     ray_sin: Vec<f64>,
-    /// (v, ω) of each discrete action, resolved against the robot limits.
-    table: Vec<(f64, f64)>,
+    /// Action → (v, ω), resolved against the robot limits (shared with the ROS node).
+    actions: ActionMap,
     continuous: bool,
     /// Boxes and static cylinders.
     statics: Obstacles,
@@ -113,10 +113,8 @@ impl NavEnv {
         let limits = cfg.robot_limits();
         let (hw, hh) = (cfg.arena.width / 2.0, cfg.arena.height / 2.0);
         let n = cfg.lidar.rays;
-        let fov = cfg.lidar.fov_deg.to_radians();
-        let ray_angles: Vec<f64> = (0..n)
-            .map(|k| if n == 1 { 0.0 } else { fov / 2.0 - fov * k as f64 / (n - 1) as f64 })
-            .collect();
+        let encoder = ObservationEncoder::new(&cfg);
+        let ray_angles = encoder.ray_angles();
         let mut statics = Obstacles::default();
         for b in &cfg.arena.boxes {
             let (hx, hy) = (b.size[0] / 2.0, b.size[1] / 2.0);
@@ -171,12 +169,8 @@ impl NavEnv {
         };
 
         let continuous = cfg.actions.kind == ActionKind::Continuous;
-        let table: Vec<(f64, f64)> = cfg
-            .actions
-            .table
-            .iter()
-            .map(|[v, w]| (v.resolve(limits.max_linear_speed), w.resolve(limits.max_angular_speed)))
-            .collect();
+        let actions = ActionMap::new(&cfg);
+        let table = actions.table();
         let mut lo = vec![0.0f32; n + 2];
         lo[n + 1] = -1.0;
         let obs_space = Space::Box { lo, hi: vec![1.0; n + 2] };
@@ -192,13 +186,11 @@ impl NavEnv {
             dt: cfg.robot.dt,
             hw,
             hh,
-            goal_scale: cfg.observation.goal_distance_scale,
             max_range: cfg.lidar.max_range,
-            inv_range: 1.0 / cfg.lidar.max_range,
             ray_cos: ray_angles.iter().map(|a| a.cos()).collect(),
             ray_sin: ray_angles.iter().map(|a| a.sin()).collect(),
-            ray_angles,
-            table,
+            encoder,
+            actions,
             continuous,
             statics,
             world,
@@ -251,44 +243,40 @@ impl NavEnv {
 
     /// Ray angles relative to the robot's yaw, ray 0 first (radians).
     pub fn ray_angles(&self) -> &[f64] {
-        &self.ray_angles
+        self.encoder.ray_angles()
     }
 
     /// Number of lidar rays (the observation has two more values).
     pub fn rays(&self) -> usize {
-        self.ray_angles.len()
+        self.encoder.rays()
     }
 
-    /// The (v m/s, ω rad/s) that `action` commands. Discrete actions take their row of
-    /// [`NavEnv::action_table`]; continuous values are clamped to [−1, 1] and mapped to
-    /// [0, v_max] × [−ω_max, ω_max].
+    /// The observation encoding: the same functions encode a real robot's scan and odometry.
+    pub fn encoder(&self) -> &ObservationEncoder {
+        &self.encoder
+    }
+
+    /// The action decoding: the same function turns a real robot's actions into (v, ω).
+    pub fn action_map(&self) -> &ActionMap {
+        &self.actions
+    }
+
+    /// The (v m/s, ω rad/s) that `action` commands ([`ActionMap::velocities`]). Discrete
+    /// actions take their row of [`NavEnv::action_table`]; continuous values are clamped to
+    /// [−1, 1] and mapped to [0, v_max] × [−ω_max, ω_max].
     ///
     /// # Errors
     /// [`EnvError::InvalidAction`] for an action outside the action space
     /// ([`Space::check_action`]), e.g. a NaN or infinite continuous value.
     #[inline]
     pub fn velocities(&self, action: Action<'_>) -> Result<(f64, f64), EnvError> {
-        self.action_space.check_action(action)?;
-        Ok(match action {
-            Action::Discrete(a) => self.table[a],
-            Action::Continuous(a) => {
-                let unit = |x: f32| x.clamp(-1.0, 1.0) as f64;
-                (
-                    0.5 * (unit(a[0]) + 1.0) * self.limits.max_linear_speed,
-                    unit(a[1]) * self.limits.max_angular_speed,
-                )
-            }
-        })
+        self.actions.velocities(action)
     }
 
     /// (v m/s, ω rad/s) of each discrete action, after resolving `"max"` and clamping to the
     /// robot limits (empty for a continuous task).
     pub fn action_table(&self) -> &[(f64, f64)] {
-        if self.continuous {
-            &[]
-        } else {
-            &self.table
-        }
+        self.actions.table()
     }
 
     /// Names of the observation values: `lidar_0 … lidar_{n−1}, goal_distance, goal_heading`.
@@ -304,7 +292,7 @@ impl NavEnv {
         if self.continuous {
             vec!["linear".into(), "angular".into()]
         } else if self.cfg.actions.names.is_empty() {
-            (0..self.table.len()).map(|a| format!("action_{a}")).collect()
+            (0..self.actions.table().len()).map(|a| format!("action_{a}")).collect()
         } else {
             self.cfg.actions.names.clone()
         }
@@ -364,7 +352,8 @@ impl NavEnv {
             pose: self.pose,
             robot_radius: self.limits.radius,
             rays: self
-                .ray_angles
+                .encoder
+                .ray_angles()
                 .iter()
                 .zip(&self.ranges)
                 .map(|(a, r)| (wrap_angle(self.pose.theta + a), r.min(self.max_range)))
@@ -448,12 +437,8 @@ impl NavEnv {
             t = geometry::ray_boxes(px, py, inv_dir(dx), inv_dir(dy), &self.world, t);
             t = geometry::ray_cylinders(px, py, dx, dy, &self.world, t);
             self.ranges[k] = t;
-            self.obs[k] = (t.min(self.max_range) * self.inv_range) as f32;
         }
-        let (gx, gy) = (self.goal[0] - px, self.goal[1] - py);
-        let d = (gx * gx + gy * gy).sqrt();
-        self.obs[n] = (d / self.goal_scale).min(1.0) as f32;
-        self.obs[n + 1] = (wrap_angle(gy.atan2(gx) - theta) / PI) as f32;
+        self.encoder.encode(&self.ranges, self.pose, self.goal, &mut self.obs);
     }
 
     fn info(&self, goal_reached: bool, collision: bool, wall_contact: bool) -> Info {
