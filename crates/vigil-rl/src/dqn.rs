@@ -171,11 +171,6 @@ impl Dqn {
         })
     }
 
-    /// Environment steps per logged row.
-    pub fn steps_per_block(&self, envs: usize) -> u64 {
-        self.config.log_every * envs as u64
-    }
-
     /// The greedy Q-network to save, verify and deploy.
     pub fn policy_network(&self) -> Network {
         self.greedy.clone()

@@ -146,11 +146,6 @@ impl Ppo {
         })
     }
 
-    /// Environment steps per iteration.
-    pub fn steps_per_iteration(&self, envs: usize) -> u64 {
-        (self.config.rollout_steps * envs) as u64
-    }
-
     /// The policy to save, verify and deploy: the actor, normalisation included.
     pub fn policy_network(&self) -> Network {
         self.actor.clone()
@@ -182,12 +177,7 @@ impl Ppo {
         self.update(&mut rng, &mut stats)?;
         if let Some(rms) = &mut self.obs_rms {
             rms.update(&self.rollout.obs);
-            let norm = Some(rms.normalization());
-            self.actor.set_normalization(norm.clone())?;
-            self.critic.set_normalization(norm.clone())?;
-            if let Some(c) = &mut self.cost_critic {
-                c.set_normalization(norm)?;
-            }
+            self.apply_normalization()?;
         }
         self.iteration += 1;
         if let Some(l) = self.lambda() {
@@ -539,14 +529,21 @@ impl Ppo {
             }
             rms.mean = mean;
             rms.var = var;
+            // The networks normalise from the first update on.
             if self.iteration > 0 {
-                let norm = Some(rms.normalization());
-                self.actor.set_normalization(norm.clone())?;
-                self.critic.set_normalization(norm.clone())?;
-                if let Some(c) = &mut self.cost_critic {
-                    c.set_normalization(norm)?;
-                }
+                self.apply_normalization()?;
             }
+        }
+        Ok(())
+    }
+
+    /// The running observation statistics become the networks' input normalisation.
+    fn apply_normalization(&mut self) -> Result<(), RlError> {
+        let norm = self.obs_rms.as_ref().map(RunningMeanStd::normalization);
+        self.actor.set_normalization(norm.clone())?;
+        self.critic.set_normalization(norm.clone())?;
+        if let Some(c) = &mut self.cost_critic {
+            c.set_normalization(norm)?;
         }
         Ok(())
     }
