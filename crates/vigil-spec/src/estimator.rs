@@ -10,7 +10,7 @@
 //! - [`ViolationEstimator`]: one state (or none: every property's whole box), with per-property
 //!   counts and Clopper–Pearson intervals — what `vigil estimate` and `vigil check` print.
 //! - [`BatchEstimator`]: a batch of states — one call per vectorised environment step, the
-//!   learners' penalty. Prepared once for the network's shape; allocation-free after warm-up.
+//!   learners' penalty. Prepared once for the network's shape; its buffers are reused.
 //!
 //! **How samples are packed.** A call lists its active (state, property) pairs — for one
 //! state, its active properties — and gives pair `j` the rows `j·m .. (j+1)·m` of one sample
@@ -503,8 +503,9 @@ fn check_property(property: &Property, inputs: usize, outputs: usize) -> Result<
 // One state.
 
 /// Reusable estimator for one state at a time: owns its sample buffers, network workspace and
-/// random stream, so that [`ViolationEstimator::penalty`] allocates nothing after the first
-/// call. Every call draws one value of the stream, so [`ViolationEstimator::estimate`] and
+/// random stream, so that [`ViolationEstimator::penalty`] allocates no buffer after the first
+/// call (`gemm` still allocates and frees small packing buffers inside each product of a
+/// policy-sized layer). Every call draws one value of the stream, so [`ViolationEstimator::estimate`] and
 /// [`ViolationEstimator::penalty`] give the same violation from the same stream position.
 pub struct ViolationEstimator {
     sampler: Sampler,
@@ -615,9 +616,10 @@ impl ViolationEstimator {
 // A batch of states.
 
 /// Algorithm 1 for a batch of states: prepared once for a network shape (dimension checks,
-/// buffers), then one [`BatchEstimator::penalties`] call per vectorised step. Allocation-free
-/// after the first call (and after any call with more active pairs or rayon threads than
-/// before).
+/// buffers), then one [`BatchEstimator::penalties`] call per vectorised step. Its buffers are
+/// allocated once: a call allocates only when it has more active pairs or rayon threads than
+/// every call before (and `gemm` allocates and frees small packing buffers inside each
+/// product of a policy-sized layer, which `vigil-nn` does not control).
 ///
 /// ```
 /// use vigil_nn::{Activation, Init, Network};

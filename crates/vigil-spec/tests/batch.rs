@@ -2,8 +2,34 @@
 //! one-state estimator, and its contract: only boxes containing a state count, pooling,
 //! determinism whatever the thread count, and errors instead of silent answers.
 
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use vigil_nn::{Activation, Dense, Network};
 use vigil_spec::{BatchEstimator, BoxRegion, OutputRegion, Property, ViolationEstimator};
+
+/// Counts the allocations of each thread (tests run on several threads at once).
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.with(|a| a.set(a.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static COUNTING: Counting = Counting;
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(|a| a.get())
+}
 
 fn linear(inputs: usize, weight: Vec<f32>, bias: Vec<f32>) -> Dense {
     let outputs = bias.len();
@@ -275,4 +301,25 @@ fn bad_arguments_are_errors_not_panics() {
     );
     assert!(est.check(&wrong).unwrap_err().to_string().contains("3 inputs but the network has 2"));
     assert!(est.penalties(&net, &[0.5; 4], &[wrong], &mut v, &mut a).is_err());
+}
+
+/// The estimator's own buffers are reused. (On this one-layer 2 × 2 network `gemm` takes its
+/// small-matrix path, which allocates nothing; its blocked path, used by policy-sized layers,
+/// allocates and frees two small packing buffers per product inside `gemm` itself.)
+#[test]
+fn penalties_allocate_nothing_after_the_first_call() {
+    let net = half_plane_net();
+    let (props, _) = three_properties();
+    let (states, _) = states();
+    // 13 pairs × 1,000 samples: several chunks, on the calling thread.
+    let mut est = BatchEstimator::new(2, 2, 1000, 4).unwrap();
+    let (mut v, mut a) = (vec![0.0f32; 6], vec![0u32; 6]);
+    est.penalties(&net, &states, &props, &mut v, &mut a).unwrap();
+    let before = allocations();
+    for _ in 0..10 {
+        est.penalties(&net, &states, &props, &mut v, &mut a).unwrap();
+        // Fewer states and properties than before: still nothing to allocate.
+        est.penalties(&net, &states[..4], &props[1..], &mut v[..2], &mut a[..2]).unwrap();
+    }
+    assert_eq!(allocations() - before, 0);
 }
