@@ -37,6 +37,9 @@ struct Rollout {
     rewards: Vec<f32>,
     costs: Vec<f32>,
     dones: Vec<bool>,
+    /// V and V_c of the observations after the last step.
+    last_values: Vec<f32>,
+    last_cost_values: Vec<f32>,
     advantages: Vec<f32>,
     returns: Vec<f32>,
     cost_advantages: Vec<f32>,
@@ -173,7 +176,7 @@ impl Ppo {
                 return Err(RlError::Diverged(format!("the Lagrange multiplier became {lambda}")));
             }
         }
-        self.advantages(collector.len());
+        self.advantages();
         self.update(&mut rng, &mut stats)?;
         if let Some(rms) = &mut self.obs_rms {
             rms.update(&self.rollout.obs);
@@ -257,49 +260,39 @@ impl Ppo {
                 r.dones.push(col.terminated[i] || col.truncated[i]);
             }
         }
-        // Values after the last step, parked in the return buffers until `advantages`.
+        // Values after the last step, to bootstrap the rollout's end.
         let obs = col.observations();
-        r.returns.clear();
-        r.returns.extend_from_slice(critic.forward_batch(obs, n, ws)?);
+        r.last_values.clear();
+        r.last_values.extend_from_slice(critic.forward_batch(obs, n, ws)?);
         if let Some(cc) = cost_critic.as_ref() {
-            r.cost_returns.clear();
-            r.cost_returns.extend_from_slice(cc.forward_batch(obs, n, ws)?);
+            r.last_cost_values.clear();
+            r.last_cost_values.extend_from_slice(cc.forward_batch(obs, n, ws)?);
         }
         Ok(())
     }
 
     /// GAE for rewards (and costs), then LPPO's combination (A_r − λ·A_c)/(1 + λ).
-    fn advantages(&mut self, n: usize) {
+    fn advantages(&mut self) {
         let (g, l) = (self.config.gamma, self.config.gae_lambda);
         let r = &mut self.rollout;
         let len = r.rewards.len();
-        let last_values = std::mem::take(&mut r.returns);
         r.advantages.resize(len, 0.0);
         r.returns.resize(len, 0.0);
         gae(
             &r.rewards,
             &r.values,
             &r.dones,
-            &last_values[..n],
+            &r.last_values,
             g,
             l,
             &mut r.advantages,
             &mut r.returns,
         );
         if let Some(lagrange) = &self.lagrange {
-            let last_costs = std::mem::take(&mut r.cost_returns);
             r.cost_advantages.resize(len, 0.0);
             r.cost_returns.resize(len, 0.0);
-            gae(
-                &r.costs,
-                &r.cost_values,
-                &r.dones,
-                &last_costs[..n],
-                g,
-                l,
-                &mut r.cost_advantages,
-                &mut r.cost_returns,
-            );
+            let (adv, ret) = (&mut r.cost_advantages, &mut r.cost_returns);
+            gae(&r.costs, &r.cost_values, &r.dones, &r.last_cost_values, g, l, adv, ret);
             let lambda = lagrange.lambda() as f32;
             for (a, c) in r.advantages.iter_mut().zip(&r.cost_advantages) {
                 *a = (*a - lambda * c) / (1.0 + lambda);
