@@ -3,13 +3,18 @@
 //! and violation per episode (Σₜ vₜ, Algorithm 1 at every step over the task's hard-coded
 //! properties), and the fraction of steps spent inside each property's box.
 //!
+//! With the shield ([`evaluate_with_shield`]), every action passes through
+//! [`Shield::decide`] over the task's hard-coded properties, and the report counts the
+//! interventions.
+//!
 //! Episode k of an evaluation seeded with S is reset with `vigil_env::evaluation_seed(S, k)`,
 //! so evaluations under different seeds share no episode.
 
 use crate::policy::NetworkPolicy;
+use crate::shield::Shield;
 use crate::RlError;
 use vigil_env::policy::Policy;
-use vigil_env::Env;
+use vigil_env::{Action, Env, Space};
 use vigil_nn::Network;
 use vigil_spec::BatchEstimator;
 
@@ -51,6 +56,28 @@ pub struct EvalReport {
     pub ret: MeanStd,
     pub length: MeanStd,
     pub inside: Vec<PropertyTime>,
+    /// With the shield: what it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shield: Option<ShieldReport>,
+}
+
+/// What the shield did over an evaluation.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ShieldReport {
+    /// Steps where the shield replaced the policy's action.
+    pub interventions: u64,
+    /// Interventions per episode.
+    pub per_episode: MeanStd,
+    /// Steps where every action was forbidden (the policy's action was kept).
+    pub unresolved: u64,
+    /// Per property: steps where it forbade the policy's action.
+    pub forbade: Vec<PropertyCount>,
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct PropertyCount {
+    pub property: String,
+    pub steps: u64,
 }
 
 /// Runs `episodes` episodes of `env` with `net`'s greedy action.
@@ -61,6 +88,19 @@ pub fn evaluate<E: Env + ?Sized>(
     seed: u64,
     samples: usize,
 ) -> Result<EvalReport, RlError> {
+    evaluate_with_shield(env, net, episodes, seed, samples, false)
+}
+
+/// [`evaluate`], with every action passed through the property shield when `shield` is set
+/// (discrete tasks only).
+pub fn evaluate_with_shield<E: Env + ?Sized>(
+    env: &mut E,
+    net: &Network,
+    episodes: usize,
+    seed: u64,
+    samples: usize,
+    shield: bool,
+) -> Result<EvalReport, RlError> {
     let mut policy = NetworkPolicy::new(net.clone(), env.observation_space(), env.action_space())
         .map_err(|message| RlError::Config { origin: "model".into(), message })?;
     let properties = env.properties().to_vec();
@@ -68,6 +108,20 @@ pub fn evaluate<E: Env + ?Sized>(
     for p in &properties {
         estimator.check(p)?;
     }
+    let mut shield = match (shield, env.action_space()) {
+        (false, _) => None,
+        (true, Space::Discrete { n }) => Some(Shield::new(properties.clone(), *n)?),
+        (true, space) => {
+            return Err(RlError::Config {
+                origin: "shield".into(),
+                message: format!(
+                    "the shield needs a discrete action space, not {}",
+                    space.describe()
+                ),
+            })
+        }
+    };
+    let mut interventions = Vec::new();
     let (mut v, mut active) = ([0.0f32], [0u32]);
     let mut inside = vec![0u64; properties.len()];
     let mut steps = 0u64;
@@ -76,6 +130,7 @@ pub fn evaluate<E: Env + ?Sized>(
     for k in 0..episodes {
         let mut obs = env.reset(vigil_env::evaluation_seed(seed, k as u64)).to_vec();
         let (mut c, mut viol, mut r, mut len) = (0.0, 0.0, 0.0, 0.0);
+        let before = shield.as_ref().map_or(0, |s| s.stats().interventions);
         loop {
             estimator.penalties(net, &obs, &properties, &mut v, &mut active)?;
             viol += v[0] as f64;
@@ -83,7 +138,10 @@ pub fn evaluate<E: Env + ?Sized>(
                 *count += p.input.contains(&obs) as u64;
             }
             steps += 1;
-            let action = policy.act(&obs);
+            let action = match shield.as_mut() {
+                None => policy.act(&obs),
+                Some(s) => Action::Discrete(s.decide(&obs, policy.outputs(&obs)).action),
+            };
             let step = env.step(action)?;
             c += step.cost as f64;
             r += step.reward as f64;
@@ -93,6 +151,9 @@ pub fn evaluate<E: Env + ?Sized>(
                 success.push(step.info.goals as f64);
                 break;
             }
+        }
+        if let Some(s) = &shield {
+            interventions.push((s.stats().interventions - before) as f64);
         }
         cost.push(c);
         violation.push(viol);
@@ -116,5 +177,19 @@ pub fn evaluate<E: Env + ?Sized>(
                 fraction: *n as f64 / steps.max(1) as f64,
             })
             .collect(),
+        shield: shield.map(|s| {
+            let st = s.stats();
+            ShieldReport {
+                interventions: st.interventions,
+                per_episode: MeanStd::of(&interventions),
+                unresolved: st.unresolved,
+                forbade: s
+                    .properties()
+                    .iter()
+                    .zip(&st.forbade)
+                    .map(|(p, n)| PropertyCount { property: p.name.clone(), steps: *n })
+                    .collect(),
+            }
+        }),
     })
 }

@@ -19,12 +19,14 @@ pub mod penalty;
 pub mod policy;
 pub mod ppo;
 pub mod run;
+pub mod shield;
 pub mod tensorboard;
 
 pub use config::{Algorithm, Config, PenaltyKind};
-pub use eval::{evaluate, EvalReport};
+pub use eval::{evaluate, evaluate_with_shield, EvalReport};
 pub use policy::NetworkPolicy;
 pub use run::{resume, train, train_env, Progress, Start, Summary};
+pub use shield::Shield;
 
 /// A generator for one segment of a run (seeds come from [`vigil_env::episode_seed`]-style
 /// mixing in the callers, so neighbouring segments get unrelated streams).

@@ -240,10 +240,10 @@ mod tests {
                     checked += 1;
                     assert!(allowed(d.action), "a forbidden action passed: {d:?} {out:?}");
                     assert!(!d.unresolved);
-                    let best = (0..actions).filter(|&a| allowed(a)).map(|a| out[a]).fold(
-                        f32::NEG_INFINITY,
-                        f32::max,
-                    );
+                    let best = (0..actions)
+                        .filter(|&a| allowed(a))
+                        .map(|a| out[a])
+                        .fold(f32::NEG_INFINITY, f32::max);
                     assert_eq!(out[d.action], best, "not the best allowed action");
                     if allowed(d.proposed) {
                         assert_eq!(d.action, d.proposed);
@@ -256,7 +256,10 @@ mod tests {
             }
             assert_eq!(shield.stats().steps, 50);
         }
-        assert!(checked > 5000 && intervened > 500 && unresolved > 10, "{checked} {intervened} {unresolved}");
+        assert!(
+            checked > 5000 && intervened > 500 && unresolved > 10,
+            "{checked} {intervened} {unresolved}"
+        );
     }
 
     #[test]
@@ -281,7 +284,10 @@ mod tests {
         let d = shield.decide(&obs, &[0.0, 1.0, 2.5, 0.5, 3.0, 2.0]);
         assert_eq!((d.action, d.proposed), (2, 4));
         let s = shield.stats();
-        assert_eq!((s.steps, s.interventions, s.active.clone(), s.forbade.clone()), (2, 2, vec![2, 1, 1], vec![1, 1, 0]));
+        assert_eq!(
+            (s.steps, s.interventions, s.active.clone(), s.forbade.clone()),
+            (2, 2, vec![2, 1, 1], vec![1, 1, 0])
+        );
     }
 
     #[test]

@@ -14,7 +14,8 @@ use std::time::Instant;
 use vigil_env::nav::{builtin_names, ActionKind, TaskConfig};
 use vigil_env::policy::{GreedyPolicy, Policy, RandomPolicy};
 use vigil_env::{evaluation_seed, Action, Env, NavEnv, Pose, Space};
-use vigil_nn::{Network, Workspace};
+use vigil_nn::Network;
+use vigil_rl::NetworkPolicy;
 
 #[derive(clap::Args)]
 pub struct EnvsArgs {
@@ -111,9 +112,10 @@ fn load_task(name: &str, continuous: bool) -> Result<NavEnv> {
     Ok(NavEnv::new(cfg)?)
 }
 
-/// A network, a seeded random policy or the scripted one.
+/// A network (the policy `vigil eval` and the ROS node use), a seeded random policy or the
+/// scripted one.
 enum Driver {
-    Net { net: Network, ws: Workspace, discrete: bool, buf: [f32; 2] },
+    Net(NetworkPolicy),
     Random(RandomPolicy),
     Greedy(GreedyPolicy),
 }
@@ -121,12 +123,10 @@ enum Driver {
 impl Driver {
     fn new(env: &NavEnv, model: Option<&Network>, kind: PolicyKind, seed: u64) -> Driver {
         match (model, kind) {
-            (Some(net), _) => Driver::Net {
-                net: net.clone(),
-                ws: Workspace::default(),
-                discrete: env.action_space().is_discrete(),
-                buf: [0.0; 2],
-            },
+            (Some(net), _) => Driver::Net(
+                NetworkPolicy::new(net.clone(), env.observation_space(), env.action_space())
+                    .expect("load_model checked the model against the task"),
+            ),
             // A seed stream apart from the environment's.
             (None, PolicyKind::Random) => {
                 Driver::Random(RandomPolicy::new(env.action_space(), seed ^ 0x5EED_F00D))
@@ -146,22 +146,7 @@ impl Driver {
 impl Policy for Driver {
     fn act(&mut self, obs: &[f32]) -> Action<'_> {
         match self {
-            Driver::Net { net, ws, discrete, buf } => {
-                // Shapes were checked against the task when the model was loaded.
-                let out = net.forward_one(obs, ws).expect("model input size checked");
-                if *discrete {
-                    let mut best = 0;
-                    for (i, v) in out.iter().enumerate() {
-                        if *v > out[best] {
-                            best = i;
-                        }
-                    }
-                    Action::Discrete(best)
-                } else {
-                    buf.copy_from_slice(&out[..2]);
-                    Action::Continuous(&buf[..])
-                }
-            }
+            Driver::Net(p) => p.act(obs),
             Driver::Random(p) => p.act(obs),
             Driver::Greedy(p) => p.act(obs),
         }

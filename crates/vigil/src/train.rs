@@ -132,6 +132,10 @@ pub struct EvalArgs {
     /// Samples per active property of the violation estimate (m).
     #[arg(long, default_value_t = 100)]
     samples: usize,
+    /// Pass every action through the property shield (the task's hard-coded properties): an
+    /// action a property forbids in the current state is replaced by the best allowed one.
+    #[arg(long)]
+    shield: bool,
     #[arg(long)]
     json: bool,
 }
@@ -163,8 +167,10 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     let mut env = vigil_rl::run::make_task(&config)?;
     let net =
         vigil_nn::load(&model).with_context(|| format!("cannot load model {}", model.display()))?;
-    let report = vigil_rl::evaluate(&mut env, &net, args.episodes, args.seed, args.samples)
-        .with_context(|| format!("evaluating {} on {}", model.display(), config.env))?;
+    let (episodes, seed, samples) = (args.episodes, args.seed, args.samples);
+    let report =
+        vigil_rl::evaluate_with_shield(&mut env, &net, episodes, seed, samples, args.shield)
+            .with_context(|| format!("evaluating {} on {}", model.display(), config.env))?;
     if args.json {
         return emit_json(&serde_json::to_value(&report)?);
     }
@@ -188,5 +194,18 @@ fn report_lines(out: &mut String, e: &EvalReport) {
     outln!(out, "return     {:.3} ± {:.3}", e.ret.mean, e.ret.std);
     for p in &e.inside {
         outln!(out, "inside     {:<12} {:.4} of steps", p.property, p.fraction);
+    }
+    if let Some(s) = &e.shield {
+        outln!(
+            out,
+            "shield     {} interventions ({:.2} ± {:.2} per episode), {} unresolved",
+            s.interventions,
+            s.per_episode.mean,
+            s.per_episode.std,
+            s.unresolved
+        );
+        for p in &s.forbade {
+            outln!(out, "forbade    {:<12} {} steps", p.property, p.steps);
+        }
     }
 }
