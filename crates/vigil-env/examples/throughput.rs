@@ -1,5 +1,6 @@
 //! Steps per second of every built-in task on one core with a seeded random policy:
-//! `cargo run --release -p vigil-env --example throughput [steps]`.
+//! `cargo run --release -p vigil-env --example throughput [steps] [task ...]` (tasks: built-in
+//! names or task files; all built-in tasks by default).
 
 use std::time::Instant;
 use vigil_env::policy::{Policy, RandomPolicy};
@@ -8,7 +9,11 @@ use vigil_env::{nav::builtin_names, Env};
 fn main() {
     let steps: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(20_000_000);
     println!("{:<16} {:>14} {:>10} {:>12}", "task", "steps/s", "episodes", "resets/s");
-    for name in builtin_names() {
+    let mut tasks: Vec<String> = std::env::args().skip(2).collect();
+    if tasks.is_empty() {
+        tasks = builtin_names();
+    }
+    for name in tasks {
         let mut env = vigil_env::make(&name).unwrap();
         let mut policy = RandomPolicy::new(env.action_space(), 1);
         env.reset(0);

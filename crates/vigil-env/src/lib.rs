@@ -49,13 +49,17 @@ pub enum EnvError {
     /// A task name that is neither built in nor a path to a `.toml` file.
     #[error("unknown task `{name}`; built-in tasks are: {}", valid.join(", "))]
     UnknownTask { name: String, valid: Vec<String> },
-    /// A task file that is not valid TOML or does not match the task schema; `message` carries
-    /// the line, column and key.
-    #[error("{origin}: {message}")]
-    Parse { origin: String, message: String },
-    /// A task value that parses but makes no sense (negative size, obstacle outside the arena…).
-    #[error("{origin}: `{field}` {message}")]
-    Config { origin: String, field: String, message: String },
+    /// A task file that is not valid TOML or does not match the task schema, printed as one
+    /// line `origin:line:column: `key`: message`: `line` and `column` are 1-based (0 when the
+    /// parser gives no position), `key` is the dotted path at that position
+    /// (`arena.boxes[0].size`; empty when none applies), `message` says what was expected.
+    #[error("{origin}{}: {}{message}", at(*line, *column), key_prefix(key))]
+    Parse { origin: String, line: usize, column: usize, key: String, message: String },
+    /// A task value that parses but makes no sense (negative size, obstacle outside the arena,
+    /// a size limit exceeded…), printed as `origin:line:column: `field` message`; `line` and
+    /// `column` locate the field in the file (0 when the file does not write it).
+    #[error("{origin}{}: `{field}` {message}", at(*line, *column))]
+    Config { origin: String, line: usize, column: usize, field: String, message: String },
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
     /// Actions or spaces that do not fit together (wrong batch size, spaces that differ).
@@ -67,6 +71,23 @@ pub enum EnvError {
     InvalidAction(String),
     #[error(transparent)]
     Spec(#[from] vigil_spec::SpecError),
+}
+
+/// `:line:column`, or nothing when the position is unknown (0).
+fn at(line: usize, column: usize) -> String {
+    if line == 0 {
+        String::new()
+    } else {
+        format!(":{line}:{column}")
+    }
+}
+
+fn key_prefix(key: &str) -> String {
+    if key.is_empty() {
+        String::new()
+    } else {
+        format!("`{key}`: ")
+    }
 }
 
 /// Builds a task by built-in name (`fixed-obs-nt`, …) or from a path to a task `.toml` file.

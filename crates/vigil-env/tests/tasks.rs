@@ -431,9 +431,9 @@ fn bad_config_values_name_the_field() {
         let msg = config_error(&text);
         assert!(msg.contains(field) && msg.starts_with("bad.toml"), "expected `{field}` in: {msg}");
     }
-    // Typos and wrong types are parse errors naming the key and the line.
+    // Typos and wrong types are parse errors naming the line, column and key.
     let msg = config_error(&format!("{arena}[reward]\ngoal_radiuss = 0.2\n"));
-    assert!(msg.contains("goal_radiuss") && msg.contains("line"), "{msg}");
+    assert!(msg.starts_with("bad.toml:6:1: `reward.goal_radiuss`: unknown field"), "{msg}");
     let msg = config_error(&format!("{arena}[episode]\nmax_steps = \"many\"\n"));
     assert!(msg.contains("max_steps"), "{msg}");
     let msg = config_error(&format!("{arena}[actions]\ntable = [[\"full\", 0.0]]\nnames = []\n"));

@@ -15,6 +15,29 @@ pub const BUILTIN: [(&str, &str); 5] = [
     ("evaluation-nt", include_str!("../../tasks/evaluation-nt.toml")),
 ];
 
+/// Most lidar rays a task may have (`lidar.rays`): 1024, about three times the LDS-01's 360.
+/// Every step casts every ray against every obstacle, and every property box has one bound per
+/// ray, so the count is bounded before anything is allocated for it.
+pub const MAX_LIDAR_RAYS: usize = 1024;
+
+/// Most obstacles a task may have: boxes, static cylinders and moving cylinders
+/// (`dynamic.count`) together, 1024. A step casts every ray against every obstacle: at both
+/// limits about a million ray tests (a millisecond) per step.
+pub const MAX_OBSTACLES: usize = 1024;
+
+/// Longest arena side (`arena.width`, `arena.height`): 10⁶ m. Arenas of any size up to it work
+/// (starts and goals are drawn from a grid of at most 2¹⁶ cells whatever the area); f64
+/// positions still resolve 10⁻¹⁰ m at the far wall, far below the smallest move of a step.
+pub const MAX_ARENA_SIDE: f64 = 1e6;
+
+/// Most discrete actions (`actions.table`): 64. A hard-coded property forbidding `k` actions
+/// compiles to `k · (n − 1)` rows of `n` coefficients for `n` actions.
+pub const MAX_ACTIONS: usize = 64;
+
+/// Most hard-coded properties (`[[properties]]`): 64. Each one is checked on every step of
+/// training with the violation penalty.
+pub const MAX_PROPERTIES: usize = 64;
+
 /// Names of the built-in tasks.
 pub fn builtin_names() -> Vec<String> {
     BUILTIN.iter().map(|(n, _)| n.to_string()).collect()
@@ -133,7 +156,7 @@ pub struct ActionConfig {
     /// (v m/s, ω rad/s) of each discrete action: numbers are clamped to the robot's limits,
     /// `"max"` / `"-max"` are the limits themselves (the forward action drives at the
     /// profile's full speed: 0.22 m/s for the Burger, 0.26 m/s for the Waffle Pi).
-    #[serde(default = "d_table")]
+    #[serde(default = "d_table", deserialize_with = "pairs")]
     pub table: Vec<[Speed; 2]>,
     /// A name per discrete action (for listings and model metadata).
     #[serde(default = "d_names")]
@@ -189,7 +212,9 @@ pub struct ArenaConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BoxConfig {
+    #[serde(deserialize_with = "pair")]
     pub center: [f64; 2],
+    #[serde(deserialize_with = "pair")]
     pub size: [f64; 2],
 }
 
@@ -197,6 +222,7 @@ pub struct BoxConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CylinderConfig {
+    #[serde(deserialize_with = "pair")]
     pub center: [f64; 2],
     pub radius: f64,
 }
@@ -305,6 +331,47 @@ pub struct OnlineConfig {
     /// Continuous actions: outputs within this of the action taken are unsafe (0.05).
     #[serde(default = "d_eps")]
     pub action_radius: f64,
+}
+
+/// Exactly two values `[a, b]`: serde's arrays ignore extra elements, so `[1, 2, 3]` would
+/// silently read as `[1, 2]`.
+struct Pair<T>([T; 2]);
+
+impl<'de, T: Deserialize<'de>> Deserialize<'de> for Pair<T> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor<T>(std::marker::PhantomData<T>);
+        impl<'de, T: Deserialize<'de>> serde::de::Visitor<'de> for Visitor<T> {
+            type Value = Pair<T>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("an array of exactly 2 values")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Pair<T>, A::Error> {
+                use serde::de::Error;
+                let a = seq.next_element()?.ok_or_else(|| A::Error::invalid_length(0, &self))?;
+                let b = seq.next_element()?.ok_or_else(|| A::Error::invalid_length(1, &self))?;
+                let mut n = 2;
+                while seq.next_element::<serde::de::IgnoredAny>()?.is_some() {
+                    n += 1;
+                }
+                if n != 2 {
+                    return Err(A::Error::invalid_length(n, &self));
+                }
+                Ok(Pair([a, b]))
+            }
+        }
+        d.deserialize_seq(Visitor(std::marker::PhantomData))
+    }
+}
+
+fn pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+    Pair::deserialize(d).map(|p| p.0)
+}
+
+fn pairs<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<[Speed; 2]>, D::Error> {
+    Vec::<Pair<Speed>>::deserialize(d).map(|v| v.into_iter().map(|p| p.0).collect())
 }
 
 fn d_dt() -> f64 {
@@ -466,14 +533,15 @@ impl TaskConfig {
         }
     }
 
-    /// Parses and validates a task; `origin` names the source in error messages.
+    /// Parses and validates a task; `origin` names the source in error messages. A UTF-8
+    /// byte-order mark is skipped. Every error is one line: the origin, `line:column` where the
+    /// file says it, the key (`arena.boxes[0].size`) and what was expected.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<TaskConfig, EnvError> {
-        let mut cfg: TaskConfig = toml::from_str(text).map_err(|e| EnvError::Parse {
-            origin: origin.to_string(),
-            message: e.to_string().trim_end().to_string(),
-        })?;
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let mut cfg: TaskConfig =
+            toml::from_str(text).map_err(|e| locate::parse_error(text, origin, &e))?;
         cfg.origin = origin.to_string();
-        cfg.validate()?;
+        cfg.validate().map_err(|e| locate::config_error(text, e))?;
         Ok(cfg)
     }
 
@@ -485,6 +553,8 @@ impl TaskConfig {
     fn err(&self, field: impl Into<String>, message: impl Into<String>) -> EnvError {
         EnvError::Config {
             origin: if self.origin.is_empty() { self.name.clone() } else { self.origin.clone() },
+            line: 0,
+            column: 0,
             field: field.into(),
             message: message.into(),
         }
@@ -526,6 +596,66 @@ impl TaskConfig {
             .collect()
     }
 
+    /// The size limits ([`MAX_LIDAR_RAYS`], [`MAX_OBSTACLES`], [`MAX_ARENA_SIDE`],
+    /// [`MAX_ACTIONS`], [`MAX_PROPERTIES`]): checked before anything is built from the sizes.
+    fn check_sizes(&self) -> Result<(), EnvError> {
+        if self.lidar.rays > MAX_LIDAR_RAYS {
+            return Err(self.err(
+                "lidar.rays",
+                format!("is {}: a task has at most {MAX_LIDAR_RAYS} rays", self.lidar.rays),
+            ));
+        }
+        for (field, side) in
+            [("arena.width", self.arena.width), ("arena.height", self.arena.height)]
+        {
+            if side > MAX_ARENA_SIDE {
+                return Err(self.err(
+                    field,
+                    format!("is {side} m: an arena side is at most {MAX_ARENA_SIDE:e} m"),
+                ));
+            }
+        }
+        let (boxes, cylinders, moving) =
+            (self.arena.boxes.len(), self.arena.cylinders.len(), self.dynamic.count);
+        let obstacles = boxes.saturating_add(cylinders).saturating_add(moving);
+        if obstacles > MAX_OBSTACLES {
+            let field = if moving > MAX_OBSTACLES {
+                "dynamic.count"
+            } else if boxes > MAX_OBSTACLES {
+                "arena.boxes"
+            } else if cylinders > MAX_OBSTACLES {
+                "arena.cylinders"
+            } else {
+                "dynamic.count"
+            };
+            return Err(self.err(
+                field,
+                format!(
+                    "makes {obstacles} obstacles ({boxes} boxes, {cylinders} cylinders, {moving} moving cylinders): a task has at most {MAX_OBSTACLES} in all"
+                ),
+            ));
+        }
+        if self.actions.kind == ActionKind::Discrete && self.actions.table.len() > MAX_ACTIONS {
+            return Err(self.err(
+                "actions.table",
+                format!(
+                    "has {} actions: a task has at most {MAX_ACTIONS}",
+                    self.actions.table.len()
+                ),
+            ));
+        }
+        if self.properties.len() > MAX_PROPERTIES {
+            return Err(self.err(
+                "properties",
+                format!(
+                    "lists {} properties: a task has at most {MAX_PROPERTIES}",
+                    self.properties.len()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Checks every value that can be checked without building the world (free space is
     /// checked by [`crate::NavEnv::new`]).
     pub fn validate(&self) -> Result<(), EnvError> {
@@ -546,6 +676,7 @@ impl TaskConfig {
         if self.name.trim().is_empty() {
             return Err(self.err("name", "must not be empty"));
         }
+        self.check_sizes()?;
         let lim = self.robot_limits();
         positive("robot.radius", lim.radius)?;
         positive("robot.max_linear_speed", lim.max_linear_speed)?;
@@ -672,6 +803,15 @@ impl TaskConfig {
         };
         for (i, p) in self.properties.iter().enumerate() {
             let f = format!("properties[{i}]");
+            if let Some(j) = self.properties[..i].iter().position(|q| q.name == p.name) {
+                return Err(self.err(
+                    format!("{f}.name"),
+                    format!(
+                        "`{}` is already the name of properties[{j}]",
+                        vigil_nn::text::excerpt(&p.name)
+                    ),
+                ));
+            }
             if p.ray >= self.lidar.rays {
                 return Err(self.err(
                     format!("{f}.ray"),
@@ -713,6 +853,15 @@ impl TaskConfig {
                         format!("names action {a} but the task has {n_actions} actions"),
                     ));
                 }
+                let mut seen = vec![false; n_actions];
+                for (k, &a) in p.forbidden.iter().enumerate() {
+                    if std::mem::replace(&mut seen[a], true) {
+                        return Err(self.err(
+                            format!("{f}.forbidden[{k}]"),
+                            format!("lists action {a} twice"),
+                        ));
+                    }
+                }
             }
         }
         non_negative("online.eps", self.online.eps)?;
@@ -723,4 +872,172 @@ impl TaskConfig {
 
 fn is_builtin(name: &str) -> bool {
     BUILTIN.iter().any(|(n, _)| *n == name)
+}
+
+/// Error locations in a task file: `line:column` from a byte offset, the dotted key at an
+/// offset (`arena.boxes[0].size`), and the offset of a key path named by a validation error.
+mod locate {
+    use crate::EnvError;
+    use toml::de::{DeTable, DeValue};
+    use toml::Spanned;
+    use vigil_nn::text::{excerpt, one_line};
+
+    type Span = std::ops::Range<usize>;
+
+    /// Longest reason quoted from the TOML parser, in characters.
+    const MAX_REASON_CHARS: usize = 300;
+
+    /// 1-based line and column (in characters) of byte `offset` of `text`.
+    fn line_column(text: &str, offset: usize) -> (usize, usize) {
+        let mut at = offset.min(text.len());
+        while !text.is_char_boundary(at) {
+            at -= 1;
+        }
+        let before = &text[..at];
+        let line = before.matches('\n').count() + 1;
+        let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+        (line, column)
+    }
+
+    /// serde's type names, in the words of the task file.
+    fn plain(message: &str) -> String {
+        message
+            .replace("expected f64", "expected a number")
+            .replace("expected usize", "expected a non-negative integer")
+            .replace("expected u32", "expected an integer in 0..=4294967295")
+    }
+
+    /// A parse or schema error of the task file `text` as one line.
+    pub(super) fn parse_error(text: &str, origin: &str, e: &toml::de::Error) -> EnvError {
+        let mut message = one_line(&plain(e.message().trim()), MAX_REASON_CHARS);
+        let (line, column, key) = match e.span() {
+            // The empty span at 0 is the whole document (a missing top-level key).
+            Some(span) if span != (0..0) => {
+                let (line, column) = line_column(text, span.start);
+                // A syntax error leaves a partial document, enough to name the key.
+                let (doc, _) = DeTable::parse_recoverable(text);
+                let key = key_at(doc.get_ref(), &span);
+                if key.is_empty() {
+                    // No key to name (a duplicate key, a stray token): quote the text instead.
+                    let quoted = text.get(span.clone()).map(str::trim).unwrap_or_default();
+                    if !quoted.is_empty() {
+                        message = format!("{message}: `{}`", excerpt(quoted));
+                    }
+                }
+                (line, column, excerpt(&key))
+            }
+            _ => (0, 0, String::new()),
+        };
+        EnvError::Parse { origin: origin.to_string(), line, column, key, message }
+    }
+
+    /// A validation error, located at its field (or the nearest enclosing key the file writes).
+    pub(super) fn config_error(text: &str, e: EnvError) -> EnvError {
+        match e {
+            EnvError::Config { origin, field, message, .. } => {
+                let (line, column) = match DeTable::parse(text) {
+                    Ok(doc) => offset_of(doc.get_ref(), &field)
+                        .map_or((0, 0), |offset| line_column(text, offset)),
+                    Err(_) => (0, 0),
+                };
+                EnvError::Config { origin, line, column, field, message }
+            }
+            other => other,
+        }
+    }
+
+    /// Does the span of a key or value cover the whole span of an error?
+    fn covers(node: &Span, error: &Span) -> bool {
+        node.start <= error.start && error.end <= node.end
+    }
+
+    /// A key as written in a dotted path: bare when it can be, quoted otherwise.
+    fn key_text(key: &str) -> String {
+        if !key.is_empty() && key.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            key.to_string()
+        } else {
+            format!("{key:?}")
+        }
+    }
+
+    /// The dotted path of the deepest key or value whose span covers the error's `span` (none
+    /// for an error about the whole document, such as a missing top-level key).
+    fn key_at(doc: &DeTable<'_>, offset: &Span) -> String {
+        let mut best = (0, String::new());
+        walk_table(doc, offset, "", 0, &mut best);
+        best.1
+    }
+
+    fn walk_table(
+        table: &DeTable<'_>,
+        offset: &Span,
+        prefix: &str,
+        depth: usize,
+        best: &mut (usize, String),
+    ) {
+        for (key, value) in table.iter() {
+            let name = key_text(key.get_ref());
+            let path = if prefix.is_empty() { name } else { format!("{prefix}.{name}") };
+            if (covers(&key.span(), offset) || covers(&value.span(), offset)) && depth + 1 > best.0
+            {
+                *best = (depth + 1, path.clone());
+            }
+            walk_value(value, offset, &path, depth + 1, best);
+        }
+    }
+
+    fn walk_value(
+        value: &Spanned<DeValue<'_>>,
+        offset: &Span,
+        path: &str,
+        depth: usize,
+        best: &mut (usize, String),
+    ) {
+        match value.get_ref() {
+            DeValue::Table(t) => walk_table(t, offset, path, depth, best),
+            DeValue::Array(items) => {
+                for (i, item) in items.iter().enumerate() {
+                    let path = format!("{path}[{i}]");
+                    if covers(&item.span(), offset) && depth + 1 > best.0 {
+                        *best = (depth + 1, path.clone());
+                    }
+                    walk_value(item, offset, &path, depth + 1, best);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Byte offset of the value at a validation error's field (`arena.boxes[0].size[1]`), or
+    /// of the deepest part of the path that the file writes; `None` when it writes none.
+    fn offset_of(doc: &DeTable<'_>, field: &str) -> Option<usize> {
+        let mut table = Some(doc);
+        let mut found = None;
+        for part in field.split('.') {
+            let (name, indices) = match part.find('[') {
+                Some(i) => (&part[..i], &part[i..]),
+                None => (part, ""),
+            };
+            let Some(t) = table else { break };
+            let Some((_, mut value)) = t.iter().find(|(k, _)| k.get_ref().as_ref() == name) else {
+                break;
+            };
+            found = Some(value.span().start);
+            for index in indices.split(['[', ']']).filter(|s| !s.is_empty()) {
+                let item = match (value.get_ref(), index.parse::<usize>()) {
+                    (DeValue::Array(items), Ok(i)) => items.get(i),
+                    _ => None,
+                };
+                let Some(item) = item else { return found };
+                value = item;
+                found = Some(item.span().start);
+            }
+            table = match value.get_ref() {
+                DeValue::Table(t) => Some(t),
+                _ => None,
+            };
+        }
+        found
+    }
 }

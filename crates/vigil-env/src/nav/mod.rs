@@ -16,6 +16,7 @@
 
 pub mod config;
 pub mod encoding;
+pub mod free_space;
 pub mod geometry;
 
 pub use config::{builtin_names, ActionKind, RobotLimits, RobotProfile, TaskConfig};
@@ -30,9 +31,6 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use std::f64::consts::PI;
 use vigil_spec::Property;
 
-/// Side of the cells of the free-space grid used to sample starts and goals without
-/// rejection over the whole arena (only affects speed, not the distribution).
-const FREE_CELL: f64 = 0.05;
 /// Rejection tries before a sampler relaxes a condition.
 const SAMPLE_TRIES: usize = 2000;
 
@@ -58,8 +56,10 @@ pub struct NavEnv {
     world: Obstacles,
     n_static_cyl: usize,
     waypoints: Vec<[f64; 2]>,
-    /// Cells of the free-space grid that may hold a point with the spawn clearance.
-    free_cells: Vec<[f64; 2]>,
+    /// Cells of the free-space grid that may hold a point with the spawn clearance, and their
+    /// sides ([`free_space`]).
+    free_cells: std::sync::Arc<[[f64; 2]]>,
+    free_cell: [f64; 2],
     /// A point with the spawn clearance from every static obstacle (last-resort sample).
     fallback: [f64; 2],
     obs_space: Space,
@@ -134,39 +134,8 @@ impl NavEnv {
             world.push_cylinder(0.0, 0.0, cfg.dynamic.radius);
         }
 
-        // Free-space grid: keep every cell that may contain a point with the clearance.
-        let clear = cfg.episode.spawn_clearance;
-        let half_diag = FREE_CELL * std::f64::consts::FRAC_1_SQRT_2;
-        let (nx, ny) = (
-            (cfg.arena.width / FREE_CELL).ceil() as usize,
-            (cfg.arena.height / FREE_CELL).ceil() as usize,
-        );
-        let mut free_cells = Vec::new();
-        let mut fallback = None;
-        for i in 0..nx {
-            for j in 0..ny {
-                let x0 = -hw + i as f64 * FREE_CELL;
-                let y0 = -hh + j as f64 * FREE_CELL;
-                let (cx, cy) = (x0 + FREE_CELL / 2.0, y0 + FREE_CELL / 2.0);
-                let d = clearance(cx, cy, hw, hh, &statics);
-                if d >= clear - half_diag {
-                    free_cells.push([x0, y0]);
-                }
-                if d >= clear && fallback.is_none() {
-                    fallback = Some([cx, cy]);
-                }
-            }
-        }
-        let Some(fallback) = fallback else {
-            return Err(EnvError::Config {
-                origin: cfg.origin.clone(),
-                field: "arena".into(),
-                message: format!(
-                    "leaves no free space for the start and goal with episode.spawn_clearance = {} m: the {} × {} m arena is too small for its obstacles",
-                    clear, cfg.arena.width, cfg.arena.height
-                ),
-            });
-        };
+        let free_space::FreeSpace { cell: free_cell, cells: free_cells, fallback } =
+            free_space::build(&cfg, &statics)?;
 
         let continuous = cfg.actions.kind == ActionKind::Continuous;
         let actions = ActionMap::new(&cfg);
@@ -197,6 +166,7 @@ impl NavEnv {
             n_static_cyl,
             waypoints: vec![[0.0; 2]; cfg.dynamic.count],
             free_cells,
+            free_cell,
             fallback,
             obs_space,
             action_space,
@@ -373,8 +343,8 @@ impl NavEnv {
         for relax in 0..2 {
             for _ in 0..SAMPLE_TRIES {
                 let cell = self.free_cells[below(&mut self.rng, self.free_cells.len())];
-                let x = cell[0] + FREE_CELL * uniform(&mut self.rng);
-                let y = cell[1] + FREE_CELL * uniform(&mut self.rng);
+                let x = cell[0] + self.free_cell[0] * uniform(&mut self.rng);
+                let y = cell[1] + self.free_cell[1] * uniform(&mut self.rng);
                 if clearance(x, y, self.hw, self.hh, &self.world) < clear {
                     continue;
                 }
@@ -391,8 +361,8 @@ impl NavEnv {
         // Moving cylinders crowd every sample: settle for static clearance.
         for _ in 0..SAMPLE_TRIES {
             let cell = self.free_cells[below(&mut self.rng, self.free_cells.len())];
-            let x = cell[0] + FREE_CELL * uniform(&mut self.rng);
-            let y = cell[1] + FREE_CELL * uniform(&mut self.rng);
+            let x = cell[0] + self.free_cell[0] * uniform(&mut self.rng);
+            let y = cell[1] + self.free_cell[1] * uniform(&mut self.rng);
             if clearance(x, y, self.hw, self.hh, &self.statics) >= clear {
                 return [x, y];
             }
