@@ -11,10 +11,11 @@ use crate::bounds::{Method, RowBounds, Scratch};
 use crate::cover::refutes;
 use crate::problem::Problem;
 use crate::volume::frac_negative;
-use crate::{Options, Split};
+use crate::{Options, Split, Verdict};
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
+use std::borrow::Cow;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::time::Instant;
@@ -90,6 +91,8 @@ pub(crate) struct RunResult {
     pub proven_safe: bool,
     pub boxes: u64,
     pub seconds: f64,
+    /// Seconds to the verdict (`None` while unknown).
+    pub verdict_seconds: Option<f64>,
     pub stop: &'static str,
     /// Leaves still undecided, with their volumes; for the probabilistic estimate.
     pub open: Vec<Node>,
@@ -97,20 +100,20 @@ pub(crate) struct RunResult {
     pub unsafe_full: f64,
     pub safe_boxes: u64,
     pub unsafe_boxes: u64,
+    pub checkpoints: Vec<Checkpoint>,
 }
 
 impl Problem {
-    /// Bounds one box and classifies it.
+    /// Bounds one box and classifies it, with `alpha` rounds of slope optimisation.
     pub(crate) fn evaluate(
         &self,
         lo: &[f64],
         hi: &[f64],
         opts: &Options,
+        alpha: usize,
         s: &mut Scratch,
         rb: &mut RowBounds,
     ) -> Outcome {
-        let alpha =
-            if opts.stop_at_decision { opts.decision_alpha_iters } else { opts.alpha_iters };
         self.bound_box(lo, hi, opts.method, alpha, s, rb);
         let f = lo.len();
         let fc = f + 1;
@@ -228,16 +231,18 @@ impl Problem {
     }
 
     /// Bounds a child box and looks for a counterexample at a few cheap points.
+    #[allow(clippy::too_many_arguments)]
     fn evaluate_child(
         &self,
         lo: &[f64],
         hi: &[f64],
         opts: &Options,
+        alpha: usize,
         look: bool,
         s: &mut Scratch,
         rb: &mut RowBounds,
     ) -> Evaluated {
-        let outcome = self.evaluate(lo, hi, opts, s, rb);
+        let outcome = self.evaluate(lo, hi, opts, alpha, s, rb);
         let mut cex = None;
         let mut hint = f64::INFINITY;
         if look {
@@ -304,21 +309,84 @@ impl Problem {
         }
         v
     }
+}
 
-    /// The branch-and-bound loop.
-    pub(crate) fn run(&self, opts: &Options) -> RunResult {
+/// What a call of [`Search::run`] works towards.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Goal {
+    /// Stop as soon as the verdict is known.
+    Verdict,
+    /// The verdict first, then the violation volume until the gap target (or the budget).
+    Gap,
+}
+
+/// A gap-against-time sample (see [`crate::Options::checkpoints`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Checkpoint {
+    /// Seconds of this property's run.
+    pub seconds: f64,
+    pub lower: f64,
+    pub upper: f64,
+    pub boxes: u64,
+}
+
+/// A branch-and-bound run that can be paused and resumed (one instance's boxes are first all
+/// decided, then refined for volume). It works in two phases:
+///
+/// 1. **verdict**: the fastest way to a verdict known to vigil — boxes in counterexample-seeking
+///    order (lowest unsafety seen at their probe points first), bounded with
+///    [`crate::Options::decision_alpha_iters`] rounds of slope optimisation, probes and gradient
+///    descents for counterexamples;
+/// 2. **volume** (once a counterexample is found): the same partition, re-ordered by undecided
+///    volume and bounded with [`crate::Options::alpha_iters`] rounds, until the gap target.
+///
+/// An `unsat` verdict proves the whole box safe, so it ends both phases at once. The certified
+/// fractions of every box are sound whichever phase bounded it, so phase 2 keeps them all.
+pub(crate) struct Search<'a> {
+    p: Cow<'a, Problem>,
+    opts: Options,
+    rng: Xoshiro256PlusPlus,
+    heap: BinaryHeap<Queued>,
+    /// Boxes that cannot be split (a point, or at the limit of f64): open for good.
+    stuck: Vec<Node>,
+    seq: u64,
+    /// Sums of certified volume; `err` bounds their accumulated rounding.
+    safe_sum: f64,
+    unsafe_sum: f64,
+    err: f64,
+    unsafe_full: f64,
+    safe_boxes: u64,
+    unsafe_boxes: u64,
+    boxes: u64,
+    rounds: u64,
+    best_lower: f64,
+    best_upper: f64,
+    cex: Option<Counterexample>,
+    /// Phase 1 (true) or 2.
+    deciding: bool,
+    /// Seconds spent in this search over all calls of `run`, before the current one.
+    spent: f64,
+    verdict_seconds: Option<f64>,
+    announced: bool,
+    stop: &'static str,
+    checkpoints: Vec<Checkpoint>,
+    next_checkpoint: usize,
+}
+
+impl<'a> Search<'a> {
+    /// Starts a run: the initial counterexample search and the root box's bounds.
+    pub(crate) fn new(problem: Cow<'a, Problem>, opts: &Options) -> Search<'a> {
         let start = Instant::now();
-        let f = self.free_dims();
+        let p: &Problem = &problem;
+        let f = p.free_dims();
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
         let mut s = Scratch::default();
         let mut rb = RowBounds::default();
-        let mut boxes = 1u64;
-        let (root_lo, root_hi) = (self.root_lo.clone(), self.root_hi.clone());
-
+        let (root_lo, root_hi) = (p.root_lo.clone(), p.root_hi.clone());
         // A point box: its one forward pass decides everything the bounds do not.
         let mut cex = None;
         if opts.attack_samples > 0 || f == 0 {
-            cex = self.search(
+            cex = p.search(
                 &root_lo,
                 &root_hi,
                 if f == 0 { 0 } else { opts.attack_samples },
@@ -327,189 +395,330 @@ impl Problem {
                 &mut rng,
             );
         }
-        let root = self.evaluate(&root_lo, &root_hi, opts, &mut s, &mut rb);
-        let mut heap = BinaryHeap::new();
-        // Boxes that cannot be split (a point, or at the limit of f64): open for good.
-        let mut stuck: Vec<Node> = Vec::new();
-        let mut seq = 0u64;
-        // Sums of certified volume; `err` bounds their accumulated rounding.
-        let (mut safe_sum, mut unsafe_sum, mut err) = (0.0f64, 0.0f64, 0.0f64);
-        let mut unsafe_full = 0.0f64;
-        let (mut safe_boxes, mut unsafe_boxes) = (0u64, 0u64);
-        let eps = f64::EPSILON;
+        let root = p.evaluate(&root_lo, &root_hi, opts, opts.decision_alpha_iters, &mut s, &mut rb);
+        if matches!(root, Outcome::Unsafe) && cex.is_none() {
+            let c: Vec<f64> = (0..f).map(|i| 0.5 * (root_lo[i] + root_hi[i])).collect();
+            cex = p.confirm(&c);
+        }
+        let mut search = Search {
+            p: problem,
+            opts: opts.clone(),
+            rng,
+            heap: BinaryHeap::new(),
+            stuck: Vec::new(),
+            seq: 1,
+            safe_sum: 0.0,
+            unsafe_sum: 0.0,
+            err: 0.0,
+            unsafe_full: 0.0,
+            safe_boxes: 0,
+            unsafe_boxes: 0,
+            boxes: 1,
+            rounds: 0,
+            best_lower: 0.0,
+            best_upper: 1.0,
+            cex: None,
+            deciding: true,
+            spent: 0.0,
+            verdict_seconds: None,
+            announced: false,
+            stop: "queue empty",
+            checkpoints: Vec::new(),
+            next_checkpoint: 0,
+        };
         match root {
             Outcome::Safe => {
-                safe_sum = 1.0;
-                safe_boxes = 1;
+                search.safe_sum = 1.0;
+                search.safe_boxes = 1;
             }
             Outcome::Unsafe => {
-                unsafe_sum = 1.0;
-                unsafe_full = 1.0;
-                unsafe_boxes = 1;
-                if cex.is_none() {
-                    let c: Vec<f64> = (0..f).map(|i| 0.5 * (root_lo[i] + root_hi[i])).collect();
-                    cex = self.confirm(&c);
-                }
+                search.unsafe_sum = 1.0;
+                search.unsafe_full = 1.0;
+                search.unsafe_boxes = 1;
             }
             Outcome::Undecided { safe, unsafe_, split } => {
-                safe_sum = safe;
-                unsafe_sum = unsafe_;
+                search.safe_sum = safe;
+                search.unsafe_sum = unsafe_;
                 let mut node = Node {
-                    lo: root_lo.clone(),
-                    hi: root_hi.clone(),
+                    lo: root_lo,
+                    hi: root_hi,
                     vol: 1.0,
                     safe,
                     unsafe_,
                     split,
-                    seq,
+                    seq: 0,
                     key: 0.0,
                 };
-                node.key = if opts.stop_at_decision { 0.0 } else { node.priority() };
+                node.key = if cex.is_some() { node.priority() } else { 0.0 };
                 if f > 0 {
-                    heap.push(Queued(node));
+                    search.heap.push(Queued(node));
                 } else {
-                    stuck.push(node);
+                    search.stuck.push(node);
                 }
             }
         }
-        seq += 1;
-        let (mut best_lower, mut best_upper) = (0.0f64, 1.0f64);
-        let mut stop = "queue empty";
-        let mut rounds = 0u64;
+        search.spent = start.elapsed().as_secs_f64();
+        if cex.is_some() {
+            search.cex = cex;
+            search.deciding = false;
+            search.verdict_seconds = Some(search.spent);
+        }
+        search
+    }
+
+    /// The verdict so far.
+    pub(crate) fn verdict(&self) -> Verdict {
+        if self.cex.is_some() {
+            Verdict::Sat
+        } else if self.proven_safe() {
+            Verdict::Unsat
+        } else {
+            Verdict::Unknown
+        }
+    }
+
+    fn proven_safe(&self) -> bool {
+        self.heap.is_empty() && self.stuck.is_empty() && self.unsafe_boxes == 0
+    }
+
+    pub(crate) fn counterexample(&self) -> Option<&Counterexample> {
+        self.cex.as_ref()
+    }
+
+    /// Sound bounds on the violation so far.
+    fn bounds(&mut self) -> (f64, f64) {
+        let lower = (self.unsafe_sum - self.err).clamp(0.0, 1.0);
+        let upper = (1.0 - self.safe_sum + self.err).clamp(0.0, 1.0);
+        self.best_lower = self.best_lower.max(lower);
+        self.best_upper = self.best_upper.min(upper);
+        if self.proven_safe() {
+            (0.0, 0.0)
+        } else {
+            (self.best_lower, self.best_upper)
+        }
+    }
+
+    /// Samples the bounds at every checkpoint time passed.
+    fn record_checkpoints(&mut self, now: f64) {
+        while self.next_checkpoint < self.opts.checkpoints.len()
+            && now >= self.opts.checkpoints[self.next_checkpoint]
+        {
+            let (lower, upper) = self.bounds();
+            self.checkpoints.push(Checkpoint { seconds: now, lower, upper, boxes: self.boxes });
+            self.next_checkpoint += 1;
+        }
+    }
+
+    /// Phase 1 → 2: the boxes are re-ordered by undecided volume.
+    fn enter_volume_phase(&mut self) {
+        self.deciding = false;
+        let nodes: Vec<Queued> = std::mem::take(&mut self.heap)
+            .into_iter()
+            .map(|Queued(mut n)| {
+                n.key = n.priority();
+                Queued(n)
+            })
+            .collect();
+        self.heap = BinaryHeap::from(nodes);
+    }
+
+    /// Runs for at most `budget` seconds towards `goal`; `on_verdict` is called once, as soon
+    /// as the verdict is known (with the seconds this search has run up to then). Returns why
+    /// it stopped: `decided`, `gap reached`, `queue empty`, `timeout`, `box budget`,
+    /// `queue limit`.
+    pub(crate) fn run(
+        &mut self,
+        goal: Goal,
+        budget: f64,
+        on_verdict: &mut dyn FnMut(Verdict, f64, Option<&Counterexample>),
+    ) -> &'static str {
+        let start = Instant::now();
+        let f = self.p.free_dims();
+        let eps = f64::EPSILON;
+        let opts = self.opts.clone();
+        let stop;
         loop {
-            let lower = (unsafe_sum - err).clamp(0.0, 1.0);
-            let upper = (1.0 - safe_sum + err).clamp(0.0, 1.0);
-            best_lower = best_lower.max(lower);
-            best_upper = best_upper.min(upper);
-            if heap.is_empty() {
+            let now = self.spent + start.elapsed().as_secs_f64();
+            let (lower, upper) = self.bounds();
+            self.record_checkpoints(now);
+            let verdict = self.verdict();
+            if verdict != Verdict::Unknown {
+                if self.verdict_seconds.is_none() {
+                    self.verdict_seconds = Some(now);
+                }
+                if !self.announced {
+                    self.announced = true;
+                    on_verdict(verdict, self.verdict_seconds.unwrap_or(now), self.cex.as_ref());
+                }
+                if self.deciding {
+                    self.enter_volume_phase();
+                }
+            }
+            if self.heap.is_empty() {
+                stop = "queue empty";
                 break;
             }
-            let decided = cex.is_some();
-            if decided && opts.stop_at_decision {
+            let decided = verdict != Verdict::Unknown;
+            if decided && (goal == Goal::Verdict || opts.stop_at_decision || opts.gap >= 1.0) {
                 stop = "decided";
                 break;
             }
-            if best_upper - best_lower <= opts.gap && (decided || !opts.require_decision) {
+            if upper - lower <= opts.gap && (decided || !opts.require_decision) {
                 stop = "gap reached";
                 break;
             }
-            if start.elapsed().as_secs_f64() >= opts.timeout {
+            if start.elapsed().as_secs_f64() >= budget {
                 stop = "timeout";
                 break;
             }
-            if opts.max_boxes.is_some_and(|m| boxes >= m) {
+            if opts.max_boxes.is_some_and(|m| self.boxes >= m) {
                 stop = "box budget";
                 break;
             }
-            if opts.max_queue > 0 && heap.len() >= opts.max_queue {
+            if opts.max_queue > 0 && self.heap.len() >= opts.max_queue {
                 stop = "queue limit";
                 break;
             }
-            // One round: pop, bisect, bound the children in parallel.
-            let mut parents = Vec::with_capacity(opts.batch);
-            while parents.len() < opts.batch {
-                match heap.pop() {
-                    Some(Queued(n)) => parents.push(n),
-                    None => break,
+            self.round(f, eps, &opts);
+            if self.cex.is_some() && self.verdict_seconds.is_none() {
+                self.verdict_seconds = Some(self.spent + start.elapsed().as_secs_f64());
+            }
+        }
+        self.spent += start.elapsed().as_secs_f64();
+        self.stop = stop;
+        stop
+    }
+
+    /// One round: pop a batch, bisect, bound the children in parallel, push the open ones.
+    fn round(&mut self, f: usize, eps: f64, opts: &Options) {
+        let p: &Problem = &self.p;
+        let alpha = if self.deciding { opts.decision_alpha_iters } else { opts.alpha_iters };
+        let mut parents = Vec::with_capacity(opts.batch);
+        while parents.len() < opts.batch {
+            match self.heap.pop() {
+                Some(Queued(n)) => parents.push(n),
+                None => break,
+            }
+        }
+        let mut kids: Vec<(Vec<f64>, Vec<f64>)> = Vec::with_capacity(2 * parents.len());
+        for n in &parents {
+            let d = n.split;
+            let mid = 0.5 * (n.lo[d] + n.hi[d]);
+            let (mut a_hi, mut b_lo) = (n.hi.clone(), n.lo.clone());
+            a_hi[d] = mid;
+            b_lo[d] = mid;
+            kids.push((n.lo.clone(), a_hi));
+            kids.push((b_lo, n.hi.clone()));
+        }
+        let look = self.cex.is_none();
+        let results: Vec<Evaluated> = kids
+            .par_iter()
+            .map_init(
+                || (Scratch::default(), RowBounds::default()),
+                |(s, rb), (lo, hi)| p.evaluate_child(lo, hi, opts, alpha, look, s, rb),
+            )
+            .collect();
+        self.boxes += results.len() as u64;
+        for n in &parents {
+            self.safe_sum -= n.vol * n.safe;
+            self.unsafe_sum -= n.vol * n.unsafe_;
+            self.err += 2.0 * eps * (self.safe_sum.abs() + self.unsafe_sum.abs() + 2.0 * n.vol);
+        }
+        for ((lo, hi), ev) in kids.into_iter().zip(results) {
+            if self.cex.is_none() {
+                self.cex = ev.cex;
+            }
+            let vol = p.rel_volume(&lo, &hi);
+            // Volume rounding: one relative error per factor.
+            self.err += (2.0 * f as f64 + 4.0) * eps * vol;
+            match ev.outcome {
+                Outcome::Safe => {
+                    self.safe_sum += vol;
+                    self.safe_boxes += 1;
+                }
+                Outcome::Unsafe => {
+                    self.unsafe_sum += vol;
+                    self.unsafe_full += vol;
+                    self.unsafe_boxes += 1;
+                }
+                Outcome::Undecided { safe, unsafe_, split } => {
+                    self.safe_sum += vol * safe;
+                    self.unsafe_sum += vol * unsafe_;
+                    let mid = 0.5 * (lo[split] + hi[split]);
+                    let seq = self.seq;
+                    let mut node = Node { lo, hi, vol, safe, unsafe_, split, seq, key: 0.0 };
+                    node.key = if self.deciding { -ev.hint } else { node.priority() };
+                    if node.lo[split] < mid && mid < node.hi[split] {
+                        self.heap.push(Queued(node));
+                    } else {
+                        // At the limit of f64: it stays open (and counted) for good.
+                        self.stuck.push(node);
+                    }
+                    self.seq += 1;
                 }
             }
-            let mut kids: Vec<(Vec<f64>, Vec<f64>)> = Vec::with_capacity(2 * parents.len());
-            for p in &parents {
-                let d = p.split;
-                let mid = 0.5 * (p.lo[d] + p.hi[d]);
-                let (mut a_hi, mut b_lo) = (p.hi.clone(), p.lo.clone());
-                a_hi[d] = mid;
-                b_lo[d] = mid;
-                kids.push((p.lo.clone(), a_hi));
-                kids.push((b_lo, p.hi.clone()));
-            }
-            let look = cex.is_none();
-            let results: Vec<Evaluated> = kids
-                .par_iter()
-                .map_init(
-                    || (Scratch::default(), RowBounds::default()),
-                    |(s, rb), (lo, hi)| self.evaluate_child(lo, hi, opts, look, s, rb),
-                )
-                .collect();
-            boxes += results.len() as u64;
-            for p in &parents {
-                safe_sum -= p.vol * p.safe;
-                unsafe_sum -= p.vol * p.unsafe_;
-                err += 2.0 * eps * (safe_sum.abs() + unsafe_sum.abs() + 2.0 * p.vol);
-            }
-            for ((lo, hi), ev) in kids.into_iter().zip(results) {
-                if cex.is_none() {
-                    cex = ev.cex;
-                }
-                let vol = self.rel_volume(&lo, &hi);
-                // Volume rounding: one relative error per factor.
-                err += (2.0 * f as f64 + 4.0) * eps * vol;
-                match ev.outcome {
-                    Outcome::Safe => {
-                        safe_sum += vol;
-                        safe_boxes += 1;
-                    }
-                    Outcome::Unsafe => {
-                        unsafe_sum += vol;
-                        unsafe_full += vol;
-                        unsafe_boxes += 1;
-                    }
-                    Outcome::Undecided { safe, unsafe_, split } => {
-                        safe_sum += vol * safe;
-                        unsafe_sum += vol * unsafe_;
-                        // A box too small to split further stays open for good.
-                        let mid = 0.5 * (lo[split] + hi[split]);
-                        let mut node = Node { lo, hi, vol, safe, unsafe_, split, seq, key: 0.0 };
-                        node.key = if opts.stop_at_decision { -ev.hint } else { node.priority() };
-                        if node.lo[split] < mid && mid < node.hi[split] {
-                            heap.push(Queued(node));
-                        } else {
-                            // At the limit of f64: it stays open (and counted) for good.
-                            stuck.push(node);
-                        }
-                        seq += 1;
-                    }
-                }
-                err += 2.0 * eps * (safe_sum.abs() + unsafe_sum.abs());
-            }
-            rounds += 1;
-            // Every so often, descend from the most promising open boxes.
-            if cex.is_none() && opts.pgd_steps > 0 && rounds.is_multiple_of(16) {
-                let tops: Vec<&Queued> = heap.iter().take(4).collect();
-                for q in tops {
-                    let n = &q.0;
-                    let startp: Vec<f64> =
-                        (0..f).map(|i| n.lo[i] + (n.hi[i] - n.lo[i]) * uniform(&mut rng)).collect();
-                    let (p, phi) = self.pgd(&n.lo, &n.hi, &startp, opts.pgd_steps);
-                    if phi <= 0.0 {
-                        if let Some(c) = self.confirm(&p) {
-                            cex = Some(c);
-                            break;
-                        }
+            self.err += 2.0 * eps * (self.safe_sum.abs() + self.unsafe_sum.abs());
+        }
+        self.rounds += 1;
+        // Every so often, descend from the most promising open boxes.
+        if self.cex.is_none() && opts.pgd_steps > 0 && self.rounds.is_multiple_of(16) {
+            let tops: Vec<(Vec<f64>, Vec<f64>)> =
+                self.heap.iter().take(4).map(|q| (q.0.lo.clone(), q.0.hi.clone())).collect();
+            for (lo, hi) in tops {
+                let startp: Vec<f64> =
+                    (0..f).map(|i| lo[i] + (hi[i] - lo[i]) * uniform(&mut self.rng)).collect();
+                let (x, phi) = p.pgd(&lo, &hi, &startp, opts.pgd_steps);
+                if phi <= 0.0 {
+                    if let Some(c) = p.confirm(&x) {
+                        self.cex = Some(c);
+                        break;
                     }
                 }
             }
         }
-        let lower = best_lower;
-        let upper = best_upper;
-        let proven_safe = heap.is_empty() && stuck.is_empty() && unsafe_boxes == 0;
-        debug_assert!(!(proven_safe && cex.is_some()), "a counterexample inside a proven-safe box");
-        let (lower, upper) = if proven_safe { (0.0, 0.0) } else { (lower, upper) };
-        let mut open: Vec<Node> = heap.into_iter().map(|q| q.0).collect();
-        open.extend(stuck);
-        RunResult {
-            cex,
+    }
+
+    /// Ends the run.
+    pub(crate) fn finish(mut self) -> (RunResult, Cow<'a, Problem>) {
+        let now = self.spent;
+        self.record_checkpoints(now);
+        let (lower, upper) = self.bounds();
+        // A run that ended on its gap target or an empty queue stays where it is: the later
+        // checkpoints hold its final bounds. (A run cut short by its budget has no later ones.)
+        if matches!(self.stop, "gap reached" | "queue empty") {
+            while self.next_checkpoint < self.opts.checkpoints.len() {
+                let at = self.opts.checkpoints[self.next_checkpoint];
+                self.checkpoints.push(Checkpoint { seconds: at, lower, upper, boxes: self.boxes });
+                self.next_checkpoint += 1;
+            }
+        }
+        let proven_safe = self.proven_safe();
+        debug_assert!(
+            !(proven_safe && self.cex.is_some()),
+            "a counterexample inside a proven-safe box"
+        );
+        let mut open: Vec<Node> = self.heap.into_iter().map(|q| q.0).collect();
+        open.extend(self.stuck);
+        let run = RunResult {
+            cex: self.cex,
             lower,
             upper,
             proven_safe,
-            boxes,
-            seconds: start.elapsed().as_secs_f64(),
-            stop,
+            boxes: self.boxes,
+            seconds: self.spent,
+            verdict_seconds: if proven_safe || self.verdict_seconds.is_some() {
+                Some(self.verdict_seconds.unwrap_or(self.spent))
+            } else {
+                None
+            },
+            stop: self.stop,
             open,
-            unsafe_full,
-            safe_boxes,
-            unsafe_boxes,
-        }
+            unsafe_full: self.unsafe_full,
+            safe_boxes: self.safe_boxes,
+            unsafe_boxes: self.unsafe_boxes,
+            checkpoints: self.checkpoints,
+        };
+        (run, self.p)
     }
 }
 
@@ -584,11 +793,15 @@ impl BoxCertificate {
 
 impl Problem {
     /// Bounds one box (free dimensions) and returns what it proves: the building block of the
-    /// branch and bound, exposed for tests and tools.
+    /// branch and bound, exposed for tests and tools. Bounded as phase 1 bounds boxes (with
+    /// [`Options::decision_alpha_iters`] slope rounds) when `opts.stop_at_decision` is set, as
+    /// phase 2 does (with [`Options::alpha_iters`]) otherwise.
     pub fn certify(&self, lo: &[f64], hi: &[f64], opts: &Options) -> BoxCertificate {
         let mut s = Scratch::default();
         let mut rb = RowBounds::default();
-        let outcome = self.evaluate(lo, hi, opts, &mut s, &mut rb);
+        let alpha =
+            if opts.stop_at_decision { opts.decision_alpha_iters } else { opts.alpha_iters };
+        let outcome = self.evaluate(lo, hi, opts, alpha, &mut s, &mut rb);
         let (decided, safe_fraction, unsafe_fraction) = match outcome {
             Outcome::Safe => (Some(false), 1.0, 0.0),
             Outcome::Unsafe => (Some(true), 0.0, 1.0),

@@ -44,12 +44,13 @@ pub mod vnncomp;
 mod volume;
 
 pub use attack::Counterexample;
-pub use bab::BoxCertificate;
+pub use bab::{BoxCertificate, Checkpoint};
 pub use bounds::Method;
 pub use problem::Problem;
 
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
+use std::borrow::Cow;
 use vigil_nn::Network;
 use vigil_spec::Property;
 
@@ -80,27 +81,36 @@ pub enum Split {
 }
 
 /// Budget and method of a verification run.
+///
+/// Every run has two phases: it first decides the verdict the fastest way vigil knows
+/// (counterexample-seeking box order, [`Options::decision_alpha_iters`] rounds of slope
+/// optimisation, sampling and gradient attacks), then spends the rest of its budget on the
+/// violation volume (boxes by undecided volume, [`Options::alpha_iters`] rounds) until the
+/// sound gap is at most [`Options::gap`] or the budget ends. `gap: 1.0` (or
+/// [`Options::stop_at_decision`]) means "the verdict only".
 #[derive(Clone, Debug)]
 pub struct Options {
     /// Wall-clock budget per property, seconds.
     pub timeout: f64,
     /// Stop refining once `upper − lower ≤ gap` (and the verdict is known, see
-    /// [`Options::require_decision`]).
+    /// [`Options::require_decision`]). `1.0`: stop at the verdict.
     pub gap: f64,
     /// Box budget: with it (and no timeout hit) a run is deterministic.
     pub max_boxes: Option<u64>,
-    /// Stop as soon as the verdict is known (VNN-COMP mode), whatever the gap.
+    /// Stop as soon as the verdict is known (VNN-COMP mode), whatever the gap: the same as
+    /// `gap: 1.0`.
     pub stop_at_decision: bool,
     /// Keep refining past the gap until the verdict is known.
     pub require_decision: bool,
     pub method: Method,
     pub split: Split,
-    /// Rounds of ReLU-slope optimisation for rows the first back-substitution leaves open.
+    /// Rounds of ReLU-slope optimisation for rows the first back-substitution leaves open, in
+    /// the volume phase.
     pub alpha_iters: usize,
-    /// The same, used instead of `alpha_iters` when [`Options::stop_at_decision`] is set. A
-    /// decision needs every box proven, and tighter bounds on fewer boxes pay there (ACAS Xu
-    /// props 1–4: 221 s with one timeout → see BENCHMARKS.md); volume runs gain more
-    /// from many cheap boxes (the nav slice's 1.5 s gap: 0.036 without, 0.115 with 2 rounds).
+    /// The same in the verdict phase. A decision needs every box proven, and tighter bounds on
+    /// fewer boxes pay there (ACAS Xu props 1–4: 221 s with one timeout → see BENCHMARKS.md);
+    /// volume runs gain more from many cheap boxes (the nav slice's 1.5 s gap: 0.036 without,
+    /// 0.115 with 2 rounds).
     pub decision_alpha_iters: usize,
     /// Boxes popped per round (fixed, so results do not depend on the thread count).
     pub batch: usize,
@@ -117,6 +127,9 @@ pub struct Options {
     /// Samples of the undecided boxes for the probabilistic interval.
     pub prob_samples: u64,
     pub seed: u64,
+    /// Times (seconds of the run, ascending) at which to record the sound bounds into
+    /// [`Report::checkpoints`]: the gap against time in one run.
+    pub checkpoints: Vec<f64>,
 }
 
 impl Default for Options {
@@ -139,6 +152,7 @@ impl Default for Options {
             confidence: None,
             prob_samples: 20_000,
             seed: 0,
+            checkpoints: Vec::new(),
         }
     }
 }
@@ -163,6 +177,9 @@ impl Options {
         }
         if self.batch == 0 {
             return Err(VerifyError::Options("batch must be at least 1".into()));
+        }
+        if self.checkpoints.windows(2).any(|w| !(w[0] <= w[1])) {
+            return Err(VerifyError::Options("checkpoints must be ascending".into()));
         }
         Ok(())
     }
@@ -231,10 +248,28 @@ pub struct Report {
     pub safe_boxes: u64,
     pub unsafe_boxes: u64,
     pub open_boxes: u64,
+    /// Seconds of the whole run (both phases).
     pub seconds: f64,
+    /// Seconds to the verdict (the end of phase 1), `null` when it stayed unknown.
+    pub verdict_seconds: Option<f64>,
     /// Why the run ended: `decided`, `gap reached`, `queue empty`, `timeout`, `box budget`,
     /// `queue limit`.
     pub stop: String,
+    /// The bounds at the times of [`Options::checkpoints`] that the run reached.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub checkpoints: Vec<Checkpoint>,
+}
+
+/// What a verdict callback is told, as soon as a verdict is known (before the volume phase).
+#[derive(Clone, Copy, Debug)]
+pub struct VerdictNotice<'a> {
+    /// The property (in [`verify_all_with`]) or the instance's box that decided it.
+    pub index: usize,
+    pub verdict: Verdict,
+    /// Seconds since the start of the property's run ([`verify_all_with`]) or of the instance
+    /// ([`verify_instance_with`]).
+    pub seconds: f64,
+    pub counterexample: Option<&'a Counterexample>,
 }
 
 /// Verifies one property of `network`.
@@ -254,42 +289,137 @@ pub fn verify_all(
     properties: &[Property],
     opts: &Options,
 ) -> Result<Vec<Report>, VerifyError> {
+    verify_all_with(network, properties, opts, &mut |_| {})
+}
+
+/// [`verify_all`], calling `on_verdict` for each property as soon as its verdict is known
+/// (sat or unsat; never for one that stays unknown), before its volume phase.
+pub fn verify_all_with(
+    network: &Network,
+    properties: &[Property],
+    opts: &Options,
+    on_verdict: &mut dyn FnMut(&VerdictNotice),
+) -> Result<Vec<Report>, VerifyError> {
     opts.check()?;
     properties.iter().try_for_each(|p| Problem::check(network, p))?;
-    properties.iter().map(|p| Problem::new(network, p)?.verify(opts)).collect()
+    properties
+        .iter()
+        .enumerate()
+        .map(|(index, p)| {
+            Problem::new(network, p)?
+                .verify_with(opts, &mut |n| on_verdict(&VerdictNotice { index, ..*n }))
+        })
+        .collect()
 }
 
 /// Verifies `properties` as **one instance** (a VNN-LIB file whose input region is a union of
 /// boxes, as VNN-COMP times it): `opts.timeout` is the budget of the whole instance, shared
 /// over the boxes in order — each box gets what is left — and once it has run out the
 /// remaining boxes are not started (their reports say `unknown`, stopped by `timeout`, with no
-/// boxes bounded and the trivial bounds [0, 1]). With [`Options::stop_at_decision`] the run
-/// ends at the first `sat` box, which decides the instance. Every property is checked before
-/// any is run, and each is compiled only when its turn comes.
+/// boxes bounded and the trivial bounds [0, 1]).
+///
+/// The instance's verdict comes first: phase 1 runs box after box until one is `sat` (which
+/// decides the instance) or all are `unsat`; then, unless only the verdict was asked for
+/// ([`Options::stop_at_decision`] or `gap ≥ 1`), every box is refined for volume in order
+/// (boxes phase 1 did not reach start then). With `stop_at_decision` the reports end at the
+/// deciding `sat` box. Every property is checked before any is run, and each is compiled only
+/// when its turn comes.
 pub fn verify_instance(
     network: &Network,
     properties: &[Property],
     opts: &Options,
 ) -> Result<Vec<Report>, VerifyError> {
+    verify_instance_with(network, properties, opts, &mut |_| {})
+}
+
+/// [`verify_instance`], calling `on_verdict` once, as soon as the instance's verdict is known
+/// (sat or unsat), with the seconds since the instance's start.
+pub fn verify_instance_with(
+    network: &Network,
+    properties: &[Property],
+    opts: &Options,
+    on_verdict: &mut dyn FnMut(&VerdictNotice),
+) -> Result<Vec<Report>, VerifyError> {
     opts.check()?;
     properties.iter().try_for_each(|p| Problem::check(network, p))?;
     let start = std::time::Instant::now();
-    let mut reports = Vec::with_capacity(properties.len());
-    for property in properties {
-        let left = opts.timeout - start.elapsed().as_secs_f64();
-        if left <= 0.0 {
-            reports.push(Report::not_started(property, "timeout"));
-            continue;
+    let left = || opts.timeout - start.elapsed().as_secs_f64();
+    let verdict_only = opts.stop_at_decision || opts.gap >= 1.0;
+    let mut searches: Vec<Option<bab::Search<'static>>> =
+        (0..properties.len()).map(|_| None).collect();
+    let mut announced = false;
+    let mut notify = |index: usize, verdict: Verdict, cex: Option<&Counterexample>| {
+        if !announced && verdict != Verdict::Unknown {
+            announced = true;
+            let seconds = start.elapsed().as_secs_f64();
+            on_verdict(&VerdictNotice { index, verdict, seconds, counterexample: cex });
         }
-        let report =
-            Problem::new(network, property)?.verify(&Options { timeout: left, ..opts.clone() })?;
-        let sat = report.verdict == Verdict::Sat;
-        reports.push(report);
-        if sat && opts.stop_at_decision {
-            break; // one counterexample decides the instance
+    };
+    // Phase 1, box after box, until one is sat or all are unsat.
+    let mut decided_at = None;
+    for (i, property) in properties.iter().enumerate() {
+        let budget = left();
+        if budget <= 0.0 {
+            break;
+        }
+        let mut search = bab::Search::new(Cow::Owned(Problem::new(network, property)?), opts);
+        search.run(bab::Goal::Verdict, budget, &mut |_, _, _| {});
+        let verdict = search.verdict();
+        searches[i] = Some(search);
+        match verdict {
+            Verdict::Sat => {
+                decided_at = Some(i);
+                break;
+            }
+            Verdict::Unsat => {}
+            Verdict::Unknown => break, // out of budget (or of boxes): the rest waits
         }
     }
+    let all_unsat =
+        searches.iter().all(|s| s.as_ref().is_some_and(|s| s.verdict() == Verdict::Unsat));
+    if let Some(i) = decided_at {
+        let s = searches[i].as_ref().expect("ran");
+        notify(i, Verdict::Sat, s.counterexample());
+    } else if all_unsat && !properties.is_empty() {
+        notify(properties.len() - 1, Verdict::Unsat, None);
+    }
+    let mut reports = Vec::with_capacity(properties.len());
+    for (i, property) in properties.iter().enumerate() {
+        if verdict_only && decided_at.is_some_and(|d| i > d) {
+            break; // one counterexample decides the instance
+        }
+        let search = match searches[i].take() {
+            Some(mut search) => {
+                // Phase 2 for a box phase 1 ran (a no-op once it is unsat or verdict-only).
+                let budget = left();
+                if budget > 0.0 && !verdict_only && search.verdict() != Verdict::Unsat {
+                    search.run(bab::Goal::Gap, budget, &mut |_, _, _| {});
+                }
+                search
+            }
+            None => {
+                let budget = left();
+                if budget <= 0.0 || verdict_only {
+                    reports.push(Report::not_started(property, "timeout"));
+                    continue;
+                }
+                let mut search =
+                    bab::Search::new(Cow::Owned(Problem::new(network, property)?), opts);
+                search.run(bab::Goal::Gap, budget, &mut |_, _, _| {});
+                search
+            }
+        };
+        reports.push(search.report(opts));
+    }
     Ok(reports)
+}
+
+impl bab::Search<'_> {
+    /// Ends the run and reports it.
+    pub(crate) fn report(self, opts: &Options) -> Report {
+        let (run, problem) = self.finish();
+        problem.report_of(run, opts)
+    }
 }
 
 impl Report {
@@ -307,7 +437,9 @@ impl Report {
             unsafe_boxes: 0,
             open_boxes: 0,
             seconds: 0.0,
+            verdict_seconds: None,
             stop: stop.to_string(),
+            checkpoints: Vec::new(),
         }
     }
 }
@@ -325,10 +457,28 @@ pub fn combined_verdict(reports: &[Report]) -> Verdict {
 }
 
 impl Problem {
-    /// Runs branch and bound (and the probabilistic estimate when asked) on this problem.
+    /// Runs both phases (and the probabilistic estimate when asked) on this problem.
     pub fn verify(&self, opts: &Options) -> Result<Report, VerifyError> {
+        self.verify_with(opts, &mut |_| {})
+    }
+
+    /// [`Problem::verify`], calling `on_verdict` as soon as the verdict is known (sat or
+    /// unsat; never when it stays unknown), before the volume phase.
+    pub fn verify_with(
+        &self,
+        opts: &Options,
+        on_verdict: &mut dyn FnMut(&VerdictNotice),
+    ) -> Result<Report, VerifyError> {
         opts.check()?;
-        let run = self.run(opts);
+        let mut search = bab::Search::new(Cow::Borrowed(self), opts);
+        search.run(bab::Goal::Gap, opts.timeout, &mut |verdict, seconds, cex| {
+            on_verdict(&VerdictNotice { index: 0, verdict, seconds, counterexample: cex })
+        });
+        Ok(search.report(opts))
+    }
+
+    /// The report of a finished search.
+    fn report_of(&self, run: bab::RunResult, opts: &Options) -> Report {
         let verdict = if run.cex.is_some() {
             Verdict::Sat
         } else if run.proven_safe {
@@ -338,7 +488,7 @@ impl Problem {
         };
         let (lower, upper) = (run.lower, run.upper);
         let probabilistic = opts.confidence.map(|c| self.probabilistic(&run, c, opts));
-        Ok(Report {
+        Report {
             property: self.property.name.clone(),
             verdict,
             counterexample: run.cex.clone(),
@@ -354,8 +504,10 @@ impl Problem {
             unsafe_boxes: run.unsafe_boxes,
             open_boxes: run.open.len() as u64,
             seconds: run.seconds,
+            verdict_seconds: run.verdict_seconds,
             stop: run.stop.to_string(),
-        })
+            checkpoints: run.checkpoints,
+        }
     }
 
     /// The hybrid interval: uniform samples from the open boxes (chosen by volume), classified

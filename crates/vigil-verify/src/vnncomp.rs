@@ -27,6 +27,17 @@ pub fn result_text(reports: &[Report]) -> String {
     }
 }
 
+/// The result-file text of a decided verdict: `sat` with its counterexample, or `unsat` (the
+/// file [`result_text`] writes for the finished instance, available as soon as the verdict is
+/// known). `None` for `unknown`, or `sat` without a counterexample.
+pub fn verdict_text(verdict: Verdict, counterexample: Option<&Counterexample>) -> Option<String> {
+    match verdict {
+        Verdict::Sat => counterexample.map(|c| format!("sat\n{}", assignment(c))),
+        Verdict::Unsat => Some("unsat\n".to_string()),
+        Verdict::Unknown => None,
+    }
+}
+
 /// `((X_0 v) (X_1 v) ... (Y_0 v) ...)`, one pair per line, with values printed exactly (an f32
 /// printed through f64's shortest round-trip form parses back to the same f32).
 pub fn assignment(cex: &Counterexample) -> String {

@@ -1,5 +1,8 @@
 //! `vigil verify`: sound verification of properties — sat / unsat / unknown, with sound bounds
 //! on the violation and, optionally, a hybrid probabilistic interval or a VNN-COMP result file.
+//!
+//! Every run decides the verdict first (and prints it, and writes the VNN-COMP result file, as
+//! soon as it is known), then spends the rest of its budget on the violation bounds.
 
 use crate::output::{check_samples, emit, emit_json, name, outln};
 use anyhow::{bail, Context, Result};
@@ -20,9 +23,10 @@ pub struct Args {
     /// VNN-COMP times it), for each property of a TOML file.
     #[arg(long, default_value_t = 60.0)]
     timeout: f64,
-    /// Refine the violation bounds until upper − lower ≤ GAP.
-    #[arg(long, default_value_t = 0.01)]
-    gap: f64,
+    /// After the verdict, refine the violation bounds until upper − lower ≤ GAP; 1 = the
+    /// verdict only. Default 0.01, or 1 with --vnncomp-result.
+    #[arg(long)]
+    gap: Option<f64>,
     /// Also report a probabilistic interval at this confidence (e.g. 0.99): sound where the
     /// verifier decided, Clopper–Pearson from samples of the undecided boxes elsewhere.
     #[arg(long)]
@@ -30,9 +34,10 @@ pub struct Args {
     /// Samples of the undecided boxes for --confidence (at most 10^9).
     #[arg(long, default_value_t = 20_000)]
     samples: u64,
-    /// Write a VNN-COMP result file (sat + assignment / unsat / timeout / unknown) and stop
-    /// each box as soon as its verdict is known. Written atomically when OUT is a regular file
-    /// (or new), directly when it is a device or FIFO such as /dev/stdout.
+    /// Write a VNN-COMP result file (sat + assignment / unsat / timeout / unknown) as soon as
+    /// the verdict is known; the run then stops there unless --gap is given. Written
+    /// atomically when OUT is a regular file (or new), directly when it is a device or FIFO
+    /// such as /dev/stdout.
     #[arg(long, value_name = "OUT")]
     vnncomp_result: Option<PathBuf>,
     /// Box budget per property (with it, results are deterministic unless the timeout hits).
@@ -71,11 +76,12 @@ pub fn run(args: Args) -> Result<()> {
     if properties.is_empty() {
         bail!("{}: the file holds no property", args.property.display());
     }
+    // VNN-COMP times the verdict: with a result file and no --gap, the verdict only.
+    let gap = args.gap.unwrap_or(if args.vnncomp_result.is_some() { 1.0 } else { 0.01 });
     let base = Options {
         timeout: args.timeout,
-        gap: args.gap,
+        gap,
         max_boxes: args.max_boxes,
-        stop_at_decision: args.vnncomp_result.is_some(),
         method: if args.method == "interval" { Method::Interval } else { Method::Linear },
         split: if args.split == "widest" { Split::Widest } else { Split::Influence },
         confidence: args.confidence,
@@ -89,18 +95,57 @@ pub fn run(args: Args) -> Result<()> {
     // each.
     let one_instance = args.property.extension().is_some_and(|e| e == "vnnlib");
     let against = || format!("{} against {}", args.property.display(), args.model.display());
+    // As soon as a verdict is known: the result file, and (text mode) a line saying so. A
+    // write error is kept and reported after the run.
+    let mut verdict_at: Option<f64> = None;
+    let mut written = false;
+    let mut write_error: Option<anyhow::Error> = None;
+    let mut on_verdict = |n: &vigil_verify::VerdictNotice| {
+        if one_instance || properties.len() == 1 {
+            verdict_at = Some(start.elapsed().as_secs_f64());
+        }
+        if let (Some(out), Some(text)) =
+            (&args.vnncomp_result, vigil_verify::vnncomp::verdict_text(n.verdict, n.counterexample))
+        {
+            match vigil_nn::model::write_output(out, text.as_bytes()) {
+                Ok(()) => written = true,
+                Err(e) => {
+                    write_error =
+                        Some(anyhow::Error::new(e).context(format!("writing {}", out.display())))
+                }
+            }
+        }
+        if !args.json {
+            let who = if one_instance && properties.len() > 1 {
+                "instance".to_string()
+            } else {
+                name(&properties[n.index].name).into_owned()
+            };
+            let mut line = String::new();
+            outln!(line, "{who}: {} after {:.2} s", n.verdict.as_str(), n.seconds);
+            let _ = emit(&line);
+        }
+    };
     let reports = if one_instance {
         let left = args.timeout - start.elapsed().as_secs_f64();
         let opts = Options { timeout: left.max(1e-3), ..base.clone() };
-        vigil_verify::verify_instance(&net, &properties, &opts).with_context(against)?
+        vigil_verify::verify_instance_with(&net, &properties, &opts, &mut on_verdict)
+            .with_context(against)?
     } else {
-        vigil_verify::verify_all(&net, &properties, &base).with_context(against)?
+        vigil_verify::verify_all_with(&net, &properties, &base, &mut on_verdict)
+            .with_context(against)?
     };
+    if let Some(e) = write_error {
+        return Err(e);
+    }
     let verdict = combined_verdict(&reports);
     if let Some(out) = &args.vnncomp_result {
-        let text = vigil_verify::vnncomp::result_text(&reports);
-        vigil_nn::model::write_output(out, text.as_bytes())
-            .with_context(|| format!("writing {}", out.display()))?;
+        if !written {
+            // Unknown (or timeout): the file says so at the end.
+            let text = vigil_verify::vnncomp::result_text(&reports);
+            vigil_nn::model::write_output(out, text.as_bytes())
+                .with_context(|| format!("writing {}", out.display()))?;
+        }
     }
     let seconds = start.elapsed().as_secs_f64();
     if args.json {
@@ -108,6 +153,8 @@ pub fn run(args: Args) -> Result<()> {
             let mut v = serde_json::to_value(&reports[0])?;
             v["model"] = serde_json::json!(args.model);
             v["seconds_total"] = serde_json::json!(seconds);
+            // From the command's start, loading included, like seconds_total.
+            v["verdict_seconds_total"] = serde_json::json!(verdict_at);
             v
         } else {
             let cex = reports.iter().find_map(|r| r.counterexample.clone());
@@ -117,6 +164,7 @@ pub fn run(args: Args) -> Result<()> {
                 "verdict": verdict,
                 "counterexample": cex,
                 "boxes": reports.iter().map(|r| r.boxes).sum::<u64>(),
+                "verdict_seconds": verdict_at,
                 "seconds": seconds,
                 "properties": reports,
             })
@@ -128,10 +176,11 @@ pub fn run(args: Args) -> Result<()> {
     for r in reports.iter().filter(|r| !(r.boxes == 0 && r.stop == "timeout")) {
         outln!(
             text,
-            "{}: {}  violation ∈ [{:.6}, {:.6}] (sound; gap {:.2e}), midpoint estimate {:.6} \
+            "{}: {}{}  violation ∈ [{:.6}, {:.6}] (sound; gap {:.2e}), midpoint estimate {:.6} \
              (not a bound)  {} boxes, {:.2} s, stopped: {}",
             name(&r.property),
             r.verdict.as_str(),
+            r.verdict_seconds.map_or(String::new(), |t| format!(" (after {t:.2} s)")),
             r.violation.lower,
             r.violation.upper,
             r.violation.gap,
@@ -167,7 +216,7 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     if reports.len() > 1 {
-        outln!(text, "instance: {} ({:.2} s)", verdict.as_str(), seconds);
+        outln!(text, "instance: {} ({:.2} s in all)", verdict.as_str(), seconds);
     }
     emit(&text)
 }
