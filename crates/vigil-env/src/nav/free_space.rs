@@ -31,7 +31,7 @@ pub(super) struct FreeSpace {
 
 /// Cell sides for a `width` × `height` arena: [`FREE_CELL`] squares when at most
 /// [`MAX_FREE_CELLS`] cover it, otherwise doubled until they do.
-pub(super) fn cell_sides(width: f64, height: f64) -> [f64; 2] {
+pub fn cell_sides(width: f64, height: f64) -> [f64; 2] {
     let mut cell = [FREE_CELL; 2];
     let count = |c: &[f64; 2]| (width / c[0]).ceil() * (height / c[1]).ceil();
     while count(&cell) > MAX_FREE_CELLS as f64 {
