@@ -1,14 +1,16 @@
 //! ACAS Xu (VNN-COMP format): the fast instances of `expected_dev.csv` must come out as
 //! expected, never wrong, and every `sat` counterexample must satisfy the VNN-LIB property when
 //! evaluated with onnxruntime (python3 + onnxruntime are required: the test fails without
-//! them). The full table is the `verify_bench acas` example.
+//! them); default mode (verdict, then volume) and VNN-COMP mode (verdict only) give the same
+//! verdicts on all 36 dev instances. The full tables, with the times, are the `verify_bench
+//! acas` example.
 
 mod common;
 
 use common::data_dir;
 use std::path::PathBuf;
 use std::process::Command;
-use vigil_verify::{combined_verdict, verify_all, vnncomp, Options};
+use vigil_verify::{combined_verdict, verify_all, verify_instance_with, vnncomp, Options, Verdict};
 
 /// Instances that take well under a second each here (the rest are in the benchmark).
 const FAST: &[&str] = &[
@@ -82,4 +84,54 @@ fn fast_instances_are_correct_and_counterexamples_pass_onnxruntime() {
         .expect("python3 (with numpy and onnxruntime) is required to check counterexamples");
     assert!(status.success(), "onnxruntime rejected a counterexample (see output above)");
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn default_and_vnncomp_modes_give_the_same_verdicts_on_the_dev_instances() {
+    let root = data_dir().join("acasxu");
+    let csv = std::fs::read_to_string(root.join("expected_dev.csv")).unwrap();
+    let (mut default_total, mut vnncomp_total) = (0.0, 0.0);
+    let mut ran = 0;
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let id = f[0].trim_start_matches("ACASXU_run2a_").trim_end_matches("_batch_2000");
+        let net = vigil_nn::load(&root.join("onnx").join(format!("{}.onnx", f[0]))).unwrap();
+        let props =
+            vigil_spec::load_properties(&root.join("vnnlib").join(format!("{}.vnnlib", f[1])))
+                .unwrap();
+        let timeout: f64 = f[3].parse().unwrap();
+        let mut verdicts = Vec::new();
+        for stop_at_decision in [false, true] {
+            let opts = Options { timeout, stop_at_decision, ..Options::default() };
+            let start = std::time::Instant::now();
+            let mut at = None;
+            let reports = verify_instance_with(&net, &props, &opts, &mut |n| {
+                at = Some(start.elapsed().as_secs_f64());
+                assert_ne!(n.verdict, Verdict::Unknown);
+            })
+            .unwrap();
+            let seconds = start.elapsed().as_secs_f64();
+            let verdict = combined_verdict(&reports);
+            let at = at.unwrap_or_else(|| panic!("{id} {}: no verdict announced", f[1]));
+            assert!(at <= seconds);
+            for r in &reports {
+                assert!(r.verdict_seconds.is_some_and(|t| t <= r.seconds), "{r:?}");
+            }
+            if stop_at_decision {
+                vnncomp_total += at;
+            } else {
+                default_total += at;
+            }
+            verdicts.push(verdict);
+        }
+        assert_eq!(verdicts[0], verdicts[1], "{id} {}: default vs VNN-COMP mode", f[1]);
+        assert_eq!(verdicts[0].as_str(), f[2], "{id} {}: expected {}", f[1], f[2]);
+        ran += 1;
+    }
+    assert_eq!(ran, 36);
+    // A figure, not an assertion (timing never is): BENCHMARKS.md has the table.
+    eprintln!(
+        "time to the verdict over the 36 dev instances: default mode {default_total:.2} s, \
+         VNN-COMP mode {vnncomp_total:.2} s"
+    );
 }

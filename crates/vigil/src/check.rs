@@ -1,6 +1,7 @@
 //! `vigil check`: the main job — for each property, the sampled violation (Algorithm 1 over
 //! the whole box) beside the verifier's answer: verdict, sound bounds and the hybrid
-//! probabilistic interval.
+//! probabilistic interval. The verifier decides each verdict first; the table's row shows it
+//! (and its time) as soon as it is known, then the bounds when the property's budget is spent.
 
 use crate::output::{check_samples, emit, emit_json, name, outln};
 use anyhow::{bail, Context, Result};
@@ -22,6 +23,10 @@ pub struct Args {
     /// Verifier budget per property, seconds.
     #[arg(long, default_value_t = 5.0)]
     timeout: f64,
+    /// After the verdict, refine the sound bounds until upper − lower ≤ GAP (1 = the verdict
+    /// only).
+    #[arg(long, default_value_t = 0.01)]
+    gap: f64,
     /// Confidence of the sampled and hybrid intervals.
     #[arg(long, default_value_t = 0.95)]
     confidence: f64,
@@ -38,6 +43,9 @@ pub fn run(args: Args) -> Result<()> {
         bail!("--confidence must lie strictly between 0 and 1, got {}", args.confidence);
     }
     check_samples(args.samples as u64)?;
+    if !(0.0..=1.0).contains(&args.gap) {
+        bail!("--gap must lie in [0, 1], got {}", args.gap);
+    }
     let net = vigil_nn::load(&args.model)?;
     let properties = vigil_spec::load_properties_for(&args.property, net.inputs(), net.outputs())?;
     let mut estimator = ViolationEstimator::new(args.samples, args.seed).context("--samples")?;
@@ -46,13 +54,13 @@ pub fn run(args: Args) -> Result<()> {
         .with_context(|| format!("{} against {}", args.property.display(), args.model.display()))?;
     let options = Options {
         timeout: args.timeout,
+        gap: args.gap,
         confidence: Some(args.confidence),
         seed: args.seed,
         ..Options::default()
     };
-    let reports = vigil_verify::verify_all(&net, &properties, &options)?;
-
     if args.json {
+        let reports = vigil_verify::verify_all(&net, &properties, &options)?;
         let rows: Vec<_> = estimate
             .active
             .iter()
@@ -77,39 +85,60 @@ pub fn run(args: Args) -> Result<()> {
     outln!(text, "property {}", args.property.display());
     outln!(
         text,
-        "{:<14} {:>9} {:>20}  {:<8} {:>20} {:>20}",
+        "{:<14} {:>9} {:>20}  {:<8} {:>9} {:>20} {:>20}",
         "",
         "sampled",
         format!("{pct}% interval"),
         "verdict",
+        "after s",
         "sound bounds",
         format!("hybrid {pct}%")
     );
-    for (e, r) in estimate.active.iter().zip(&reports) {
+    emit(&text)?;
+    // Each row is written in two parts: up to the verdict as soon as the verifier knows it,
+    // the bounds when the property's budget is spent.
+    for (i, e) in estimate.active.iter().enumerate() {
         let (lo, hi) = e.interval(args.confidence);
+        let head = format!(
+            "{:<14} {:>9.4} {:>20}  ",
+            name(&e.name),
+            e.violation,
+            format!("[{lo:.4}, {hi:.4}]")
+        );
+        let mut shown = false;
+        let problem = vigil_verify::Problem::new(&net, &properties[i])?;
+        let r = problem.verify_with(&options, &mut |n| {
+            shown = true;
+            let _ = emit(&format!("{head}{:<8} {:>9.3} ", n.verdict.as_str(), n.seconds));
+        })?;
         let hybrid = r
             .probabilistic
             .as_ref()
             .map_or("-".to_string(), |p| format!("[{:.4}, {:.4}]", p.lower, p.upper));
+        let mut row = if shown {
+            String::new()
+        } else {
+            format!("{head}{:<8} {:>9} ", r.verdict.as_str(), "-")
+        };
         outln!(
-            text,
-            "{:<14} {:>9.4} {:>20}  {:<8} {:>20} {:>20}",
-            name(&e.name),
-            e.violation,
-            format!("[{lo:.4}, {hi:.4}]"),
-            r.verdict.as_str(),
+            row,
+            "{:>20} {:>20}",
             format!("[{:.4}, {:.4}]", r.violation.lower, r.violation.upper),
             hybrid
         );
+        emit(&row)?;
     }
+    let mut text = String::new();
     outln!(text);
     outln!(
         text,
-        "sampled: {} uniform samples per property (Algorithm 1 over the whole box). verdict and \
-         sound bounds: the verifier within {} s per property; sat means a counterexample was found \
-         and re-checked. hybrid: sound where decided, sampled elsewhere (probabilistic).",
+        "sampled: {} uniform samples per property (Algorithm 1 over the whole box). verdict: \
+         decided first (sat means a counterexample was found and re-checked), after the seconds \
+         shown; sound bounds: the verifier within {} s per property (or to a gap of {}). \
+         hybrid: sound where decided, sampled in the undecided rest (probabilistic).",
         args.samples,
-        args.timeout
+        args.timeout,
+        args.gap
     );
     emit(&text)
 }
