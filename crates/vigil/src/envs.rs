@@ -5,7 +5,7 @@ mod draw;
 mod raster;
 mod svg;
 
-use crate::output::{emit, outln};
+use crate::output::{emit, name, outln};
 use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
 use draw::{Canvas, Episode, Frame, View};
@@ -51,7 +51,8 @@ pub struct RolloutArgs {
     /// Use the task's continuous-action variant ((v, ω) in [−1, 1]²).
     #[arg(long)]
     continuous: bool,
-    /// Episodes to run (at least 1).
+    /// Episodes to run: at least 1, at most 100000, and at most 10^8 steps in all (episodes ×
+    /// the task's episode.max_steps).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
     episodes: u64,
     /// Episode k is reset with vigil_env::evaluation_seed(S, k), a hash of (S, k): different
@@ -90,7 +91,8 @@ pub struct RenderArgs {
     /// Image size in pixels (the longer side).
     #[arg(long, default_value_t = 480)]
     size: usize,
-    /// Stop the episode after this many steps (default: the task's limit).
+    /// Stop the episode after this many steps (default: the task's limit); at most 10000 steps
+    /// are drawn.
     #[arg(long)]
     max_steps: Option<u32>,
     /// PNG/SVG: draw the state after this step (default: the last step).
@@ -102,6 +104,58 @@ pub struct RenderArgs {
     /// GIF: frames per second.
     #[arg(long, default_value_t = 20.0)]
     fps: f64,
+}
+
+/// Most episodes `vigil rollout` runs: 10⁵ (its `--json` report is then about 20 MB).
+pub const MAX_EPISODES: u64 = 100_000;
+
+/// Most environment steps `vigil rollout` may be asked for: `--episodes` × the task's
+/// `episode.max_steps` ≤ 10⁸, about two minutes with the shipped policy (700 000 steps/s). A
+/// larger request would run for hours with nothing printed.
+pub const MAX_ROLLOUT_STEPS: u64 = 100_000_000;
+
+/// Most steps `vigil render` records and draws: 10⁴, twenty of the paper's 500-step episodes.
+/// Every step is kept in memory until the file is written, and every GIF frame redraws the
+/// trajectory so far.
+pub const MAX_RENDER_STEPS: u32 = 10_000;
+
+/// Errors unless `episodes` is between 1 and [`MAX_EPISODES`] and episodes of up to
+/// `max_steps` steps stay within [`MAX_ROLLOUT_STEPS`] in all.
+pub fn check_episodes(episodes: u64, max_steps: u32) -> Result<()> {
+    if episodes == 0 {
+        bail!("--episodes: the episode count must be at least 1");
+    }
+    if episodes > MAX_EPISODES {
+        bail!("--episodes: the episode count must be at most {MAX_EPISODES}, got {episodes}");
+    }
+    if max_steps as u64 > MAX_ROLLOUT_STEPS {
+        bail!(
+            "--episodes: one episode of the task may last {max_steps} steps (its episode.max_steps), more than the {MAX_ROLLOUT_STEPS} a rollout may run"
+        );
+    }
+    let steps = episodes.saturating_mul(max_steps as u64);
+    if steps > MAX_ROLLOUT_STEPS {
+        bail!(
+            "--episodes {episodes}: episodes of up to {max_steps} steps (the task's episode.max_steps) make up to {steps} steps, more than the {MAX_ROLLOUT_STEPS} a rollout may run; ask for at most {} episodes",
+            (MAX_ROLLOUT_STEPS / max_steps.max(1) as u64).max(1)
+        );
+    }
+    Ok(())
+}
+
+/// The steps `vigil render` records: `--max-steps` or the task's episode.max_steps, whichever
+/// is smaller; an error if that is more than [`MAX_RENDER_STEPS`].
+fn render_steps(task_max_steps: u32, max_steps: Option<u32>) -> Result<u32> {
+    let steps = max_steps.map_or(task_max_steps, |m| m.min(task_max_steps));
+    if steps > MAX_RENDER_STEPS {
+        match max_steps {
+            Some(m) => bail!("--max-steps {m}: render draws at most {MAX_RENDER_STEPS} steps"),
+            None => bail!(
+                "--max-steps: the task's episodes last up to {task_max_steps} steps but render draws at most {MAX_RENDER_STEPS}; pass --max-steps {MAX_RENDER_STEPS} or less"
+            ),
+        }
+    }
+    Ok(steps)
 }
 
 fn load_task(name: &str, continuous: bool) -> Result<NavEnv> {
@@ -226,8 +280,8 @@ pub fn envs(args: EnvsArgs) -> Result<()> {
     };
     let mut tasks = Vec::new();
     let mut text = String::new();
-    for name in &names {
-        let env = load_task(name, false)?;
+    for task in &names {
+        let env = load_task(task, false)?;
         let c = env.config();
         let lim = env.limits();
         if args.json {
@@ -249,9 +303,10 @@ pub fn envs(args: EnvsArgs) -> Result<()> {
             }));
             continue;
         }
-        outln!(text, "{}", env.name());
+        // Names and descriptions come from the task file: escaped so they print on one line.
+        outln!(text, "{}", name(env.name()));
         if !c.description.is_empty() {
-            outln!(text, "  {}", c.description);
+            outln!(text, "  {}", name(&c.description));
         }
         outln!(
             text,
@@ -280,7 +335,7 @@ pub fn envs(args: EnvsArgs) -> Result<()> {
                 .iter()
                 .zip(env.action_names())
                 .enumerate()
-                .map(|(a, ((v, w), name))| format!("{a} {name} ({v} m/s, {w} rad/s)"))
+                .map(|(a, ((v, w), n))| format!("{a} {} ({v} m/s, {w} rad/s)", name(&n)))
                 .collect(),
             Space::Box { .. } => vec!["(v, ω) in [−1, 1]²".into()],
         };
@@ -289,9 +344,9 @@ pub fn envs(args: EnvsArgs) -> Result<()> {
             outln!(
                 text,
                 "  property     {}: {} ⇒ arg-max not in {{{}}}",
-                p.name,
+                name(&p.name),
                 describe_box(p, &env),
-                unsafe_actions(p, &env).join(", ")
+                name(&unsafe_actions(p, &env).join(", "))
             );
         }
         outln!(text);
@@ -317,6 +372,7 @@ struct EpisodeResult {
 
 pub fn rollout(args: RolloutArgs) -> Result<()> {
     let mut env = load_task(&args.env, args.continuous)?;
+    check_episodes(args.episodes, env.config().episode.max_steps)?;
     let model = args.model.as_deref().map(|p| load_model(p, &env)).transpose()?;
     let mut results = Vec::new();
     let mut text = String::new();
@@ -378,8 +434,8 @@ pub fn rollout(args: RolloutArgs) -> Result<()> {
     outln!(
         text,
         "task {}  policy {}  seed {}  episodes 0..{} (episode k resets with evaluation_seed({}, k))",
-        env.name(),
-        Driver::name(args.model.as_deref(), args.policy),
+        name(env.name()),
+        name(&Driver::name(args.model.as_deref(), args.policy)),
         args.seed,
         args.episodes,
         args.seed
@@ -459,8 +515,14 @@ fn record(
             ep.reached.push((i, g));
         }
         ep.trajectory.push((info.pose.x, info.pose.y, c > 0.0));
+        // The static obstacles are drawn from the first frame: later frames keep only what
+        // moves, so that memory grows with the steps, not with steps × obstacles.
+        let mut scene = env.scene();
+        scene.boxes = Vec::new();
+        scene.cylinders.drain(..scene.moving_from);
+        scene.moving_from = 0;
         ep.frames.push(Frame {
-            scene: env.scene(),
+            scene,
             active: active(env.observation()),
             step: info.steps,
             ret,
@@ -488,12 +550,19 @@ pub fn render(args: RenderArgs) -> Result<()> {
     if !(args.fps > 0.0 && args.fps <= 100.0) {
         bail!("--fps {}: must lie in (0, 100]", args.fps);
     }
+    // A missing directory fails now, not after the episode is drawn.
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if !dir.is_dir() {
+            bail!("--out {}: {} is not a directory", args.out.display(), dir.display());
+        }
+    }
     let mut env = load_task(&args.env, args.continuous)?;
+    let max_steps = render_steps(env.config().episode.max_steps, args.max_steps)?;
     let model = args.model.as_deref().map(|p| load_model(p, &env)).transpose()?;
     // The same episode, and the same random policy, as episode `--episode` of `vigil rollout`.
     let seed = evaluation_seed(args.seed, args.episode);
     let mut policy = Driver::new(&env, model.as_ref(), args.policy, seed);
-    let ep = record(&mut env, &mut policy, seed, args.max_steps)
+    let ep = record(&mut env, &mut policy, seed, Some(max_steps))
         .with_context(|| format!("episode {} of seed {}", args.episode, args.seed))?;
     let view = View::new(&ep.frames[0].scene, args.size);
     let last = ep.frames.len() - 1;
@@ -502,17 +571,18 @@ pub fn render(args: RenderArgs) -> Result<()> {
         Some(s) => s as usize,
         None => last,
     };
-    match ext.as_str() {
+    // Every format is written with write_output: atomically over a regular file (a failed or
+    // killed render leaves the old file, never a torn one), directly into a device or FIFO.
+    let written = match ext.as_str() {
         "png" => {
             let mut img = raster::Raster::new(view.width, view.height);
             draw::draw_frame(&mut img, &view, &ep, at);
-            raster::write_png(&args.out, &img)?;
+            vigil_nn::model::write_output(&args.out, &raster::png_bytes(&img)?)
         }
         "svg" => {
             let mut img = svg::Svg::new(view.width, view.height);
             draw::draw_frame(&mut img as &mut dyn Canvas, &view, &ep, at);
-            std::fs::write(&args.out, img.finish())
-                .with_context(|| format!("cannot write {}", args.out.display()))?;
+            vigil_nn::model::write_output(&args.out, img.finish().as_bytes())
         }
         _ => {
             let mut indices: Vec<usize> = (0..=last).step_by(args.frame_every).collect();
@@ -525,11 +595,15 @@ pub fn render(args: RenderArgs) -> Result<()> {
                 draw::draw_frame(&mut img, &view, &ep, i);
                 img
             });
-            raster::write_gif(&args.out, frames, delay)?;
+            // Streamed frame by frame into the temporary file.
+            vigil_nn::model::write_output_with(&args.out, |out| {
+                raster::write_gif(out, frames, delay)
+            })
         }
-    }
+    };
+    written.with_context(|| format!("cannot write {}", args.out.display()))?;
     let f = &ep.frames[at];
-    eprintln!(
+    crate::output::print_note(&format!(
         "wrote {} ({} × {} px): episode {} of seed {}, {} steps, return {:.3}, cost {}, goals {}",
         args.out.display(),
         view.width,
@@ -540,6 +614,6 @@ pub fn render(args: RenderArgs) -> Result<()> {
         f.ret,
         f.cost,
         f.goals
-    );
+    ));
     Ok(())
 }

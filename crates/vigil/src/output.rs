@@ -59,6 +59,13 @@ pub fn print_error(message: &str) {
     let _ = writeln!(std::io::stderr().lock(), "error: {line}");
 }
 
+/// Prints a note (what a command wrote, where) on stderr as one line, like [`print_error`]
+/// without its `error:` prefix. Never panics: an unwritable stderr loses only the note.
+pub fn print_note(message: &str) {
+    let line = vigil_nn::text::one_line(message, MAX_ERROR_CHARS);
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
+}
+
 /// Prints a command-line parsing error: help and version text as clap formats it, errors with
 /// every line escaped and cut to 300 characters (clap quotes the offending value, which may be
 /// a megabyte long). Never panics.

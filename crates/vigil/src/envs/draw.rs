@@ -64,6 +64,8 @@ pub trait Canvas {
 /// One recorded step of an episode.
 #[derive(Clone, Debug)]
 pub struct Frame {
+    /// The world at this step. Only the first frame needs the static obstacles (boxes and
+    /// `cylinders[..moving_from]`): every frame is drawn with those of the first.
     pub scene: Scene,
     /// Indices of the properties whose box contains this step's observation.
     pub active: Vec<usize>,
@@ -125,12 +127,13 @@ pub fn draw_frame(canvas: &mut dyn Canvas, view: &View, ep: &Episode, i: usize) 
     canvas.rect(ax0 - wall, ay0 - wall, ax1 + wall, ay1 + wall, Color::Wall);
     canvas.rect(ax0, ay0, ax1, ay1, Color::Floor);
     let obstacle = if ep.terminal { Color::ObstacleTerminal } else { Color::Obstacle };
-    for b in &s.boxes {
+    let statics = &ep.frames[0].scene;
+    for b in &statics.boxes {
         let (x0, y0) = view.px(b[0], b[3]);
         let (x1, y1) = view.px(b[2], b[1]);
         canvas.rect(x0, y0, x1, y1, obstacle);
     }
-    for c in &s.cylinders[..s.moving_from] {
+    for c in &statics.cylinders[..statics.moving_from] {
         let (x, y) = view.px(c[0], c[1]);
         canvas.disk(x, y, c[2] * k, obstacle);
     }

@@ -4,7 +4,6 @@ use super::draw::{Canvas, Color, PALETTE};
 use anyhow::{Context, Result};
 use std::borrow::Cow;
 use std::io::{BufWriter, Write};
-use std::path::Path;
 
 /// One byte per pixel: an index into [`PALETTE`].
 #[derive(Clone)]
@@ -95,35 +94,42 @@ impl Canvas for Raster {
     }
 }
 
-fn create(path: &Path) -> Result<BufWriter<std::fs::File>> {
-    let f =
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    Ok(BufWriter::new(f))
-}
-
-/// Writes one raster as an indexed-colour PNG.
-pub fn write_png(path: &Path, img: &Raster) -> Result<()> {
-    let mut enc = png::Encoder::new(create(path)?, img.width as u32, img.height as u32);
+/// One raster as an indexed-colour PNG, in memory (written at once by the caller).
+pub fn png_bytes(img: &Raster) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    let mut enc = png::Encoder::new(&mut out, img.width as u32, img.height as u32);
     enc.set_color(png::ColorType::Indexed);
     enc.set_depth(png::BitDepth::Eight);
     enc.set_palette(palette_bytes());
-    let mut writer = enc.write_header().with_context(|| format!("writing {}", path.display()))?;
-    writer.write_image_data(&img.pixels).with_context(|| format!("writing {}", path.display()))?;
-    writer.finish().with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    let mut writer = enc.write_header().context("encoding the PNG")?;
+    writer.write_image_data(&img.pixels).context("encoding the PNG")?;
+    writer.finish().context("encoding the PNG")?;
+    Ok(out)
 }
 
-/// Writes frames as a looping GIF; each frame after the first stores only the rectangle that
-/// changed, which keeps long episodes small.
-pub fn write_gif(path: &Path, frames: impl Iterator<Item = Raster>, delay_cs: u16) -> Result<()> {
+/// Streams frames to `out` as a looping GIF; each frame after the first stores only the
+/// rectangle that changed, which keeps long episodes small. Frames are drawn one at a time, so
+/// memory holds two frames whatever the episode's length.
+pub fn write_gif(
+    out: &mut dyn Write,
+    frames: impl Iterator<Item = Raster>,
+    delay_cs: u16,
+) -> std::io::Result<()> {
+    let gif_error = |e: gif::EncodingError| match e {
+        gif::EncodingError::Io(e) => e,
+        e => std::io::Error::other(e),
+    };
     let mut frames = frames.peekable();
-    let Some(first) = frames.peek() else { anyhow::bail!("no frames to write") };
+    let Some(first) = frames.peek() else {
+        return Err(std::io::Error::other("no frames to write"));
+    };
     let (w, h) = (first.width, first.height);
-    anyhow::ensure!(w <= u16::MAX as usize && h <= u16::MAX as usize, "image too large for GIF");
-    let ctx = || format!("writing {}", path.display());
-    let mut enc =
-        gif::Encoder::new(create(path)?, w as u16, h as u16, &palette_bytes()).with_context(ctx)?;
-    enc.set_repeat(gif::Repeat::Infinite).with_context(ctx)?;
+    if w > u16::MAX as usize || h > u16::MAX as usize {
+        return Err(std::io::Error::other("image too large for GIF"));
+    }
+    let mut enc = gif::Encoder::new(BufWriter::new(out), w as u16, h as u16, &palette_bytes())
+        .map_err(gif_error)?;
+    enc.set_repeat(gif::Repeat::Infinite).map_err(gif_error)?;
     let mut prev: Option<Raster> = None;
     let mut patch = Vec::new();
     for img in frames {
@@ -155,12 +161,12 @@ pub fn write_gif(path: &Path, frames: impl Iterator<Item = Raster>, delay_cs: u1
             transparent: prev.as_ref().map(|_| TRANSPARENT),
             ..gif::Frame::default()
         };
-        enc.write_frame(&frame).with_context(ctx)?;
+        enc.write_frame(&frame).map_err(gif_error)?;
         prev = Some(img);
     }
-    let mut out = enc.into_inner().with_context(ctx)?;
-    out.flush().with_context(ctx)?;
-    Ok(())
+    // The trailer, then the buffer: an error in either is an error of the whole file.
+    let mut out = enc.into_inner().map_err(gif_error)?;
+    out.flush()
 }
 
 /// Bounding box `[x0, x1) × [y0, y1)` of the pixels that differ, `None` if none do.

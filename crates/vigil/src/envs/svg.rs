@@ -24,8 +24,10 @@ impl Svg {
     }
 }
 
+/// Text for an XML element: markup escaped, and control characters (which XML 1.0 forbids
+/// even escaped) written as `\n`, `\u{1b}`.
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    vigil_nn::text::printable(s).replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }
 
 impl Canvas for Svg {
