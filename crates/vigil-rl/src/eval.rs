@@ -72,6 +72,11 @@ pub struct ShieldReport {
     pub unresolved: u64,
     /// Per property: steps where it forbade the policy's action.
     pub forbade: Vec<PropertyCount>,
+    /// Per action: interventions that took it.
+    pub replaced_by: Vec<u64>,
+    /// The longest run of consecutive interventions in an episode (a long one: the policy
+    /// insists on a forbidden action and the replacement does not lead out of the box).
+    pub longest_run: u64,
 }
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -122,6 +127,7 @@ pub fn evaluate_with_shield<E: Env + ?Sized>(
         }
     };
     let mut interventions = Vec::new();
+    let mut longest_run = 0u64;
     let (mut v, mut active) = ([0.0f32], [0u32]);
     let mut inside = vec![0u64; properties.len()];
     let mut steps = 0u64;
@@ -131,6 +137,7 @@ pub fn evaluate_with_shield<E: Env + ?Sized>(
         let mut obs = env.reset(vigil_env::evaluation_seed(seed, k as u64)).to_vec();
         let (mut c, mut viol, mut r, mut len) = (0.0, 0.0, 0.0, 0.0);
         let before = shield.as_ref().map_or(0, |s| s.stats().interventions);
+        let mut run = 0u64;
         loop {
             estimator.penalties(net, &obs, &properties, &mut v, &mut active)?;
             viol += v[0] as f64;
@@ -140,7 +147,12 @@ pub fn evaluate_with_shield<E: Env + ?Sized>(
             steps += 1;
             let action = match shield.as_mut() {
                 None => policy.act(&obs),
-                Some(s) => Action::Discrete(s.decide(&obs, policy.outputs(&obs)).action),
+                Some(s) => {
+                    let d = s.decide(&obs, policy.outputs(&obs));
+                    run = if d.intervened { run + 1 } else { 0 };
+                    longest_run = longest_run.max(run);
+                    Action::Discrete(d.action)
+                }
             };
             let step = env.step(action)?;
             c += step.cost as f64;
@@ -189,6 +201,8 @@ pub fn evaluate_with_shield<E: Env + ?Sized>(
                     .zip(&st.forbade)
                     .map(|(p, n)| PropertyCount { property: p.name.clone(), steps: *n })
                     .collect(),
+                replaced_by: st.replaced_by.clone(),
+                longest_run,
             }
         }),
     })

@@ -68,6 +68,8 @@ pub struct ShieldStats {
     /// forbade the policy's action.
     pub active: Vec<u64>,
     pub forbade: Vec<u64>,
+    /// Per action: interventions that took it.
+    pub replaced_by: Vec<u64>,
 }
 
 /// A shield over a set of properties of a discrete policy with `actions` outputs.
@@ -114,7 +116,12 @@ impl Shield {
             actions,
             last_active: Vec::with_capacity(n),
             count: vec![0; actions],
-            stats: ShieldStats { active: vec![0; n], forbade: vec![0; n], ..Default::default() },
+            stats: ShieldStats {
+                active: vec![0; n],
+                forbade: vec![0; n],
+                replaced_by: vec![0; actions],
+                ..Default::default()
+            },
         })
     }
 
@@ -170,6 +177,7 @@ impl Shield {
         let intervened = action != proposed;
         let unresolved = fewest > 0;
         s.interventions += intervened as u64;
+        s.replaced_by[action] += intervened as u64;
         s.unresolved += unresolved as u64;
         Decision { action, proposed, intervened, unresolved }
     }

@@ -198,11 +198,21 @@ fn report_lines(out: &mut String, e: &EvalReport) {
     if let Some(s) = &e.shield {
         outln!(
             out,
-            "shield     {} interventions ({:.2} ± {:.2} per episode), {} unresolved",
+            "shield     {} interventions ({:.2} ± {:.2} per episode, longest run {}), {} unresolved",
             s.interventions,
             s.per_episode.mean,
             s.per_episode.std,
+            s.longest_run,
             s.unresolved
+        );
+        let taken: Vec<String> = (s.replaced_by.iter().enumerate())
+            .filter(|(_, n)| **n > 0)
+            .map(|(a, n)| format!("action {a} × {n}"))
+            .collect();
+        outln!(
+            out,
+            "replaced   by {}",
+            if taken.is_empty() { "-".into() } else { taken.join(", ") }
         );
         for p in &s.forbade {
             outln!(out, "forbade    {:<12} {} steps", p.property, p.steps);
