@@ -202,7 +202,7 @@ impl Regions {
 struct Slot {
     /// `chunk_rows × inputs` samples.
     x: Vec<f32>,
-    /// The f64 lower corner and widths of the box being mapped.
+    /// The f64 lower corner and widths of the box being mapped, [`TILE_ROWS`] times over.
     lo: Vec<f64>,
     width: Vec<f64>,
     workspace: Workspace,
@@ -227,8 +227,8 @@ impl Slot {
             // `resize` writes every value (unlike a zeroed allocation, which maps pages lazily).
             self.x.resize(len, 0.0);
         }
-        self.lo.reserve(inputs);
-        self.width.reserve(inputs);
+        self.lo.reserve(TILE_ROWS * inputs);
+        self.width.reserve(TILE_ROWS * inputs);
     }
 }
 
@@ -261,10 +261,17 @@ fn fill_unit(rng: &mut Xoshiro256PlusPlus, out: &mut [f32]) {
     }
 }
 
-/// Maps uniforms in [0, 1) to the box, row after row: `lo + u·width` in f64, rounded to f32.
+/// Rows of the box's corner and widths laid end to end, so that mapping a block of samples is
+/// one flat loop over equal-length slices (which the compiler vectorises; a loop per row of
+/// 13 inputs it does not).
+const TILE_ROWS: usize = 8;
+
+/// Maps uniforms in [0, 1) to the box: `lo + u·width` in f64, rounded to f32. `lo` and
+/// `width` hold the box's corner and widths repeated for [`TILE_ROWS`] rows, and `x` starts at
+/// a row boundary.
 fn map_to_box(x: &mut [f32], lo: &[f64], width: &[f64]) {
-    for row in x.chunks_exact_mut(lo.len()) {
-        for ((v, l), w) in row.iter_mut().zip(lo).zip(width) {
+    for block in x.chunks_mut(lo.len()) {
+        for ((v, l), w) in block.iter_mut().zip(lo).zip(width) {
             *v = (l + *v as f64 * w) as f32;
         }
     }
@@ -355,9 +362,11 @@ impl<P: Borrow<Property>> Call<'_, P> {
         for (pair, begin, end) in segments() {
             let b = &properties[pairs[pair].property].borrow().input;
             lo.clear();
-            lo.extend_from_slice(&b.lo);
             width.clear();
-            width.extend(b.lo.iter().zip(&b.hi).map(|(l, h)| h - l));
+            for _ in 0..TILE_ROWS {
+                lo.extend_from_slice(&b.lo);
+                width.extend(b.lo.iter().zip(&b.hi).map(|(l, h)| h - l));
+            }
             map_to_box(&mut x[begin * n_in..end * n_in], lo, width);
         }
 
