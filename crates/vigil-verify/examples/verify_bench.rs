@@ -94,6 +94,9 @@ fn acas_run(net_name: &str, prop: &str, timeout: f64, vnncomp: bool) -> Run {
     if std::env::var("VB_WIDEST").is_ok() {
         opts.split = Split::Widest;
     }
+    if let Ok(v) = std::env::var("VB_PW") {
+        opts.priority_weight = if v == "none" { None } else { Some(v.parse().expect("VB_PW")) };
+    }
     let left = timeout - start.elapsed().as_secs_f64();
     let opts = Options { timeout: left.max(1e-3), ..opts };
     let mut verdict_seconds = None;
@@ -402,6 +405,11 @@ fn curves(until: f64, only: Option<String>) -> String {
         (
             "random 13-64-64-6",
             data.join("nav/random-13-64-64-6.onnx"),
+            data.join("nav/p_forward_slice5.vnnlib"),
+        ),
+        (
+            "random 13-64-64-6",
+            data.join("nav/random-13-64-64-6.onnx"),
             data.join("nav/p_forward.vnnlib"),
         ),
         (
@@ -460,7 +468,7 @@ fn curves(until: f64, only: Option<String>) -> String {
             ("vigil", Method::Linear, Split::Influence),
             ("interval bisection (ProVe)", Method::Interval, Split::Widest),
         ] {
-            let opts = Options {
+            let mut opts = Options {
                 timeout: until,
                 gap: 0.0,
                 method,
@@ -468,6 +476,25 @@ fn curves(until: f64, only: Option<String>) -> String {
                 checkpoints: times.clone(),
                 ..Options::default()
             };
+            // Overrides for experiments (not used by the documented commands).
+            if let Ok(v) = std::env::var("VB_VALPHA") {
+                opts.alpha_iters = v.parse().expect("VB_VALPHA");
+            }
+            if let Ok(v) = std::env::var("VB_BOXES") {
+                opts.max_boxes = Some(v.parse().expect("VB_BOXES"));
+            }
+            if let Ok(v) = std::env::var("VB_PW") {
+                opts.priority_weight = Some(v.parse().expect("VB_PW"));
+            }
+            if std::env::var("VB_NO_COMBINE").is_ok() {
+                opts.combine = false;
+            }
+            if let Ok(v) = std::env::var("VB_CANDS") {
+                opts.split_candidates = v.parse().expect("VB_CANDS");
+            }
+            if std::env::var("VB_NO_INTERVAL").is_ok() && method == Method::Interval {
+                continue;
+            }
             let r = &verify_all(&net, std::slice::from_ref(prop), &opts).expect("verify")[0];
             let v = &r.violation;
             assert!(v.lower <= thi && tlo <= v.upper, "bounds {v:?} miss the sampled truth");

@@ -10,7 +10,7 @@ use crate::attack::{uniform, Counterexample};
 use crate::bounds::{Method, RowBounds, Scratch};
 use crate::cover::refutes;
 use crate::problem::Problem;
-use crate::volume::frac_negative;
+use crate::volume::{frac_negative, max_upper, min_lower};
 use crate::{Options, Split, Verdict};
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -30,16 +30,29 @@ pub(crate) struct Node {
     /// Certified-safe and certified-unsafe fractions of this box.
     pub safe: f64,
     pub unsafe_: f64,
-    pub split: usize,
+    /// Dimensions to bisect along, best first (the first is used unless several are tried,
+    /// [`crate::Options::split_candidates`]).
+    pub split: Splits,
     pub seq: u64,
     /// Queue key: undecided volume, or (VNN-COMP mode) minus the lowest unsafety seen at the
     /// box's probe points, so that the search heads for counterexamples.
     pub key: f64,
+    /// Slope rounds the box was bounded with (to bound it again exactly the same way).
+    pub alpha: u8,
+    /// With [`crate::Options::confidence`]: bounds on the volume fractions of the box's two
+    /// hybrid halfspaces ([`Problem::halfspaces`]): `[safe lo, safe hi, unsafe lo, unsafe hi]`.
+    pub hybrid: [f64; 4],
 }
 
 impl Node {
-    fn priority(&self) -> f64 {
-        self.vol * (1.0 - self.safe - self.unsafe_).max(0.0)
+    /// The volume-phase queue key: the undecided volume, times `(c + w) / (1 + w)` for the
+    /// certified fraction `c` when a weight `w` is given (favouring boxes partly certified).
+    fn priority(&self, w: Option<f64>) -> f64 {
+        let u = (1.0 - self.safe - self.unsafe_).max(0.0);
+        match w {
+            None => self.vol * u,
+            Some(w) => self.vol * u * ((1.0 - u) + w) / (1.0 + w),
+        }
     }
 }
 
@@ -70,7 +83,40 @@ impl Ord for Queued {
 pub(crate) enum Outcome {
     Safe,
     Unsafe,
-    Undecided { safe: f64, unsafe_: f64, split: usize },
+    Undecided { safe: f64, unsafe_: f64, split: Splits, hybrid: [f64; 4] },
+}
+
+/// The certificate of an open box that the hybrid interval samples around: one halfspace of
+/// its t-cube proven safe, `{G > 0}` (`G` below the minimum over disjuncts of their best rows'
+/// lower functions), and one proven unsafe, `{H < 0}` (`H` above the maximum of one disjunct's
+/// upper functions), with two-sided bounds on their volume fractions. A point in neither is in
+/// the box's undecided part.
+pub(crate) struct Halfspaces {
+    pub g: Option<Vec<f64>>,
+    pub h: Option<Vec<f64>>,
+    /// `[safe lo, safe hi, unsafe lo, unsafe hi]`.
+    pub vols: [f64; 4],
+}
+
+/// Up to four split dimensions, best first.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Splits {
+    dims: [u32; 4],
+    n: u8,
+}
+
+impl Splits {
+    fn one(d: usize) -> Splits {
+        Splits { dims: [d as u32, 0, 0, 0], n: 1 }
+    }
+
+    pub(crate) fn first(&self) -> usize {
+        self.dims[0] as usize
+    }
+
+    fn get(&self, k: usize) -> &[u32] {
+        &self.dims[..(self.n as usize).min(k.max(1))]
+    }
 }
 
 pub(crate) struct Evaluated {
@@ -79,6 +125,9 @@ pub(crate) struct Evaluated {
     pub cex: Option<Counterexample>,
     /// Lowest unsafety seen at the probe points.
     pub hint: f64,
+    /// How close the box is to being proven safe: the sum over disjuncts of the best row's
+    /// lower bound, each capped at 0 (for choosing among split candidates).
+    pub margin: f64,
 }
 
 /// The state a run ends in.
@@ -141,38 +190,7 @@ impl Problem {
         // Partial certificates from the linear bounds.
         let (mut safe_frac, mut unsafe_frac) = (0.0, 0.0);
         if opts.method == Method::Linear && f > 0 {
-            let mut neg = vec![0.0; f];
-            let mut sum_safe = 0.0;
-            for d in &self.disjuncts {
-                // Safe for this disjunct where some row's lower function is > 0.
-                let mut best: f64 = 0.0;
-                for r in d.clone() {
-                    if rb.hi[r] <= 0.0 {
-                        continue; // this row holds everywhere: it can't make the box safe
-                    }
-                    let lf = &rb.lo_fn[r * fc..(r + 1) * fc];
-                    for i in 0..f {
-                        neg[i] = -lf[i];
-                    }
-                    best = best.max(frac_negative(&neg, -lf[f]));
-                }
-                sum_safe += best;
-                // Unsafe for this disjunct where every row's upper function is ≤ 0.
-                let mut miss = 0.0;
-                for r in d.clone() {
-                    if rb.hi[r] <= 0.0 {
-                        continue;
-                    }
-                    let hf = &rb.hi_fn[r * fc..(r + 1) * fc];
-                    miss += 1.0 - frac_negative(&hf[..f], hf[f]);
-                    if miss >= 1.0 {
-                        break;
-                    }
-                }
-                unsafe_frac = f64::max(unsafe_frac, 1.0 - miss);
-            }
-            // Safe needs every disjunct refuted: Bonferroni.
-            safe_frac = (sum_safe - (self.disjuncts.len() as f64 - 1.0)).max(0.0);
+            (safe_frac, unsafe_frac) = self.partial_certificates(f, rb, opts.combine);
             // Keep the two certified parts disjoint even with rounding.
             if safe_frac + unsafe_frac > 1.0 {
                 safe_frac = safe_frac.min(1.0);
@@ -183,11 +201,182 @@ impl Problem {
             unsafe_frac = (unsafe_frac - 1e-12).max(0.0);
         }
         let split = self.choose_split(lo, hi, opts, rb);
-        Outcome::Undecided { safe: safe_frac, unsafe_: unsafe_frac, split }
+        let hybrid = if opts.confidence.is_some() && opts.method == Method::Linear && f > 0 {
+            self.halfspaces(f, rb).vols
+        } else {
+            [0.0; 4]
+        };
+        Outcome::Undecided { safe: safe_frac, unsafe_: unsafe_frac, split, hybrid }
     }
 
-    /// The dimension to bisect next.
-    fn choose_split(&self, lo: &[f64], hi: &[f64], opts: &Options, rb: &RowBounds) -> usize {
+    /// Lower bounds on the fractions of a box (its t-cube) that the rows' linear bounds prove
+    /// safe and unsafe.
+    ///
+    /// Safe needs every disjunct refuted, i.e. for each some row's lower function `l_r > 0`:
+    /// per disjunct the best single row, combined over disjuncts by Bonferroni (`Σ − (D − 1)`)
+    /// and, with `combine`, also by one linear function below the minimum of the disjuncts'
+    /// best rows (`volume::min_lower`), whose positive part is measured exactly. Unsafe needs
+    /// some disjunct with every row's upper function `u_r ≤ 0`: per disjunct Bonferroni over its
+    /// rows and, with `combine`, one linear function above their maximum (`volume::max_upper`);
+    /// the best disjunct counts. Every region measured lies inside what [`BoxCertificate::at`]
+    /// certifies.
+    fn partial_certificates(&self, f: usize, rb: &RowBounds, combine: bool) -> (f64, f64) {
+        let fc = f + 1;
+        let mut neg = vec![0.0; f];
+        let mut frac_pos = |fun: &[f64]| {
+            for i in 0..f {
+                neg[i] = -fun[i];
+            }
+            frac_negative(&neg, -fun[f])
+        };
+        let mut sum_safe = 0.0;
+        let mut unsafe_frac: f64 = 0.0;
+        // The minimum over disjuncts so far of their best rows' lower functions.
+        let mut low: Option<Vec<f64>> = None;
+        let mut low_ok = combine;
+        let mut tmp = Vec::with_capacity(fc);
+        for d in &self.disjuncts {
+            // Safe for this disjunct where some row's lower function is > 0.
+            let (mut best, mut best_row): (f64, Option<usize>) = (0.0, None);
+            for r in d.clone() {
+                if rb.hi[r] <= 0.0 {
+                    continue; // this row holds everywhere: it can't make the box safe
+                }
+                let v = frac_pos(&rb.lo_fn[r * fc..(r + 1) * fc]);
+                if v > best || best_row.is_none() {
+                    (best, best_row) = (v.max(best), Some(r));
+                }
+            }
+            sum_safe += best;
+            if low_ok {
+                match best_row {
+                    None => low_ok = false, // a disjunct nothing can refute: nowhere safe
+                    Some(r) => {
+                        let fun = &rb.lo_fn[r * fc..(r + 1) * fc];
+                        low = Some(match low.take() {
+                            None => fun.to_vec(),
+                            Some(prev) => {
+                                min_lower(&prev, fun, &mut tmp);
+                                tmp.clone()
+                            }
+                        });
+                    }
+                }
+            }
+            // Unsafe for this disjunct where every row's upper function is ≤ 0.
+            let mut miss = 0.0;
+            let mut high: Option<Vec<f64>> = None;
+            for r in d.clone() {
+                if rb.hi[r] <= 0.0 {
+                    continue;
+                }
+                let hf = &rb.hi_fn[r * fc..(r + 1) * fc];
+                if miss < 1.0 {
+                    miss += 1.0 - frac_negative(&hf[..f], hf[f]);
+                }
+                if combine {
+                    high = Some(match high.take() {
+                        None => hf.to_vec(),
+                        Some(prev) => {
+                            max_upper(&prev, hf, &mut tmp);
+                            tmp.clone()
+                        }
+                    });
+                }
+            }
+            let mut u = (1.0 - miss).max(0.0);
+            if let Some(h) = &high {
+                u = u.max(frac_negative(&h[..f], h[f]));
+            }
+            unsafe_frac = unsafe_frac.max(u);
+        }
+        let mut safe_frac = (sum_safe - (self.disjuncts.len() as f64 - 1.0)).max(0.0);
+        if low_ok && self.disjuncts.len() > 1 {
+            if let Some(l) = &low {
+                safe_frac = safe_frac.max(frac_pos(l));
+            }
+        }
+        (safe_frac, unsafe_frac)
+    }
+
+    /// The hybrid certificate of a box from its rows' linear bounds (deterministic: bounding
+    /// the same box the same way gives the same halfspaces).
+    pub(crate) fn halfspaces(&self, f: usize, rb: &RowBounds) -> Halfspaces {
+        let fc = f + 1;
+        let mut neg = vec![0.0; f];
+        let mut frac_pos = |fun: &[f64]| {
+            for i in 0..f {
+                neg[i] = -fun[i];
+            }
+            frac_negative(&neg, -fun[f])
+        };
+        let mut tmp = Vec::with_capacity(fc);
+        let mut g: Option<Vec<f64>> = None;
+        let mut g_ok = true;
+        let mut h: Option<(Vec<f64>, f64)> = None;
+        for d in &self.disjuncts {
+            let mut best: Option<(usize, f64)> = None;
+            let mut high: Option<Vec<f64>> = None;
+            for r in d.clone() {
+                if rb.hi[r] <= 0.0 {
+                    continue; // holds everywhere: no use for safety, no constraint for unsafety
+                }
+                let v = frac_pos(&rb.lo_fn[r * fc..(r + 1) * fc]);
+                if best.is_none_or(|(_, b)| v > b) {
+                    best = Some((r, v));
+                }
+                let hf = &rb.hi_fn[r * fc..(r + 1) * fc];
+                high = Some(match high.take() {
+                    None => hf.to_vec(),
+                    Some(prev) => {
+                        max_upper(&prev, hf, &mut tmp);
+                        tmp.clone()
+                    }
+                });
+            }
+            match best {
+                None => g_ok = false,
+                Some((r, _)) if g_ok => {
+                    let fun = &rb.lo_fn[r * fc..(r + 1) * fc];
+                    g = Some(match g.take() {
+                        None => fun.to_vec(),
+                        Some(prev) => {
+                            min_lower(&prev, fun, &mut tmp);
+                            tmp.clone()
+                        }
+                    });
+                }
+                Some(_) => {}
+            }
+            if let Some(hd) = high {
+                let v = frac_negative(&hd[..f], hd[f]);
+                if h.as_ref().is_none_or(|(_, b)| v > *b) {
+                    h = Some((hd, v));
+                }
+            }
+        }
+        let g = if g_ok { g } else { None };
+        // P(G > 0) ≥ frac_pos(G) and ≤ 1 − P(G < 0); likewise for H < 0. Widened by 1e-12 for
+        // the box being a hair smaller than its t-cube.
+        let m = 1e-12;
+        let (s_lo, s_hi) = match &g {
+            Some(g) => {
+                ((frac_pos(g) - m).max(0.0), (1.0 - frac_negative(&g[..f], g[f]) + m).min(1.0))
+            }
+            None => (0.0, 0.0),
+        };
+        let (h, u_lo, u_hi) = match h {
+            Some((hd, v)) => {
+                let hi = (1.0 - frac_pos(&hd) + m).min(1.0);
+                (Some(hd), (v - m).max(0.0), hi)
+            }
+            None => (None, 0.0, 0.0),
+        };
+        Halfspaces { g, h, vols: [s_lo, s_hi, u_lo, u_hi] }
+    }
+
+    /// The dimensions to bisect along next, best first.
+    fn choose_split(&self, lo: &[f64], hi: &[f64], opts: &Options, rb: &RowBounds) -> Splits {
         let f = lo.len();
         let fc = f + 1;
         let widest = || {
@@ -198,7 +387,7 @@ impl Problem {
                     best = (i, w);
                 }
             }
-            best.0
+            Splits::one(best.0)
         };
         if opts.split == Split::Widest || opts.method == Method::Interval {
             return widest();
@@ -221,13 +410,27 @@ impl Problem {
         if !any {
             return widest();
         }
-        let mut best = (0, f64::NEG_INFINITY);
-        for (i, &sc) in score.iter().enumerate() {
-            if hi[i] > lo[i] && sc > best.1 {
-                best = (i, sc);
+        // The four best by score (ties to the lower index), among splittable dimensions.
+        let mut out = Splits { dims: [0; 4], n: 0 };
+        let mut taken = [usize::MAX; 4];
+        for k in 0..4 {
+            let mut best = (usize::MAX, f64::NEG_INFINITY);
+            for (i, &sc) in score.iter().enumerate() {
+                if hi[i] > lo[i] && sc > best.1 && !taken[..k].contains(&i) {
+                    best = (i, sc);
+                }
             }
+            if best.0 == usize::MAX {
+                break;
+            }
+            taken[k] = best.0;
+            out.dims[k] = best.0 as u32;
+            out.n += 1;
         }
-        best.0
+        if out.n == 0 {
+            return Splits::one(0);
+        }
+        out
     }
 
     /// Bounds a child box and looks for a counterexample at a few cheap points.
@@ -243,6 +446,14 @@ impl Problem {
         rb: &mut RowBounds,
     ) -> Evaluated {
         let outcome = self.evaluate(lo, hi, opts, alpha, s, rb);
+        let margin = match outcome {
+            Outcome::Safe => 0.0,
+            _ => self
+                .disjuncts
+                .iter()
+                .map(|d| d.clone().map(|r| rb.lo[r]).fold(f64::NEG_INFINITY, f64::max).min(0.0))
+                .sum(),
+        };
         let mut cex = None;
         let mut hint = f64::INFINITY;
         if look {
@@ -257,7 +468,7 @@ impl Problem {
                 }
             }
         }
-        Evaluated { outcome, cex, hint }
+        Evaluated { outcome, cex, hint, margin }
     }
 
     /// Cheap counterexample probes in an undecided box: its centre, and per disjunct the corner
@@ -299,6 +510,12 @@ impl Problem {
             }
         }
         (None, best)
+    }
+
+    /// The volume phase's queue weight ([`crate::Options::priority_weight`]), for problems of
+    /// at least [`crate::PRIORITY_MIN_DIMS`] free inputs.
+    pub(crate) fn weight(&self, opts: &Options) -> Option<f64> {
+        opts.priority_weight.filter(|_| self.free_dims() >= crate::PRIORITY_MIN_DIMS)
     }
 
     /// Relative volume of a box over the free dimensions.
@@ -395,11 +612,19 @@ impl<'a> Search<'a> {
                 &mut rng,
             );
         }
-        let root = p.evaluate(&root_lo, &root_hi, opts, opts.decision_alpha_iters, &mut s, &mut rb);
+        let root = p.evaluate(
+            &root_lo,
+            &root_hi,
+            opts,
+            opts.decision_alpha_iters.min(255),
+            &mut s,
+            &mut rb,
+        );
         if matches!(root, Outcome::Unsafe) && cex.is_none() {
             let c: Vec<f64> = (0..f).map(|i| 0.5 * (root_lo[i] + root_hi[i])).collect();
             cex = p.confirm(&c);
         }
+        let weight = p.weight(opts);
         let mut search = Search {
             p: problem,
             opts: opts.clone(),
@@ -436,7 +661,7 @@ impl<'a> Search<'a> {
                 search.unsafe_full = 1.0;
                 search.unsafe_boxes = 1;
             }
-            Outcome::Undecided { safe, unsafe_, split } => {
+            Outcome::Undecided { safe, unsafe_, split, hybrid } => {
                 search.safe_sum = safe;
                 search.unsafe_sum = unsafe_;
                 let mut node = Node {
@@ -448,8 +673,10 @@ impl<'a> Search<'a> {
                     split,
                     seq: 0,
                     key: 0.0,
+                    alpha: opts.decision_alpha_iters.min(255) as u8,
+                    hybrid,
                 };
-                node.key = if cex.is_some() { node.priority() } else { 0.0 };
+                node.key = if cex.is_some() { node.priority(weight) } else { 0.0 };
                 if f > 0 {
                     search.heap.push(Queued(node));
                 } else {
@@ -512,10 +739,11 @@ impl<'a> Search<'a> {
     /// Phase 1 → 2: the boxes are re-ordered by undecided volume.
     fn enter_volume_phase(&mut self) {
         self.deciding = false;
+        let w = self.p.weight(&self.opts);
         let nodes: Vec<Queued> = std::mem::take(&mut self.heap)
             .into_iter()
             .map(|Queued(mut n)| {
-                n.key = n.priority();
+                n.key = n.priority(w);
                 Queued(n)
             })
             .collect();
@@ -592,7 +820,8 @@ impl<'a> Search<'a> {
     /// One round: pop a batch, bisect, bound the children in parallel, push the open ones.
     fn round(&mut self, f: usize, eps: f64, opts: &Options) {
         let p: &Problem = &self.p;
-        let alpha = if self.deciding { opts.decision_alpha_iters } else { opts.alpha_iters };
+        let alpha =
+            if self.deciding { opts.decision_alpha_iters } else { opts.alpha_iters }.min(255);
         let mut parents = Vec::with_capacity(opts.batch);
         while parents.len() < opts.batch {
             match self.heap.pop() {
@@ -600,18 +829,26 @@ impl<'a> Search<'a> {
                 None => break,
             }
         }
-        let mut kids: Vec<(Vec<f64>, Vec<f64>)> = Vec::with_capacity(2 * parents.len());
+        // Candidate splits per parent: one in phase 1, up to `split_candidates` in phase 2
+        // (the pair of children that certifies the most volume is kept).
+        let tries = if self.deciding { 1 } else { opts.split_candidates.max(1) };
+        let mut kids: Vec<(Vec<f64>, Vec<f64>)> = Vec::with_capacity(2 * tries * parents.len());
+        let mut offsets = Vec::with_capacity(parents.len() + 1);
         for n in &parents {
-            let d = n.split;
-            let mid = 0.5 * (n.lo[d] + n.hi[d]);
-            let (mut a_hi, mut b_lo) = (n.hi.clone(), n.lo.clone());
-            a_hi[d] = mid;
-            b_lo[d] = mid;
-            kids.push((n.lo.clone(), a_hi));
-            kids.push((b_lo, n.hi.clone()));
+            offsets.push(kids.len());
+            for &d in n.split.get(tries) {
+                let d = d as usize;
+                let mid = 0.5 * (n.lo[d] + n.hi[d]);
+                let (mut a_hi, mut b_lo) = (n.hi.clone(), n.lo.clone());
+                a_hi[d] = mid;
+                b_lo[d] = mid;
+                kids.push((n.lo.clone(), a_hi));
+                kids.push((b_lo, n.hi.clone()));
+            }
         }
+        offsets.push(kids.len());
         let look = self.cex.is_none();
-        let results: Vec<Evaluated> = kids
+        let mut results: Vec<Evaluated> = kids
             .par_iter()
             .map_init(
                 || (Scratch::default(), RowBounds::default()),
@@ -619,6 +856,47 @@ impl<'a> Search<'a> {
             )
             .collect();
         self.boxes += results.len() as u64;
+        if tries > 1 {
+            let certified = |e: &Evaluated| match e.outcome {
+                Outcome::Safe | Outcome::Unsafe => 1.0,
+                Outcome::Undecided { safe, unsafe_, .. } => safe + unsafe_,
+            };
+            let mut keep_kids = Vec::with_capacity(2 * parents.len());
+            let mut keep_results = Vec::with_capacity(2 * parents.len());
+            let mut all: Vec<Option<((Vec<f64>, Vec<f64>), Evaluated)>> =
+                kids.into_iter().zip(results).map(Some).collect();
+            for w in offsets.windows(2) {
+                let (a, b) = (w[0], w[1]);
+                let mut best = (a, f64::NEG_INFINITY, f64::NEG_INFINITY);
+                for j in (a..b).step_by(2) {
+                    let (e0, e1) = (&all[j].as_ref().unwrap().1, &all[j + 1].as_ref().unwrap().1);
+                    let c = certified(e0) + certified(e1);
+                    let m = e0.margin + e1.margin;
+                    if c > best.1 + 1e-12 || (c >= best.1 - 1e-12 && m > best.2) {
+                        best = (j, c, m);
+                    }
+                }
+                // A counterexample seen in any candidate is kept.
+                let mut cex = None;
+                for j in a..b {
+                    if j != best.0 && j != best.0 + 1 {
+                        if let Some(c) = all[j].as_mut().unwrap().1.cex.take() {
+                            cex.get_or_insert(c);
+                        }
+                    }
+                }
+                for j in [best.0, best.0 + 1] {
+                    let (kid, mut ev) = all[j].take().unwrap();
+                    if ev.cex.is_none() {
+                        ev.cex = cex.take();
+                    }
+                    keep_kids.push(kid);
+                    keep_results.push(ev);
+                }
+            }
+            kids = keep_kids;
+            results = keep_results;
+        }
         for n in &parents {
             self.safe_sum -= n.vol * n.safe;
             self.unsafe_sum -= n.vol * n.unsafe_;
@@ -641,14 +919,26 @@ impl<'a> Search<'a> {
                     self.unsafe_full += vol;
                     self.unsafe_boxes += 1;
                 }
-                Outcome::Undecided { safe, unsafe_, split } => {
+                Outcome::Undecided { safe, unsafe_, split, hybrid } => {
                     self.safe_sum += vol * safe;
                     self.unsafe_sum += vol * unsafe_;
-                    let mid = 0.5 * (lo[split] + hi[split]);
+                    let d = split.first();
+                    let mid = 0.5 * (lo[d] + hi[d]);
                     let seq = self.seq;
-                    let mut node = Node { lo, hi, vol, safe, unsafe_, split, seq, key: 0.0 };
-                    node.key = if self.deciding { -ev.hint } else { node.priority() };
-                    if node.lo[split] < mid && mid < node.hi[split] {
+                    let mut node = Node {
+                        lo,
+                        hi,
+                        vol,
+                        safe,
+                        unsafe_,
+                        split,
+                        seq,
+                        key: 0.0,
+                        alpha: alpha as u8,
+                        hybrid,
+                    };
+                    node.key = if self.deciding { -ev.hint } else { node.priority(p.weight(opts)) };
+                    if node.lo[d] < mid && mid < node.hi[d] {
                         self.heap.push(Queued(node));
                     } else {
                         // At the limit of f64: it stays open (and counted) for good.
@@ -839,5 +1129,79 @@ impl Problem {
     /// forward pass); row `r` holds when `g_r ≤ 0`.
     pub fn rows_at_point(&self, x: &[f64]) -> Vec<f64> {
         self.rows_at(x, None)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vigil_nn::{Activation, Init, Network};
+    use vigil_spec::{BoxRegion, OutputRegion, Property};
+
+    /// The hybrid halfspaces are certificates (`G > 0` only at safe points, `H < 0` only at
+    /// unsafe ones) and their volume bounds bracket the sampled volumes.
+    #[test]
+    fn hybrid_halfspaces_are_sound() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+        let (mut seen_g, mut seen_h) = (0, 0);
+        for seed in 0..60u64 {
+            let inputs = 2 + (seed % 3) as usize;
+            let outputs = 3;
+            let net = Network::random(
+                &[inputs, 10, 10, outputs],
+                Activation::Relu,
+                Activation::Identity,
+                Init::Xavier,
+                seed,
+            );
+            let c: Vec<f64> = (0..inputs).map(|_| 2.0 * uniform(&mut rng) - 1.0).collect();
+            let w = 0.05 + 0.5 * uniform(&mut rng);
+            let lo: Vec<f64> = c.iter().map(|v| v - w).collect();
+            let hi: Vec<f64> = c.iter().map(|v| v + w).collect();
+            let region = if seed % 2 == 0 {
+                OutputRegion::argmax_is(outputs, (seed % 3) as usize).unwrap()
+            } else {
+                OutputRegion::argmax_in(outputs, &[0, 1]).unwrap()
+            };
+            let prop = Property::new("p", BoxRegion::new(lo.clone(), hi.clone()).unwrap(), region);
+            let p = Problem::new(&net, &prop).unwrap();
+            let (mut s, mut rb) = (Scratch::default(), RowBounds::default());
+            p.bound_box(&lo, &hi, Method::Linear, 0, &mut s, &mut rb);
+            let hs = p.halfspaces(inputs, &rb);
+            let (ctr, rad) = crate::bounds::cube(&lo, &hi);
+            let n = 4000;
+            let (mut in_g, mut in_h) = (0, 0);
+            for _ in 0..n {
+                let x: Vec<f64> =
+                    (0..inputs).map(|i| lo[i] + (hi[i] - lo[i]) * uniform(&mut rng)).collect();
+                let at = |fun: &[f64]| {
+                    fun[inputs]
+                        + (0..inputs).map(|i| fun[i] * (x[i] - ctr[i]) / rad[i]).sum::<f64>()
+                };
+                let unsafe_here = p.phi(&x) <= 0.0;
+                if hs.g.as_deref().is_some_and(|g| at(g) > 0.0) {
+                    assert!(!unsafe_here, "seed {seed}: G > 0 at an unsafe point");
+                    in_g += 1;
+                }
+                if hs.h.as_deref().is_some_and(|h| at(h) < 0.0) {
+                    assert!(unsafe_here, "seed {seed}: H < 0 at a safe point");
+                    in_h += 1;
+                }
+            }
+            let [s_lo, s_hi, u_lo, u_hi] = hs.vols;
+            let (fg, fh) = (in_g as f64 / n as f64, in_h as f64 / n as f64);
+            // 5 standard errors of a proportion at n = 4000 is below 0.04.
+            assert!(
+                s_lo <= fg + 0.04 && fg <= s_hi + 0.04,
+                "seed {seed}: {fg} vs [{s_lo}, {s_hi}]"
+            );
+            assert!(
+                u_lo <= fh + 0.04 && fh <= u_hi + 0.04,
+                "seed {seed}: {fh} vs [{u_lo}, {u_hi}]"
+            );
+            seen_g += usize::from(in_g > 0 && in_g < n);
+            seen_h += usize::from(in_h > 0 && in_h < n);
+        }
+        assert!(seen_g > 5 && seen_h > 5, "too few partial halfspaces: {seen_g}, {seen_h}");
     }
 }

@@ -104,6 +104,19 @@ pub(crate) struct Scratch {
     cur_lo: Vec<f64>,
 }
 
+/// Centre and radius of the t-cube of the box `[lo, hi]`, as every bound uses them (the radius
+/// rounded outward, so that the cube covers the box).
+pub(crate) fn cube(lo: &[f64], hi: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let mut ctr = Vec::with_capacity(lo.len());
+    let mut rad = Vec::with_capacity(lo.len());
+    for i in 0..lo.len() {
+        let c = 0.5 * (lo[i] + hi[i]);
+        ctr.push(c);
+        rad.push((hi[i] - c).max(c - lo[i]) * (1.0 + 4.0 * f64::EPSILON) + ABS);
+    }
+    (ctr, rad)
+}
+
 impl Problem {
     /// Hidden layers (all but the constraint layer).
     #[inline]
@@ -256,15 +269,46 @@ impl Problem {
                 // Every entry is written below: no zeroing (it showed as 8% memset).
                 s.next_m.resize(fc * n, 0.0);
                 s.next_d.resize(fc * n, 0.0);
+                // next_m = sym_m · Wᵀ and next_d = sym_d · |W|ᵀ as two small GEMMs
+                // ((f + 1) × p times p × n). The rounding bound below holds for any order of
+                // summation.
+                // SAFETY: sym_m/sym_d hold fc·p elements (row-major, stride p), w/abs_w n·p
+                // (read transposed: row stride 1, column stride p), next_m/next_d fc·n.
+                unsafe {
+                    matrixmultiply::dgemm(
+                        fc,
+                        p,
+                        n,
+                        1.0,
+                        s.sym_m.as_ptr(),
+                        p as isize,
+                        1,
+                        layer.w.as_ptr(),
+                        1,
+                        p as isize,
+                        0.0,
+                        s.next_m.as_mut_ptr(),
+                        n as isize,
+                        1,
+                    );
+                    matrixmultiply::dgemm(
+                        fc,
+                        p,
+                        n,
+                        1.0,
+                        s.sym_d.as_ptr(),
+                        p as isize,
+                        1,
+                        layer.abs_w.as_ptr(),
+                        1,
+                        p as isize,
+                        0.0,
+                        s.next_d.as_mut_ptr(),
+                        n as isize,
+                        1,
+                    );
+                }
                 for i in 0..n {
-                    let w = layer.row(i);
-                    let aw = layer.abs_row(i);
-                    for c in 0..fc {
-                        let mrow = &s.sym_m[c * p..(c + 1) * p];
-                        let drow = &s.sym_d[c * p..(c + 1) * p];
-                        s.next_m[c * n + i] = dot(w, mrow);
-                        s.next_d[c * n + i] = dot(aw, drow);
-                    }
                     s.next_m[f * n + i] += layer.b[i];
                     let e = dot(layer.err_row(i), &s.mag) + layer.err_b[i];
                     s.next_d[f * n + i] += REL * e + ABS;

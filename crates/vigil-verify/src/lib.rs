@@ -80,6 +80,9 @@ pub enum Split {
     Widest,
 }
 
+/// Free inputs from which [`Options::priority_weight`] applies.
+pub const PRIORITY_MIN_DIMS: usize = 8;
+
 /// Budget and method of a verification run.
 ///
 /// Every run has two phases: it first decides the verdict the fastest way vigil knows
@@ -112,6 +115,21 @@ pub struct Options {
     /// volume runs gain more from many cheap boxes (the nav slice's 1.5 s gap: 0.036 without,
     /// 0.115 with 2 rounds).
     pub decision_alpha_iters: usize,
+    /// Split dimensions tried per box in the volume phase (the best few by influence): both
+    /// children are bounded for each, and the pair certifying the most volume is kept. 1 = the
+    /// best by influence only.
+    pub split_candidates: usize,
+    /// Partial certificates also from one linear function combining the rows (below the
+    /// minimum over disjuncts of their best rows, above the maximum of a disjunct's rows),
+    /// beside the Bonferroni bounds.
+    pub combine: bool,
+    /// Volume-phase queue order for problems of at least [`PRIORITY_MIN_DIMS`] free inputs:
+    /// `None` = by undecided volume; `Some(w)` = undecided volume times `(c + w) / (1 + w)`,
+    /// `c` the box's certified fraction, so that boxes already partly certified go first (in
+    /// 13 dimensions most boxes are far from any certificate). Measured at equal box budgets
+    /// (BENCHMARKS.md): `w = 0.03` narrows the trained nav policy's gaps by 0.05–0.06 and
+    /// widens 5-input ones by up to 6%, hence the dimension threshold.
+    pub priority_weight: Option<f64>,
     /// Boxes popped per round (fixed, so results do not depend on the thread count).
     pub batch: usize,
     /// Stop when this many boxes are open (memory guard; 0 = no limit).
@@ -144,6 +162,9 @@ impl Default for Options {
             split: Split::Influence,
             alpha_iters: 0,
             decision_alpha_iters: 2,
+            split_candidates: 1,
+            combine: true,
+            priority_weight: Some(0.03),
             batch: 64,
             max_queue: 5_000_000,
             attack_samples: 1000,
@@ -226,11 +247,18 @@ pub struct Probabilistic {
     pub lower: f64,
     pub upper: f64,
     pub confidence: f64,
-    /// Samples drawn from the undecided boxes, and how many of them were unsafe.
+    /// Samples drawn from the undecided parts of the open boxes, and how many of them were
+    /// unsafe.
     pub samples: u64,
     pub unsafe_samples: u64,
-    /// Volume fraction of the undecided boxes the samples were drawn from.
+    /// Volume fraction of the undecided parts the samples were drawn from (midpoint of its
+    /// bounds).
     pub undecided_volume: f64,
+    /// Volume fraction of the open boxes (the undecided parts plus the certified halfspaces
+    /// inside them).
+    pub open_volume: f64,
+    /// Points drawn from the open boxes, those in a certified halfspace rejected included.
+    pub draws: u64,
 }
 
 /// The result of verifying one property.
@@ -510,18 +538,43 @@ impl Problem {
         }
     }
 
-    /// The hybrid interval: uniform samples from the open boxes (chosen by volume), classified
-    /// by an f64 forward pass.
+    /// The hybrid interval: uniform samples of the **undecided parts** of the open boxes.
+    ///
+    /// Each open box `B` comes with two halfspaces of its own, one proven safe and one proven
+    /// unsafe (`bab::Halfspaces`), whose volumes `cs_B`, `cu_B` are bounded from both sides. A
+    /// box is picked by volume, a point uniformly in it, and the point is kept only when it lies
+    /// in neither halfspace: the kept points are uniform on the undecided rest `R`, and an
+    /// exact Clopper–Pearson interval `[pl, pu]` (at `confidence`) covers the unsafe fraction
+    /// `p` of `R`. Then, with `V` the open volume and `uf` the volume of boxes proven wholly
+    /// unsafe, the violation is `uf + cu + p (V − cs − cu)` (`cs`, `cu` summed over the open
+    /// boxes), and its extremes over `p ∈ [pl, pu]` and the two-sided bounds of `cs`, `cu` give
+    /// the interval — which holds whenever `[pl, pu]` covers `p`, so with probability ≥
+    /// `confidence`. It is intersected with the sound bounds. Boxes are bounded again (the
+    /// same way, so with the same halfspaces) only where a sample lands. Without linear bounds
+    /// (the interval method) the halfspaces are empty and this is plain sampling of the open
+    /// boxes.
     fn probabilistic(
         &self,
         run: &bab::RunResult,
         confidence: f64,
         opts: &Options,
     ) -> Probabilistic {
+        use rayon::prelude::*;
         // fold from +0.0: an empty float `sum()` is -0.0, which would print as such.
         let open_vol = run.open.iter().fold(0.0, |acc, n| acc + n.vol);
+        let (mut cs_lo, mut cs_hi, mut cu_lo, mut cu_hi) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for n in &run.open {
+            cs_lo += n.vol * n.hybrid[0];
+            cs_hi += n.vol * n.hybrid[1];
+            cu_lo += n.vol * n.hybrid[2];
+            cu_hi += n.vol * n.hybrid[3];
+        }
+        // Summation rounding, charged outward.
+        let e = 4.0 * f64::EPSILON * (run.open.len() as f64 + 2.0) * open_vol;
+        let (cs_lo, cs_hi) = ((cs_lo - e).max(0.0), (cs_hi + e).min(open_vol));
+        let (cu_lo, cu_hi) = ((cu_lo - e).max(0.0), (cu_hi + e).min(open_vol));
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x5EED_CAFE_F00D_D00D);
-        let (mut k, mut n) = (0u64, 0u64);
+        let (mut k, mut n, mut drawn) = (0u64, 0u64, 0u64);
         if !run.open.is_empty() && open_vol > 0.0 {
             let mut cum = Vec::with_capacity(run.open.len());
             let mut acc = 0.0;
@@ -530,26 +583,83 @@ impl Problem {
                 cum.push(acc);
             }
             let f = self.free_dims();
-            let mut x = vec![0.0; f];
-            for _ in 0..opts.prob_samples {
-                let pick = attack::uniform(&mut rng) * acc;
-                let idx = cum.partition_point(|&c| c <= pick).min(run.open.len() - 1);
-                let node = &run.open[idx];
-                for i in 0..f {
-                    x[i] = node.lo[i] + (node.hi[i] - node.lo[i]) * attack::uniform(&mut rng);
+            let linear = opts.method == Method::Linear && f > 0;
+            let mut certs: std::collections::HashMap<usize, (bab::Halfspaces, Vec<f64>, Vec<f64>)> =
+                Default::default();
+            // Draw in batches; give up on a region too small to hit (at most 64× the samples).
+            let max_draws = opts.prob_samples.saturating_mul(64);
+            while n < opts.prob_samples && drawn < max_draws {
+                let want = (opts.prob_samples - n).max(256).min(max_draws - drawn);
+                let batch: Vec<(usize, Vec<f64>)> = (0..want)
+                    .map(|_| {
+                        let pick = attack::uniform(&mut rng) * acc;
+                        let idx = cum.partition_point(|&c| c <= pick).min(run.open.len() - 1);
+                        let node = &run.open[idx];
+                        let x = (0..f)
+                            .map(|i| {
+                                node.lo[i] + (node.hi[i] - node.lo[i]) * attack::uniform(&mut rng)
+                            })
+                            .collect();
+                        (idx, x)
+                    })
+                    .collect();
+                drawn += want;
+                if linear {
+                    let mut fresh: Vec<usize> =
+                        batch.iter().map(|b| b.0).filter(|i| !certs.contains_key(i)).collect();
+                    fresh.sort_unstable();
+                    fresh.dedup();
+                    let made: Vec<(usize, (bab::Halfspaces, Vec<f64>, Vec<f64>))> = fresh
+                        .par_iter()
+                        .map(|&i| (i, self.open_certificate(&run.open[i], opts)))
+                        .collect();
+                    certs.extend(made);
                 }
-                if self.phi(&x) <= 0.0 {
-                    k += 1;
+                for (idx, x) in &batch {
+                    if n >= opts.prob_samples {
+                        break;
+                    }
+                    if let Some((hs, ctr, rad)) = certs.get(idx) {
+                        let at = |fun: &[f64]| {
+                            let mut v = fun[f];
+                            for i in 0..f {
+                                v += fun[i] * (x[i] - ctr[i]) / rad[i];
+                            }
+                            v
+                        };
+                        if hs.g.as_deref().is_some_and(|g| at(g) > 0.0)
+                            || hs.h.as_deref().is_some_and(|h| at(h) < 0.0)
+                        {
+                            continue; // certified: not in the undecided part
+                        }
+                    }
+                    if self.phi(x) <= 0.0 {
+                        k += 1;
+                    }
+                    n += 1;
                 }
-                n += 1;
             }
         }
         let (pl, pu) =
             if n > 0 { vigil_spec::stats::clopper_pearson(k, n, confidence) } else { (0.0, 1.0) };
-        // truth = vol(fully unsafe leaves) + open_vol · p, with p ∈ [pl, pu] at the given
-        // confidence. Intersected with the sound bounds, which always hold; when the two do
-        // not meet, the sampled interval has missed and the sound one is the answer.
-        let (pl, pu) = (run.unsafe_full + pl * open_vol, run.unsafe_full + pu * open_vol);
+        // truth = uf + cu + p (V − cs − cu): linear in each of p, cs, cu, so its extremes are
+        // at corners.
+        let uf = run.unsafe_full;
+        let t = |p: f64, cs: f64, cu: f64| uf + cu + p * (open_vol - cs - cu);
+        let corners = [
+            t(pl, cs_hi, cu_lo),
+            t(pu, cs_hi, cu_lo),
+            t(pl, cs_lo, cu_hi),
+            t(pu, cs_lo, cu_hi),
+            t(pl, cs_lo, cu_lo),
+            t(pu, cs_hi, cu_hi),
+            t(pl, cs_hi, cu_hi),
+            t(pu, cs_lo, cu_lo),
+        ];
+        let pl = corners.iter().cloned().fold(f64::INFINITY, f64::min);
+        let pu = corners.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        // Intersected with the sound bounds, which always hold; when the two do not meet, the
+        // sampled interval has missed and the sound one is the answer.
         let (mut lo, mut hi) = (pl.max(run.lower), pu.min(run.upper));
         if lo > hi {
             (lo, hi) = (run.lower, run.upper);
@@ -560,7 +670,97 @@ impl Problem {
             confidence,
             samples: n,
             unsafe_samples: k,
-            undecided_volume: open_vol,
+            undecided_volume: (open_vol - 0.5 * (cs_lo + cs_hi) - 0.5 * (cu_lo + cu_hi)).max(0.0),
+            open_volume: open_vol,
+            draws: drawn,
+        }
+    }
+
+    /// An open box bounded again the way the search bounded it: its hybrid halfspaces and the
+    /// centre and radius of its t-cube.
+    fn open_certificate(
+        &self,
+        node: &bab::Node,
+        opts: &Options,
+    ) -> (bab::Halfspaces, Vec<f64>, Vec<f64>) {
+        let mut s = bounds::Scratch::default();
+        let mut rb = bounds::RowBounds::default();
+        self.bound_box(&node.lo, &node.hi, opts.method, node.alpha as usize, &mut s, &mut rb);
+        let hs = self.halfspaces(node.lo.len(), &rb);
+        debug_assert_eq!(hs.vols, node.hybrid, "bounding a box again gave other bounds");
+        let (ctr, rad) = bounds::cube(&node.lo, &node.hi);
+        (hs, ctr, rad)
+    }
+}
+
+/// Measurements behind design decisions (BENCHMARKS.md), run by hand:
+/// `cargo test --release -p vigil-verify --lib measure -- --ignored --nocapture`.
+#[cfg(test)]
+mod measurements {
+    use super::*;
+    use crate::bounds::{RowBounds, Scratch};
+
+    fn load(model: &str, prop: &str) -> Problem {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let net = vigil_nn::load(&root.join(model)).unwrap();
+        let props =
+            vigil_spec::load_properties_for(&root.join(prop), net.inputs(), net.outputs()).unwrap();
+        Problem::new(&net, &props[0]).unwrap()
+    }
+
+    /// Would a child gain from its parent's pre-activation bounds (intersected with its own)?
+    /// Counts the bounds where the parent's is tighter and the unstable units left after the
+    /// intersection, for random boxes at several widths and one random bisection each.
+    #[test]
+    #[ignore]
+    fn measure_parent_bound_reuse() {
+        for (model, prop) in [
+            ("examples/nav-policy.safetensors", "examples/properties/p_right.vnnlib"),
+            ("data/nav/random-13-64-64-6.onnx", "data/nav/p_forward.vnnlib"),
+        ] {
+            let p = load(model, prop);
+            let (lo, hi) = p.root_box();
+            let f = lo.len();
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+            for scale in [1.0, 0.5, 0.25, 0.125] {
+                let (mut tighter, mut total, mut unst_child, mut unst_inter) = (0, 0, 0, 0);
+                for _ in 0..100 {
+                    let (mut a, mut b) = (vec![0.0; f], vec![0.0; f]);
+                    for i in 0..f {
+                        let w = (hi[i] - lo[i]) * scale;
+                        let l = lo[i] + (hi[i] - lo[i] - w) * attack::uniform(&mut rng);
+                        a[i] = l;
+                        b[i] = l + w;
+                    }
+                    let mut s = Scratch::default();
+                    let mut rb = RowBounds::default();
+                    p.bound_box(&a, &b, Method::Linear, 0, &mut s, &mut rb);
+                    let (plo, phi) = (s.pre_lo.clone(), s.pre_hi.clone());
+                    let d = (attack::uniform(&mut rng) * f as f64) as usize;
+                    let mid = 0.5 * (a[d] + b[d]);
+                    let mut b2 = b.clone();
+                    b2[d] = mid;
+                    p.bound_box(&a, &b2, Method::Linear, 0, &mut s, &mut rb);
+                    for k in 0..plo.len() {
+                        for j in 0..plo[k].len() {
+                            total += 1;
+                            let (cl, ch) = (s.pre_lo[k][j], s.pre_hi[k][j]);
+                            if plo[k][j] > cl || phi[k][j] < ch {
+                                tighter += 1;
+                            }
+                            if cl < 0.0 && ch > 0.0 {
+                                unst_child += 1;
+                                if plo[k][j].max(cl) < 0.0 && phi[k][j].min(ch) > 0.0 {
+                                    unst_inter += 1;
+                                }
+                            }
+                        }
+                    }
+                }
+                println!(
+                    "{prop} scale {scale}: parent tighter on {tighter}/{total} bounds; unstable in child {unst_child}, after intersection {unst_inter}"
+                );
+            }
         }
     }
 }

@@ -12,6 +12,8 @@
 //! large the smallest remaining coefficient is dropped as well, down to one dimension (where
 //! the formula is exact). Every step only lowers the result, so it stays a lower bound.
 
+use crate::bounds::{ABS, REL};
+
 /// Coefficients below `DROP · max` are charged at their full range instead of integrated.
 const DROP: f64 = 0.02;
 /// Accept the closed form only when its rounding-error bound is below this.
@@ -76,6 +78,21 @@ pub(crate) fn frac_negative(a: &[f64], c: f64) -> f64 {
     }
 }
 
+/// `x^k` by squaring, inline (`powi` is a library call here). For the error bound of `cdf` it
+/// counts as the same `k` roundings.
+#[inline]
+fn pow(x: f64, k: i32) -> f64 {
+    let (mut base, mut e, mut acc) = (x, k as u32, 1.0);
+    while e > 0 {
+        if e & 1 == 1 {
+            acc *= base;
+        }
+        base *= base;
+        e >>= 1;
+    }
+    acc
+}
+
 /// `P(Σ βᵢuᵢ ≤ s)` for βᵢ > 0 sorted descending, 0 < s, with a bound on its rounding error.
 fn cdf(beta: &[f64], s: f64) -> (f64, f64) {
     let k = beta.len();
@@ -107,9 +124,9 @@ fn cdf(beta: &[f64], s: f64) -> (f64, f64) {
         mag: f64,
     ) {
         // Term for the current subset.
-        let t = rem.powi(k);
+        let t = pow(rem, k);
         *sum += sign * t;
-        *abs_sum += (mag).powi(k);
+        *abs_sum += pow(mag, k);
         for i in start..b.len() {
             let r = rem - b[i];
             if r > 0.0 {
@@ -126,6 +143,82 @@ fn cdf(beta: &[f64], s: f64) -> (f64, f64) {
     let err = (4.0 * (kf + 2.0) * (kf + 2.0) + 2.0 * terms) * f64::EPSILON * abs_sum / denom
         + 8.0 * f64::EPSILON;
     (v, err)
+}
+
+/// Bounds of the linear function `fun = (a, c)` (`a·t + c`) over the t-cube, rounded outward.
+fn range(fun: &[f64]) -> (f64, f64) {
+    let f = fun.len() - 1;
+    let l1: f64 = fun[..f].iter().map(|v| v.abs()).sum();
+    let c = fun[f];
+    let e = REL * (l1 + c.abs()) + ABS;
+    (c - l1 - e, c + l1 + e)
+}
+
+/// `d = a − b` into `out`, and a bound on the rounding of its coefficients (summed).
+fn difference(a: &[f64], b: &[f64], out: &mut Vec<f64>) -> f64 {
+    out.clear();
+    let mut mag = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        out.push(x - y);
+        mag += x.abs() + y.abs();
+    }
+    REL * mag + ABS
+}
+
+/// A linear function below `min(a, b)` on the whole t-cube (`a`, `b`: `f + 1` numbers each,
+/// constant last), written into `out`. With `d = a − b ∈ [dl, du]` on the cube,
+/// `min(a, b) = b + min(d, 0)` and the concave `min(d, 0)` lies above its chord
+/// `k (d − du)`, `k = −dl / (du − dl)`; rounding is charged to the constant (any `k` above the
+/// exact one, up to 1, keeps the chord below).
+pub(crate) fn min_lower(a: &[f64], b: &[f64], out: &mut Vec<f64>) {
+    let mut d = Vec::with_capacity(a.len());
+    let e = difference(a, b, &mut d);
+    let (dl, du) = range(&d);
+    let (dl, du) = (dl - e, du + e);
+    out.clear();
+    if dl >= 0.0 {
+        out.extend_from_slice(b); // a ≥ b everywhere
+        return;
+    }
+    if du <= 0.0 {
+        out.extend_from_slice(a);
+        return;
+    }
+    let k = (-dl / (du - dl) * (1.0 + 4.0 * f64::EPSILON)).min(1.0);
+    let n = a.len();
+    let mut mag = k * du.abs();
+    for i in 0..n {
+        out.push((1.0 - k) * b[i] + k * a[i]);
+        mag += a[i].abs() + b[i].abs();
+    }
+    out[n - 1] -= k * du + REL * mag + ABS;
+}
+
+/// A linear function above `max(a, b)` on the whole t-cube, written into `out`: with
+/// `d = a − b ∈ [dl, du]`, `max(a, b) = b + max(d, 0)` and the convex `max(d, 0)` lies below
+/// its chord `k (d − dl)`, `k = du / (du − dl)` (rounded up, at most 1).
+pub(crate) fn max_upper(a: &[f64], b: &[f64], out: &mut Vec<f64>) {
+    let mut d = Vec::with_capacity(a.len());
+    let e = difference(a, b, &mut d);
+    let (dl, du) = range(&d);
+    let (dl, du) = (dl - e, du + e);
+    out.clear();
+    if dl >= 0.0 {
+        out.extend_from_slice(a); // a ≥ b everywhere
+        return;
+    }
+    if du <= 0.0 {
+        out.extend_from_slice(b);
+        return;
+    }
+    let k = (du / (du - dl) * (1.0 + 4.0 * f64::EPSILON)).min(1.0);
+    let n = a.len();
+    let mut mag = k * dl.abs();
+    for i in 0..n {
+        out.push((1.0 - k) * b[i] + k * a[i]);
+        mag += a[i].abs() + b[i].abs();
+    }
+    out[n - 1] += -k * dl + REL * mag + ABS;
 }
 
 #[cfg(test)]
@@ -186,6 +279,41 @@ mod tests {
             // and small coefficients are charged whole, so the bound is looser there.
             let slack = if a.len() > 6 { 0.2 } else { 0.1 };
             assert!(lb >= truth - slack, "{a:?} {c}: bound {lb} far below sampled {truth}");
+        }
+    }
+
+    #[test]
+    fn min_lower_and_max_upper_bound_the_min_and_max() {
+        let mut state = 0x1234_5678_9ABC_DEF1u64;
+        let mut u = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut lo, mut hi) = (Vec::new(), Vec::new());
+        for case in 0..2000 {
+            let f = 1 + case % 6;
+            let a: Vec<f64> = (0..=f).map(|_| 4.0 * u() - 2.0).collect();
+            let b: Vec<f64> = (0..=f).map(|_| 4.0 * u() - 2.0).collect();
+            min_lower(&a, &b, &mut lo);
+            max_upper(&a, &b, &mut hi);
+            for q in 0..40 {
+                // Interior points, and corners (where the chords touch).
+                let t: Vec<f64> = (0..f)
+                    .map(|_| if q % 4 == 0 { u().round() * 2.0 - 1.0 } else { 2.0 * u() - 1.0 })
+                    .collect();
+                let ev = |fun: &[f64]| fun[f] + (0..f).map(|i| fun[i] * t[i]).sum::<f64>();
+                let (va, vb) = (ev(&a), ev(&b));
+                assert!(
+                    ev(&lo) <= va.min(vb) + 1e-12,
+                    "case {case}: {} > min({va}, {vb})",
+                    ev(&lo)
+                );
+                assert!(
+                    ev(&hi) >= va.max(vb) - 1e-12,
+                    "case {case}: {} < max({va}, {vb})",
+                    ev(&hi)
+                );
+            }
         }
     }
 }

@@ -119,6 +119,64 @@ fn probabilistic_interval_covers_the_truth_at_its_confidence() {
     assert!(narrow(200) < narrow(15));
 }
 
+/// The hybrid interval samples only the undecided parts of open boxes (outside the halfspaces
+/// their linear bounds certify). Its coverage test: over many seeded runs, the interval at
+/// confidence C must contain the exact violation at least as often as C says (minus sampling
+/// noise of the coverage rate itself), on the 2-D network whose violation is known exactly and
+/// on random networks whose violation is measured on a fine grid.
+#[test]
+fn hybrid_interval_from_undecided_parts_covers_the_truth() {
+    let confidence = 0.9;
+    let mut cases: Vec<(Problem, f64, u64)> = Vec::new();
+    let net = two_d_net();
+    let prop = below_property(vec![-1.0, -1.0], vec![1.0, 1.0], 1, 0.0);
+    cases.push((Problem::new(&net, &prop).unwrap(), 2.125 / 4.0, 600));
+    for seed in [3u64, 8] {
+        let net = random_net(&[2, 8, 8, 2], seed);
+        let prop = argmax_property(vec![-1.0, -1.0], vec![1.0, 1.0], 2, 0);
+        let problem = Problem::new(&net, &prop).unwrap();
+        // 2000² cell centres: the grid's error on a region with a piecewise-linear border is
+        // far below the intervals' widths here.
+        let truth = grid_violation(&problem, 2000);
+        cases.push((problem, truth, 300));
+    }
+    let (mut covered, mut total, mut narrowed) = (0u64, 0u64, 0u64);
+    for (problem, truth, runs) in &cases {
+        let mut hits = 0;
+        for seed in 0..*runs {
+            let opts = Options {
+                max_boxes: Some(9),
+                gap: 0.0,
+                confidence: Some(confidence),
+                prob_samples: 300,
+                seed: seed * 7919 + 13,
+                ..Options::default()
+            };
+            let r = problem.verify(&opts).unwrap();
+            let p = r.probabilistic.expect("asked for it");
+            assert!(r.violation.lower <= p.lower && p.upper <= r.violation.upper);
+            assert!(p.undecided_volume <= p.open_volume + 1e-12);
+            if p.undecided_volume < 0.9 * p.open_volume {
+                narrowed += 1;
+            }
+            if p.lower <= *truth && *truth <= p.upper {
+                hits += 1;
+            }
+        }
+        // Per case: the exact coverage is ≥ C; allow 4 standard errors of the observed rate.
+        let se = (confidence * (1.0 - confidence) / *runs as f64).sqrt();
+        assert!(
+            hits as f64 >= (confidence - 4.0 * se) * *runs as f64,
+            "truth {truth}: covered {hits} of {runs}"
+        );
+        covered += hits;
+        total += runs;
+    }
+    eprintln!("hybrid coverage at {confidence}: {covered} of {total} runs");
+    assert!(covered as f64 >= (confidence - 0.02) * total as f64, "covered {covered} of {total}");
+    assert!(narrowed > total / 2, "certified halfspaces inside open boxes in only {narrowed} runs");
+}
+
 #[test]
 fn vnncomp_result_files() {
     let net = two_d_net();

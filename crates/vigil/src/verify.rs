@@ -193,12 +193,14 @@ pub fn run(args: Args) -> Result<()> {
             outln!(
                 text,
                 "  probabilistic (holds with probability ≥ {}): violation ∈ [{:.6}, {:.6}] from \
-                 {} samples of the undecided {:.4} of the box",
+                 {} samples of the undecided {:.4} of the box (the part of the open {:.4} that \
+                 no linear bound certifies)",
                 p.confidence,
                 p.lower,
                 p.upper,
                 p.samples,
-                p.undecided_volume
+                p.undecided_volume,
+                p.open_volume
             );
         }
         if let Some(c) = &r.counterexample {
