@@ -306,3 +306,21 @@ fn deeply_nested_and_huge_values_are_errors_not_crashes() {
         format!("[[properties]]\nname = \"{}\"\nray = 1\nforbidden = [1]\n", "n".repeat(1 << 20));
     assert!(build(&format!("name = \"t\"\n{arena}{long}")).is_ok());
 }
+
+/// Found by the task-file fuzz test: `dt = 1.8e308` (and speeds or ranges like it) built a world
+/// whose first step overflowed every position to NaN. Physical magnitudes have limits.
+#[test]
+fn physical_magnitudes_beyond_their_limits_are_refused() {
+    let base = vigil_env::nav::config::BUILTIN[3].1;
+    for (from, to, field) in [
+        ("dt = 0.1", "dt = 1.7976931348623157e308", "robot.dt"),
+        ("dt = 0.1", "dt = 61.0", "robot.dt"),
+    ] {
+        assert!(base.contains(from), "the seed task has `{from}`");
+        let text = base.replacen(from, to, 1);
+        let e = vigil_env::TaskConfig::from_toml_str(&text, "t.toml").unwrap_err().to_string();
+        assert!(e.contains(field) && e.contains("limit"), "{e}");
+    }
+    let ok = base.replacen("dt = 0.1", "dt = 60.0", 1);
+    vigil_env::TaskConfig::from_toml_str(&ok, "t.toml").unwrap();
+}

@@ -37,6 +37,17 @@ pub const MAX_ACTIONS: usize = 64;
 /// Most hard-coded properties (`[[properties]]`): 64. Each one is checked on every step of
 /// training with the violation penalty.
 pub const MAX_PROPERTIES: usize = 64;
+/// The longest control period, seconds: a robot integrated over minutes per step is no
+/// longer a control loop (and `dt = 1e308` overflows every position to NaN).
+pub const MAX_DT: f64 = 60.0;
+/// The fastest linear speed of the robot or of a moving cylinder, m/s.
+pub const MAX_LINEAR_SPEED: f64 = 100.0;
+/// The fastest turn rate, rad/s.
+pub const MAX_ANGULAR_SPEED: f64 = 1000.0;
+/// The longest lidar range and goal-distance scale, m (twice the largest arena side).
+pub const MAX_DISTANCE: f64 = 2.0 * MAX_ARENA_SIDE;
+/// The largest |reward| of one step (goal reward, step penalty), so returns stay finite.
+pub const MAX_REWARD: f64 = 1e6;
 
 /// Names of the built-in tasks.
 pub fn builtin_names() -> Vec<String> {
@@ -673,6 +684,13 @@ impl TaskConfig {
                 Err(self.err(field, format!("must be a non-negative number, got {v}")))
             }
         };
+        let at_most = |field: &str, v: f64, max: f64| -> Result<(), EnvError> {
+            if v.abs() <= max {
+                Ok(())
+            } else {
+                Err(self.err(field, format!("{v} is beyond the limit of {max}")))
+            }
+        };
         if self.name.trim().is_empty() {
             return Err(self.err("name", "must not be empty"));
         }
@@ -682,6 +700,9 @@ impl TaskConfig {
         positive("robot.max_linear_speed", lim.max_linear_speed)?;
         positive("robot.max_angular_speed", lim.max_angular_speed)?;
         positive("robot.dt", self.robot.dt)?;
+        at_most("robot.dt", self.robot.dt, MAX_DT)?;
+        at_most("robot.max_linear_speed", lim.max_linear_speed, MAX_LINEAR_SPEED)?;
+        at_most("robot.max_angular_speed", lim.max_angular_speed, MAX_ANGULAR_SPEED)?;
         non_negative("robot.turn_margin", self.robot.turn_margin)?;
         if self.lidar.rays == 0 {
             return Err(self.err("lidar.rays", "must be at least 1"));
@@ -692,7 +713,13 @@ impl TaskConfig {
                 .err("lidar.fov_deg", format!("must be at most 360, got {}", self.lidar.fov_deg)));
         }
         positive("lidar.max_range", self.lidar.max_range)?;
+        at_most("lidar.max_range", self.lidar.max_range, MAX_DISTANCE)?;
         positive("observation.goal_distance_scale", self.observation.goal_distance_scale)?;
+        at_most(
+            "observation.goal_distance_scale",
+            self.observation.goal_distance_scale,
+            MAX_DISTANCE,
+        )?;
         match self.actions.kind {
             ActionKind::Discrete => {
                 if self.actions.table.is_empty() {
@@ -725,6 +752,8 @@ impl TaskConfig {
         if !self.reward.step_penalty.is_finite() {
             return Err(self.err("reward.step_penalty", "must be finite"));
         }
+        at_most("reward.goal_reward", self.reward.goal_reward, MAX_REWARD)?;
+        at_most("reward.step_penalty", self.reward.step_penalty, MAX_REWARD)?;
         if self.episode.max_steps == 0 {
             return Err(self.err("episode.max_steps", "must be at least 1"));
         }
@@ -790,6 +819,7 @@ impl TaskConfig {
         if self.dynamic.count > 0 {
             positive("dynamic.radius", self.dynamic.radius)?;
             non_negative("dynamic.speed", self.dynamic.speed)?;
+            at_most("dynamic.speed", self.dynamic.speed, MAX_LINEAR_SPEED)?;
             if 2.0 * self.dynamic.radius >= self.arena.width.min(self.arena.height) {
                 return Err(self.err(
                     "dynamic.radius",

@@ -78,9 +78,17 @@ pub fn check_case<T>(f: impl FnOnce() -> T) -> Result<T, TestCaseError> {
     Ok(out)
 }
 
-/// Cases per parser: a few thousand, each test well under 20 s in release.
+/// Cases per parser: a few thousand, each test well under 20 s in release. The stream of
+/// cases is fixed, so CI runs the same cases every time and a failure reproduces; set
+/// `PROPTEST_RNG_SEED` to explore others.
 pub fn config(cases: u32) -> ProptestConfig {
-    ProptestConfig { cases, failure_persistence: None, ..ProptestConfig::default() }
+    let seed = std::env::var("PROPTEST_RNG_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(2026);
+    ProptestConfig {
+        cases,
+        failure_persistence: None,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(seed),
+        ..ProptestConfig::default()
+    }
 }
 
 /// Numbers that break naive parsers: huge, non-finite, overflowing, negative zero.
