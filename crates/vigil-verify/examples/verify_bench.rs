@@ -486,6 +486,9 @@ fn curves(until: f64, only: Option<String>) -> String {
             if let Ok(v) = std::env::var("VB_PW") {
                 opts.priority_weight = Some(v.parse().expect("VB_PW"));
             }
+            if std::env::var("VB_CENTRE").is_ok() {
+                opts.alpha_centre = true;
+            }
             if std::env::var("VB_NO_COMBINE").is_ok() {
                 opts.combine = false;
             }

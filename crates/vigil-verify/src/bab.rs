@@ -163,6 +163,7 @@ impl Problem {
         s: &mut Scratch,
         rb: &mut RowBounds,
     ) -> Outcome {
+        s.centre = opts.alpha_centre && alpha > 0;
         self.bound_box(lo, hi, opts.method, alpha, s, rb);
         let f = lo.len();
         let fc = f + 1;

@@ -98,6 +98,9 @@ pub(crate) struct Scratch {
     zmax: Vec<f64>,
     unst: Vec<f64>,
     pub(crate) cover: crate::cover::CoverScratch,
+    /// Optimise slopes for each row's value at the box centre (the mean of its linear bound
+    /// over the box, a volume objective) instead of its minimum.
+    pub(crate) centre: bool,
     best_lo: Vec<f64>,
     best_fn: Vec<f64>,
     cur_fn: Vec<f64>,
@@ -468,8 +471,14 @@ impl Problem {
             let need_grad = it < alpha_iters;
             self.backsub_once(s, &mut cur, &mut cur_lo, need_grad);
             let mut undecided = false;
+            let fc = f + 1;
             for r in 0..rr {
-                if cur_lo[r] > best_lo[r] {
+                let better = if s.centre {
+                    it == 0 || cur[r * fc + f] > best_fn[r * fc + f]
+                } else {
+                    cur_lo[r] > best_lo[r]
+                };
+                if better {
                     best_lo[r] = cur_lo[r];
                     best_fn[r * (f + 1)..(r + 1) * (f + 1)]
                         .copy_from_slice(&cur[r * (f + 1)..(r + 1) * (f + 1)]);
@@ -701,7 +710,13 @@ impl Problem {
             s.grad_pt.clear();
             for i in 0..f {
                 let a = fns[r * (f + 1) + i];
-                let t = if a > 0.0 { -1.0 } else { 1.0 };
+                let t = if s.centre {
+                    0.0
+                } else if a > 0.0 {
+                    -1.0
+                } else {
+                    1.0
+                };
                 s.grad_pt.push(s.ctr[i] + s.rad[i] * t);
             }
             let mut h = s.grad_pt.clone();

@@ -14,14 +14,22 @@
 //! How: the property's constraint rows are appended to the network as a last linear layer
 //! ([`Problem`]); boxes are bounded by interval arithmetic, forward symbolic intervals and
 //! CROWN-style back-substitution with optimisable ReLU slopes (`bounds`), with rounding error
-//! bounded and added at every step; boxes are split in a priority queue by undecided volume
-//! (`bab`), in parallel with rayon and deterministically for a given box budget (in VNN-COMP
-//! mode with [`Options::decision_alpha_iters`] rounds of slope optimisation; a disjunct is
-//! refuted on a box also when its rows' lower bounds are positive only together, `cover`);
-//! the linear bounds of a box that is not decided as a whole still certify the part of it
-//! where they are conclusive (`volume`); counterexamples are searched by sampling and
-//! projected gradient descent (`attack`). With [`Options::confidence`] a hybrid, clearly probabilistic interval
-//! is added: the sound decided volume plus a Clopper–Pearson interval for the undecided rest.
+//! bounded and added at every step; boxes are split in a priority queue (`bab`), in parallel
+//! with rayon and deterministically for a given box budget; a disjunct is refuted on a box also
+//! when its rows' lower bounds are positive only together (`cover`); the linear bounds of a box
+//! that is not decided as a whole still certify the part of it where they are conclusive
+//! (`volume`); counterexamples are searched by sampling and projected gradient descent
+//! (`attack`).
+//!
+//! Every run has **two phases**: first the verdict, the fastest way vigil knows
+//! (counterexample-seeking box order, [`Options::decision_alpha_iters`] rounds of slope
+//! optimisation, attacks) — announced through the `*_with` functions' callbacks and timed in
+//! [`Report::verdict_seconds`] — then the violation volume on the same partition (boxes by
+//! undecided volume) until the sound gap is at most [`Options::gap`] or the budget ends; `gap:
+//! 1.0` (or [`Options::stop_at_decision`], VNN-COMP mode) is the verdict only. With
+//! [`Options::confidence`] a hybrid, clearly probabilistic interval is added: the sound
+//! certificates, plus a Clopper–Pearson interval from samples of the parts of the open boxes
+//! that no linear bound certifies.
 //!
 //! ```no_run
 //! use vigil_verify::{verify, Options};
@@ -123,6 +131,9 @@ pub struct Options {
     /// minimum over disjuncts of their best rows, above the maximum of a disjunct's rows),
     /// beside the Bonferroni bounds.
     pub combine: bool,
+    /// Optimise ReLU slopes for the rows' values at the box centre (a volume objective) rather
+    /// than their minima.
+    pub alpha_centre: bool,
     /// Volume-phase queue order for problems of at least [`PRIORITY_MIN_DIMS`] free inputs:
     /// `None` = by undecided volume; `Some(w)` = undecided volume times `(c + w) / (1 + w)`,
     /// `c` the box's certified fraction, so that boxes already partly certified go first (in
@@ -164,6 +175,7 @@ impl Default for Options {
             decision_alpha_iters: 2,
             split_candidates: 1,
             combine: true,
+            alpha_centre: false,
             priority_weight: Some(0.03),
             batch: 64,
             max_queue: 5_000_000,
@@ -251,8 +263,9 @@ pub struct Probabilistic {
     /// unsafe.
     pub samples: u64,
     pub unsafe_samples: u64,
-    /// Volume fraction of the undecided parts the samples were drawn from (midpoint of its
-    /// bounds).
+    /// Volume fraction of the region the samples were drawn from: the undecided parts of the
+    /// open boxes (midpoint of its bounds), or the open boxes whole when their certified parts
+    /// are known too loosely to pay.
     pub undecided_volume: f64,
     /// Volume fraction of the open boxes (the undecided parts plus the certified halfspaces
     /// inside them).
@@ -549,7 +562,9 @@ impl Problem {
     /// unsafe, the violation is `uf + cu + p (V − cs − cu)` (`cs`, `cu` summed over the open
     /// boxes), and its extremes over `p ∈ [pl, pu]` and the two-sided bounds of `cs`, `cu` give
     /// the interval — which holds whenever `[pl, pu]` covers `p`, so with probability ≥
-    /// `confidence`. It is intersected with the sound bounds. Boxes are bounded again (the
+    /// `confidence`. When the certified volumes are known too loosely for this to pay (decided
+    /// before sampling, from the volume bounds alone), the open boxes are sampled whole
+    /// instead. It is intersected with the sound bounds. Boxes are bounded again (the
     /// same way, so with the same halfspaces) only where a sample lands. Without linear bounds
     /// (the interval method) the halfspaces are empty and this is plain sampling of the open
     /// boxes.
@@ -573,6 +588,20 @@ impl Problem {
         let e = 4.0 * f64::EPSILON * (run.open.len() as f64 + 2.0) * open_vol;
         let (cs_lo, cs_hi) = ((cs_lo - e).max(0.0), (cs_hi + e).min(open_vol));
         let (cu_lo, cu_hi) = ((cu_lo - e).max(0.0), (cu_hi + e).min(open_vol));
+        // Sampling only the undecided parts narrows the sampled term by about the certified
+        // volume times the interval's width, and widens the result by the uncertainty of the
+        // certified volumes (the volume closed form is conservative in many dimensions). The
+        // choice is made before any sample is drawn — from the volume bounds and the width of
+        // a worst-case (p = 1/2) interval — so the coverage stays what `confidence` says.
+        let width = {
+            let n = opts.prob_samples.max(1);
+            let (a, b) = vigil_spec::stats::clopper_pearson(n / 2, n, confidence);
+            b - a
+        };
+        let parts = opts.method == Method::Linear
+            && (cs_hi - cs_lo) + (cu_hi - cu_lo) < width * (cs_lo + cu_lo);
+        let (cs_lo, cs_hi, cu_lo, cu_hi) =
+            if parts { (cs_lo, cs_hi, cu_lo, cu_hi) } else { (0.0, 0.0, 0.0, 0.0) };
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x5EED_CAFE_F00D_D00D);
         let (mut k, mut n, mut drawn) = (0u64, 0u64, 0u64);
         if !run.open.is_empty() && open_vol > 0.0 {
@@ -583,7 +612,7 @@ impl Problem {
                 cum.push(acc);
             }
             let f = self.free_dims();
-            let linear = opts.method == Method::Linear && f > 0;
+            let linear = parts && f > 0;
             let mut certs: std::collections::HashMap<usize, (bab::Halfspaces, Vec<f64>, Vec<f64>)> =
                 Default::default();
             // Draw in batches; give up on a region too small to hit (at most 64× the samples).
@@ -685,6 +714,8 @@ impl Problem {
     ) -> (bab::Halfspaces, Vec<f64>, Vec<f64>) {
         let mut s = bounds::Scratch::default();
         let mut rb = bounds::RowBounds::default();
+        // Exactly as `bab::Problem::evaluate` bounded it.
+        s.centre = opts.alpha_centre && node.alpha > 0;
         self.bound_box(&node.lo, &node.hi, opts.method, node.alpha as usize, &mut s, &mut rb);
         let hs = self.halfspaces(node.lo.len(), &rb);
         debug_assert_eq!(hs.vols, node.hybrid, "bounding a box again gave other bounds");
