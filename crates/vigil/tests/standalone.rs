@@ -31,10 +31,6 @@ fn no_tracked_file_refers_to_the_shared_folder_beside_the_repository() {
     let needle = ["..", "/shared"].concat();
     let mut offenders = Vec::new();
     for f in files {
-        // data/README.md records where the data was copied from.
-        if f == "data/README.md" {
-            continue;
-        }
         // A tracked file deleted in the working tree is not part of the checkout.
         let Ok(bytes) = std::fs::read(root.join(f)) else { continue };
         let text = String::from_utf8_lossy(&bytes);
