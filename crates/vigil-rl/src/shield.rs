@@ -167,9 +167,11 @@ impl Shield {
             // The highest output among the least-forbidden actions (first on ties).
             let mut best = None::<usize>;
             for a in (0..self.actions).filter(|&a| self.count[a] == fewest) {
-                match best {
-                    Some(b) if !(outputs[a] > outputs[b]) => {}
-                    _ => best = Some(a),
+                let better = |b: usize| {
+                    outputs[a] > outputs[b] || (outputs[b].is_nan() && !outputs[a].is_nan())
+                };
+                if best.is_none_or(better) {
+                    best = Some(a);
                 }
             }
             best.expect("some action has the fewest")
