@@ -5,15 +5,9 @@
 
 use crate::{Action, Env, EnvError, Info};
 
-/// The SplitMix64 finaliser: a bijection of `u64` in which every input bit affects every
-/// output bit, so that neighbouring inputs give unrelated outputs. Every seed derivation of
-/// the crate goes through it.
-fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+// Every seed derivation of the crate goes through SplitMix64, so that neighbouring inputs
+// give unrelated outputs.
+use vigil_nn::rng::split_mix64 as mix;
 
 /// The seed of episode `episode` of environment `env` in a batch seeded with `seed`
 /// (SplitMix64 finalisers, so neighbouring indices give unrelated seeds).

@@ -1,7 +1,8 @@
 //! Weight initialisation: orthogonal (the PPO default) and Xavier/Glorot uniform.
 
 use crate::network::{Activation, Dense, Network};
-use rand_core::{Rng, SeedableRng};
+use crate::rng::uniform01 as uniform;
+use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// How to draw a layer's weights; biases always start at zero.
@@ -12,11 +13,6 @@ pub enum Init {
     Orthogonal { gain: f32 },
     /// Uniform in ±√(6 / (fan_in + fan_out)) (Glorot & Bengio 2010).
     Xavier,
-}
-
-/// Uniform in [0, 1) with 53 random bits.
-fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
 /// Standard normal by Box–Muller (two uniforms per draw; init is not a hot path).

@@ -30,6 +30,7 @@ pub mod model;
 pub mod network;
 pub mod onnx;
 pub mod optim;
+pub mod rng;
 pub mod safetensors_io;
 pub mod text;
 

@@ -29,6 +29,7 @@ use geometry::{arc, clearance, disk_hits_obstacles, disk_hits_walls, inv_dir, wr
 use rand_core::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::f64::consts::PI;
+use vigil_nn::rng::uniform01 as uniform;
 use vigil_spec::Property;
 
 /// Rejection tries before a sampler relaxes a condition.
@@ -94,11 +95,6 @@ pub struct Scene {
     /// World angle and range (metres, clipped to the maximum range) of each lidar ray.
     pub rays: Vec<(f64, f64)>,
     pub max_range: f64,
-}
-
-#[inline]
-fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
 #[inline]
