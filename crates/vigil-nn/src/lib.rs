@@ -6,13 +6,20 @@
 //! - [`Network`]: dense layers with ReLU, Tanh or identity activations, f32, an optional input
 //!   normalisation; forward for one input without allocating ([`Network::forward_one`]) and for
 //!   row-major batches ([`Network::forward_batch`], GEMM-based).
-//! - [`backward`]: parameter and input gradients; [`Adam`] with global gradient-norm clipping;
-//!   [`init`]: orthogonal and Xavier initialisation.
+//! - [`Network::forward_train`] and [`Network::backward`]: parameter and input gradients
+//!   ([`Tape`], [`Gradients`]); [`Adam`] with global gradient-norm clipping; [`Init`]:
+//!   orthogonal and Xavier initialisation ([`Network::random`]).
 //! - Model files: [`safetensors_io`] (native: safetensors with a JSON metadata header) and
 //!   [`onnx`] (import and export of the MatMul/Gemm/Add/Relu/Tanh subset); both loaders reject
-//!   non-finite parameters ([`Network::new`] does). [`model::write_output`] writes a file
-//!   atomically unless it is a device, FIFO or other special file.
-//! - [`text`]: names and quoted input made safe to print (escaped, bounded).
+//!   non-finite parameters ([`Network::new`] does); [`load`] and [`save`] pick the format by
+//!   extension. [`write_output`] writes a file atomically unless it is a device, FIFO or other
+//!   special file; [`write_atomic`] always replaces it.
+//! - [`text`]: names and quoted input made safe to print (escaped, bounded); [`rng`]: the
+//!   SplitMix64 seed mixer and uniform draw every vigil crate shares.
+//!
+//! The format- and helper-specific functions live in their modules ([`onnx::load`],
+//! [`safetensors_io::to_bytes`], [`text::excerpt`], [`rng::split_mix64`]); everything else is
+//! at the crate root, one path per item.
 //!
 //! ```
 //! use vigil_nn::{Activation, Network, Init, Workspace};
@@ -23,13 +30,14 @@
 //! assert_eq!(logits.len(), 6);
 //! ```
 
-pub mod backward;
-pub mod init;
+mod backward;
+mod init;
 mod linalg;
-pub mod model;
-pub mod network;
+mod model;
+mod network;
 pub mod onnx;
-pub mod optim;
+mod optim;
+mod output;
 pub mod rng;
 pub mod safetensors_io;
 pub mod text;
@@ -39,6 +47,7 @@ pub use init::Init;
 pub use model::{load, save};
 pub use network::{Activation, Dense, Metadata, Network, Normalization, Workspace};
 pub use optim::Adam;
+pub use output::{write_atomic, write_output, write_output_with};
 
 use std::path::PathBuf;
 

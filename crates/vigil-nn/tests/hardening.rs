@@ -2,7 +2,7 @@
 //! atomically unless they are special files.
 
 use std::path::{Path, PathBuf};
-use vigil_nn::{model, onnx, safetensors_io, Activation, Init, Network, Normalization};
+use vigil_nn::{onnx, safetensors_io, Activation, Init, Network, Normalization};
 
 fn net() -> Network {
     Network::random(&[3, 4, 2], Activation::Relu, Activation::Identity, Init::Xavier, 1)
@@ -105,8 +105,8 @@ fn write_output_is_atomic_for_files_and_direct_for_special_files() {
     use std::os::unix::fs::{symlink, FileTypeExt};
     // A new file and a regular file: written (atomically: no temporary left behind).
     let file = scratch("out.txt");
-    model::write_output(&file, b"one").unwrap();
-    model::write_output(&file, b"two").unwrap();
+    vigil_nn::write_output(&file, b"one").unwrap();
+    vigil_nn::write_output(&file, b"two").unwrap();
     assert_eq!(std::fs::read(&file).unwrap(), b"two");
     let dir = file.parent().unwrap();
     let leftovers: Vec<_> = std::fs::read_dir(dir)
@@ -120,12 +120,12 @@ fn write_output_is_atomic_for_files_and_direct_for_special_files() {
     let link = scratch("link.txt");
     let _ = std::fs::remove_file(&link);
     symlink(&file, &link).unwrap();
-    model::write_output(&link, b"three").unwrap();
+    vigil_nn::write_output(&link, b"three").unwrap();
     assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
     assert_eq!(std::fs::read(&file).unwrap(), b"three");
 
     // A device: written to, not replaced.
-    model::write_output(Path::new("/dev/null"), b"into the void").unwrap();
+    vigil_nn::write_output(Path::new("/dev/null"), b"into the void").unwrap();
     assert!(std::fs::metadata("/dev/null").unwrap().file_type().is_char_device());
 
     // A FIFO: written to (a reader thread drains it), still a FIFO afterwards.
@@ -137,13 +137,13 @@ fn write_output_is_atomic_for_files_and_direct_for_special_files() {
             let fifo = fifo.clone();
             std::thread::spawn(move || std::fs::read(fifo).unwrap())
         };
-        model::write_output(&fifo, b"through the pipe").unwrap();
+        vigil_nn::write_output(&fifo, b"through the pipe").unwrap();
         assert_eq!(reader.join().unwrap(), b"through the pipe");
         assert!(std::fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
     }
 
     // A directory is an error, not replaced.
-    let err = model::write_output(dir, b"x").unwrap_err().to_string();
+    let err = vigil_nn::write_output(dir, b"x").unwrap_err().to_string();
     assert!(err.contains("directory"), "{err}");
     assert!(dir.is_dir());
 }

@@ -139,7 +139,7 @@ impl Checkpoint {
             path: path.to_path_buf(),
             message: format!("cannot serialise the checkpoint: {e}"),
         })?;
-        vigil_nn::model::write_atomic(path, &file)?;
+        vigil_nn::write_atomic(path, &file)?;
         Ok(())
     }
 

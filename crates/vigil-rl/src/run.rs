@@ -204,7 +204,7 @@ pub fn train_env<E: Env + Clone>(
         Start::New | Start::Over => {
             if matches!(start, Start::New) {
                 claim(dir)?;
-                vigil_nn::model::write_atomic(
+                vigil_nn::write_atomic(
                     &dir.join("config.toml"),
                     config.to_toml().as_bytes(),
                 )?;
@@ -318,7 +318,7 @@ pub fn train_env<E: Env + Clone>(
         env!("CARGO_PKG_VERSION")
     );
     let online = vigil_spec::toml_format::to_string(collector.penalty.online());
-    vigil_nn::model::write_atomic(&dir.join("online-properties.toml"), online.as_bytes())?;
+    vigil_nn::write_atomic(&dir.join("online-properties.toml"), online.as_bytes())?;
     let eval = if config.eval.episodes > 0 {
         let mut env = collector.envs.envs()[0].clone();
         let report = evaluate(
@@ -329,7 +329,7 @@ pub fn train_env<E: Env + Clone>(
             config.penalty.samples,
         )?;
         let json = serde_json::to_string_pretty(&report).expect("a report serialises");
-        vigil_nn::model::write_atomic(&dir.join("eval.json"), json.as_bytes())?;
+        vigil_nn::write_atomic(&dir.join("eval.json"), json.as_bytes())?;
         Some(report)
     } else {
         None

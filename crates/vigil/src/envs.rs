@@ -577,12 +577,12 @@ pub fn render(args: RenderArgs) -> Result<()> {
         "png" => {
             let mut img = raster::Raster::new(view.width, view.height);
             draw::draw_frame(&mut img, &view, &ep, at);
-            vigil_nn::model::write_output(&args.out, &raster::png_bytes(&img)?)
+            vigil_nn::write_output(&args.out, &raster::png_bytes(&img)?)
         }
         "svg" => {
             let mut img = svg::Svg::new(view.width, view.height);
             draw::draw_frame(&mut img as &mut dyn Canvas, &view, &ep, at);
-            vigil_nn::model::write_output(&args.out, img.finish().as_bytes())
+            vigil_nn::write_output(&args.out, img.finish().as_bytes())
         }
         _ => {
             let mut indices: Vec<usize> = (0..=last).step_by(args.frame_every).collect();
@@ -596,7 +596,7 @@ pub fn render(args: RenderArgs) -> Result<()> {
                 img
             });
             // Streamed frame by frame into the temporary file.
-            vigil_nn::model::write_output_with(&args.out, |out| {
+            vigil_nn::write_output_with(&args.out, |out| {
                 raster::write_gif(out, frames, delay)
             })
         }

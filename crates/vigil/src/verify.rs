@@ -107,7 +107,7 @@ pub fn run(args: Args) -> Result<()> {
         if let (Some(out), Some(text)) =
             (&args.vnncomp_result, vigil_verify::vnncomp::verdict_text(n.verdict, n.counterexample))
         {
-            match vigil_nn::model::write_output(out, text.as_bytes()) {
+            match vigil_nn::write_output(out, text.as_bytes()) {
                 Ok(()) => written = true,
                 Err(e) => {
                     write_error =
@@ -143,7 +143,7 @@ pub fn run(args: Args) -> Result<()> {
         if !written {
             // Unknown (or timeout): the file says so at the end.
             let text = vigil_verify::vnncomp::result_text(&reports);
-            vigil_nn::model::write_output(out, text.as_bytes())
+            vigil_nn::write_output(out, text.as_bytes())
                 .with_context(|| format!("writing {}", out.display()))?;
         }
     }

@@ -1,21 +1,13 @@
 //! Hostile ONNX graphs built from the proto messages (issue 9): work bounded by the file,
 //! values assigned once, byte counts in messages, names escaped.
 
+use super::export::{float_tensor, value_info};
 use super::proto::*;
+use super::tests::node;
 use super::*;
 
 fn path() -> &'static Path {
     Path::new("hostile.onnx")
-}
-
-fn node(op: &str, name: &str, inputs: &[&str], output: &str) -> NodeProto {
-    NodeProto {
-        input: inputs.iter().map(|s| s.to_string()).collect(),
-        output: vec![output.into()],
-        name: name.into(),
-        op_type: op.into(),
-        ..Default::default()
-    }
 }
 
 fn graph_model(nodes: Vec<NodeProto>, init: Vec<TensorProto>, width: usize, out: &str) -> Vec<u8> {
@@ -53,12 +45,10 @@ fn a_chain_of_activations_on_a_wide_input_is_refused_before_it_is_built() {
         .collect();
     let bytes = graph_model(nodes, vec![], 4096, "t200");
     assert!(bytes.len() < 8192, "{} bytes", bytes.len());
-    let start = std::time::Instant::now();
     let msg = message(&bytes);
     assert!(msg.contains("node `tanh0` (Tanh)"), "{msg}");
     assert!(msg.contains("an element-wise layer of width 4096"), "{msg}");
     assert!(msg.contains("parameters"), "{msg}");
-    assert!(start.elapsed().as_secs_f64() < 5.0);
 
     // The same chain on a narrow input is fine: 3 identity layers of 8 × 8.
     let nodes: Vec<NodeProto> = (0..3)

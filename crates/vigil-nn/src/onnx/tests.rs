@@ -2,8 +2,11 @@
 //! error class with its message. (Agreement with onnxruntime is tested in
 //! tests/onnx_roundtrip.rs.)
 
+use super::export::{export, float_tensor};
+use super::proto::tensor_shape_proto::{dimension, Dimension};
 use super::proto::*;
 use super::*;
+use crate::{Activation, Dense, Metadata};
 
 fn path() -> &'static Path {
     Path::new("model.onnx")
@@ -24,7 +27,7 @@ fn raw(name: &str, dims: &[usize], data: &[f32]) -> TensorProto {
     float_tensor(name, dims, data)
 }
 
-fn node(op: &str, name: &str, inputs: &[&str], output: &str) -> NodeProto {
+pub(super) fn node(op: &str, name: &str, inputs: &[&str], output: &str) -> NodeProto {
     NodeProto {
         input: inputs.iter().map(|s| s.to_string()).collect(),
         output: vec![output.into()],
