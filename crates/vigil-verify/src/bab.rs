@@ -11,7 +11,7 @@ use crate::bounds::{Method, RowBounds, Scratch};
 use crate::cover::refutes;
 use crate::problem::Problem;
 use crate::volume::{frac_negative, max_upper, min_lower};
-use crate::{Options, Split, Verdict};
+use crate::{Options, Split, Stop, Verdict};
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
@@ -142,7 +142,7 @@ pub(crate) struct RunResult {
     pub seconds: f64,
     /// Seconds to the verdict (`None` while unknown).
     pub verdict_seconds: Option<f64>,
-    pub stop: &'static str,
+    pub stop: Stop,
     /// Leaves still undecided, with their volumes; for the probabilistic estimate.
     pub open: Vec<Node>,
     /// Volume of the leaves proven entirely unsafe.
@@ -586,7 +586,7 @@ pub(crate) struct Search<'a> {
     spent: f64,
     verdict_seconds: Option<f64>,
     announced: bool,
-    stop: &'static str,
+    stop: Stop,
     checkpoints: Vec<Checkpoint>,
     next_checkpoint: usize,
 }
@@ -648,7 +648,7 @@ impl<'a> Search<'a> {
             spent: 0.0,
             verdict_seconds: None,
             announced: false,
-            stop: "queue empty",
+            stop: Stop::QueueEmpty,
             checkpoints: Vec::new(),
             next_checkpoint: 0,
         };
@@ -753,14 +753,13 @@ impl<'a> Search<'a> {
 
     /// Runs for at most `budget` seconds towards `goal`; `on_verdict` is called once, as soon
     /// as the verdict is known (with the seconds this search has run up to then). Returns why
-    /// it stopped: `decided`, `gap reached`, `queue empty`, `timeout`, `box budget`,
-    /// `queue limit`.
+    /// it stopped.
     pub(crate) fn run(
         &mut self,
         goal: Goal,
         budget: f64,
         on_verdict: &mut dyn FnMut(Verdict, f64, Option<&Counterexample>),
-    ) -> &'static str {
+    ) -> Stop {
         let start = Instant::now();
         let f = self.p.free_dims();
         let eps = f64::EPSILON;
@@ -784,28 +783,28 @@ impl<'a> Search<'a> {
                 }
             }
             if self.heap.is_empty() {
-                stop = "queue empty";
+                stop = Stop::QueueEmpty;
                 break;
             }
             let decided = verdict != Verdict::Unknown;
             if decided && (goal == Goal::Verdict || opts.stop_at_decision || opts.gap >= 1.0) {
-                stop = "decided";
+                stop = Stop::Decided;
                 break;
             }
             if upper - lower <= opts.gap && (decided || !opts.require_decision) {
-                stop = "gap reached";
+                stop = Stop::GapReached;
                 break;
             }
             if start.elapsed().as_secs_f64() >= budget {
-                stop = "timeout";
+                stop = Stop::Timeout;
                 break;
             }
             if opts.max_boxes.is_some_and(|m| self.boxes >= m) {
-                stop = "box budget";
+                stop = Stop::BoxBudget;
                 break;
             }
             if opts.max_queue > 0 && self.heap.len() >= opts.max_queue {
-                stop = "queue limit";
+                stop = Stop::QueueLimit;
                 break;
             }
             self.round(f, eps, &opts);
@@ -976,7 +975,7 @@ impl<'a> Search<'a> {
         let (lower, upper) = self.bounds();
         // A run that ended on its gap target or an empty queue stays where it is: the later
         // checkpoints hold its final bounds. (A run cut short by its budget has no later ones.)
-        if matches!(self.stop, "gap reached" | "queue empty") {
+        if matches!(self.stop, Stop::GapReached | Stop::QueueEmpty) {
             while self.next_checkpoint < self.opts.checkpoints.len() {
                 let at = self.opts.checkpoints[self.next_checkpoint];
                 self.checkpoints.push(Checkpoint { seconds: at, lower, upper, boxes: self.boxes });
@@ -1013,11 +1012,22 @@ impl<'a> Search<'a> {
     }
 }
 
+/// What a certificate proves about a box or a point.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Decision {
+    /// Proven safe: no output there lies in the unsafe region.
+    Safe,
+    /// Proven unsafe: every output there lies in the unsafe region.
+    Unsafe,
+    /// Neither is proven.
+    Undecided,
+}
+
 /// What the verifier proves about one box (see [`Problem::certify`]).
 #[derive(Clone, Debug)]
 pub struct BoxCertificate {
-    /// `Some(false)`: the whole box is proven safe; `Some(true)`: proven unsafe; `None`: neither.
-    pub decided: Option<bool>,
+    /// What is proven about the whole box.
+    pub decision: Decision,
     /// Lower bounds on the fractions of the box proven safe and proven unsafe.
     pub safe_fraction: f64,
     pub unsafe_fraction: f64,
@@ -1033,13 +1043,11 @@ pub struct BoxCertificate {
 }
 
 impl BoxCertificate {
-    /// What the certificate says about a point of the box (free dimensions): `Some(false)` if
-    /// it proves the point safe, `Some(true)` if it proves it unsafe, `None` otherwise.
-    pub fn at(&self, x: &[f64]) -> Option<bool> {
-        match self.decided {
-            Some(v) => return Some(v),
-            None if !self.linear => return None,
-            None => {}
+    /// What the certificate proves about a point of the box (free dimensions).
+    pub fn at(&self, x: &[f64]) -> Decision {
+        match self.decision {
+            Decision::Undecided if self.linear => {}
+            whole => return whole,
         }
         let f = self.lo.len();
         let fc = f + 1;
@@ -1068,7 +1076,7 @@ impl BoxCertificate {
                 .any(|r| self.row_upper[r] > 0.0 && eval(&self.lo_fn[r * fc..(r + 1) * fc]) > 1e-9)
         });
         if safe {
-            return Some(false);
+            return Decision::Safe;
         }
         let unsafe_ = self.disjuncts.iter().any(|d| {
             d.clone().all(|r| {
@@ -1076,9 +1084,9 @@ impl BoxCertificate {
             })
         });
         if unsafe_ {
-            return Some(true);
+            return Decision::Unsafe;
         }
-        None
+        Decision::Undecided
     }
 }
 
@@ -1093,13 +1101,13 @@ impl Problem {
         let alpha =
             if opts.stop_at_decision { opts.decision_alpha_iters } else { opts.alpha_iters };
         let outcome = self.evaluate(lo, hi, opts, alpha, &mut s, &mut rb);
-        let (decided, safe_fraction, unsafe_fraction) = match outcome {
-            Outcome::Safe => (Some(false), 1.0, 0.0),
-            Outcome::Unsafe => (Some(true), 0.0, 1.0),
-            Outcome::Undecided { safe, unsafe_, .. } => (None, safe, unsafe_),
+        let (decision, safe_fraction, unsafe_fraction) = match outcome {
+            Outcome::Safe => (Decision::Safe, 1.0, 0.0),
+            Outcome::Unsafe => (Decision::Unsafe, 0.0, 1.0),
+            Outcome::Undecided { safe, unsafe_, .. } => (Decision::Undecided, safe, unsafe_),
         };
         BoxCertificate {
-            decided,
+            decision,
             safe_fraction,
             unsafe_fraction,
             row_lower: rb.lo.clone(),

@@ -9,7 +9,7 @@
 //! sound certificate, since `max_r g_r ≥ max_r l_r ≥ Σ λ_r l_r`; the search for a good λ only
 //! decides how often it succeeds. The minimum over the cube of `a·t + c` is `c − Σ|a_i|`.
 
-use crate::bounds::REL;
+use crate::rounding::REL;
 
 /// Work buffers (one per thread).
 #[derive(Default)]

@@ -48,11 +48,12 @@ mod bab;
 mod bounds;
 mod cover;
 mod problem;
+mod rounding;
 pub mod vnncomp;
 mod volume;
 
 pub use attack::Counterexample;
-pub use bab::{BoxCertificate, Checkpoint};
+pub use bab::{BoxCertificate, Checkpoint, Decision};
 pub use bounds::Method;
 pub use problem::Problem;
 
@@ -237,6 +238,49 @@ impl Verdict {
     }
 }
 
+/// Why a run ended (written in reports as the quoted spellings).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Stop {
+    /// `"decided"`: the verdict is known and the run was asked for the verdict only.
+    #[serde(rename = "decided")]
+    Decided,
+    /// `"gap reached"`: the sound gap is at most [`Options::gap`].
+    #[serde(rename = "gap reached")]
+    GapReached,
+    /// `"queue empty"`: every box is decided; the bounds are exact up to rounding.
+    #[serde(rename = "queue empty")]
+    QueueEmpty,
+    /// `"timeout"`: the time budget ran out.
+    #[serde(rename = "timeout")]
+    Timeout,
+    /// `"box budget"`: [`Options::max_boxes`] boxes were bounded.
+    #[serde(rename = "box budget")]
+    BoxBudget,
+    /// `"queue limit"`: [`Options::max_queue`] boxes were open at once.
+    #[serde(rename = "queue limit")]
+    QueueLimit,
+}
+
+impl Stop {
+    /// The spelling used in reports and on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Stop::Decided => "decided",
+            Stop::GapReached => "gap reached",
+            Stop::QueueEmpty => "queue empty",
+            Stop::Timeout => "timeout",
+            Stop::BoxBudget => "box budget",
+            Stop::QueueLimit => "queue limit",
+        }
+    }
+}
+
+impl std::fmt::Display for Stop {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// Sound bounds on the violating fraction of the box.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Violation {
@@ -293,9 +337,8 @@ pub struct Report {
     pub seconds: f64,
     /// Seconds to the verdict (the end of phase 1), `null` when it stayed unknown.
     pub verdict_seconds: Option<f64>,
-    /// Why the run ended: `decided`, `gap reached`, `queue empty`, `timeout`, `box budget`,
-    /// `queue limit`.
-    pub stop: String,
+    /// Why the run ended.
+    pub stop: Stop,
     /// The bounds at the times of [`Options::checkpoints`] that the run reached.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub checkpoints: Vec<Checkpoint>,
@@ -441,7 +484,7 @@ pub fn verify_instance_with(
             None => {
                 let budget = left();
                 if budget <= 0.0 || verdict_only {
-                    reports.push(Report::not_started(property, "timeout"));
+                    reports.push(Report::not_started(property, Stop::Timeout));
                     continue;
                 }
                 let mut search =
@@ -466,7 +509,7 @@ impl bab::Search<'_> {
 impl Report {
     /// The report of a property the budget ran out before: `unknown`, nothing bounded, the
     /// trivial sound bounds [0, 1].
-    pub fn not_started(property: &Property, stop: &str) -> Report {
+    pub fn not_started(property: &Property, stop: Stop) -> Report {
         Report {
             property: property.name.clone(),
             verdict: Verdict::Unknown,
@@ -479,7 +522,7 @@ impl Report {
             open_boxes: 0,
             seconds: 0.0,
             verdict_seconds: None,
-            stop: stop.to_string(),
+            stop,
             checkpoints: Vec::new(),
         }
     }
@@ -546,7 +589,7 @@ impl Problem {
             open_boxes: run.open.len() as u64,
             seconds: run.seconds,
             verdict_seconds: run.verdict_seconds,
-            stop: run.stop.to_string(),
+            stop: run.stop,
             checkpoints: run.checkpoints,
         }
     }

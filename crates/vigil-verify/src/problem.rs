@@ -12,7 +12,8 @@ use std::ops::Range;
 use vigil_nn::{Activation, Network};
 use vigil_spec::Property;
 
-/// One affine layer `z = W h + b` followed by ReLU (`relu`) or nothing.
+/// One affine layer `z = W h + b` followed by its activation (ReLU or the identity: [`Problem::check`]
+/// rejects the others).
 #[derive(Clone, Debug)]
 pub(crate) struct Layer {
     pub rows: usize,
@@ -22,7 +23,7 @@ pub(crate) struct Layer {
     /// `|W|`, kept for the centre/radius forms and the rounding-error bounds.
     pub abs_w: Vec<f64>,
     pub b: Vec<f64>,
-    pub relu: bool,
+    pub activation: Activation,
     /// Magnitudes the rounding-error bounds scale with: `|W|` unless this layer is itself a
     /// rounded product (the merged constraint layer stores `|C|·|W|` here).
     pub err_w: Option<Vec<f64>>,
@@ -31,11 +32,11 @@ pub(crate) struct Layer {
 }
 
 impl Layer {
-    fn new(rows: usize, cols: usize, w: Vec<f64>, b: Vec<f64>, relu: bool) -> Layer {
+    fn new(rows: usize, cols: usize, w: Vec<f64>, b: Vec<f64>, activation: Activation) -> Layer {
         debug_assert_eq!(w.len(), rows * cols);
         let abs_w = w.iter().map(|v| v.abs()).collect();
         let err_b = b.iter().map(|v| v.abs()).collect();
-        Layer { rows, cols, w, abs_w, b, relu, err_w: None, err_b }
+        Layer { rows, cols, w, abs_w, b, activation, err_w: None, err_b }
     }
 
     #[inline]
@@ -133,7 +134,7 @@ impl Problem {
                     l.inputs,
                     l.weight.iter().map(|&v| v as f64).collect(),
                     l.bias.iter().map(|&v| v as f64).collect(),
-                    l.activation == Activation::Relu,
+                    l.activation,
                 )
             })
             .collect();
@@ -154,7 +155,7 @@ impl Problem {
                 first.b[o] -= shift;
             }
             let mut folded =
-                Layer::new(first.rows, cols, first.w.clone(), first.b.clone(), first.relu);
+                Layer::new(first.rows, cols, first.w.clone(), first.b.clone(), first.activation);
             folded.err_b = err_b;
             *first = folded;
         }
@@ -180,9 +181,9 @@ impl Problem {
         }
         let m = rhs.len();
         let last = layers.last().expect("a network has at least one layer");
-        if last.relu {
+        if last.activation == Activation::Relu {
             let b = rhs.iter().map(|r| -r).collect();
-            layers.push(Layer::new(m, n_out, c, b, false));
+            layers.push(Layer::new(m, n_out, c, b, Activation::Identity));
         } else {
             let last = layers.pop().expect("non-empty");
             let mut w = vec![0.0; m * last.cols];
@@ -208,7 +209,7 @@ impl Problem {
                 b[r] -= rhs[r];
                 eb[r] += rhs[r].abs();
             }
-            let mut merged = Layer::new(m, last.cols, w, b, false);
+            let mut merged = Layer::new(m, last.cols, w, b, Activation::Identity);
             merged.err_w = Some(ew);
             merged.err_b = eb;
             layers.push(merged);
@@ -240,7 +241,7 @@ impl Problem {
                     }
                 }
             }
-            let mut reduced = Layer::new(first.rows, nf, w, b, first.relu);
+            let mut reduced = Layer::new(first.rows, nf, w, b, first.activation);
             reduced.err_w = Some(ew);
             reduced.err_b = eb;
             layers[0] = reduced;
@@ -314,7 +315,7 @@ impl Problem {
             let mut z: Vec<f64> = (0..layer.rows)
                 .map(|i| layer.row(i).iter().zip(&h).map(|(w, v)| w * v).sum::<f64>() + layer.b[i])
                 .collect();
-            if layer.relu {
+            if layer.activation == Activation::Relu {
                 for v in z.iter_mut() {
                     let on = *v > 0.0;
                     if let Some(a) = active.as_deref_mut() {
@@ -337,7 +338,7 @@ impl Problem {
         let mut offset = active.len();
         for k in (0..last).rev() {
             let layer = &self.layers[k];
-            if layer.relu {
+            if layer.activation == Activation::Relu {
                 offset -= layer.rows;
                 for (j, v) in g.iter_mut().enumerate() {
                     if !active[offset + j] {

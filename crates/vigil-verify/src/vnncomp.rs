@@ -18,7 +18,7 @@ pub fn result_text(reports: &[Report]) -> String {
         }
         Verdict::Unsat => "unsat\n".to_string(),
         Verdict::Unknown => {
-            if reports.iter().any(|r| r.stop == "timeout") {
+            if reports.iter().any(|r| r.stop == crate::Stop::Timeout) {
                 "timeout\n".to_string()
             } else {
                 "unknown\n".to_string()

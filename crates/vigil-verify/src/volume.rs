@@ -12,7 +12,7 @@
 //! large the smallest remaining coefficient is dropped as well, down to one dimension (where
 //! the formula is exact). Every step only lowers the result, so it stays a lower bound.
 
-use crate::bounds::{ABS, REL};
+use crate::rounding::{ABS, REL};
 
 /// Coefficients below `DROP · max` are charged at their full range instead of integrated.
 const DROP: f64 = 0.02;

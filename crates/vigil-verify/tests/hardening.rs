@@ -7,7 +7,7 @@ use common::{argmax_property, random_net};
 use std::path::Path;
 use std::time::Instant;
 use vigil_spec::{BoxRegion, Conjunction, OutputRegion, Property};
-use vigil_verify::{combined_verdict, verify, verify_all, verify_instance, Options, Verdict};
+use vigil_verify::{combined_verdict, verify, verify_all, verify_instance, Options, Stop, Verdict};
 
 fn quick() -> Options {
     Options { timeout: 10.0, ..Options::default() }
@@ -74,7 +74,7 @@ fn one_instance_shares_its_budget_over_all_boxes() {
     assert!(!skipped.is_empty(), "every one of 10^4 boxes ran within 0.2 s?");
     for r in &skipped {
         assert_eq!(r.verdict, Verdict::Unknown);
-        assert_eq!(r.stop, "timeout");
+        assert_eq!(r.stop, Stop::Timeout);
         assert_eq!((r.violation.lower, r.violation.upper), (0.0, 1.0));
     }
     if combined_verdict(&reports) != Verdict::Sat {

@@ -9,7 +9,7 @@ use common::*;
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use vigil_spec::Property;
-use vigil_verify::{verify_instance_with, Options, Problem, Verdict, VerdictNotice};
+use vigil_verify::{verify_instance_with, Options, Problem, Stop, Verdict, VerdictNotice};
 
 /// A 3-input problem with a violation strictly inside (0, 1): sat, and volume to refine.
 fn sat_problem(seed: u64) -> (Problem, Property) {
@@ -64,13 +64,13 @@ fn the_verdict_comes_first_then_sound_volume_bounds() {
         let vs = r.verdict_seconds.expect("decided");
         assert!(vs == notices[0].1 && vs <= r.seconds, "seed {seed}: {vs} vs {}", r.seconds);
         // Phase 2 ran (the budget is boxes, not time) and kept sound bounds.
-        assert_eq!(r.stop, "box budget", "seed {seed}");
+        assert_eq!(r.stop, Stop::BoxBudget, "seed {seed}");
         let v = &r.violation;
         assert!(v.lower <= thi && tlo <= v.upper, "seed {seed}: [{tlo}, {thi}] vs {v:?}");
         // The verdict-only run of the same problem: the same verdict, wider bounds.
         let only = problem.verify(&Options { gap: 1.0, ..opts.clone() }).unwrap();
         assert_eq!(only.verdict, Verdict::Sat);
-        assert_eq!(only.stop, "decided");
+        assert_eq!(only.stop, Stop::Decided);
         assert!(only.boxes <= r.boxes);
         assert!(only.violation.gap >= v.gap - 1e-12, "seed {seed}: {only:?} vs {r:?}");
         let vnn = problem.verify(&Options { stop_at_decision: true, ..opts.clone() }).unwrap();
@@ -155,5 +155,5 @@ fn an_instance_is_decided_before_any_box_is_refined() {
     let only =
         verify_instance_with(&net, &props, &Options { gap: 1.0, ..opts }, &mut |_| {}).unwrap();
     assert_eq!(only.len(), 2);
-    assert_eq!(only[1].stop, "decided");
+    assert_eq!(only[1].stop, Stop::Decided);
 }

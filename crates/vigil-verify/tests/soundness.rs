@@ -10,7 +10,7 @@ use proptest::prelude::*;
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use vigil_spec::{BoxRegion, Conjunction, Halfspace, OutputRegion, Property};
-use vigil_verify::{Method, Options, Problem};
+use vigil_verify::{Decision, Method, Options, Problem};
 
 /// A random unsafe region over `outputs`: one to three disjuncts of one to three random rows.
 fn random_region(outputs: usize, rng: &mut Xoshiro256PlusPlus) -> OutputRegion {
@@ -75,18 +75,18 @@ fn check_box(
             .collect();
         let unsafe_here = problem.unsafety_at(&x) <= 0.0;
         match cert.at(&x) {
-            Some(true) => {
+            Decision::Unsafe => {
                 prop_assert!(unsafe_here, "point {x:?} certified unsafe but is safe (seed {seed})");
                 unsafe_hits += usize::from(!boundary);
             }
-            Some(false) => {
+            Decision::Safe => {
                 prop_assert!(
                     !unsafe_here,
                     "point {x:?} certified safe but is unsafe (seed {seed})"
                 );
                 safe_hits += usize::from(!boundary);
             }
-            None => {}
+            Decision::Undecided => {}
         }
         for r in 0..cert.row_lower.len() {
             let g = problem_row(&problem, &x, r);

@@ -172,8 +172,9 @@ pub fn run(args: Args) -> Result<()> {
         return emit_json(&json);
     }
     let mut text = String::new();
-    let not_started = reports.iter().filter(|r| r.boxes == 0 && r.stop == "timeout").count();
-    for r in reports.iter().filter(|r| !(r.boxes == 0 && r.stop == "timeout")) {
+    let not_started =
+        reports.iter().filter(|r| r.boxes == 0 && r.stop == vigil_verify::Stop::Timeout).count();
+    for r in reports.iter().filter(|r| !(r.boxes == 0 && r.stop == vigil_verify::Stop::Timeout)) {
         outln!(
             text,
             "{}: {}{}  violation ∈ [{:.6}, {:.6}] (sound; gap {:.2e}), midpoint estimate {:.6} \

@@ -1,0 +1,198 @@
+//! Sound bounds of the constraint rows over one input box.
+//!
+//! Three layers of bounds, cheapest first, one file each:
+//! 1. **Interval arithmetic** (centre/radius form) through every layer (`interval`).
+//! 2. **Forward symbolic intervals** (ReluVal/Neurify) for the hidden units, whose
+//!    concretisations, intersected with (1), are the pre-activation bounds (`symbolic`).
+//! 3. **Back-substitution** (CROWN/DeepPoly) of the constraint rows through the network, with
+//!    optimisable lower ReLU slopes (α-CROWN), giving per row a lower and an upper linear
+//!    function of the input valid on the whole box (`backsub`).
+//!
+//! How each activation is relaxed lives in `relax`. Coordinates: a box `[lo, hi]` is written
+//! `x = ctr + rad ∘ t` with `t ∈ [−1, 1]^f`, and all linear functions are over `t`. Every
+//! rounded step adds a bound on its own error (`crate::rounding`); ReLU chords are shifted up by
+//! `REL · u` so that rounding in the slope cannot push them below the ReLU.
+
+mod backsub;
+mod interval;
+mod relax;
+mod symbolic;
+
+use crate::problem::Problem;
+use crate::rounding::ABS;
+
+/// How to bound a box.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Interval arithmetic only (ProVe's bounds).
+    Interval,
+    /// Symbolic intervals for hidden units plus back-substitution of the constraint rows.
+    Linear,
+}
+
+/// Per-box bounds of the constraint rows.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct RowBounds {
+    /// Concrete bounds of each row over the box.
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    /// Per row, `f + 1` numbers: coefficients over `t` then the constant, with
+    /// `g_r(ctr + rad∘t) ≥ lo_fn·(t, 1)` on the whole box (rounding error already subtracted).
+    pub lo_fn: Vec<f64>,
+    /// Likewise `g_r ≤ hi_fn·(t, 1)`.
+    pub hi_fn: Vec<f64>,
+}
+
+/// Reusable buffers for bounding boxes (one per thread): what the passes share, and each
+/// pass's own.
+#[derive(Default)]
+pub(crate) struct Scratch {
+    /// The box as a t-cube.
+    ctr: Vec<f64>,
+    rad: Vec<f64>,
+    /// Final pre-activation bounds of each hidden layer.
+    pub(crate) pre_lo: Vec<Vec<f64>>,
+    pub(crate) pre_hi: Vec<Vec<f64>>,
+    intervals: interval::Intervals,
+    symbolic: symbolic::Symbolic,
+    backsub: backsub::Backsub,
+    pub(crate) cover: crate::cover::CoverScratch,
+    /// Optimise slopes for each row's value at the box centre (the mean of its linear bound
+    /// over the box, a volume objective) instead of its minimum.
+    pub(crate) centre: bool,
+}
+
+/// Centre and radius of the t-cube of the box `[lo, hi]`, as every bound uses them (the radius
+/// rounded outward, so that the cube covers the box).
+pub(crate) fn cube(lo: &[f64], hi: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let (mut ctr, mut rad) = (Vec::new(), Vec::new());
+    cube_into(lo, hi, &mut ctr, &mut rad);
+    (ctr, rad)
+}
+
+fn cube_into(lo: &[f64], hi: &[f64], ctr: &mut Vec<f64>, rad: &mut Vec<f64>) {
+    ctr.clear();
+    rad.clear();
+    for i in 0..lo.len() {
+        let c = 0.5 * (lo[i] + hi[i]);
+        ctr.push(c);
+        rad.push((hi[i] - c).max(c - lo[i]) * (1.0 + 4.0 * f64::EPSILON) + ABS);
+    }
+}
+
+impl Problem {
+    /// Hidden layers (all but the constraint layer).
+    #[inline]
+    pub(crate) fn hidden(&self) -> usize {
+        self.layers.len() - 1
+    }
+
+    /// Bounds the rows over the box `[lo, hi]` (free dimensions). `alpha_iters` rounds of
+    /// slope optimisation are run for rows that the first pass leaves undecided.
+    pub(crate) fn bound_box(
+        &self,
+        lo: &[f64],
+        hi: &[f64],
+        method: Method,
+        alpha_iters: usize,
+        s: &mut Scratch,
+        out: &mut RowBounds,
+    ) {
+        let f = lo.len();
+        cube_into(lo, hi, &mut s.ctr, &mut s.rad);
+        self.interval_pass(s);
+        let k_hidden = self.hidden();
+        let m = self.rows();
+        out.lo.clear();
+        out.hi.clear();
+        out.lo_fn.clear();
+        out.hi_fn.clear();
+        let iv = &s.intervals;
+        if method == Method::Interval {
+            for k in 0..k_hidden {
+                let (c, r) = (&iv.c[k], &iv.r[k]);
+                s.pre_lo[k].clear();
+                s.pre_hi[k].clear();
+                for j in 0..c.len() {
+                    s.pre_lo[k].push(c[j] - r[j]);
+                    s.pre_hi[k].push(c[j] + r[j]);
+                }
+            }
+            let (c, r) = (&iv.c[k_hidden], &iv.r[k_hidden]);
+            for j in 0..m {
+                let (l, h) = (c[j] - r[j], c[j] + r[j]);
+                out.lo.push(l);
+                out.hi.push(h);
+                out.lo_fn.extend(std::iter::repeat_n(0.0, f));
+                out.lo_fn.push(l);
+                out.hi_fn.extend(std::iter::repeat_n(0.0, f));
+                out.hi_fn.push(h);
+            }
+            return;
+        }
+        self.symbolic_pass(s, true);
+        self.backsub(s, out, alpha_iters);
+        // Intersect with interval bounds of the rows (cheap, occasionally tighter).
+        let (c, r) = (&s.intervals.c[k_hidden], &s.intervals.r[k_hidden]);
+        for j in 0..m {
+            out.lo[j] = out.lo[j].max(c[j] - r[j]);
+            out.hi[j] = out.hi[j].min(c[j] + r[j]);
+        }
+    }
+}
+
+/// `Σ |aᵢ|·bᵢ` with four accumulators.
+#[inline]
+fn dot_abs(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l].abs() * y[l];
+        }
+    }
+    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        sum += x.abs() * y;
+    }
+    sum
+}
+
+/// `Σ min(aᵢ, 0)·bᵢ` with four accumulators.
+#[inline]
+fn dot_neg(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l].min(0.0) * y[l];
+        }
+    }
+    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        sum += x.min(0.0) * y;
+    }
+    sum
+}
+
+/// `Σ aᵢ·bᵢ` over the shorter length, with four accumulators.
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let chunks = n / 4;
+    for c in 0..chunks {
+        for l in 0..4 {
+            acc[l] += a[4 * c + l] * b[4 * c + l];
+        }
+    }
+    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for i in 4 * chunks..n {
+        sum += a[i] * b[i];
+    }
+    sum
+}
