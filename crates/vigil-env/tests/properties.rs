@@ -5,7 +5,7 @@
 mod common;
 use common::task;
 use vigil_env::properties::{hard_coded, paper_properties};
-use vigil_env::{nav::builtin_names, Env, NavEnv, Pose, TaskConfig};
+use vigil_env::{builtin_names, Env, NavEnv, Pose, TaskConfig};
 
 const WAFFLE: &str = "[robot]\nprofile = \"waffle-pi\"\n";
 
@@ -16,7 +16,7 @@ fn thresholds(env: &NavEnv) -> Vec<(String, usize, f64)> {
         .map(|p| {
             let ray = vigil_env::properties::constrained_inputs(p, env.observation_space());
             assert_eq!(ray.len(), 1, "{}: one constrained ray", p.name);
-            (p.name.clone(), ray[0], p.input.hi[ray[0]])
+            (p.name.clone(), ray[0], p.input.bounds().hi[ray[0]])
         })
         .collect()
 }
@@ -42,7 +42,7 @@ fn the_burger_keeps_the_papers_005_and_the_waffle_pi_gets_0083() {
 
 #[test]
 fn every_built_in_task_switched_to_the_waffle_pi_gets_its_thresholds() {
-    for (name, text) in vigil_env::nav::config::BUILTIN {
+    for (name, text) in vigil_env::BUILTIN {
         assert!(builtin_names().contains(&name.to_string()));
         let text = text.replace("profile = \"burger\"", "profile = \"waffle-pi\"");
         let env = NavEnv::new(TaskConfig::from_toml_str(&text, name).unwrap()).unwrap();

@@ -1,7 +1,7 @@
 //! The sampled violation estimator: the paper's Algorithm 1.
 //!
 //! Given a network, the current state `s`, properties and a sample count `m`: take the
-//! properties whose input box contains `s` (P′), draw `m` uniform samples from each box, count
+//! properties whose input set contains `s` (P′), draw `m` uniform samples from each set, count
 //! the samples whose output lies in the unsafe region (ties count, as
 //! [`OutputRegion::contains`](crate::OutputRegion::contains) says). The violation is
 //! `count / (m · |P′|)`; no property contains `s` → 0.
@@ -23,6 +23,15 @@
 //! [`PARALLEL_FROM`] samples in a call on, chunks are spread over rayon's threads (each GEMM
 //! stays on one thread); below that, the call runs on the calling thread.
 //!
+//! **Polytopes.** A property whose input set is cut by linear constraints is active when the
+//! state lies in the box *and* satisfies them ([`InputRegion::contains`]), and its samples are
+//! exact uniform draws from the polytope: rejection from a cover of cells built once per
+//! property ([`crate::cover`] says why rejection and not a Markov chain). Those rows draw from
+//! a second generator per chunk (seeded from the chunk's index like the first), so results
+//! still depend only on the seed and the call order, and a call over boxes only draws exactly
+//! what it drew before polytopes existed. An empty polytope is never active for a state (no
+//! state lies in it); sampled without a state, it is an error naming the property.
+//!
 //! **Precision.** Each sample is `lo + u·(hi − lo)` computed in f64 (the precision the bounds
 //! are stored in) and then rounded to the network's f32, so a box as wide as the whole f32
 //! range is sampled without overflow. A network output that is NaN or infinite is an error
@@ -34,7 +43,7 @@
 //! not paid inside the first estimate; [`BatchEstimator::new`] also allocates and writes the
 //! calling thread's sample buffer.
 
-use crate::property::Property;
+use crate::property::{InputRegion, Property};
 use crate::stats::clopper_pearson;
 use crate::SpecError;
 use rand_core::{Rng, SeedableRng};
@@ -296,6 +305,45 @@ fn chunk_seed(base: u64, chunk: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// Mixed into a call's seed for the generators of polytope samples.
+const POLYTOPE_STREAM: u64 = 0x706F_6C79_746F_7065;
+
+/// Fills the rows of `x` with exact uniform samples of the polytope `input` (rejection from
+/// its cover, [`crate::cover`]): each row is drawn until it satisfies every constraint. Errors
+/// when the cover is empty (the constraints contradict each other within the box) or a row is
+/// rejected [`MAX_REJECTIONS`](crate::cover::MAX_REJECTIONS) times in a row.
+fn draw_polytope(
+    input: &InputRegion,
+    rng: &mut Xoshiro256PlusPlus,
+    x: &mut [f32],
+) -> Result<(), String> {
+    let cover = input.cover();
+    if cover.is_empty() {
+        return Err("no point of the input box satisfies the input constraints (the polytope \
+                    is empty)"
+            .into());
+    }
+    for row in x.chunks_exact_mut(input.dim()) {
+        let mut tries = 0u64;
+        loop {
+            cover.draw(rng, row);
+            if input.constraints().iter().all(|c| c.value(row) <= c.rhs) {
+                break;
+            }
+            tries += 1;
+            if tries >= crate::cover::MAX_REJECTIONS {
+                return Err(format!(
+                    "{tries} draws in a row missed the input polytope (it is empty or too thin \
+                     to sample: {} cells, proven acceptance {:.3e})",
+                    cover.cells(),
+                    cover.acceptance()
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Runs once per process: one tiny GEMM, so that `gemm`'s one-off start-up — reading the
 /// cache sizes of every CPU from sysfs (about 0.8–1.5 ms here) and picking its kernels — is
 /// paid when an estimator is built, not inside the first estimate.
@@ -330,6 +378,16 @@ struct Call<'a, P> {
 }
 
 impl<P: Borrow<Property>> Call<'_, P> {
+    /// `message` about the property of `pair`, naming it (and the state, for the batch
+    /// estimator).
+    fn name_error(&self, message: String, pair: Pair) -> SpecError {
+        SpecError::Argument(format!(
+            "property `{}`{}: {message}",
+            self.properties[pair.property].borrow().name,
+            if self.name_states { format!(" (state {})", pair.state) } else { String::new() },
+        ))
+    }
+
     /// Chunk `chunk`: rows `chunk·chunk_rows ..` of the call's samples, counted into
     /// `slot.counts`.
     fn run_chunk(&self, chunk: usize, slot: &mut Slot) -> Result<(), SpecError> {
@@ -359,8 +417,23 @@ impl<P: Borrow<Property>> Call<'_, P> {
             })
         };
 
+        let mut polytope_rng = None;
         for (pair, begin, end) in segments() {
-            let b = &properties[pairs[pair].property].borrow().input;
+            let input = &properties[pairs[pair].property].borrow().input;
+            if !input.is_box() {
+                // Polytopes draw from their own generator (seeded by the chunk, like the
+                // chunk's), so that box-only calls use the stream exactly as before.
+                let rng = polytope_rng.get_or_insert_with(|| {
+                    Xoshiro256PlusPlus::seed_from_u64(chunk_seed(
+                        base ^ POLYTOPE_STREAM,
+                        chunk as u64,
+                    ))
+                });
+                draw_polytope(input, rng, &mut x[begin * n_in..end * n_in])
+                    .map_err(|e| self.name_error(e, pairs[pair]))?;
+                continue;
+            }
+            let b = input.bounds();
             lo.clear();
             width.clear();
             for _ in 0..TILE_ROWS {
@@ -495,7 +568,8 @@ impl Sampler {
 fn check_property(property: &Property, inputs: usize, outputs: usize) -> Result<(), SpecError> {
     property.check_dims(inputs, outputs)?;
     let range = f32::MAX as f64;
-    let bounds = property.input.lo.iter().zip(&property.input.hi);
+    let input = property.input.bounds();
+    let bounds = input.lo.iter().zip(&input.hi);
     if let Some((i, (l, h))) =
         bounds.enumerate().find(|(_, (l, h))| !(-range <= **l && **h <= range))
     {

@@ -2,15 +2,18 @@
 //!
 //! Task-level properties and their sampled violation.
 //!
-//! - [`Property`]: an input [`BoxRegion`] and the [`OutputRegion`] that is unsafe inside it (a
+//! - [`Property`]: an [`InputRegion`] (a [`BoxRegion`], optionally cut by linear constraints
+//!   over the inputs: a polytope) and the [`OutputRegion`] that is unsafe inside it (a
 //!   disjunction of conjunctions of linear inequalities over the outputs: VNN-LIB semantics),
 //!   with constructors for "arg-max is k", "arg-max in a set" and "output near a point".
 //! - [`vnnlib`]: reader and writer for the VNN-LIB subset VNN-COMP uses; [`toml_format`]: a
 //!   hand-writable TOML format; [`load_properties`] picks by file extension.
 //! - [`estimator`]: the paper's Algorithm 1 — uniform samples from every property whose box
 //!   contains the current state, one batched forward pass, the violating fraction with an exact
-//!   Clopper–Pearson interval ([`stats`]).
+//!   Clopper–Pearson interval ([`stats`]). Polytopes are sampled exactly, by rejection from a
+//!   cover of cells built once per property.
 
+mod cover;
 pub mod estimator;
 pub mod property;
 pub mod stats;
@@ -18,7 +21,7 @@ pub mod toml_format;
 pub mod vnnlib;
 
 pub use estimator::{BatchEstimator, Estimate, PropertyEstimate, ViolationEstimator};
-pub use property::{BoxRegion, Conjunction, Halfspace, OutputRegion, Property};
+pub use property::{BoxRegion, Conjunction, Halfspace, InputRegion, OutputRegion, Property};
 
 use std::path::{Path, PathBuf};
 

@@ -172,7 +172,165 @@ impl BoxRegion {
     }
 }
 
-/// One linear inequality over the outputs: `Σ coeffs[j] · y[j] <= rhs`.
+/// Most linear input constraints of one property (each is a dense row over the inputs, counted
+/// against the file's [`SizeBudget`] as well).
+pub const MAX_INPUT_CONSTRAINTS: usize = 1 << 16;
+
+/// A property's input set: a box, optionally cut by linear constraints `Σ a_i·x_i <= b` over
+/// the inputs — a polytope whose bounds are the box.
+///
+/// The box is what is sampled and split, so every input must be bounded on both sides by the
+/// box alone; the constraints only cut it. [`InputRegion::new`] folds a constraint on a single
+/// input into that input's bounds (and drops one with no non-zero coefficient that every input
+/// satisfies), so the constraints left each mention at least two inputs, and a region whose
+/// constraints all fold is exactly a box (`is_box`): box-only properties behave exactly as
+/// before constraints existed.
+///
+/// [`InputRegion::contains`] and [`InputRegion::contains_f64`] test the box and the
+/// constraints: the one membership test every consumer (the estimator's active properties, the
+/// learners' and the shield's, the CLI's `--state`) goes through.
+#[derive(Clone)]
+pub struct InputRegion {
+    bounds: BoxRegion,
+    constraints: Vec<Halfspace>,
+    /// The sampling cover, built on first use (see [`crate::estimator`]).
+    cover: std::sync::OnceLock<crate::cover::Cover>,
+}
+
+impl std::fmt::Debug for InputRegion {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("InputRegion")
+            .field("bounds", &self.bounds)
+            .field("constraints", &self.constraints)
+            .finish()
+    }
+}
+
+impl PartialEq for InputRegion {
+    fn eq(&self, other: &Self) -> bool {
+        self.bounds == other.bounds && self.constraints == other.constraints
+    }
+}
+
+impl From<BoxRegion> for InputRegion {
+    fn from(bounds: BoxRegion) -> Self {
+        InputRegion { bounds, constraints: Vec::new(), cover: Default::default() }
+    }
+}
+
+impl InputRegion {
+    /// The box `bounds` cut by `constraints` (`Σ coeffs[i]·x[i] <= rhs`, one coefficient per
+    /// input). Errors on a row of the wrong length or with a non-finite number, on more than
+    /// [`MAX_INPUT_CONSTRAINTS`] rows, and when folding a one-input constraint into the bounds
+    /// (or an all-zero row `0 <= rhs` with `rhs < 0`) leaves the region empty.
+    pub fn new(bounds: BoxRegion, constraints: Vec<Halfspace>) -> Result<Self, SpecError> {
+        let n = bounds.dim();
+        if constraints.len() > MAX_INPUT_CONSTRAINTS {
+            return Err(SpecError::Invalid(format!(
+                "{} input constraints (at most {MAX_INPUT_CONSTRAINTS} supported)",
+                constraints.len()
+            )));
+        }
+        let (mut lo, mut hi) = (bounds.lo.clone(), bounds.hi.clone());
+        let mut kept = Vec::with_capacity(constraints.len());
+        for (k, row) in constraints.into_iter().enumerate() {
+            if row.coeffs.len() != n {
+                return Err(SpecError::Invalid(format!(
+                    "input constraint {k} has {} coefficients for {n} inputs",
+                    row.coeffs.len()
+                )));
+            }
+            if !row.rhs.is_finite() || row.coeffs.iter().any(|c| !c.is_finite()) {
+                return Err(SpecError::Invalid(format!(
+                    "input constraint {k} has a non-finite number"
+                )));
+            }
+            let mut nz = row.coeffs.iter().enumerate().filter(|(_, c)| **c != 0.0);
+            match (nz.next(), nz.next()) {
+                (None, _) if row.rhs >= 0.0 => {}
+                (None, _) => {
+                    return Err(SpecError::Invalid(format!(
+                        "input constraint {k} reads 0 <= {}, which no input satisfies",
+                        row.rhs
+                    )))
+                }
+                (Some((i, &c)), None) => {
+                    // c·x_i <= rhs  ⇔  x_i <= rhs/c (c > 0) or x_i >= rhs/c (c < 0).
+                    let v = row.rhs / c;
+                    if !v.is_finite() {
+                        return Err(SpecError::Invalid(format!(
+                            "input constraint {k} bounds input {i} by {}/{c}, which overflows",
+                            row.rhs
+                        )));
+                    }
+                    if c > 0.0 {
+                        hi[i] = hi[i].min(v);
+                    } else {
+                        lo[i] = lo[i].max(v);
+                    }
+                }
+                _ => kept.push(row),
+            }
+        }
+        let bounds = if lo == bounds.lo && hi == bounds.hi {
+            bounds
+        } else {
+            BoxRegion::new(lo, hi).map_err(|e| match e {
+                SpecError::Invalid(m) => {
+                    SpecError::Invalid(format!("after folding one-input constraints: {m}"))
+                }
+                other => other,
+            })?
+        };
+        Ok(InputRegion { bounds, constraints: kept, cover: Default::default() })
+    }
+
+    /// The bounding box (what is sampled and split).
+    pub fn bounds(&self) -> &BoxRegion {
+        &self.bounds
+    }
+
+    /// The linear constraints over the inputs, each `Σ coeffs[i]·x[i] <= rhs` with at least two
+    /// non-zero coefficients.
+    pub fn constraints(&self) -> &[Halfspace] {
+        &self.constraints
+    }
+
+    /// Whether the region is a plain box (no constraint cuts it).
+    pub fn is_box(&self) -> bool {
+        self.constraints.is_empty()
+    }
+
+    /// Number of inputs.
+    pub fn dim(&self) -> usize {
+        self.bounds.dim()
+    }
+
+    /// Whether the f32 point `x` lies in the region: in the box as [`BoxRegion::contains`]
+    /// says (bounds rounded to f32), and on the allowed side of every constraint, evaluated in
+    /// f64 on the f32 values.
+    pub fn contains(&self, x: &[f32]) -> bool {
+        self.bounds.contains(x) && self.constraints.iter().all(|c| c.value(x) <= c.rhs)
+    }
+
+    /// Whether `x` lies in the region, the box compared exactly in f64 and every constraint
+    /// evaluated in f64.
+    pub fn contains_f64(&self, x: &[f64]) -> bool {
+        self.bounds.contains_f64(x)
+            && self
+                .constraints
+                .iter()
+                .all(|c| c.coeffs.iter().zip(x).map(|(a, v)| a * v).sum::<f64>() <= c.rhs)
+    }
+
+    /// The sampling cover of the region, built on the first call.
+    pub(crate) fn cover(&self) -> &crate::cover::Cover {
+        self.cover.get_or_init(|| crate::cover::Cover::build(&self.bounds, &self.constraints))
+    }
+}
+
+/// One linear inequality `Σ coeffs[j] · v[j] <= rhs`: over the outputs in an unsafe region,
+/// over the inputs as an input constraint.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Halfspace {
     pub coeffs: Vec<f64>,
@@ -322,13 +480,19 @@ impl OutputRegion {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Property {
     pub name: String,
-    pub input: BoxRegion,
+    /// The input set: a box, or a box cut by linear constraints.
+    pub input: InputRegion,
     pub unsafe_region: OutputRegion,
 }
 
 impl Property {
-    pub fn new(name: impl Into<String>, input: BoxRegion, unsafe_region: OutputRegion) -> Property {
-        Property { name: name.into(), input, unsafe_region }
+    /// A property over `input`: a [`BoxRegion`] or an [`InputRegion`].
+    pub fn new(
+        name: impl Into<String>,
+        input: impl Into<InputRegion>,
+        unsafe_region: OutputRegion,
+    ) -> Property {
+        Property { name: name.into(), input: input.into(), unsafe_region }
     }
 
     /// Errors unless the property's dimensions match a network with `inputs` inputs and

@@ -52,6 +52,27 @@
 //! rows = [{ coeffs = [0.0, 0.0, -1.0], rhs = -3.5 }]
 //! ```
 //!
+//! A box may be cut by linear constraints over the inputs (the input set is then a polytope
+//! whose bounds are the box), each `Σ coeffs[i]·x[i] <= rhs` with the coefficients keyed by
+//! input index like `input.bounds` (inputs not listed have coefficient 0). They go with either
+//! way of giving the box:
+//!
+//! ```toml
+//! [[property]]
+//! name = "closer_left_no_left_turn"
+//! inputs = 13
+//! outputs = 6
+//! input.default = [0.0, 1.0]
+//! input.bounds = { 11 = [-1.0, 1.0], 12 = [-1.0, 1.0] }
+//! # x3 − x7 <= 0: the ray on the left is shorter than the ray on the right.
+//! input.constraints = [{ coeffs = { 3 = 1.0, 7 = -1.0 }, rhs = 0.0 }]
+//! unsafe.argmax = 0
+//! ```
+//!
+//! A constraint on one input only is folded into that input's bounds
+//! ([`InputRegion::new`]); the box must bound every input on its own. A constraint needs at
+//! least one coefficient, finite numbers, and lists an input at most once.
+//!
 //! The unsafe forms are `unsafe.argmax = k`, `unsafe.argmax_in = [k, ...]`,
 //! `unsafe.near = { point = [...], radius = r }` and `unsafe.any = [{ rows = [...] }, ...]`
 //! (written inline or, as above, as `[[property.unsafe.any]]` tables); exactly one must be given.
@@ -69,8 +90,8 @@ use std::path::Path;
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::property::{check_dim, SizeBudget};
-use crate::{BoxRegion, Conjunction, Halfspace, OutputRegion, Property, SpecError};
+use crate::property::{check_dim, SizeBudget, MAX_INPUT_CONSTRAINTS};
+use crate::{BoxRegion, Conjunction, Halfspace, InputRegion, OutputRegion, Property, SpecError};
 use vigil_nn::text::{excerpt, one_line};
 
 #[derive(Deserialize)]
@@ -100,6 +121,15 @@ struct RawInput {
     bounds: Option<BTreeMap<String, Vec<f64>>>,
     lo: Option<Vec<f64>>,
     hi: Option<Vec<f64>>,
+    constraints: Option<Vec<RawConstraint>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawConstraint {
+    /// Input index → coefficient; inputs not listed have coefficient 0.
+    coeffs: BTreeMap<String, f64>,
+    rhs: f64,
 }
 
 #[derive(Deserialize)]
@@ -240,7 +270,13 @@ fn build(raw: &RawProperty, budget: &mut SizeBudget) -> Result<Property, String>
     check_dim("inputs", n).map_err(message)?;
     check_dim("outputs", m).map_err(message)?;
     budget.take(n.checked_mul(2), &format!("a box of {n} inputs")).map_err(message)?;
-    let input = build_box(&raw.input, n)?;
+    let constraints = raw.input.constraints.as_deref().unwrap_or_default();
+    let k = constraints.len();
+    budget
+        .take(k.checked_mul(n), &format!("{k} input constraints over {n} inputs"))
+        .map_err(message)?;
+    let bounds = build_box(&raw.input, n)?;
+    let input = build_constraints(constraints, bounds)?;
     let rows = region_rows(&raw.unsafe_region, m);
     budget.take(rows.checked_mul(m), &format!("{rows} rows over {m} outputs")).map_err(message)?;
     let region = build_region(&raw.unsafe_region, m)?;
@@ -278,12 +314,7 @@ fn build_box(raw: &RawInput, n: usize) -> Result<BoxRegion, String> {
                 let mut set: Vec<Option<(f64, f64)>> = vec![default; n];
                 let mut keys: BTreeMap<usize, &str> = BTreeMap::new();
                 for (key, b) in bounds.iter().flatten() {
-                    let i: usize = key.trim().parse().map_err(|_| {
-                        format!("input.bounds key `{}` is not an input index", excerpt(key))
-                    })?;
-                    if i >= n {
-                        return Err(format!("input.bounds key {i} is out of range for {n} inputs"));
-                    }
+                    let i = input_index(key, n, "input.bounds")?;
                     if let Some(first) = keys.insert(i, key) {
                         return Err(format!(
                             "input.bounds lists input {i} twice (keys `{}` and `{}`)",
@@ -302,6 +333,60 @@ fn build_box(raw: &RawInput, n: usize) -> Result<BoxRegion, String> {
             }
         };
     BoxRegion::new(lo, hi).map_err(invalid("input"))
+}
+
+/// The box cut by `input.constraints` (sparse rows keyed by input index, like
+/// `input.bounds`).
+fn build_constraints(raw: &[RawConstraint], bounds: BoxRegion) -> Result<InputRegion, String> {
+    let n = bounds.dim();
+    if raw.len() > MAX_INPUT_CONSTRAINTS {
+        return Err(format!(
+            "input.constraints has {} rows (at most {MAX_INPUT_CONSTRAINTS} supported)",
+            raw.len()
+        ));
+    }
+    let mut rows = Vec::with_capacity(raw.len());
+    for (k, c) in raw.iter().enumerate() {
+        let field = format!("input.constraints[{k}]");
+        if c.coeffs.is_empty() {
+            return Err(format!(
+                "{field}.coeffs is empty: give at least one `index = coefficient`"
+            ));
+        }
+        let mut coeffs = vec![0.0; n];
+        let mut keys: BTreeMap<usize, &str> = BTreeMap::new();
+        for (key, &v) in &c.coeffs {
+            let i = input_index(key, n, &format!("{field}.coeffs"))?;
+            if let Some(first) = keys.insert(i, key) {
+                return Err(format!(
+                    "{field}.coeffs lists input {i} twice (keys `{}` and `{}`)",
+                    excerpt(first),
+                    excerpt(key)
+                ));
+            }
+            if !v.is_finite() {
+                return Err(format!("{field}.coeffs key {i} is {v}, expected a finite number"));
+            }
+            coeffs[i] = v;
+        }
+        if !c.rhs.is_finite() {
+            return Err(format!("{field}.rhs is {}, expected a finite number", c.rhs));
+        }
+        rows.push(Halfspace { coeffs, rhs: c.rhs });
+    }
+    InputRegion::new(bounds, rows).map_err(invalid("input.constraints"))
+}
+
+/// The input index a table key names (`"3"`), checked against `n` inputs.
+fn input_index(key: &str, n: usize, field: &str) -> Result<usize, String> {
+    let i: usize = key
+        .trim()
+        .parse()
+        .map_err(|_| format!("{field} key `{}` is not an input index", excerpt(key)))?;
+    if i >= n {
+        return Err(format!("{field} key {i} is out of range for {n} inputs"));
+    }
+    Ok(i)
 }
 
 fn build_region(raw: &RawUnsafe, m: usize) -> Result<OutputRegion, String> {
@@ -396,7 +481,8 @@ fn argmax_set(region: &OutputRegion) -> Option<Vec<usize>> {
     }
 }
 
-/// Writes properties in this module's format: the box as `input.lo`/`input.hi`, the unsafe
+/// Writes properties in this module's format: the box as `input.lo`/`input.hi`, its
+/// constraints as `input.constraints` (non-zero coefficients only), the unsafe
 /// region as `unsafe.argmax`/`unsafe.argmax_in` when it is exactly what
 /// [`OutputRegion::argmax_is`]/[`OutputRegion::argmax_in`] build, and as
 /// `[[property.unsafe.any]]` tables otherwise. [`parse`] reads the text back to equal
@@ -411,8 +497,28 @@ pub fn to_string(properties: &[Property]) -> String {
         let _ = writeln!(s, "name = {}", toml::Value::String(p.name.clone()));
         let _ = writeln!(s, "inputs = {}", p.input.dim());
         let _ = writeln!(s, "outputs = {}", p.unsafe_region.outputs);
-        let _ = writeln!(s, "input.lo = {}", nums(&p.input.lo));
-        let _ = writeln!(s, "input.hi = {}", nums(&p.input.hi));
+        let b = p.input.bounds();
+        let _ = writeln!(s, "input.lo = {}", nums(&b.lo));
+        let _ = writeln!(s, "input.hi = {}", nums(&b.hi));
+        if !p.input.is_box() {
+            s.push_str("input.constraints = [\n");
+            for c in p.input.constraints() {
+                let terms: Vec<String> = c
+                    .coeffs
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| **v != 0.0)
+                    .map(|(i, v)| format!("{i} = {}", num(*v)))
+                    .collect();
+                let _ = writeln!(
+                    s,
+                    "    {{ coeffs = {{ {} }}, rhs = {} }},",
+                    terms.join(", "),
+                    num(c.rhs)
+                );
+            }
+            s.push_str("]\n");
+        }
         match argmax_set(&p.unsafe_region) {
             Some(set) if set.len() == 1 => {
                 let _ = writeln!(s, "unsafe.argmax = {}", set[0]);

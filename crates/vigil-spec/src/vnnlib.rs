@@ -3,9 +3,11 @@
 //! # What is read
 //!
 //! - Comments from `;` to the end of the line.
-//! - `(declare-const X_i Real)` for the inputs and `(declare-const Y_j Real)` for the outputs.
+//! - `(declare-const X_i Real)` for the inputs and `(declare-const Y_j Real)` for the outputs,
+//!   or their SMT-LIB spelling as functions of no arguments, `(declare-fun X_i () Real)`.
 //!   Indices must run from 0 without gaps; the number of outputs is the number of declared `Y`.
-//!   A variable must be declared before it is used.
+//!   A variable must be declared before it is used. Functions with arguments and sorts other
+//!   than `Real` are errors.
 //! - `(assert F)` where `F` is built from `and`, `or` and comparisons `(op t1 t2 ...)` with `op`
 //!   one of `<=`, `>=`, `<`, `>`, `=`. **Strict comparisons are read as their non-strict
 //!   versions**: the sets differ only on their boundary, which has measure zero for the sampled
@@ -15,18 +17,23 @@
 //!   allowed), variables, `(+ a b ...)`, `(- a b ...)`, `(- a)` and `(* c t)` where all factors
 //!   but at most one are constants.
 //!
-//! A comparison over inputs only must bound a single `X_i` by a constant (on either side; `=`
-//! fixes it). A comparison over outputs only becomes one or more rows `Σ c_j y_j <= rhs`. A
-//! comparison that mixes inputs and outputs is an error.
+//! A comparison over inputs only that bounds a single `X_i` by a constant (on either side; `=`
+//! fixes it) is a bound of the input box; one over several inputs is a linear input constraint
+//! `Σ a_i x_i <= b` (the input set is then a polytope, [`InputRegion`]); one whose inputs
+//! cancel out is true (and dropped) or false (and its term of the normal form with it). A
+//! comparison over outputs only becomes one or more rows `Σ c_j y_j <= rhs`. A comparison that
+//! mixes inputs and outputs is an error, and so is a product of two variables.
 //!
 //! # Meaning
 //!
 //! The file states the conjunction of its assertions, which is brought into disjunctive normal
 //! form (at most [`MAX_DNF_TERMS`] terms). In every term the input bounds are intersected into a
-//! box (every input must end up bounded on both sides) and the output comparisons form one
+//! box (every input must end up bounded on both sides by bounds alone: the box is what is
+//! sampled and split), the input constraints cut it, and the output comparisons form one
 //! [`Conjunction`]; a term without output comparisons is a conjunction of zero rows (every output
 //! is unsafe). Terms whose input bounds contradict each other are dropped. Terms with identical
-//! boxes become one [`Property`] whose unsafe region is the disjunction of their conjunctions,
+//! input sets (box and constraints, in the order written) become one [`Property`] whose unsafe
+//! region is the disjunction of their conjunctions,
 //! so ACAS Xu's `prop_6` (a union of two boxes) yields two properties. Properties are named after
 //! the file stem, with `#k` appended when there are several.
 //!
@@ -41,7 +48,8 @@
 //!
 //! # Writing
 //!
-//! [`write()`] emits one property per file, with every number in shortest round-trip form, so
+//! [`write()`] emits one property per file — the box as bounds, each input constraint as
+//! `(assert (<= (+ (* a X_i) ...) b))` — with every number in shortest round-trip form, so
 //! that `parse(write(p))` gives back `p` exactly (named after the file stem).
 
 use std::collections::HashMap;
@@ -49,7 +57,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use crate::property::{check_region_size, MAX_COEFFICIENTS};
-use crate::{BoxRegion, Conjunction, Halfspace, OutputRegion, Property, SpecError};
+use crate::{BoxRegion, Conjunction, Halfspace, InputRegion, OutputRegion, Property, SpecError};
 use vigil_nn::text::excerpt;
 
 /// The largest disjunctive normal form accepted (guards against exponential blow-up).
@@ -222,24 +230,37 @@ enum Side {
     Upper,
 }
 
+/// A row `Σ c·v <= rhs` as a sparse coefficient list (the variable counts are known only at
+/// the end).
+type SparseRow = (Vec<(usize, f64)>, f64);
+
 /// One term of the disjunctive normal form.
 #[derive(Clone, Default)]
 struct Term {
     bounds: Vec<(usize, Side, f64)>,
-    /// Rows as sparse coefficient lists (the output count is known only at the end).
-    rows: Vec<(Vec<(usize, f64)>, f64)>,
+    /// Output rows.
+    rows: Vec<SparseRow>,
+    /// Input constraints over two or more inputs (an empty row: a constant comparison).
+    input_rows: Vec<SparseRow>,
 }
 
 impl Term {
     /// Entries held: one per bound, one per row plus its coefficients.
     fn size(&self) -> usize {
-        self.bounds.len() + self.rows.iter().map(|(c, _)| 1 + c.len()).sum::<usize>()
+        let rows = |r: &[SparseRow]| r.iter().map(|(c, _)| 1 + c.len()).sum::<usize>();
+        self.bounds.len() + rows(&self.rows) + rows(&self.input_rows)
+    }
+
+    /// Adds the bounds and rows of `other`.
+    fn extend(&mut self, other: &Term) {
+        self.bounds.extend_from_slice(&other.bounds);
+        self.rows.extend(other.rows.iter().cloned());
+        self.input_rows.extend(other.input_rows.iter().cloned());
     }
 
     fn join(&self, other: &Term) -> Term {
         let mut t = self.clone();
-        t.bounds.extend_from_slice(&other.bounds);
-        t.rows.extend(other.rows.iter().cloned());
+        t.extend(other);
         t
     }
 }
@@ -287,7 +308,7 @@ impl Parser<'_> {
                 None => return Err(self.err(pos, "empty command `()`")),
             };
             match head {
-                "declare-const" => self.declare(items, pos, &mut decls)?,
+                "declare-const" | "declare-fun" => self.declare(items, pos, &mut decls)?,
                 "assert" => {
                     if items.len() != 2 {
                         return Err(self.err(head_pos, "`assert` takes exactly one formula"));
@@ -300,7 +321,8 @@ impl Parser<'_> {
                     return Err(self.err(
                         head_pos,
                         format!(
-                            "unknown command `{}` (expected `declare-const` or `assert`)",
+                            "unknown command `{}` (expected `declare-const`, `declare-fun` or \
+                             `assert`)",
                             excerpt(head)
                         ),
                     ))
@@ -363,13 +385,42 @@ impl Parser<'_> {
         Ok(top)
     }
 
+    /// `(declare-const X_0 Real)`, or its SMT-LIB spelling as a function of no arguments,
+    /// `(declare-fun X_0 () Real)`.
     fn declare(&self, items: &[SExpr], pos: Pos, decls: &mut Decls) -> Result<(), SpecError> {
-        if items.len() != 3 {
-            return Err(
-                self.err(pos, "`declare-const` takes a name and a sort: (declare-const X_0 Real)")
-            );
-        }
-        let (name, name_pos) = match &items[1] {
+        let items = match items {
+            [SExpr::Atom("declare-fun", _), name, SExpr::List(args, _), sort]
+                if args.is_empty() =>
+            {
+                [name, sort]
+            }
+            [SExpr::Atom("declare-fun", _), _, SExpr::List(_, p), _] => {
+                return Err(self.err(
+                    *p,
+                    "`declare-fun` with arguments declares a function; only constants \
+                     (declare-fun X_0 () Real) are supported",
+                ))
+            }
+            [SExpr::Atom("declare-fun", _), _, other, _] => {
+                return Err(self.err(
+                    other.pos(),
+                    "expected the argument list `()`: (declare-fun X_0 () Real)",
+                ))
+            }
+            [SExpr::Atom("declare-fun", _), ..] => {
+                return Err(self.err(
+                    pos,
+                    "`declare-fun` takes a name, an empty argument list and a sort: \
+                     (declare-fun X_0 () Real)",
+                ))
+            }
+            [_, name, sort] => [name, sort],
+            _ => {
+                return Err(self
+                    .err(pos, "`declare-const` takes a name and a sort: (declare-const X_0 Real)"))
+            }
+        };
+        let (name, name_pos) = match items[0] {
             SExpr::Atom(a, p) => (*a, *p),
             other => return Err(self.err(other.pos(), "expected a variable name")),
         };
@@ -382,7 +433,7 @@ impl Parser<'_> {
                 ),
             )
         })?;
-        match &items[2] {
+        match items[1] {
             SExpr::Atom("Real", _) => {}
             SExpr::Atom(s, p) => {
                 return Err(self.err(
@@ -527,7 +578,7 @@ impl Parser<'_> {
         match (d.mentions_x, d.mentions_y) {
             (true, true) => Err(self.err(
                 pos,
-                "comparison mixes inputs (X) and outputs (Y); input constraints must bound one X by a constant and output constraints may use only Y",
+                "comparison mixes inputs (X) and outputs (Y); input constraints may use only X and output constraints only Y",
             )),
             (false, false) => Err(self.err(pos, "comparison has no variables")),
             (true, false) => {
@@ -540,10 +591,10 @@ impl Parser<'_> {
                     })
                     .collect();
                 let [(i, c)] = nz[..] else {
-                    return Err(self.err(
-                        pos,
-                        "an input constraint must bound a single X variable by a constant (the input region is a box)",
-                    ));
+                    // A linear constraint over several inputs (or none: a constant comparison,
+                    // checked when the properties are built).
+                    t.input_rows.push((nz, 0.0 - d.constant));
+                    return Ok(());
                 };
                 // c·x + k <= 0  ⇔  x <= -k/c (c > 0) or x >= -k/c (c < 0).
                 let value = (0.0 - d.constant) / c;
@@ -678,8 +729,7 @@ impl Parser<'_> {
             // The common case (one more bound or row): extend in place, so that a file of n
             // plain assertions costs O(n), not O(n²) copies.
             for x in &mut a {
-                x.bounds.extend_from_slice(&only.bounds);
-                x.rows.extend(only.rows.iter().cloned());
+                x.extend(only);
             }
             return Ok(a);
         }
@@ -712,23 +762,28 @@ impl Parser<'_> {
         // Everything below is dense: check its size before building it.
         let rows: usize = dnf.iter().map(|t| t.rows.len()).sum();
         check_region_size(rows, n_out).map_err(|e| self.err(end, strip_invalid(e)))?;
+        let input_rows: usize = dnf.iter().map(|t| t.input_rows.len()).sum();
         let numbers = dnf
             .len()
             .checked_mul(2 * n_in)
-            .and_then(|b| rows.checked_mul(n_out).and_then(|c| c.checked_add(b)));
+            .and_then(|b| rows.checked_mul(n_out).and_then(|c| c.checked_add(b)))
+            .and_then(|b| input_rows.checked_mul(n_in).and_then(|c| c.checked_add(b)));
         if numbers.is_none_or(|n| n > MAX_COEFFICIENTS) {
             return Err(self.err(
                 end,
                 format!(
-                    "the properties would hold {} box bounds and {rows} rows × {n_out} outputs \
-                     of coefficients, more than the {MAX_COEFFICIENTS} numbers supported",
+                    "the properties would hold {} box bounds, {rows} rows × {n_out} outputs and \
+                     {input_rows} input constraints × {n_in} inputs of coefficients, more than \
+                     the {MAX_COEFFICIENTS} numbers supported",
                     dnf.len().saturating_mul(2 * n_in)
                 ),
             ));
         }
-        // (box, disjuncts) in order of first appearance; boxes found by their bits.
-        let mut groups: Vec<(Vec<f64>, Vec<f64>, Vec<Conjunction>)> = Vec::new();
-        let mut index: HashMap<Vec<u64>, usize> = HashMap::new();
+        // (box, input constraints, disjuncts) in order of first appearance; input sets found
+        // by their bits.
+        type Group = (Vec<f64>, Vec<f64>, Vec<Halfspace>, Vec<Conjunction>);
+        let mut groups: Vec<Group> = Vec::new();
+        let mut index: HashMap<(usize, Vec<u64>), usize> = HashMap::new();
         let mut contradiction = None;
         for term in dnf {
             let mut lo = vec![f64::NEG_INFINITY; n_in];
@@ -742,6 +797,10 @@ impl Parser<'_> {
             }
             if let Some(i) = (0..n_in).find(|&i| lo[i] > hi[i]) {
                 contradiction.get_or_insert((i, lo[i], hi[i]));
+                continue;
+            }
+            // A constant input comparison: always true (dropped) or never (the term is).
+            if term.input_rows.iter().any(|(c, rhs)| c.is_empty() && *rhs < 0.0) {
                 continue;
             }
             for i in 0..n_in {
@@ -769,13 +828,30 @@ impl Parser<'_> {
                 })
                 .collect();
             let conj = Conjunction { rows };
-            // +0.0 and -0.0 are one bound.
-            let key: Vec<u64> = lo.iter().chain(&hi).map(|v| (v + 0.0).to_bits()).collect();
-            match index.get(&key) {
-                Some(&g) => groups[g].2.push(conj),
+            let constraints: Vec<Halfspace> = term
+                .input_rows
+                .into_iter()
+                .filter(|(c, _)| !c.is_empty())
+                .map(|(sparse, rhs)| {
+                    let mut coeffs = vec![0.0; n_in];
+                    for (i, c) in sparse {
+                        coeffs[i] += c;
+                    }
+                    Halfspace { coeffs, rhs }
+                })
+                .collect();
+            // +0.0 and -0.0 are one number.
+            let key: Vec<u64> = lo
+                .iter()
+                .chain(&hi)
+                .chain(constraints.iter().flat_map(|c| c.coeffs.iter().chain([&c.rhs])))
+                .map(|v| (v + 0.0).to_bits())
+                .collect();
+            match index.get(&(constraints.len(), key.clone())) {
+                Some(&g) => groups[g].3.push(conj),
                 None => {
-                    index.insert(key, groups.len());
-                    groups.push((lo, hi, vec![conj]));
+                    index.insert((constraints.len(), key), groups.len());
+                    groups.push((lo, hi, constraints, vec![conj]));
                 }
             }
         }
@@ -795,13 +871,15 @@ impl Parser<'_> {
         groups
             .into_iter()
             .enumerate()
-            .map(|(k, (lo, hi, disjuncts))| {
+            .map(|(k, (lo, hi, constraints, disjuncts))| {
                 let name = if several { format!("{stem}#{k}") } else { stem.clone() };
                 let file = |e: SpecError| SpecError::File {
                     path: self.path.to_path_buf(),
                     message: format!("property `{}`: {}", excerpt(&name), strip_invalid(e)),
                 };
-                let input = BoxRegion::new(lo, hi).map_err(file)?;
+                let input = BoxRegion::new(lo, hi)
+                    .and_then(|b| InputRegion::new(b, constraints))
+                    .map_err(file)?;
                 let region = OutputRegion::new(n_out, disjuncts).map_err(file)?;
                 Ok(Property::new(name, input, region))
             })
@@ -883,21 +961,26 @@ fn row_text(row: &Halfspace) -> String {
         }
         [(a, 1.0)] => format!("(<= Y_{a} {})", num(row.rhs)),
         [(a, -1.0)] => format!("(>= Y_{a} {})", num(0.0 - row.rhs)),
-        _ => {
-            // All-zero rows still need an output variable so that they read back as a row.
-            let parts: Vec<String> = if nz.is_empty() {
-                vec!["(* 0.0 Y_0)".into()]
-            } else {
-                nz.iter().map(|(j, c)| format!("(* {} Y_{j})", num(*c))).collect()
-            };
-            let lhs = if parts.len() == 1 {
-                parts[0].clone()
-            } else {
-                format!("(+ {})", parts.join(" "))
-            };
-            format!("(<= {lhs} {})", num(row.rhs))
-        }
+        _ => linear_text(row, 'Y'),
     }
+}
+
+/// `(<= (+ (* c v_i) ...) rhs)` over the variables `X_i` or `Y_i` (`letter`). An all-zero row
+/// still names a variable, so that it reads back as a row over the same kind.
+fn linear_text(row: &Halfspace, letter: char) -> String {
+    let parts: Vec<String> = row
+        .coeffs
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| **c != 0.0)
+        .map(|(j, c)| format!("(* {} {letter}_{j})", num(*c)))
+        .collect();
+    let lhs = match &parts[..] {
+        [] => format!("(* 0.0 {letter}_0)"),
+        [one] => one.clone(),
+        _ => format!("(+ {})", parts.join(" ")),
+    };
+    format!("(<= {lhs} {})", num(row.rhs))
 }
 
 /// Writes one property as VNN-LIB: declarations, the box bounds, and the unsafe region (one
@@ -920,9 +1003,16 @@ pub fn write(property: &Property) -> String {
         let _ = writeln!(s, "(declare-const Y_{j} Real)");
     }
     s.push_str("\n; input box\n");
+    let b = property.input.bounds();
     for i in 0..n_in {
-        let _ = writeln!(s, "(assert (>= X_{i} {}))", num(property.input.lo[i]));
-        let _ = writeln!(s, "(assert (<= X_{i} {}))", num(property.input.hi[i]));
+        let _ = writeln!(s, "(assert (>= X_{i} {}))", num(b.lo[i]));
+        let _ = writeln!(s, "(assert (<= X_{i} {}))", num(b.hi[i]));
+    }
+    if !property.input.is_box() {
+        s.push_str("\n; input constraints\n");
+        for c in property.input.constraints() {
+            let _ = writeln!(s, "(assert {})", linear_text(c, 'X'));
+        }
     }
     s.push_str("\n; unsafe outputs\n");
     match &property.unsafe_region.disjuncts[..] {

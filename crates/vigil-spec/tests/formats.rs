@@ -104,8 +104,8 @@ fn all_acas_properties_parse() {
 #[test]
 fn acas_prop_1_box_and_row() {
     let p = &acas(1)[0];
-    assert_eq!(p.input.lo, vec![0.6, -0.5, -0.5, 0.45, -0.5]);
-    assert_eq!(p.input.hi, vec![0.679857769, 0.5, 0.5, 0.5, -0.45]);
+    assert_eq!(p.input.bounds().lo, vec![0.6, -0.5, -0.5, 0.45, -0.5]);
+    assert_eq!(p.input.bounds().hi, vec![0.679857769, 0.5, 0.5, 0.5, -0.45]);
     assert_eq!(p.unsafe_region.disjuncts.len(), 1);
     assert_eq!(p.unsafe_region.disjuncts[0].rows, vec![row(5, &[(0, -1.0)], -3.991125645861615)]);
 }
@@ -117,8 +117,8 @@ fn acas_prop_3_is_coc_minimal() {
     let expected: Vec<Halfspace> = (1..5).map(|j| row(5, &[(0, 1.0), (j, -1.0)], 0.0)).collect();
     assert_eq!(p.unsafe_region.disjuncts.len(), 1);
     assert_eq!(p.unsafe_region.disjuncts[0].rows, expected);
-    assert_eq!(p.input.lo, vec![-0.303531156, -0.009549297, 0.493380324, 0.3, 0.3]);
-    assert_eq!(p.input.hi, vec![-0.298552812, 0.009549297, 0.5, 0.5, 0.5]);
+    assert_eq!(p.input.bounds().lo, vec![-0.303531156, -0.009549297, 0.493380324, 0.3, 0.3]);
+    assert_eq!(p.input.bounds().hi, vec![-0.298552812, 0.009549297, 0.5, 0.5, 0.5]);
     // The output (0, 1, 1, 1, 1) has COC minimal: unsafe; (1, 0, 1, 1, 1) does not.
     assert!(p.unsafe_region.contains(&[0.0, 1.0, 1.0, 1.0, 1.0]));
     assert!(!p.unsafe_region.contains(&[1.0, 0.0, 1.0, 1.0, 1.0]));
@@ -127,9 +127,9 @@ fn acas_prop_3_is_coc_minimal() {
 #[test]
 fn acas_prop_4_fixes_an_input() {
     let p = &acas(4)[0];
-    assert_eq!(p.input.lo[2], 0.0);
-    assert_eq!(p.input.hi[2], 0.0);
-    assert_eq!(p.input.free_dims(), vec![0, 1, 3, 4]);
+    assert_eq!(p.input.bounds().lo[2], 0.0);
+    assert_eq!(p.input.bounds().hi[2], 0.0);
+    assert_eq!(p.input.bounds().free_dims(), vec![0, 1, 3, 4]);
 }
 
 #[test]
@@ -137,10 +137,16 @@ fn acas_prop_6_gives_two_boxes() {
     let props = acas(6);
     assert_eq!(props[0].name, "prop_6#0");
     assert_eq!(props[1].name, "prop_6#1");
-    assert_eq!(props[0].input.lo, vec![-0.129289109, 0.11140846, -0.499999896, -0.5, -0.5]);
-    assert_eq!(props[0].input.hi, vec![0.700434925, 0.499999896, -0.499204121, 0.5, 0.5]);
-    assert_eq!(props[1].input.lo, vec![-0.129289109, -0.499999896, -0.499999896, -0.5, -0.5]);
-    assert_eq!(props[1].input.hi, vec![0.700434925, -0.11140846, -0.499204121, 0.5, 0.5]);
+    assert_eq!(
+        props[0].input.bounds().lo,
+        vec![-0.129289109, 0.11140846, -0.499999896, -0.5, -0.5]
+    );
+    assert_eq!(props[0].input.bounds().hi, vec![0.700434925, 0.499999896, -0.499204121, 0.5, 0.5]);
+    assert_eq!(
+        props[1].input.bounds().lo,
+        vec![-0.129289109, -0.499999896, -0.499999896, -0.5, -0.5]
+    );
+    assert_eq!(props[1].input.bounds().hi, vec![0.700434925, -0.11140846, -0.499204121, 0.5, 0.5]);
     // Both boxes share the output disjunction "COC is not minimal": (<= Y_j Y_0), j = 1..4.
     let expected: Vec<Conjunction> =
         (1..5).map(|j| Conjunction { rows: vec![row(5, &[(j, 1.0), (0, -1.0)], 0.0)] }).collect();
@@ -176,12 +182,12 @@ fn nav_files_are_argmax_forward() {
         p.check_dims(13, 6).unwrap();
         assert_eq!(p.unsafe_region.disjuncts.len(), 1);
         assert_eq!(row_set(&p.unsafe_region.disjuncts[0]), row_set(&argmax.disjuncts[0]));
-        assert_eq!((p.input.lo[5], p.input.hi[5]), (0.0, 0.05));
-        assert_eq!((p.input.lo[11], p.input.hi[11]), (-1.0, 1.0));
+        assert_eq!((p.input.bounds().lo[5], p.input.bounds().hi[5]), (0.0, 0.05));
+        assert_eq!((p.input.bounds().lo[11], p.input.bounds().hi[11]), (-1.0, 1.0));
     }
     let slice = &parse_file(&nav_files()[1])[0];
-    assert_eq!(slice.input.free_dims(), vec![0, 1, 5, 11, 12]);
-    assert_eq!(slice.input.lo[2], 1.0);
+    assert_eq!(slice.input.bounds().free_dims(), vec![0, 1, 5, 11, 12]);
+    assert_eq!(slice.input.bounds().lo[2], 1.0);
 }
 
 // ------------------------------------------------------------------------------------------
@@ -292,8 +298,8 @@ fn linear_terms_and_operators() {
     assert_eq!(props.len(), 1);
     let p = &props[0];
     assert_eq!(p.name, "t");
-    assert_eq!(p.input.lo, vec![0.25, -1.0]);
-    assert_eq!(p.input.hi, vec![0.25, 1.0]);
+    assert_eq!(p.input.bounds().lo, vec![0.25, -1.0]);
+    assert_eq!(p.input.bounds().hi, vec![0.25, 1.0]);
     let rows = &p.unsafe_region.disjuncts[0].rows;
     let expected = vec![
         // 2 y0 - y1 - 0.1 - 0.5 y2 <= 0
@@ -315,8 +321,8 @@ fn input_bounds_on_either_side_and_scaled() {
         "{HEADER}(assert (<= 0 X_0)) (assert (>= 1 X_0)) (assert (<= (* 2 X_1) 4)) (assert (<= (- X_1) 2))\n(assert (<= Y_0 Y_1))"
     );
     let p = &vnn_ok(&text)[0];
-    assert_eq!(p.input.lo, vec![0.0, -2.0]);
-    assert_eq!(p.input.hi, vec![1.0, 2.0]);
+    assert_eq!(p.input.bounds().lo, vec![0.0, -2.0]);
+    assert_eq!(p.input.bounds().hi, vec![1.0, 2.0]);
 }
 
 #[test]
@@ -339,8 +345,8 @@ fn input_disjunction_groups_identical_boxes_and_drops_empty_ones() {
     assert_eq!(props.len(), 2);
     assert_eq!(props[0].name, "split#0");
     assert_eq!(props[1].name, "split#1");
-    assert_eq!(props[0].input.hi[0], 0.5);
-    assert_eq!(props[1].input.lo[0], 0.5);
+    assert_eq!(props[0].input.bounds().hi[0], 0.5);
+    assert_eq!(props[1].input.bounds().lo[0], 0.5);
     for p in &props {
         assert_eq!(p.unsafe_region.disjuncts.len(), 2);
     }
@@ -406,10 +412,10 @@ fn semantic_errors_name_the_place() {
     let (l, c, m) = vnn_err(&format!("{HEADER}{BOX}(assert (or (<= Y_0 1)\n  (<= X_0 Y_0)))"));
     assert_eq!((l, c), (11, 3), "{m}");
     assert!(m.contains("mixes inputs"), "{m}");
-    // Two inputs in one comparison.
-    let (l, c, m) = vnn_err(&format!("{HEADER}{BOX}(assert (<= X_0 X_1))"));
-    assert_eq!((l, c), (10, 9), "{m}");
-    assert!(m.contains("single X"), "{m}");
+    // A product of two inputs (a linear comparison of two inputs is an input constraint).
+    let (l, c, m) = vnn_err(&format!("{HEADER}{BOX}(assert (<= (* X_0 X_1) 0.5))"));
+    assert_eq!((l, c), (10, 14), "{m}");
+    assert!(m.contains("constant factors"), "{m}");
     // Nonlinear product.
     let (l, c, m) = vnn_err(&format!("{HEADER}{BOX}(assert (<= (* Y_0 Y_1) 1))"));
     assert_eq!((l, c), (10, 14), "{m}");
@@ -499,7 +505,7 @@ fn random_mutations_never_panic() {
                 ok += 1;
                 // Whatever parses must be valid properties that survive a round trip.
                 for p in &props {
-                    assert_eq!(p.input.dim(), p.input.hi.len());
+                    assert_eq!(p.input.dim(), p.input.bounds().hi.len());
                     assert_round_trip(p);
                 }
             }
@@ -628,9 +634,9 @@ input.bounds = { 0 = [0.0, 1.0], 1 = [2.0, 2.0] }
 unsafe.any = [ { rows = [ { coeffs = [1.0, -1.0, 0.0], rhs = 0.0 } ] }, { rows = [] } ]
 "#;
     let props = toml_format::parse(text, Path::new("t.toml")).unwrap();
-    assert_eq!(props[0].input.lo, vec![0.0, -1.0]);
+    assert_eq!(props[0].input.bounds().lo, vec![0.0, -1.0]);
     assert_eq!(props[0].unsafe_region, OutputRegion::near(&[0.0, 0.5], 0.1).unwrap());
-    assert_eq!(props[1].input.hi, vec![1.0, 2.0]);
+    assert_eq!(props[1].input.bounds().hi, vec![1.0, 2.0]);
     assert_eq!(props[1].unsafe_region.disjuncts.len(), 2);
     assert_eq!(props[1].unsafe_region.disjuncts[0].rows, vec![row(3, &[(0, 1.0), (1, -1.0)], 0.0)]);
 }

@@ -261,7 +261,7 @@ fn a_disjunct_without_output_constraints_makes_everything_unsafe() {
          (assert (<= X_1 1))\n(assert (or (<= X_0 0.5) (>= Y_0 Y_1)))\n"
     );
     let props = vnnlib::parse(&text, Path::new("mixed.vnnlib")).unwrap();
-    let trivial = props.iter().find(|p| p.input.hi[0] == 0.5).unwrap();
+    let trivial = props.iter().find(|p| p.input.bounds().hi[0] == 0.5).unwrap();
     assert!(trivial.unsafe_region.disjuncts.iter().any(|c| c.rows.is_empty()));
     assert!(trivial.unsafe_region.contains(&[0.0, 1.0]));
     // No `Y` assertion at all.

@@ -41,7 +41,7 @@ impl Problem {
     /// original network; returns the counterexample when the f32 outputs are unsafe.
     pub(crate) fn confirm(&self, free_x: &[f64]) -> Option<Counterexample> {
         let full = self.full_input(free_x);
-        let input = &self.property.input;
+        let input = self.property.input.bounds();
         let x: Vec<f32> =
             (0..full.len()).map(|i| f32_inside(full[i], input.lo[i], input.hi[i])).collect();
         let y = self.network.forward(&x).ok()?;

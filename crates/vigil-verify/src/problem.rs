@@ -90,7 +90,7 @@ impl Problem {
                 message: "the unsafe region has no disjuncts".into(),
             });
         }
-        let input = &property.input;
+        let input = property.input.bounds();
         for i in 0..input.dim() {
             let (l, h) = (input.lo[i], input.hi[i]);
             if !(l.is_finite() && h.is_finite()) || l > h {
@@ -121,7 +121,7 @@ impl Problem {
     pub fn new(network: &Network, property: &Property) -> Result<Problem, VerifyError> {
         Self::check(network, property)?;
         let region = &property.unsafe_region;
-        let input = &property.input;
+        let input = property.input.bounds();
 
         // f32 -> f64 is exact; everything after this is f64 with the error bounds of
         // `crate::bounds`.
@@ -279,8 +279,8 @@ impl Problem {
         }
         // Fixed dims take their exact value (lo == hi).
         for i in 0..x.len() {
-            if self.property.input.lo[i] == self.property.input.hi[i] {
-                x[i] = self.property.input.lo[i];
+            if self.property.input.bounds().lo[i] == self.property.input.bounds().hi[i] {
+                x[i] = self.property.input.bounds().lo[i];
             }
         }
         x

@@ -240,8 +240,8 @@ fn property_json(p: &vigil_spec::Property, env: &NavEnv) -> serde_json::Value {
     let forbidden: Vec<String> = unsafe_actions(p, env);
     serde_json::json!({
         "name": p.name,
-        "lo": p.input.lo,
-        "hi": p.input.hi,
+        "lo": p.input.bounds().lo,
+        "hi": p.input.bounds().hi,
         "constrained_inputs": vigil_env::properties::constrained_inputs(p, env.observation_space()),
         "forbidden_argmax": forbidden,
     })
@@ -268,7 +268,7 @@ fn describe_box(p: &vigil_spec::Property, env: &NavEnv) -> String {
     let dims = vigil_env::properties::constrained_inputs(p, env.observation_space());
     let tight: Vec<String> = dims
         .iter()
-        .map(|&i| format!("x{i} ({}) in [{}, {}]", names[i], p.input.lo[i], p.input.hi[i]))
+        .map(|&i| format!("x{i} ({}) in [{}, {}]", names[i], p.input.bounds().lo[i], p.input.bounds().hi[i]))
         .collect();
     tight.join(", ")
 }
