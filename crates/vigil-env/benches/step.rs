@@ -3,8 +3,8 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use std::hint::black_box;
-use vigil_env::policy::{Policy, RandomPolicy};
-use vigil_env::{nav::builtin_names, Env, VecEnv};
+use vigil_env::{builtin_names, Env, VecEnv};
+use vigil_env::{Policy, RandomPolicy};
 
 const STEPS: u64 = 10_000;
 

@@ -3,8 +3,8 @@
 //! names or task files; all built-in tasks by default).
 
 use std::time::Instant;
-use vigil_env::policy::{Policy, RandomPolicy};
-use vigil_env::{nav::builtin_names, Env};
+use vigil_env::{builtin_names, Env};
+use vigil_env::{Policy, RandomPolicy};
 
 fn main() {
     let steps: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(20_000_000);

@@ -3,11 +3,11 @@
 //! Environments for vigil: the [`Env`] trait (Gymnasium-like `reset(seed)` / `step(action)`
 //! with terminated/truncated split and a safety cost), observation and action [`Space`]s, the
 //! vectorised wrapper [`VecEnv`], and the TurtleBot3 mapless-navigation family of
-//! `NAVIGATION.md` ([`nav::NavEnv`]): a 2-D simulator with exact unicycle kinematics, analytic
+//! `NAVIGATION.md` ([`NavEnv`]): a 2-D simulator with exact unicycle kinematics, analytic
 //! lidar ray casting against walls, boxes and (moving) cylinders, terminal and non-terminal
 //! obstacles.
 //!
-//! Each task is a TOML file ([`nav::TaskConfig`]); the five built-in ones ship inside the crate
+//! Each task is a TOML file ([`TaskConfig`]); the five built-in ones ship inside the crate
 //! and every parameter the specification leaves open is a named field there. Each task also
 //! exposes the paper's hard-coded properties (`p_forward`, `p_left`, `p_right`) over its own
 //! observation layout ([`Env::properties`]) and builds online properties
@@ -29,15 +29,23 @@
 //! [`evaluation_seed`]`(S, k)`, so that different seeds never share episodes and any one
 //! episode can be drawn again alone.
 
-pub mod env;
-pub mod nav;
-pub mod policy;
+mod env;
+mod nav;
+mod policy;
 pub mod properties;
-pub mod space;
-pub mod vec_env;
+mod space;
+mod vec_env;
 
 pub use env::{Action, Env, Info, Pose, Step};
-pub use nav::{NavEnv, TaskConfig};
+pub use nav::{
+    builtin_names, cell_sides, ActionConfig, ActionKind, ActionMap, ArenaConfig, BoxConfig,
+    CylinderConfig, DynamicConfig, EpisodeConfig, LaserScan, LidarConfig, NavEnv,
+    ObservationConfig, ObservationEncoder, Obstacles, OnlineConfig, PropertyConfig, RewardConfig,
+    RobotConfig, RobotLimits, RobotProfile, Scene, Speed, TaskConfig, BUILTIN, FREE_CELL,
+    MAX_ACTIONS, MAX_ANGULAR_SPEED, MAX_ARENA_SIDE, MAX_DISTANCE, MAX_DT, MAX_FREE_CELLS,
+    MAX_LIDAR_RAYS, MAX_LINEAR_SPEED, MAX_OBSTACLES, MAX_PROPERTIES, MAX_REWARD,
+};
+pub use policy::{GreedyPolicy, Policy, RandomPolicy};
 pub use space::Space;
 pub use vec_env::{episode_seed, evaluation_seed, Actions, VecEnv, VecStep};
 

@@ -8,7 +8,7 @@ mod fuzzing;
 
 use fuzzing::{apply, check_case, config, mutated, Bounded, SERIAL};
 use proptest::prelude::*;
-use vigil_env::nav::config::BUILTIN;
+use vigil_env::BUILTIN;
 use vigil_env::{Action, Env, NavEnv, TaskConfig};
 
 #[global_allocator]

@@ -4,11 +4,9 @@
 //! crafted input is built here.
 
 use std::time::Instant;
-use vigil_env::nav::config::{
-    MAX_ACTIONS, MAX_ARENA_SIDE, MAX_LIDAR_RAYS, MAX_OBSTACLES, MAX_PROPERTIES,
-};
-use vigil_env::nav::free_space::{cell_sides, FREE_CELL, MAX_FREE_CELLS};
-use vigil_env::{nav::builtin_names, Action, Env, NavEnv, TaskConfig};
+use vigil_env::{builtin_names, Action, Env, NavEnv, TaskConfig};
+use vigil_env::{cell_sides, FREE_CELL, MAX_FREE_CELLS};
+use vigil_env::{MAX_ACTIONS, MAX_ARENA_SIDE, MAX_LIDAR_RAYS, MAX_OBSTACLES, MAX_PROPERTIES};
 
 /// A task text with the given arena side(s) and extra TOML.
 fn task_text(width: &str, height: &str, extra: &str) -> String {
@@ -311,7 +309,7 @@ fn deeply_nested_and_huge_values_are_errors_not_crashes() {
 /// whose first step overflowed every position to NaN. Physical magnitudes have limits.
 #[test]
 fn physical_magnitudes_beyond_their_limits_are_refused() {
-    let base = vigil_env::nav::config::BUILTIN[3].1;
+    let base = vigil_env::BUILTIN[3].1;
     for (from, to, field) in [
         ("dt = 0.1", "dt = 1.7976931348623157e308", "robot.dt"),
         ("dt = 0.1", "dt = 61.0", "robot.dt"),

@@ -92,7 +92,7 @@ fn the_waffle_pi_profile_clamps_the_action_table_and_drives_forward_at_its_own_l
     let p = env.step(Action::Discrete(4)).unwrap().info.pose;
     assert!((p.x - 0.026).abs() < 1e-15 && p.y == 0.0, "{p:?}");
     // The built-in task files say "max" too: switching the profile is one line.
-    let text = vigil_env::nav::config::BUILTIN[1].1.replace("\"burger\"", "\"waffle-pi\"");
+    let text = vigil_env::BUILTIN[1].1.replace("\"burger\"", "\"waffle-pi\"");
     let waffle = vigil_env::NavEnv::new(
         vigil_env::TaskConfig::from_toml_str(&text, "waffle fixed-obs-nt").unwrap(),
     )

@@ -93,7 +93,7 @@ fn rays_starting_inside_an_nt_obstacle_do_not_see_it() {
 
 #[test]
 fn random_scenes_match_an_independent_ray_caster() {
-    for name in vigil_env::nav::builtin_names() {
+    for name in vigil_env::builtin_names() {
         let mut env = vigil_env::make(&name).unwrap();
         for seed in 0..200u64 {
             env.reset(seed);

@@ -3,11 +3,11 @@
 
 mod common;
 use common::task;
-use vigil_env::policy::{GreedyPolicy, Policy, RandomPolicy};
 use vigil_env::{
-    episode_seed, evaluation_seed, nav::builtin_names, Action, Actions, Env, EnvError, Pose,
-    TaskConfig, VecEnv,
+    builtin_names, episode_seed, evaluation_seed, Action, Actions, Env, EnvError, Pose, TaskConfig,
+    VecEnv,
 };
+use vigil_env::{GreedyPolicy, Policy, RandomPolicy};
 
 const BOX: &str = "[[arena.boxes]]\ncenter = [0.75, 0.0]\nsize = [0.5, 1.0]\n";
 
@@ -460,7 +460,7 @@ fn a_copied_task_file_loads_from_a_path() {
     let dir = std::env::temp_dir().join(format!("vigil-env-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("my-task.toml");
-    let text = vigil_env::nav::config::BUILTIN[1].1.replace("max_steps = 500", "max_steps = 42");
+    let text = vigil_env::BUILTIN[1].1.replace("max_steps = 500", "max_steps = 42");
     std::fs::write(&path, text).unwrap();
     let env = vigil_env::make(path.to_str().unwrap()).unwrap();
     assert_eq!(env.config().episode.max_steps, 42);

@@ -13,7 +13,7 @@
 use crate::policy::NetworkPolicy;
 use crate::shield::Shield;
 use crate::RlError;
-use vigil_env::policy::Policy;
+use vigil_env::Policy;
 use vigil_env::{Action, Env, Space};
 use vigil_nn::Network;
 use vigil_spec::BatchEstimator;

@@ -2,7 +2,7 @@
 //! arg-max of a discrete policy's outputs (logits or Q-values; the first maximum wins), or a
 //! continuous policy's output (the Gaussian's mean) clamped to the action box.
 
-use vigil_env::policy::Policy;
+use vigil_env::Policy;
 use vigil_env::{Action, Space};
 use vigil_nn::{Network, Workspace};
 

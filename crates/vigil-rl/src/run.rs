@@ -103,7 +103,7 @@ fn row_seed(seed: u64, row: u64, stream: u64) -> u64 {
 pub fn make_task(config: &Config) -> Result<NavEnv, RlError> {
     let mut task = TaskConfig::load(&config.env)?;
     if config.continuous {
-        task.actions.kind = vigil_env::nav::ActionKind::Continuous;
+        task.actions.kind = vigil_env::ActionKind::Continuous;
     }
     Ok(NavEnv::new(task)?)
 }
@@ -204,10 +204,7 @@ pub fn train_env<E: Env + Clone>(
         Start::New | Start::Over => {
             if matches!(start, Start::New) {
                 claim(dir)?;
-                vigil_nn::write_atomic(
-                    &dir.join("config.toml"),
-                    config.to_toml().as_bytes(),
-                )?;
+                vigil_nn::write_atomic(&dir.join("config.toml"), config.to_toml().as_bytes())?;
             } else {
                 for entry in std::fs::read_dir(dir).map_err(io(dir.to_path_buf()))? {
                     let path = entry.map_err(io(dir.to_path_buf()))?.path();

@@ -4,8 +4,8 @@
 
 use std::ops::ControlFlow;
 use std::path::PathBuf;
-use vigil_env::policy::{GreedyPolicy, Policy};
 use vigil_env::Env;
+use vigil_env::{GreedyPolicy, Policy};
 use vigil_rl::Config;
 
 /// Held out: training episodes are drawn from `episode_seed(seed, env, k)`, evaluation ones from

@@ -4,9 +4,9 @@
 //! TurtleBot3, optionally through the property shield. This library is the node without its
 //! transport: [`Controller`] turns the latest scan, odometry and goal into one velocity command
 //! per control period, with the same code the simulator and `vigil eval` use —
-//! [`vigil_env::nav::ObservationEncoder`] builds the observation,
+//! [`vigil_env::ObservationEncoder`] builds the observation,
 //! [`vigil_rl::NetworkPolicy`] picks the action, [`vigil_rl::Shield`] vets it and
-//! [`vigil_env::nav::ActionMap`] turns it into (v, ω) within the robot's limits. The binary
+//! [`vigil_env::ActionMap`] turns it into (v, ω) within the robot's limits. The binary
 //! (`src/main.rs`) connects it to a ROS master with roslibrust's native ROS 1 transport; the
 //! message types are generated from the vendored definitions in `msgs/`.
 //!
@@ -22,8 +22,8 @@ pub mod msg {
 }
 
 use serde::Serialize;
-use vigil_env::nav::{ActionMap, LaserScan, ObservationEncoder, TaskConfig};
-use vigil_env::policy::Policy;
+use vigil_env::{ActionMap, LaserScan, ObservationEncoder, TaskConfig};
+use vigil_env::Policy;
 use vigil_env::{Action, Env, NavEnv, Pose, Space};
 use vigil_nn::Network;
 use vigil_rl::{NetworkPolicy, Shield};

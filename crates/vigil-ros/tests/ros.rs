@@ -20,8 +20,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
-use vigil_env::nav::{config::BoxConfig, TaskConfig};
-use vigil_env::policy::Policy;
+use vigil_env::{BoxConfig, TaskConfig};
+use vigil_env::Policy;
 use vigil_env::{Action, Env, NavEnv, Pose};
 use vigil_rl::{NetworkPolicy, Shield};
 

@@ -2,10 +2,13 @@
 //! task-level properties.
 
 mod check;
+mod driver;
 mod envs;
 mod estimate;
 mod inspect;
 mod output;
+mod render;
+mod rollout;
 mod train;
 mod verify;
 
@@ -30,11 +33,11 @@ enum Command {
     /// Print a model's architecture and metadata.
     Inspect(inspect::Args),
     /// List the built-in tasks with their spaces and properties.
-    Envs(envs::EnvsArgs),
+    Envs(envs::Args),
     /// Run episodes of a task and print their returns, costs and goals.
-    Rollout(envs::RolloutArgs),
+    Rollout(rollout::Args),
     /// Draw an episode of a task as PNG, SVG or an animated GIF.
-    Render(envs::RenderArgs),
+    Render(render::Args),
     /// Train a policy (PPO, LPPO or Dueling Double DQN, with a cost or violation penalty).
     Train(train::TrainArgs),
     /// Evaluate a trained policy: success, cost and violation per episode.
@@ -54,9 +57,9 @@ fn main() -> ExitCode {
         Command::Estimate(args) => estimate::run(args),
         Command::Verify(args) => verify::run(args),
         Command::Inspect(args) => inspect::run(args),
-        Command::Envs(args) => envs::envs(args),
-        Command::Rollout(args) => envs::rollout(args),
-        Command::Render(args) => envs::render(args),
+        Command::Envs(args) => envs::run(args),
+        Command::Rollout(args) => rollout::run(args),
+        Command::Render(args) => render::run(args),
         Command::Train(args) => train::train(args),
         Command::Eval(args) => train::eval(args),
     };

@@ -8,7 +8,7 @@
 //! - [`ActionMap`]: a policy action → (v m/s, ω rad/s), always within the robot's limits.
 //!
 //! ```
-//! use vigil_env::nav::{ActionMap, LaserScan, ObservationEncoder, TaskConfig};
+//! use vigil_env::{ActionMap, LaserScan, ObservationEncoder, TaskConfig};
 //! use vigil_env::{Action, Pose};
 //! let task = TaskConfig::builtin("fixed-obs-nt").unwrap();
 //! let enc = ObservationEncoder::new(&task);

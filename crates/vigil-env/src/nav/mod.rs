@@ -14,13 +14,20 @@
 //! ends the episode; a goal reached gives the goal reward and a new goal, otherwise the reward
 //! is the progress toward the goal minus β.
 
-pub mod config;
-pub mod encoding;
-pub mod free_space;
-pub mod geometry;
+pub(crate) mod config;
+pub(crate) mod encoding;
+pub(crate) mod free_space;
+pub(crate) mod geometry;
 
-pub use config::{builtin_names, ActionKind, RobotLimits, RobotProfile, TaskConfig};
+pub use config::{
+    builtin_names, ActionConfig, ActionKind, ArenaConfig, BoxConfig, CylinderConfig, DynamicConfig,
+    EpisodeConfig, LidarConfig, ObservationConfig, OnlineConfig, PropertyConfig, RewardConfig,
+    RobotConfig, RobotLimits, RobotProfile, Speed, TaskConfig, BUILTIN, MAX_ACTIONS,
+    MAX_ANGULAR_SPEED, MAX_ARENA_SIDE, MAX_DISTANCE, MAX_DT, MAX_LIDAR_RAYS, MAX_LINEAR_SPEED,
+    MAX_OBSTACLES, MAX_PROPERTIES, MAX_REWARD,
+};
 pub use encoding::{ActionMap, LaserScan, ObservationEncoder};
+pub use free_space::{cell_sides, FREE_CELL, MAX_FREE_CELLS};
 pub use geometry::Obstacles;
 
 use crate::env::{Action, Env, Info, Pose, Step};

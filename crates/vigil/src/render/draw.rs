@@ -3,7 +3,7 @@
 //! trajectory (orange where the step cost 1), the lidar rays (red for the rays of properties
 //! that are active at this step) and the robot with its heading.
 
-use vigil_env::nav::Scene;
+use vigil_env::Scene;
 
 /// The colours of a picture; the discriminant is the palette index of raster images.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
