@@ -6,7 +6,7 @@
 //! minimum/maximum are the row's concrete bounds, and the functions themselves certify parts
 //! of a box (see `crate::volume`).
 
-use super::{dot, dot_abs, dot_neg, relax, RowBounds, Scratch};
+use super::{dot, dot_abs, dot_neg, gemm, relax, RowBounds, Scratch};
 use crate::problem::Problem;
 use crate::rounding::{ABS, REL};
 use vigil_nn::Activation;
@@ -241,29 +241,10 @@ impl Problem {
             }
             // Affine: const += Λ·b, Λ ← Λ W.
             let p = layer.cols;
-            // dgemm with beta = 0 overwrites every entry: no zeroing needed.
+            // gemm overwrites every entry: no zeroing needed.
             b.lam_next.resize(rr * p, 0.0);
-            // Λ_next = Λ·W as one small GEMM (rr × n times n × p).
-            // SAFETY: the slices hold rr·n, n·p and rr·p elements and the strides are their
-            // row-major layouts.
-            unsafe {
-                matrixmultiply::dgemm(
-                    rr,
-                    n,
-                    p,
-                    1.0,
-                    b.lam.as_ptr(),
-                    n as isize,
-                    1,
-                    layer.w.as_ptr(),
-                    p as isize,
-                    1,
-                    0.0,
-                    b.lam_next.as_mut_ptr(),
-                    p as isize,
-                    1,
-                );
-            }
+            // Λ_next = Λ·W (rr × n times n × p).
+            gemm((rr, n, p), &b.lam, (n, 1), &layer.w, (p, 1), &mut b.lam_next);
             for r in 0..rr {
                 let lam = &b.lam[r * n..(r + 1) * n];
                 let cb = dot(lam, &layer.b);

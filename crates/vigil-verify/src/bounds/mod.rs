@@ -142,57 +142,81 @@ impl Problem {
     }
 }
 
-/// `Σ |aᵢ|·bᵢ` with four accumulators.
-#[inline]
-fn dot_abs(a: &[f64], b: &[f64]) -> f64 {
+/// `c = a·b` for an `m × k` matrix `a` and a `k × n` matrix `b`, each read with its (row,
+/// column) strides, into the row-major `m × n` matrix `c`, as one small GEMM (beta = 0: every
+/// entry of `c` is overwritten, so it needs no zeroing). The rounding bounds of the callers
+/// hold for any order of summation.
+fn gemm(
+    (m, k, n): (usize, usize, usize),
+    a: &[f64],
+    (a_row, a_col): (usize, usize),
+    b: &[f64],
+    (b_row, b_col): (usize, usize),
+    c: &mut [f64],
+) {
+    if m == 0 || k == 0 || n == 0 {
+        c[..m * n].fill(0.0);
+        return;
+    }
+    let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
+    assert!(last(m, k, a_row, a_col) < a.len(), "gemm: `a` too short");
+    assert!(last(k, n, b_row, b_col) < b.len(), "gemm: `b` too short");
+    assert!(m * n <= c.len(), "gemm: `c` too short");
+    // SAFETY: the asserts above keep every element read from `a` and `b` and written to `c`
+    // inside its slice; `c` is exclusively borrowed and does not alias `a` or `b`.
+    unsafe {
+        matrixmultiply::dgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            a_row as isize,
+            a_col as isize,
+            b.as_ptr(),
+            b_row as isize,
+            b_col as isize,
+            0.0,
+            c.as_mut_ptr(),
+            n as isize,
+            1,
+        );
+    }
+}
+
+/// `Σ g(aᵢ)·bᵢ` with four independent accumulators (so that the reduction vectorises).
+#[inline(always)]
+fn dot_with(a: &[f64], b: &[f64], g: impl Fn(f64) -> f64) -> f64 {
     let mut acc = [0.0f64; 4];
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
     let (ra, rb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
         for l in 0..4 {
-            acc[l] += x[l].abs() * y[l];
+            acc[l] += g(x[l]) * y[l];
         }
     }
     let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
     for (x, y) in ra.iter().zip(rb) {
-        sum += x.abs() * y;
+        sum += g(*x) * y;
     }
     sum
 }
 
-/// `Σ min(aᵢ, 0)·bᵢ` with four accumulators.
-#[inline]
-fn dot_neg(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..4 {
-            acc[l] += x[l].min(0.0) * y[l];
-        }
-    }
-    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        sum += x.min(0.0) * y;
-    }
-    sum
-}
-
-/// `Σ aᵢ·bᵢ` over the shorter length, with four accumulators.
+/// `Σ aᵢ·bᵢ` over the shorter length.
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; 4];
-    let chunks = n / 4;
-    for c in 0..chunks {
-        for l in 0..4 {
-            acc[l] += a[4 * c + l] * b[4 * c + l];
-        }
-    }
-    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for i in 4 * chunks..n {
-        sum += a[i] * b[i];
-    }
-    sum
+    dot_with(&a[..n], &b[..n], |x| x)
+}
+
+/// `Σ |aᵢ|·bᵢ`.
+#[inline]
+fn dot_abs(a: &[f64], b: &[f64]) -> f64 {
+    dot_with(a, b, f64::abs)
+}
+
+/// `Σ min(aᵢ, 0)·bᵢ`.
+#[inline]
+fn dot_neg(a: &[f64], b: &[f64]) -> f64 {
+    dot_with(a, b, |x| x.min(0.0))
 }

@@ -6,7 +6,7 @@
 //! bounds, are the pre-activation bounds of every hidden unit; units still unstable are
 //! tightened by back-substituting them (DeepPoly-style).
 
-use super::{dot, relax, Scratch};
+use super::{dot, gemm, relax, Scratch};
 use crate::problem::Problem;
 use crate::rounding::{ABS, REL};
 use vigil_nn::Activation;
@@ -135,44 +135,10 @@ impl Problem {
         // Every entry is written below: no zeroing (it showed as 8% memset).
         sy.next_m.resize(fc * n, 0.0);
         sy.next_d.resize(fc * n, 0.0);
-        // next_m = m · Wᵀ and next_d = d · |W|ᵀ as two small GEMMs ((f + 1) × p times p × n).
-        // The rounding bound below holds for any order of summation.
-        // SAFETY: m/d hold fc·p elements (row-major, stride p), w/abs_w n·p (read transposed:
-        // row stride 1, column stride p), next_m/next_d fc·n.
-        unsafe {
-            matrixmultiply::dgemm(
-                fc,
-                p,
-                n,
-                1.0,
-                sy.m.as_ptr(),
-                p as isize,
-                1,
-                layer.w.as_ptr(),
-                1,
-                p as isize,
-                0.0,
-                sy.next_m.as_mut_ptr(),
-                n as isize,
-                1,
-            );
-            matrixmultiply::dgemm(
-                fc,
-                p,
-                n,
-                1.0,
-                sy.d.as_ptr(),
-                p as isize,
-                1,
-                layer.abs_w.as_ptr(),
-                1,
-                p as isize,
-                0.0,
-                sy.next_d.as_mut_ptr(),
-                n as isize,
-                1,
-            );
-        }
+        // next_m = m · Wᵀ and next_d = d · |W|ᵀ ((f + 1) × p times p × n; W is n × p
+        // row-major, read transposed).
+        gemm((fc, p, n), &sy.m, (p, 1), &layer.w, (1, p), &mut sy.next_m);
+        gemm((fc, p, n), &sy.d, (p, 1), &layer.abs_w, (1, p), &mut sy.next_d);
         for i in 0..n {
             sy.next_m[f * n + i] += layer.b[i];
             let e = dot(layer.err_row(i), &sy.mag) + layer.err_b[i];
