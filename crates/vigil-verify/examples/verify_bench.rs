@@ -405,11 +405,6 @@ fn curves(until: f64, only: Option<String>) -> String {
         (
             "random 13-64-64-6",
             data.join("nav/random-13-64-64-6.onnx"),
-            data.join("nav/p_forward_slice5.vnnlib"),
-        ),
-        (
-            "random 13-64-64-6",
-            data.join("nav/random-13-64-64-6.onnx"),
             data.join("nav/p_forward.vnnlib"),
         ),
         (
