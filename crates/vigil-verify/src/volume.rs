@@ -171,10 +171,7 @@ fn difference(a: &[f64], b: &[f64], out: &mut Vec<f64>) -> f64 {
 /// `k (d − du)`, `k = −dl / (du − dl)`; rounding is charged to the constant (any `k` above the
 /// exact one, up to 1, keeps the chord below).
 pub(crate) fn min_lower(a: &[f64], b: &[f64], out: &mut Vec<f64>) {
-    let mut d = Vec::with_capacity(a.len());
-    let e = difference(a, b, &mut d);
-    let (dl, du) = range(&d);
-    let (dl, du) = (dl - e, du + e);
+    let (dl, du) = difference_range(a, b);
     out.clear();
     if dl >= 0.0 {
         out.extend_from_slice(b); // a ≥ b everywhere
@@ -185,12 +182,8 @@ pub(crate) fn min_lower(a: &[f64], b: &[f64], out: &mut Vec<f64>) {
         return;
     }
     let k = (-dl / (du - dl) * (1.0 + 4.0 * f64::EPSILON)).min(1.0);
+    let mag = mix(a, b, k, k * du.abs(), out);
     let n = a.len();
-    let mut mag = k * du.abs();
-    for i in 0..n {
-        out.push((1.0 - k) * b[i] + k * a[i]);
-        mag += a[i].abs() + b[i].abs();
-    }
     out[n - 1] -= k * du + REL * mag + ABS;
 }
 
@@ -198,10 +191,7 @@ pub(crate) fn min_lower(a: &[f64], b: &[f64], out: &mut Vec<f64>) {
 /// `d = a − b ∈ [dl, du]`, `max(a, b) = b + max(d, 0)` and the convex `max(d, 0)` lies below
 /// its chord `k (d − dl)`, `k = du / (du − dl)` (rounded up, at most 1).
 pub(crate) fn max_upper(a: &[f64], b: &[f64], out: &mut Vec<f64>) {
-    let mut d = Vec::with_capacity(a.len());
-    let e = difference(a, b, &mut d);
-    let (dl, du) = range(&d);
-    let (dl, du) = (dl - e, du + e);
+    let (dl, du) = difference_range(a, b);
     out.clear();
     if dl >= 0.0 {
         out.extend_from_slice(a); // a ≥ b everywhere
@@ -212,13 +202,27 @@ pub(crate) fn max_upper(a: &[f64], b: &[f64], out: &mut Vec<f64>) {
         return;
     }
     let k = (du / (du - dl) * (1.0 + 4.0 * f64::EPSILON)).min(1.0);
+    let mag = mix(a, b, k, k * dl.abs(), out);
     let n = a.len();
-    let mut mag = k * dl.abs();
-    for i in 0..n {
-        out.push((1.0 - k) * b[i] + k * a[i]);
-        mag += a[i].abs() + b[i].abs();
-    }
     out[n - 1] += -k * dl + REL * mag + ABS;
+}
+
+/// The range on the t-cube of `a − b`, widened by the rounding of the difference.
+fn difference_range(a: &[f64], b: &[f64]) -> (f64, f64) {
+    let mut d = Vec::with_capacity(a.len());
+    let e = difference(a, b, &mut d);
+    let (dl, du) = range(&d);
+    (dl - e, du + e)
+}
+
+/// Appends `(1 − k)·b + k·a` to `out`; returns `mag` plus the magnitudes its rounding scales
+/// with.
+fn mix(a: &[f64], b: &[f64], k: f64, mut mag: f64, out: &mut Vec<f64>) -> f64 {
+    for (x, y) in a.iter().zip(b) {
+        out.push((1.0 - k) * y + k * x);
+        mag += x.abs() + y.abs();
+    }
+    mag
 }
 
 #[cfg(test)]
