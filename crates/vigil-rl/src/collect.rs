@@ -112,10 +112,6 @@ impl<E: Env> Collector<E> {
         self.envs.len()
     }
 
-    pub fn is_empty(&self) -> bool {
-        self.envs.is_empty()
-    }
-
     pub fn obs_dim(&self) -> usize {
         self.envs.obs_dim()
     }

@@ -5,28 +5,36 @@
 //! online properties, and run directories (`progress.csv`, TensorBoard events, atomic
 //! checkpoints, `final.safetensors` / `final.onnx`).
 
-pub mod checkpoint;
-pub mod collect;
-pub mod config;
-pub mod dqn;
-pub mod eval;
-pub mod gae;
-pub mod lagrange;
-pub mod logger;
-pub mod loss;
-pub mod normalize;
-pub mod penalty;
-pub mod policy;
-pub mod ppo;
-pub mod run;
-pub mod shield;
+mod checkpoint;
+mod collect;
+mod config;
+mod dqn;
+mod eval;
+mod gae;
+mod lagrange;
+mod logger;
+mod loss;
+mod normalize;
+mod penalty;
+mod policy;
+mod ppo;
+mod run;
+mod shield;
 pub mod tensorboard;
 
-pub use config::{Algorithm, Config, PenaltyKind};
-pub use eval::{evaluate, evaluate_with_shield, EvalReport};
-pub use policy::NetworkPolicy;
-pub use run::{resume, train, train_env, Progress, Start, Summary};
-pub use shield::Shield;
+pub use config::{
+    Algorithm, Config, DqnConfig, EvalConfig, HiddenActivation, LagrangeConfig, LagrangeMethod,
+    NetworkConfig, PenaltyConfig, PenaltyKind, PpoConfig,
+};
+pub use eval::{
+    evaluate, evaluate_with_shield, EvalReport, MeanStd, PropertyCount, PropertyTime,
+    ShieldReport,
+};
+pub use logger::RunLog;
+pub use penalty::Penalty;
+pub use policy::{argmax, NetworkPolicy};
+pub use run::{make_task, resume, train, train_env, Progress, Start, Summary};
+pub use shield::{Decision, Shield, ShieldStats};
 
 /// A generator for one segment of a run (seeds come from [`vigil_env::episode_seed`]-style
 /// mixing in the callers, so neighbouring segments get unrelated streams).

@@ -9,7 +9,7 @@
 //!
 //! ```no_run
 //! # fn main() -> Result<(), vigil_rl::RlError> {
-//! use vigil_rl::logger::RunLog;
+//! use vigil_rl::RunLog;
 //! let columns = ["TotalEnvSteps", "Metrics/EpRet", "Train/KL"];
 //! let mut log = RunLog::create("runs/ppo-1".as_ref(), &columns)?;
 //! log.write(2048, &[2048.0, 13.5, f64::NAN])?; // NaN: no value this epoch

@@ -21,7 +21,7 @@
 //! forbidden — and counts the step as *unresolved*.
 //!
 //! ```
-//! use vigil_rl::shield::Shield;
+//! use vigil_rl::Shield;
 //! use vigil_spec::{BoxRegion, OutputRegion, Property};
 //! // "x0 is small ⇒ not action 1".
 //! let p = Property::new(

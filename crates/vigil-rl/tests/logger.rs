@@ -6,7 +6,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use vigil_rl::logger::RunLog;
+use vigil_rl::RunLog;
 use vigil_rl::tensorboard;
 use vigil_rl::RlError;
 

@@ -164,7 +164,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         (None, None) => unreachable!("clap requires --run or --model"),
     };
     config.continuous |= args.continuous;
-    let mut env = vigil_rl::run::make_task(&config)?;
+    let mut env = vigil_rl::make_task(&config)?;
     let net =
         vigil_nn::load(&model).with_context(|| format!("cannot load model {}", model.display()))?;
     let (episodes, seed, samples) = (args.episodes, args.seed, args.samples);
