@@ -6,15 +6,20 @@ use vigil_spec::Property;
 /// One action: an index into a discrete action space, or a vector in a box action space.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Action<'a> {
+    /// Index of one of the space's `n` actions.
     Discrete(usize),
+    /// One value per dimension of the box action space.
     Continuous(&'a [f32]),
 }
 
 /// Robot pose in the arena frame: metres, and yaw in radians in (−π, π].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Pose {
+    /// Metres along the arena's x axis (right).
     pub x: f64,
+    /// Metres along the arena's y axis (up).
     pub y: f64,
+    /// Yaw in radians from +x, counter-clockwise.
     pub theta: f64,
 }
 
@@ -41,7 +46,9 @@ pub struct Info {
 /// The result of one step. `obs` borrows the environment's observation buffer.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Step<'a> {
+    /// The observation after the step.
     pub obs: &'a [f32],
+    /// The task's reward for the step.
     pub reward: f32,
     /// The task's safety signal: 1 on an unsafe step (a collision), else 0.
     pub cost: f32,
@@ -49,6 +56,7 @@ pub struct Step<'a> {
     pub terminated: bool,
     /// The episode was cut by the step limit.
     pub truncated: bool,
+    /// Goals, collisions and pose after the step.
     pub info: Info,
 }
 
@@ -62,7 +70,9 @@ impl Step<'_> {
 /// A Gymnasium-like environment that owns its random number generator: `reset(seed)` followed
 /// by the same actions gives bit-identical episodes.
 pub trait Env {
+    /// The space observations live in (their length and bounds).
     fn observation_space(&self) -> &Space;
+    /// The space actions must come from; other actions are errors.
     fn action_space(&self) -> &Space;
 
     /// Starts an episode; every random choice of the episode derives from `seed`.

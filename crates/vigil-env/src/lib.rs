@@ -56,20 +56,53 @@ use std::path::PathBuf;
 pub enum EnvError {
     /// A task name that is neither built in nor a path to a `.toml` file.
     #[error("unknown task `{name}`; built-in tasks are: {}", valid.join(", "))]
-    UnknownTask { name: String, valid: Vec<String> },
+    UnknownTask {
+        /// The name asked for.
+        name: String,
+        /// The built-in task names.
+        valid: Vec<String>,
+    },
     /// A task file that is not valid TOML or does not match the task schema, printed as one
     /// line `origin:line:column: `key`: message`: `line` and `column` are 1-based (0 when the
     /// parser gives no position), `key` is the dotted path at that position
     /// (`arena.boxes[0].size`; empty when none applies), `message` says what was expected.
     #[error("{origin}{}: {}{message}", at(*line, *column), key_prefix(key))]
-    Parse { origin: String, line: usize, column: usize, key: String, message: String },
+    Parse {
+        /// The file path, or `task <name>` for a built-in task.
+        origin: String,
+        /// 1-based line (0: unknown).
+        line: usize,
+        /// 1-based column (0: unknown).
+        column: usize,
+        /// Dotted key at the position (empty: none).
+        key: String,
+        /// What was expected.
+        message: String,
+    },
     /// A task value that parses but makes no sense (negative size, obstacle outside the arena,
     /// a size limit exceeded…), printed as `origin:line:column: `field` message`; `line` and
     /// `column` locate the field in the file (0 when the file does not write it).
     #[error("{origin}{}: `{field}` {message}", at(*line, *column))]
-    Config { origin: String, line: usize, column: usize, field: String, message: String },
+    Config {
+        /// The file path, or `task <name>` for a built-in task.
+        origin: String,
+        /// 1-based line of the field (0: not written in the file).
+        line: usize,
+        /// 1-based column of the field (0: not written in the file).
+        column: usize,
+        /// Dotted name of the field.
+        field: String,
+        /// What is wrong with its value.
+        message: String,
+    },
+    /// A task file that cannot be read.
     #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the operating system reported.
+        source: std::io::Error,
+    },
     /// Actions or spaces that do not fit together (wrong batch size, spaces that differ).
     #[error("{0}")]
     Mismatch(String),
@@ -77,6 +110,7 @@ pub enum EnvError {
     /// continuous vector of the wrong length or with a non-finite value.
     #[error("invalid action: {0}")]
     InvalidAction(String),
+    /// A task property that does not make a valid property (from vigil-spec).
     #[error(transparent)]
     Spec(#[from] vigil_spec::SpecError),
 }
@@ -90,6 +124,7 @@ fn at(line: usize, column: usize) -> String {
     }
 }
 
+/// `` `key`: ``, or nothing when no key applies.
 fn key_prefix(key: &str) -> String {
     if key.is_empty() {
         String::new()

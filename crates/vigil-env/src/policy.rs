@@ -8,6 +8,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// Something that picks an action from an observation.
 pub trait Policy {
+    /// The action for observation `obs` (may borrow the policy's own buffer).
     fn act(&mut self, obs: &[f32]) -> Action<'_>;
 }
 
@@ -20,6 +21,7 @@ pub struct RandomPolicy {
 }
 
 impl RandomPolicy {
+    /// A random policy over `action_space`, seeded with `seed`.
     pub fn new(action_space: &Space, seed: u64) -> Self {
         let (n, buf) = match action_space {
             Space::Discrete { n } => (*n, Vec::new()),
@@ -56,6 +58,7 @@ pub struct GreedyPolicy {
 }
 
 impl GreedyPolicy {
+    /// The scripted policy for `env`'s robot and action table.
     pub fn new(env: &NavEnv) -> Self {
         let lim = env.limits();
         let table = env.action_table().to_vec();

@@ -20,9 +20,13 @@ pub const DEFAULT_ACTION_RADIUS: f64 = 0.05;
 /// One hard-coded property of a lidar task: `ray` reads at most `threshold`; forbidden actions.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RayProperty {
+    /// Property name (`p_forward`, …).
     pub name: String,
+    /// The lidar ray it reads.
     pub ray: usize,
+    /// Normalised reading at or below which the property is active.
     pub threshold: f64,
+    /// Discrete actions the arg-max must not be while active.
     pub forbidden: Vec<usize>,
 }
 

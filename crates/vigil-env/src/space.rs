@@ -6,9 +6,17 @@ use crate::{Action, EnvError};
 #[derive(Clone, Debug, PartialEq)]
 pub enum Space {
     /// Actions `0..n`.
-    Discrete { n: usize },
+    Discrete {
+        /// Number of actions.
+        n: usize,
+    },
     /// Vectors `lo[i] <= x[i] <= hi[i]`.
-    Box { lo: Vec<f32>, hi: Vec<f32> },
+    Box {
+        /// Lower bound of each dimension.
+        lo: Vec<f32>,
+        /// Upper bound of each dimension.
+        hi: Vec<f32>,
+    },
 }
 
 impl Space {
@@ -36,6 +44,7 @@ impl Space {
         }
     }
 
+    /// Whether actions are indices (`Discrete`) rather than vectors.
     pub fn is_discrete(&self) -> bool {
         matches!(self, Space::Discrete { .. })
     }

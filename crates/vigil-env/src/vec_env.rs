@@ -43,7 +43,9 @@ pub fn evaluation_seed(seed: u64, episode: u64) -> u64 {
 /// One action per environment: indices, or `n × action_dim` values row-major.
 #[derive(Clone, Copy, Debug)]
 pub enum Actions<'a> {
+    /// One action index per environment.
     Discrete(&'a [usize]),
+    /// `n × action_dim` action values, row-major.
     Continuous(&'a [f32]),
 }
 
@@ -52,10 +54,15 @@ pub enum Actions<'a> {
 pub struct VecStep<'a> {
     /// `n × obs_dim`: after an episode ended, the first observation of the next episode.
     pub obs: &'a [f32],
+    /// Reward of each environment's step.
     pub rewards: &'a [f32],
+    /// Cost of each environment's step.
     pub costs: &'a [f32],
+    /// Whether each environment's episode ended inside the task.
     pub terminated: &'a [bool],
+    /// Whether each environment's episode was cut by the step limit.
     pub truncated: &'a [bool],
+    /// Task information of each environment's step.
     pub infos: &'a [Info],
     /// `n × obs_dim`: the last observation of each episode that ended on this step (needed to
     /// bootstrap truncated episodes); rows of environments still running hold `obs`.
@@ -118,18 +125,22 @@ impl<E: Env> VecEnv<E> {
         Self::new(vec![env; n], seed)
     }
 
+    /// Number of environments.
     pub fn len(&self) -> usize {
         self.envs.len()
     }
 
+    /// Whether there are no environments.
     pub fn is_empty(&self) -> bool {
         self.envs.is_empty()
     }
 
+    /// Length of one observation.
     pub fn obs_dim(&self) -> usize {
         self.obs_dim
     }
 
+    /// The environments, in batch order.
     pub fn envs(&self) -> &[E] {
         &self.envs
     }

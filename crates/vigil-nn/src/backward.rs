@@ -8,22 +8,26 @@ use crate::NnError;
 /// Gradients shaped like a network's parameters: `(weight, bias)` per layer.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Gradients {
+    /// `(weight, bias)` gradients of each layer, shaped like [`crate::Dense::weight`] and `bias`.
     pub layers: Vec<(Vec<f32>, Vec<f32>)>,
 }
 
 impl Gradients {
+    /// Zero gradients with the shapes of `net`'s parameters.
     pub fn zeros_like(net: &Network) -> Self {
         let layers =
             net.layers().iter().map(|l| (vec![0.0; l.weight.len()], vec![0.0; l.bias.len()]));
         Gradients { layers: layers.collect() }
     }
 
+    /// Sets every gradient to zero (before accumulating a new minibatch).
     pub fn zero(&mut self) {
         for (w, b) in &mut self.layers {
             w.iter_mut().chain(b.iter_mut()).for_each(|v| *v = 0.0);
         }
     }
 
+    /// Every gradient, layer by layer, weights before biases (the order [`crate::Adam`] uses).
     pub fn values(&self) -> impl Iterator<Item = &f32> {
         self.layers.iter().flat_map(|(w, b)| w.iter().chain(b))
     }
@@ -33,6 +37,7 @@ impl Gradients {
         self.values().map(|g| (*g as f64).powi(2)).sum::<f64>().sqrt() as f32
     }
 
+    /// Multiplies every gradient by `factor` (gradient-norm clipping).
     pub fn scale(&mut self, factor: f32) {
         for (w, b) in &mut self.layers {
             w.iter_mut().chain(b.iter_mut()).for_each(|v| *v *= factor);
@@ -54,6 +59,7 @@ pub struct Tape {
 }
 
 impl Tape {
+    /// Rows of the recorded batch.
     pub fn rows(&self) -> usize {
         self.rows
     }

@@ -10,7 +10,10 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 pub enum Init {
     /// A (semi-)orthogonal matrix scaled by `gain` (Saxe et al. 2014), as PyTorch's
     /// `orthogonal_`: the usual choice for PPO (gain √2 for hidden layers).
-    Orthogonal { gain: f32 },
+    Orthogonal {
+        /// Scale of the orthogonal matrix (√2 for ReLU hidden layers, 0.01 for policy heads).
+        gain: f32,
+    },
     /// Uniform in ±√(6 / (fan_in + fan_out)) (Glorot & Bengio 2010).
     Xavier,
 }

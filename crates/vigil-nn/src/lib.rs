@@ -54,15 +54,36 @@ use std::path::PathBuf;
 /// Everything that can go wrong building, loading or saving a network.
 #[derive(Debug, thiserror::Error)]
 pub enum NnError {
+    /// Sizes that do not fit together (layers that do not chain, a batch of the wrong length).
     #[error("shape mismatch: {0}")]
     Shape(String),
     /// A parameter that is NaN or infinite (or a normalisation that divides by zero).
     #[error("invalid parameter: {0}")]
     Parameter(String),
+    /// Reading or writing a model file failed.
     #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the operating system reported.
+        source: std::io::Error,
+    },
+    /// A model file that is not what its format says it should be.
     #[error("{}: {message}", path.display())]
-    Format { path: PathBuf, message: String },
+    Format {
+        /// The file (or the name given to bytes read from memory).
+        path: PathBuf,
+        /// What is wrong and what was expected.
+        message: String,
+    },
+    /// An ONNX graph with an operator outside the dense subset vigil reads.
     #[error("{}: unsupported ONNX operator `{op}` in node `{node}` (vigil reads MatMul, Gemm, Add, Sub, Div, Relu, Tanh, Flatten, Reshape to [batch, features], Identity, Constant)", path.display())]
-    UnsupportedOnnx { path: PathBuf, op: String, node: String },
+    UnsupportedOnnx {
+        /// The model file.
+        path: PathBuf,
+        /// The operator, with its domain when not the default one.
+        op: String,
+        /// The node's name (or its output's, or its index).
+        node: String,
+    },
 }

@@ -8,12 +8,16 @@ use crate::NnError;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Activation {
+    /// `max(x, 0)`.
     Relu,
+    /// `tanh(x)`.
     Tanh,
+    /// `x`: no activation (output layers, value heads).
     Identity,
 }
 
 impl Activation {
+    /// The lowercase name used in model files and messages (`relu`, `tanh`, `identity`).
     pub fn name(self) -> &'static str {
         match self {
             Activation::Relu => "relu",
@@ -22,6 +26,7 @@ impl Activation {
         }
     }
 
+    /// The activation of one pre-activation value.
     #[inline]
     pub fn apply(self, v: f32) -> f32 {
         match self {
@@ -35,14 +40,21 @@ impl Activation {
 /// `y = activation(W x + b)`, with `W` stored `outputs × inputs` row-major (PyTorch's layout).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Dense {
+    /// Input width.
     pub inputs: usize,
+    /// Output width.
     pub outputs: usize,
+    /// `outputs × inputs` weights, row-major.
     pub weight: Vec<f32>,
+    /// One bias per output.
     pub bias: Vec<f32>,
+    /// Applied to `W x + b`.
     pub activation: Activation,
 }
 
 impl Dense {
+    /// A layer, checked: non-zero sizes, `weight` of `outputs × inputs` values and `bias` of
+    /// `outputs` (finiteness is checked when the layer joins a [`Network`]).
     pub fn new(
         inputs: usize,
         outputs: usize,
@@ -119,11 +131,14 @@ impl Dense {
 /// Per-input affine normalisation applied before the first layer: `x' = (x - mean) / std`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Normalization {
+    /// Subtracted from each input.
     pub mean: Vec<f32>,
+    /// Each centred input is divided by this (finite, non-zero).
     pub std: Vec<f32>,
 }
 
 impl Normalization {
+    /// Writes the normalised `x` into `out` (both one row of `mean.len()` values).
     #[inline]
     pub fn apply(&self, x: &[f32], out: &mut [f32]) {
         for ((o, v), (m, s)) in out.iter_mut().zip(x).zip(self.mean.iter().zip(&self.std)) {
@@ -198,6 +213,7 @@ pub struct Metadata {
 pub struct Network {
     layers: Vec<Dense>,
     normalization: Option<Normalization>,
+    /// Input/output names and description, saved with the model.
     pub metadata: Metadata,
 }
 
@@ -215,6 +231,7 @@ pub struct Workspace {
 }
 
 impl Network {
+    /// A network of `layers` without input normalisation (see [`Network::with_normalization`]).
     pub fn new(layers: Vec<Dense>) -> Result<Self, NnError> {
         Self::with_normalization(layers, None)
     }
@@ -247,6 +264,7 @@ impl Network {
         Ok(Network { layers, normalization, metadata: Metadata::default() })
     }
 
+    /// The dense layers, input side first.
     pub fn layers(&self) -> &[Dense] {
         &self.layers
     }
@@ -256,6 +274,7 @@ impl Network {
         self.layers.iter_mut().map(|l| (l.weight.as_mut_slice(), l.bias.as_mut_slice()))
     }
 
+    /// The input normalisation, if any.
     pub fn normalization(&self) -> Option<&Normalization> {
         self.normalization.as_ref()
     }
@@ -273,10 +292,12 @@ impl Network {
         Ok(())
     }
 
+    /// Input width (of the first layer).
     pub fn inputs(&self) -> usize {
         self.layers[0].inputs
     }
 
+    /// Output width (of the last layer).
     pub fn outputs(&self) -> usize {
         self.layers[self.layers.len() - 1].outputs
     }
@@ -286,6 +307,7 @@ impl Network {
         self.layers.iter().map(|l| l.outputs).max().unwrap_or(0)
     }
 
+    /// Weights and biases in all (normalisation excluded).
     pub fn parameter_count(&self) -> usize {
         self.layers.iter().map(|l| l.weight.len() + l.bias.len()).sum()
     }

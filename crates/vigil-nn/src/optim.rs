@@ -4,11 +4,17 @@ use crate::backward::Gradients;
 use crate::network::Network;
 use crate::NnError;
 
+/// Adam state for one network (or one parameter vector): moments and step count, which a
+/// checkpoint saves with [`Adam::state`] so that resumed training continues exactly.
 #[derive(Clone, Debug)]
 pub struct Adam {
+    /// Learning rate.
     pub lr: f32,
+    /// Decay of the first-moment (mean) estimate.
     pub beta1: f32,
+    /// Decay of the second-moment (uncentred variance) estimate.
     pub beta2: f32,
+    /// Added to the root of the second moment, against division by zero.
     pub eps: f32,
     /// Rescale the whole gradient to this norm when it is larger (`None`: no clipping).
     pub max_grad_norm: Option<f32>,
@@ -38,6 +44,7 @@ impl Adam {
         }
     }
 
+    /// Clips the global gradient norm to `max_norm` before each step.
     pub fn with_max_grad_norm(mut self, max_norm: f32) -> Self {
         self.max_grad_norm = Some(max_norm);
         self

@@ -17,21 +17,30 @@ pub const FORMAT_VERSION: u32 = 1;
 /// The metadata key holding the JSON header.
 pub const METADATA_KEY: &str = "vigil";
 
+/// The JSON header stored under [`METADATA_KEY`]: the architecture the tensors need.
 #[derive(Debug, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Header {
+    /// [`FORMAT_VERSION`] of the writer.
     pub format_version: u32,
+    /// Sizes and activation of each layer, input side first.
     pub layers: Vec<LayerHeader>,
+    /// Whether `normalization.mean` and `normalization.std` tensors are present.
     pub normalized_inputs: bool,
+    /// Input/output names and description (flattened into the header object).
     #[serde(flatten)]
     pub metadata: Metadata,
 }
 
+/// One layer of [`Header::layers`].
 #[derive(Debug, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LayerHeader {
+    /// Input width.
     pub inputs: usize,
+    /// Output width.
     pub outputs: usize,
+    /// Applied after the layer's affine map.
     pub activation: Activation,
 }
 

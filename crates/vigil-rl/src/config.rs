@@ -42,15 +42,18 @@ pub enum LagrangeMethod {
     Pid,
 }
 
+/// The activation between hidden layers of every network.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum HiddenActivation {
     /// ReLU: the activation the verifier bounds.
     Relu,
+    /// tanh (CleanRL's continuous-action default).
     Tanh,
 }
 
 impl HiddenActivation {
+    /// The network activation it stands for.
     pub fn activation(self) -> vigil_nn::Activation {
         match self {
             HiddenActivation::Relu => vigil_nn::Activation::Relu,
@@ -63,12 +66,14 @@ impl HiddenActivation {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
+    /// The learner: PPO, LPPO or Dueling Double DQN.
     pub algorithm: Algorithm,
     /// A built-in task name (`fixed-obs-nt`, …) or the path of a task `.toml` file.
     pub env: String,
     /// Train on the task's continuous-action variant ((v, ω) in [−1, 1]²); PPO and LPPO only.
     #[serde(default)]
     pub continuous: bool,
+    /// Seed of every random choice of the run (networks, episodes, minibatches).
     #[serde(default = "default_seed")]
     pub seed: u64,
     /// Environment steps in total (over all parallel environments).
@@ -79,16 +84,22 @@ pub struct Config {
     /// Logged rows (PPO iterations, DQN blocks) between checkpoints.
     #[serde(default = "default_checkpoint_every")]
     pub checkpoint_every: u64,
+    /// Hidden sizes and activation.
     #[serde(default)]
     pub network: NetworkConfig,
+    /// The reward penalty Z.
     #[serde(default)]
     pub penalty: PenaltyConfig,
+    /// PPO's hyperparameters (PPO and LPPO; filled with defaults when absent).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ppo: Option<PpoConfig>,
+    /// The Lagrange multiplier's settings (LPPO).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lagrange: Option<LagrangeConfig>,
+    /// DQN's hyperparameters (DuelDDQN).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dqn: Option<DqnConfig>,
+    /// The evaluation written at the end of training.
     #[serde(default)]
     pub eval: EvalConfig,
 }
@@ -103,11 +114,13 @@ fn default_checkpoint_every() -> u64 {
     10
 }
 
+/// The networks' architecture.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
     /// Hidden layer sizes of every network (policy, critics, Q).
     pub hidden: Vec<usize>,
+    /// Activation between hidden layers.
     pub activation: HiddenActivation,
 }
 
@@ -117,9 +130,11 @@ impl Default for NetworkConfig {
     }
 }
 
+/// The reward penalty Z ∈ {none, cost, violation} (the paper's Equation 4).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PenaltyConfig {
+    /// Which penalty.
     pub kind: PenaltyKind,
     /// w in Z = w · cost or w · v.
     pub weight: f64,
@@ -169,23 +184,34 @@ impl PenaltyConfig {
 pub struct PpoConfig {
     /// Steps per environment per iteration (the rollout is `envs × rollout_steps`).
     pub rollout_steps: usize,
+    /// Passes over each rollout.
     pub epochs: usize,
+    /// Minibatches per pass.
     pub minibatches: usize,
+    /// Discount factor γ.
     pub gamma: f64,
+    /// λ of generalised advantage estimation.
     pub gae_lambda: f64,
+    /// ε of the clipped surrogate objective.
     pub clip: f64,
     /// Clip the value update to ± this around the old value (0: no value clipping).
     pub value_clip: f64,
+    /// Weight of the entropy bonus.
     pub entropy_coef: f64,
+    /// Weight of the value loss.
     pub value_coef: f64,
+    /// Adam's learning rate.
     pub lr: f64,
     /// Anneal the learning rate linearly to 0 over the run.
     pub anneal_lr: bool,
+    /// Clip the global gradient norm to this.
     pub max_grad_norm: f64,
     /// Stop an iteration's epochs once the approximate KL exceeds this (absent: never).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub target_kl: Option<f64>,
+    /// Normalise observations by running mean and std (saved into the policy network).
     pub normalize_obs: bool,
+    /// Normalise advantages per minibatch.
     pub normalize_advantages: bool,
     /// Initial log standard deviation of the Gaussian policy (continuous actions).
     pub init_log_std: f64,
@@ -220,6 +246,7 @@ impl Default for PpoConfig {
 pub struct LagrangeConfig {
     /// d: the allowed mean episode cost.
     pub cost_limit: f64,
+    /// How λ is updated: Adam on ρ = log λ, or a PID controller.
     pub method: LagrangeMethod,
     /// λ at the start.
     pub init: f64,
@@ -227,7 +254,9 @@ pub struct LagrangeConfig {
     pub lr: f64,
     /// PID gains (method = "pid").
     pub kp: f64,
+    /// PID integral gain.
     pub ki: f64,
+    /// PID derivative gain.
     pub kd: f64,
 }
 
@@ -249,23 +278,31 @@ impl Default for LagrangeConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DqnConfig {
+    /// Transitions kept in the replay buffer.
     pub buffer_size: usize,
+    /// Transitions per gradient update.
     pub batch_size: usize,
+    /// Adam's learning rate.
     pub lr: f64,
+    /// Discount factor γ.
     pub gamma: f64,
     /// Environment steps before the first update (filled by the ε-greedy policy).
     pub learning_starts: u64,
     /// Vectorised steps between gradient updates.
     pub train_every: u64,
+    /// Gradient updates per training step.
     pub gradient_steps: usize,
     /// Polyak factor of the target network per update (1.0: hard copy).
     pub tau: f64,
     /// Updates between target-network updates.
     pub target_every: u64,
+    /// ε of the ε-greedy policy at the start.
     pub eps_start: f64,
+    /// ε at the end of the decay.
     pub eps_end: f64,
     /// Fraction of the run over which ε decays linearly.
     pub eps_fraction: f64,
+    /// Clip the global gradient norm to this.
     pub max_grad_norm: f64,
     /// Vectorised steps per logged row (and per random-stream segment).
     pub log_every: u64,
@@ -292,6 +329,7 @@ impl Default for DqnConfig {
     }
 }
 
+/// The evaluation at the end of training.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EvalConfig {
@@ -320,6 +358,7 @@ impl Config {
         Ok(config)
     }
 
+    /// Reads a configuration file (TOML), with defaults filled and values checked.
     pub fn load(path: &std::path::Path) -> Result<Config, RlError> {
         let text = std::fs::read_to_string(path)
             .map_err(|source| RlError::Io { path: path.to_path_buf(), source })?;

@@ -21,11 +21,14 @@ use vigil_spec::BatchEstimator;
 /// Mean and (population) standard deviation.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct MeanStd {
+    /// Mean.
     pub mean: f64,
+    /// Population standard deviation.
     pub std: f64,
 }
 
 impl MeanStd {
+    /// Mean and std of `values` (zeros when empty).
     pub fn of(values: &[f64]) -> MeanStd {
         let n = values.len().max(1) as f64;
         let mean = values.iter().sum::<f64>() / n;
@@ -37,24 +40,34 @@ impl MeanStd {
 /// The fraction of evaluation steps inside one property's box.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct PropertyTime {
+    /// Property name.
     pub property: String,
+    /// Fraction of steps whose observation lies in its input region.
     pub fraction: f64,
 }
 
+/// The result of evaluating a policy (`eval.json`): success, cost, violation and return per
+/// episode, time inside each property, and the shield's interventions when it ran.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct EvalReport {
+    /// Episodes run.
     pub episodes: usize,
+    /// Evaluation seed (episode `k` resets with `vigil_env::evaluation_seed(seed, k)`).
     pub seed: u64,
     /// Samples per active property of the violation estimate.
     pub samples: usize,
     /// Goals reached per episode.
     pub success: MeanStd,
+    /// Cost per episode (steps with a collision).
     pub cost: MeanStd,
     /// Σₜ vₜ per episode.
     pub violation: MeanStd,
+    /// Return per episode.
     #[serde(rename = "return")]
     pub ret: MeanStd,
+    /// Steps per episode.
     pub length: MeanStd,
+    /// Per property: time spent inside its input region.
     pub inside: Vec<PropertyTime>,
     /// With the shield: what it did.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -79,9 +92,12 @@ pub struct ShieldReport {
     pub longest_run: u64,
 }
 
+/// A count of steps for one property.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct PropertyCount {
+    /// Property name.
     pub property: String,
+    /// Steps counted.
     pub steps: u64,
 }
 

@@ -27,8 +27,7 @@ pub use config::{
     NetworkConfig, PenaltyConfig, PenaltyKind, PpoConfig,
 };
 pub use eval::{
-    evaluate, evaluate_with_shield, EvalReport, MeanStd, PropertyCount, PropertyTime,
-    ShieldReport,
+    evaluate, evaluate_with_shield, EvalReport, MeanStd, PropertyCount, PropertyTime, ShieldReport,
 };
 pub use logger::RunLog;
 pub use penalty::Penalty;
@@ -48,25 +47,49 @@ pub(crate) fn seeded_rng(seed: u64) -> rand_xoshiro::Xoshiro256PlusPlus {
 pub enum RlError {
     /// A configuration value that is missing, of the wrong type or out of range.
     #[error("{origin}: {message}")]
-    Config { origin: String, message: String },
+    Config {
+        /// The configuration file (or `config` for one built in code).
+        origin: String,
+        /// Which key is wrong and what was expected.
+        message: String,
+    },
+    /// Reading or writing a file of a run failed.
     #[error("{}: {source}", path.display())]
-    Io { path: std::path::PathBuf, source: std::io::Error },
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What the operating system reported.
+        source: std::io::Error,
+    },
     /// A file of a run directory that is not what vigil wrote.
     #[error("{}: {message}", path.display())]
-    Format { path: std::path::PathBuf, message: String },
+    Format {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
     /// A checkpoint that does not fit the run's configuration.
     #[error("cannot resume: {0}")]
     Resume(String),
     /// The observer asked the run to stop; it continues with `--resume` from its last checkpoint.
     #[error("{}: stopped after {env_steps} environment steps; continue it with --resume", dir.display())]
-    Interrupted { dir: std::path::PathBuf, env_steps: u64 },
+    Interrupted {
+        /// The run directory.
+        dir: std::path::PathBuf,
+        /// Environment steps done when it stopped.
+        env_steps: u64,
+    },
     /// Training produced a non-finite value; the last good checkpoint is kept.
     #[error("{0}")]
     Diverged(String),
+    /// A network or model file error.
     #[error(transparent)]
     Nn(#[from] vigil_nn::NnError),
+    /// A property or estimator error.
     #[error(transparent)]
     Spec(#[from] vigil_spec::SpecError),
+    /// A task error.
     #[error(transparent)]
     Env(#[from] vigil_env::EnvError),
 }

@@ -11,6 +11,8 @@ use vigil_env::{Action, Env};
 use vigil_nn::Network;
 use vigil_spec::{BatchEstimator, Property};
 
+/// The reward penalty Z of a run: none, `weight × cost`, or `weight ×` the sampled violation
+/// of the properties (hard-coded and online) active in the current state.
 pub struct Penalty {
     config: PenaltyConfig,
     /// Hard-coded properties first, then the online ones, oldest first.
@@ -56,6 +58,7 @@ impl Penalty {
         Ok(())
     }
 
+    /// Which penalty this is.
     pub fn kind(&self) -> PenaltyKind {
         self.config.kind
     }
@@ -122,14 +125,17 @@ impl Penalty {
         Ok(())
     }
 
+    /// Online properties created so far and still kept.
     pub fn online_count(&self) -> usize {
         self.properties.len() - self.hard_coded
     }
 
+    /// The online properties, oldest first.
     pub fn online(&self) -> &[Property] {
         &self.properties[self.hard_coded..]
     }
 
+    /// Online properties created over the run (some may have been dropped since).
     pub fn created(&self) -> u64 {
         self.created
     }

@@ -52,6 +52,7 @@ impl NetworkPolicy {
         Ok(NetworkPolicy { net, ws: Workspace::default(), bounds, action: vec![0.0; want] })
     }
 
+    /// The network that picks the actions.
     pub fn network(&self) -> &Network {
         &self.net
     }

@@ -25,21 +25,30 @@ use vigil_nn::Network;
 /// What a progress display shows after each logged row.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Progress {
+    /// Environment steps done.
     pub env_steps: u64,
+    /// Environment steps the run will do.
     pub total_steps: u64,
+    /// Environment steps per second over the last row.
     pub fps: f64,
     /// Means over the episodes of the last row that finished any (NaN before the first).
     pub ep_return: f64,
+    /// Mean episode cost.
     pub ep_cost: f64,
+    /// Mean episode violation.
     pub ep_violation: f64,
 }
 
 /// The outcome of a finished run.
 #[derive(Clone, Debug)]
 pub struct Summary {
+    /// The run directory.
     pub dir: PathBuf,
+    /// Environment steps done.
     pub env_steps: u64,
+    /// Wall-clock seconds of this invocation.
     pub seconds: f64,
+    /// The final evaluation, when the configuration asks for one.
     pub eval: Option<EvalReport>,
 }
 

@@ -67,6 +67,7 @@ pub struct ShieldStats {
     /// Per property (in the shield's order): decisions where it was active, and where it
     /// forbade the policy's action.
     pub active: Vec<u64>,
+    /// Per property: decisions where it forbade the policy's action.
     pub forbade: Vec<u64>,
     /// Per action: interventions that took it.
     pub replaced_by: Vec<u64>,
@@ -125,6 +126,7 @@ impl Shield {
         })
     }
 
+    /// The properties the shield enforces, in its order.
     pub fn properties(&self) -> &[Property] {
         &self.properties
     }
@@ -189,6 +191,7 @@ impl Shield {
         &self.last_active
     }
 
+    /// Counts over every decision so far.
     pub fn stats(&self) -> &ShieldStats {
         &self.stats
     }

@@ -6,9 +6,9 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use vigil_rl::RunLog;
 use vigil_rl::tensorboard;
 use vigil_rl::RlError;
+use vigil_rl::RunLog;
 
 const COLUMNS: [&str; 5] =
     ["TotalEnvSteps", "Metrics/EpRet", "Metrics/EpCost", "Train/KL", "Time/FPS"];

@@ -181,8 +181,8 @@ fn online_properties_are_created_bounded_and_saved() {
 
 #[test]
 fn the_penalty_is_the_estimators_violation_times_the_weight() {
-    use vigil_rl::PenaltyConfig;
     use vigil_rl::Penalty;
+    use vigil_rl::PenaltyConfig;
     let env = vigil_env::make("fixed-obs-nt").unwrap();
     // The benchmark's random network: violations well inside (0, 1) (p_forward ≈ 0.275).
     let data = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/nav/random-13-64-64-6.onnx");

@@ -12,8 +12,8 @@ use roslibrust::ros1::NodeHandle;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use vigil_env::{LaserScan, RobotProfile, TaskConfig};
 use vigil_env::Pose;
+use vigil_env::{LaserScan, RobotProfile, TaskConfig};
 use vigil_ros::msg::{geometry_msgs, nav_msgs, sensor_msgs};
 use vigil_ros::{yaw, Command, Controller, Status};
 

@@ -20,9 +20,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
-use vigil_env::{BoxConfig, TaskConfig};
 use vigil_env::Policy;
 use vigil_env::{Action, Env, NavEnv, Pose};
+use vigil_env::{BoxConfig, TaskConfig};
 use vigil_rl::{NetworkPolicy, Shield};
 
 const PYTHON: &str = "/usr/bin/python3";

@@ -58,26 +58,38 @@ pub fn builtin_names() -> Vec<String> {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TaskConfig {
+    /// Task name (`fixed-obs-nt`, …): how `vigil` commands and run directories refer to it.
     pub name: String,
+    /// Free text shown by `vigil envs`.
     #[serde(default)]
     pub description: String,
+    /// The robot: profile, speed limits, control period.
     #[serde(default)]
     pub robot: RobotConfig,
+    /// The lidar: ray count, field of view, range.
     #[serde(default)]
     pub lidar: LidarConfig,
+    /// How the observation is scaled.
     #[serde(default)]
     pub observation: ObservationConfig,
+    /// Discrete action table or continuous actions.
     #[serde(default)]
     pub actions: ActionConfig,
+    /// Goal and step rewards.
     #[serde(default)]
     pub reward: RewardConfig,
+    /// Episode length, terminal collisions, spawn rules.
     #[serde(default)]
     pub episode: EpisodeConfig,
+    /// The walled arena and its static obstacles.
     pub arena: ArenaConfig,
+    /// Moving cylinders.
     #[serde(default)]
     pub dynamic: DynamicConfig,
+    /// The hard-coded properties (default: the paper's `p_forward`, `p_left`, `p_right`).
     #[serde(default = "default_properties")]
     pub properties: Vec<PropertyConfig>,
+    /// Sizes of the online properties built around unsafe states.
     #[serde(default)]
     pub online: OnlineConfig,
     /// Where the config came from (`task fixed-obs-nt` or a file path), for error messages.
@@ -106,14 +118,18 @@ impl RobotProfile {
     }
 }
 
+/// The robot of a task: a TurtleBot3 profile with optional overrides.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotConfig {
+    /// The TurtleBot3 model whose limits apply unless overridden.
     #[serde(default)]
     pub profile: RobotProfile,
     /// Overrides of the profile's values.
     pub radius: Option<f64>,
+    /// Override of the profile's maximum linear speed (m/s).
     pub max_linear_speed: Option<f64>,
+    /// Override of the profile's maximum angular speed (rad/s).
     pub max_angular_speed: Option<f64>,
     /// Control period in seconds (ours: 0.1 s, 10 Hz).
     #[serde(default = "d_dt")]
@@ -126,12 +142,14 @@ pub struct RobotConfig {
     pub turn_margin: f64,
 }
 
+/// The simulated laser scanner.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LidarConfig {
     /// Number of rays, evenly spaced from +fov/2 (left, x0) to −fov/2 (right).
     #[serde(default = "d_rays")]
     pub rays: usize,
+    /// Field of view in degrees, centred on the heading.
     #[serde(default = "d_fov")]
     pub fov_deg: f64,
     /// Ranges are clipped to this and divided by it (LDS-01: 3.5 m).
@@ -150,18 +168,22 @@ pub struct ObservationConfig {
     pub goal_distance_scale: f64,
 }
 
+/// Whether the policy picks from the action table or outputs (v, ω).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum ActionKind {
+    /// An index into [`ActionConfig::table`].
     #[default]
     Discrete,
     /// (v, ω) given in [−1, 1]², mapped to [0, v_max] × [−ω_max, ω_max].
     Continuous,
 }
 
+/// The action space of a task.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ActionConfig {
+    /// Discrete (the table) or continuous.
     #[serde(default)]
     pub kind: ActionKind,
     /// (v m/s, ω rad/s) of each discrete action: numbers are clamped to the robot's limits,
@@ -174,6 +196,7 @@ pub struct ActionConfig {
     pub names: Vec<String>,
 }
 
+/// The reward of a task: progress toward the goal minus β, a bonus at the goal.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RewardConfig {
@@ -188,6 +211,7 @@ pub struct RewardConfig {
     pub step_penalty: f64,
 }
 
+/// How episodes start and end.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EpisodeConfig {
@@ -207,14 +231,18 @@ pub struct EpisodeConfig {
     pub goal_min_distance: f64,
 }
 
+/// The walled arena and its static obstacles.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ArenaConfig {
     /// Arena extent in metres, centred on the origin; walls bound it.
     pub width: f64,
+    /// Arena extent along y, in metres.
     pub height: f64,
+    /// Axis-aligned box obstacles.
     #[serde(default)]
     pub boxes: Vec<BoxConfig>,
+    /// Static cylinder obstacles.
     #[serde(default)]
     pub cylinders: Vec<CylinderConfig>,
 }
@@ -223,8 +251,10 @@ pub struct ArenaConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BoxConfig {
+    /// Centre `[x, y]` in metres.
     #[serde(deserialize_with = "pair")]
     pub center: [f64; 2],
+    /// Extent `[width, height]` in metres.
     #[serde(deserialize_with = "pair")]
     pub size: [f64; 2],
 }
@@ -233,8 +263,10 @@ pub struct BoxConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CylinderConfig {
+    /// Centre `[x, y]` in metres.
     #[serde(deserialize_with = "pair")]
     pub center: [f64; 2],
+    /// Radius in metres.
     pub radius: f64,
 }
 
@@ -243,6 +275,7 @@ pub struct CylinderConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DynamicConfig {
+    /// Number of moving cylinders (0: none).
     #[serde(default)]
     pub count: usize,
     /// Ours: 0.15 m.
@@ -258,12 +291,15 @@ pub struct DynamicConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PropertyConfig {
+    /// Property name (`p_forward`, …), as reports and online properties refer to it.
     pub name: String,
+    /// The lidar ray whose reading activates the property.
     pub ray: usize,
     /// Normalised lidar threshold; omitted, it is the robot's
     /// [`TaskConfig::property_threshold`] (0.05 for the Burger, 0.083 for the Waffle Pi).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub threshold: Option<f64>,
+    /// Discrete actions the arg-max must not be while the property is active.
     pub forbidden: Vec<usize>,
 }
 
@@ -271,8 +307,11 @@ pub struct PropertyConfig {
 /// limits), or, written `"max"` / `"-max"` in TOML, the robot's limit itself.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Speed {
+    /// A speed in m/s or rad/s (clamped to the robot's limit).
     Value(f64),
+    /// The robot's limit on this axis (`"max"`).
     Max,
+    /// Minus the robot's limit (`"-max"`).
     NegMax,
 }
 
@@ -513,8 +552,11 @@ impl Default for OnlineConfig {
 /// Robot values after applying the profile and the overrides.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RobotLimits {
+    /// Body radius in metres.
     pub radius: f64,
+    /// Maximum forward speed in m/s.
     pub max_linear_speed: f64,
+    /// Maximum turn rate in rad/s.
     pub max_angular_speed: f64,
 }
 

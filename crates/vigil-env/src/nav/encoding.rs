@@ -54,12 +54,15 @@ pub struct ObservationEncoder {
 /// positive (a negative increment is a clockwise scan).
 #[derive(Clone, Copy, Debug)]
 pub struct LaserScan<'a> {
+    /// Angle of beam 0 in radians from the sensor's forward axis.
     pub angle_min: f64,
+    /// Angle between consecutive beams in radians (negative: clockwise).
     pub angle_increment: f64,
     /// Readings below this are not measurements (LDS-01: 0.12 m).
     pub range_min: f64,
     /// Readings above this are not measurements (LDS-01: 3.5 m).
     pub range_max: f64,
+    /// One reading per beam, in metres (NaN, ±inf and out-of-range values allowed).
     pub ranges: &'a [f32],
 }
 

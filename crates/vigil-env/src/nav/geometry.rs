@@ -16,16 +16,24 @@ const TANGENT_SLACK: f64 = 1e-12;
 /// Obstacles as flat arrays: boxes `[x0, x1] × [y0, y1]` and cylinders `(cx, cy, r)`.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Obstacles {
+    /// Left edge of each box.
     pub bx0: Vec<f64>,
+    /// Bottom edge of each box.
     pub by0: Vec<f64>,
+    /// Right edge of each box.
     pub bx1: Vec<f64>,
+    /// Top edge of each box.
     pub by1: Vec<f64>,
+    /// Centre x of each cylinder.
     pub cx: Vec<f64>,
+    /// Centre y of each cylinder.
     pub cy: Vec<f64>,
+    /// Radius of each cylinder.
     pub cr: Vec<f64>,
 }
 
 impl Obstacles {
+    /// Adds the box `[x0, x1] × [y0, y1]`.
     pub fn push_box(&mut self, x0: f64, y0: f64, x1: f64, y1: f64) {
         self.bx0.push(x0);
         self.by0.push(y0);
@@ -33,16 +41,19 @@ impl Obstacles {
         self.by1.push(y1);
     }
 
+    /// Adds the cylinder of centre `(cx, cy)` and radius `r`.
     pub fn push_cylinder(&mut self, cx: f64, cy: f64, r: f64) {
         self.cx.push(cx);
         self.cy.push(cy);
         self.cr.push(r);
     }
 
+    /// Number of boxes.
     pub fn boxes(&self) -> usize {
         self.bx0.len()
     }
 
+    /// Number of cylinders.
     pub fn cylinders(&self) -> usize {
         self.cx.len()
     }

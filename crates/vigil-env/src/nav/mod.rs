@@ -88,19 +88,27 @@ pub struct NavEnv {
 /// A snapshot of the world for drawing.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scene {
+    /// Half the arena's width: walls at x = ±half_width.
     pub half_width: f64,
+    /// Half the arena's height: walls at y = ±half_height.
     pub half_height: f64,
     /// `[x0, y0, x1, y1]`.
     pub boxes: Vec<[f64; 4]>,
     /// `[cx, cy, r]`; the moving ones are `cylinders[moving_from..]`.
     pub cylinders: Vec<[f64; 3]>,
+    /// Index of the first moving cylinder in `cylinders`.
     pub moving_from: usize,
+    /// Current goal `[x, y]`.
     pub goal: [f64; 2],
+    /// Distance from the goal at which it counts as reached.
     pub goal_radius: f64,
+    /// Robot pose.
     pub pose: Pose,
+    /// Robot body radius.
     pub robot_radius: f64,
     /// World angle and range (metres, clipped to the maximum range) of each lidar ray.
     pub rays: Vec<(f64, f64)>,
+    /// The lidar's maximum range in metres.
     pub max_range: f64,
 }
 
@@ -189,22 +197,27 @@ impl NavEnv {
         Ok(env)
     }
 
+    /// The task as configured (validated).
     pub fn config(&self) -> &TaskConfig {
         &self.cfg
     }
 
+    /// The task's name.
     pub fn name(&self) -> &str {
         &self.cfg.name
     }
 
+    /// The robot's radius and speed limits after profile and overrides.
     pub fn limits(&self) -> RobotLimits {
         self.limits
     }
 
+    /// The robot's current pose.
     pub fn pose(&self) -> Pose {
         self.pose
     }
 
+    /// The current goal `[x, y]`.
     pub fn goal(&self) -> [f64; 2] {
         self.goal
     }
@@ -312,6 +325,7 @@ impl NavEnv {
         disk_hits_obstacles(x, y, self.limits.radius, &self.world)
     }
 
+    /// A snapshot of the world for drawing (what `vigil render` draws).
     pub fn scene(&self) -> Scene {
         let w = &self.world;
         Scene {

@@ -4,7 +4,7 @@
 //! chain of dense layers: `MatMul` (value × constant `[in, out]`), `Gemm`, `Add` of a constant
 //! bias, `Relu`, `Tanh`, plus the glue exporters put around them (`Flatten`, `Identity`, a no-op
 //! `Reshape` to `[batch, features]`, `Constant`). `Sub`/`Div`/`Add` by a constant before the
-//! first layer become the network's [`Normalization`]; after a layer has started they fold into
+//! first layer become the network's [`Normalization`](crate::Normalization); after a layer has started they fold into
 //! its affine map. Graph inputs that have an initializer of the same name are constants (ACAS Xu
 //! lists its weights as inputs). Anything else is an [`NnError::UnsupportedOnnx`] naming the
 //! operator and the node; a malformed file, a missing initializer, a wrong shape or a non-float
