@@ -56,8 +56,9 @@ impl Network {
     /// A network with layer sizes `sizes` (inputs first), `hidden` activations between layers
     /// and `output` after the last, weights drawn by `init` from `seed`.
     ///
-    /// Panics if `sizes` has fewer than two entries or a zero size: the sizes are the
-    /// program's own choice, not user input.
+    /// # Panics
+    /// When `sizes` has fewer than two entries or a zero size: the sizes are the program's own
+    /// choice, not user input (a caller bug by design).
     pub fn random(
         sizes: &[usize],
         hidden: Activation,
@@ -95,6 +96,9 @@ impl Network {
 
     /// Re-draws the weights of layer `index` orthogonally with `gain` and zeroes its bias (e.g.
     /// gain 0.01 for a policy head, as CleanRL does).
+    ///
+    /// # Panics
+    /// When `index` is not a layer of the network (a caller bug: the index is the program's).
     pub fn reinit_layer(&mut self, index: usize, gain: f32, seed: u64) {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let (weight, bias) = self.layers_mut().nth(index).expect("layer index in range");

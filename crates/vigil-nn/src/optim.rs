@@ -78,6 +78,10 @@ impl Adam {
 
     /// One update of `net` from `grads` (the gradient of the loss to minimise). Returns the
     /// gradient norm before clipping.
+    ///
+    /// # Panics
+    /// When the optimiser was made for a network with another parameter count (a caller bug:
+    /// one optimiser belongs to one network).
     pub fn step(&mut self, net: &mut Network, grads: &Gradients) -> f32 {
         assert_eq!(self.m.len(), net.parameter_count(), "optimiser was made for another network");
         let norm = grads.norm();
@@ -87,6 +91,10 @@ impl Adam {
     }
 
     /// One update of plain parameters from their gradients; returns the gradient norm.
+    ///
+    /// # Panics
+    /// When `params` does not have the optimiser's parameter count or `grads` is not one
+    /// gradient per parameter (caller bugs, as for [`Adam::step`]).
     pub fn step_slice(&mut self, params: &mut [f32], grads: &[f32]) -> f32 {
         assert_eq!(self.m.len(), params.len(), "optimiser was made for another parameter count");
         assert_eq!(params.len(), grads.len(), "one gradient per parameter");

@@ -7,6 +7,10 @@ use vigil_env::{Action, Space};
 use vigil_nn::{Network, Workspace};
 
 /// Acts with a trained network, allocation-free after the first action.
+///
+/// # Panics
+/// [`Policy::act`] and [`NetworkPolicy::outputs`] panic when the observation does not have the
+/// length of the observation space given to [`NetworkPolicy::new`].
 #[derive(Clone, Debug)]
 pub struct NetworkPolicy {
     net: Network,
@@ -58,6 +62,10 @@ impl NetworkPolicy {
     }
 
     /// The network's outputs for `obs` (logits, Q-values or the action mean).
+    ///
+    /// # Panics
+    /// When `obs` is not one observation of the space given to [`NetworkPolicy::new`] (as
+    /// [`Policy::act`] does: observations come from the task, not from user input).
     pub fn outputs(&mut self, obs: &[f32]) -> &[f32] {
         self.net.forward_one(obs, &mut self.ws).expect("observation size checked in new")
     }
