@@ -1,6 +1,8 @@
 //! Counterexample search: uniform sampling and projected sign-gradient descent on the
 //! property's unsafety `φ(x) = min_d max_{r∈d} g_r(x)` (an input is unsafe when `φ ≤ 0`), and
-//! the float32 re-check every reported counterexample must pass.
+//! the float32 re-check every reported counterexample must pass. With input constraints every
+//! point is moved into the polytope first (and after every descent step), and the re-check
+//! tests the constraints on the f32 point too.
 
 use crate::problem::Problem;
 use rand_core::Rng;
@@ -44,12 +46,28 @@ impl Problem {
         let input = self.property.input.bounds();
         let x: Vec<f32> =
             (0..full.len()).map(|i| f32_inside(full[i], input.lo[i], input.hi[i])).collect();
+        // A counterexample must satisfy the input constraints as the f32 point it is.
+        if !self.constraints.is_empty() {
+            let xf: Vec<f64> = x.iter().map(|&v| v as f64).collect();
+            if !self.property.input.contains_f64(&xf) {
+                return None;
+            }
+        }
         let y = self.network.forward(&x).ok()?;
         if self.property.unsafe_region.contains(&y) {
             Some(Counterexample { inputs: x, outputs: y })
         } else {
             None
         }
+    }
+
+    /// `x` moved into the input polytope within `[lo, hi]` when it has constraints and that
+    /// succeeds; `x` unchanged otherwise (and always for a plain box).
+    fn into_polytope(&self, x: Vec<f64>, lo: &[f64], hi: &[f64]) -> Vec<f64> {
+        if self.constraints.is_empty() {
+            return x;
+        }
+        self.constraints.inside(&x, lo, hi).unwrap_or(x)
     }
 
     /// f64 unsafety at a point of the free dimensions.
@@ -67,7 +85,7 @@ impl Problem {
         start: &[f64],
         steps: usize,
     ) -> (Vec<f64>, f64) {
-        let mut x = start.to_vec();
+        let mut x = self.into_polytope(start.to_vec(), lo, hi);
         let mut active = Vec::new();
         let mut best = (x.clone(), f64::INFINITY);
         for step in 0..steps {
@@ -86,6 +104,7 @@ impl Problem {
                 let w = hi[i] - lo[i];
                 x[i] = (x[i] - frac * w * grad[i].signum()).clamp(lo[i], hi[i]);
             }
+            x = self.into_polytope(x, lo, hi);
         }
         let phi = self.phi(&x);
         if phi < best.1 {
@@ -108,9 +127,11 @@ impl Problem {
         let f = lo.len();
         let mut scored: Vec<(f64, Vec<f64>)> = Vec::with_capacity(n + 1);
         let centre: Vec<f64> = (0..f).map(|i| 0.5 * (lo[i] + hi[i])).collect();
+        let centre = self.into_polytope(centre, lo, hi);
         scored.push((self.phi(&centre), centre));
         for _ in 0..n {
             let x: Vec<f64> = (0..f).map(|i| lo[i] + (hi[i] - lo[i]) * uniform(rng)).collect();
+            let x = self.into_polytope(x, lo, hi);
             scored.push((self.phi(&x), x));
         }
         scored.sort_by(|a, b| a.0.total_cmp(&b.0));

@@ -9,6 +9,7 @@
 use crate::attack::{uniform, Counterexample};
 use crate::bounds::{Method, RowBounds, Scratch};
 use crate::cover::refutes;
+use crate::polytope::{Kind, Mass, Place};
 use crate::problem::Problem;
 use crate::volume::{frac_negative, max_upper, min_lower};
 use crate::{Options, Split, Stop, Verdict};
@@ -42,6 +43,8 @@ pub(crate) struct Node {
     /// With [`crate::Options::confidence`]: bounds on the volume fractions of the box's two
     /// hybrid halfspaces ([`Problem::halfspaces`]): `[safe lo, safe hi, unsafe lo, unsafe hi]`.
     pub hybrid: [f64; 4],
+    /// Upper bound on the fraction of the box inside the input polytope (1 for a plain box).
+    pub p_hi: f64,
 }
 
 impl Node {
@@ -81,9 +84,16 @@ impl Ord for Queued {
 
 /// What bounding one box found.
 pub(crate) enum Outcome {
+    /// No point of the input polytope lies in the box (`crate::polytope`): nothing to prove.
+    Empty,
     Safe,
     Unsafe,
-    Undecided { safe: f64, unsafe_: f64, split: Splits, hybrid: [f64; 4] },
+    Undecided {
+        safe: f64,
+        unsafe_: f64,
+        split: Splits,
+        hybrid: [f64; 4],
+    },
 }
 
 /// The certificate of an open box that the hybrid interval samples around: one halfspace of
@@ -121,6 +131,12 @@ impl Splits {
 
 pub(crate) struct Evaluated {
     pub outcome: Outcome,
+    /// The box as bounded: the child, tightened to the input polytope.
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    /// Whether it lies wholly inside the polytope, and bounds on the fraction that does.
+    pub inside: bool,
+    pub frac: (f64, f64),
     /// A confirmed counterexample found while looking at this box.
     pub cex: Option<Counterexample>,
     /// Lowest unsafety seen at the probe points.
@@ -446,9 +462,24 @@ impl Problem {
         s: &mut Scratch,
         rb: &mut RowBounds,
     ) -> Evaluated {
-        let outcome = self.evaluate(lo, hi, opts, alpha, s, rb);
+        let (mut lo, mut hi) = (lo.to_vec(), hi.to_vec());
+        let place = self.constraints.tighten(&mut lo, &mut hi);
+        let inside = place == Place::Inside;
+        let frac = self.constraints.fraction(&lo, &hi, place);
+        if place == Place::Empty {
+            let (outcome, cex, hint, margin) = (Outcome::Empty, None, f64::INFINITY, 0.0);
+            return Evaluated { outcome, lo, hi, inside, frac, cex, hint, margin };
+        }
+        let (lo, hi) = (lo, hi);
+        let mut outcome = self.evaluate(&lo, &hi, opts, alpha, s, rb);
+        if let Outcome::Undecided { safe, unsafe_, hybrid, .. } = &mut outcome {
+            if !inside {
+                // Partial certificates measure parts of the box, not of the polytope.
+                (*safe, *unsafe_, *hybrid) = (0.0, 0.0, [0.0; 4]);
+            }
+        }
         let margin = match outcome {
-            Outcome::Safe => 0.0,
+            Outcome::Safe | Outcome::Empty => 0.0,
             _ => self
                 .disjuncts
                 .iter()
@@ -459,17 +490,27 @@ impl Problem {
         let mut hint = f64::INFINITY;
         if look {
             match outcome {
-                Outcome::Safe => {}
+                Outcome::Safe | Outcome::Empty => {}
                 Outcome::Unsafe => {
                     let c: Vec<f64> = (0..lo.len()).map(|i| 0.5 * (lo[i] + hi[i])).collect();
-                    cex = self.confirm(&c);
+                    cex = self.constraints.inside(&c, &lo, &hi).and_then(|c| self.confirm(&c));
                 }
                 Outcome::Undecided { .. } => {
-                    (cex, hint) = self.probe(lo, hi, rb);
+                    (cex, hint) = self.probe(&lo, &hi, rb);
                 }
             }
         }
-        Evaluated { outcome, cex, hint, margin }
+        Evaluated { outcome, lo, hi, inside, frac, cex, hint, margin }
+    }
+
+    /// The unsafety at `x` moved into the input polytope (`x` itself for a plain box), and
+    /// the counterexample there when it is unsafe and confirmed.
+    fn try_point(&self, x: &[f64], lo: &[f64], hi: &[f64]) -> (f64, Option<Counterexample>) {
+        let Some(y) = self.constraints.inside(x, lo, hi) else {
+            return (self.phi(x), None);
+        };
+        let phi = self.phi(&y);
+        (phi, if phi <= 0.0 { self.confirm(&y) } else { None })
     }
 
     /// Cheap counterexample probes in an undecided box: its centre, and per disjunct the corner
@@ -478,11 +519,9 @@ impl Problem {
         let f = lo.len();
         let fc = f + 1;
         let centre: Vec<f64> = (0..f).map(|i| 0.5 * (lo[i] + hi[i])).collect();
-        let mut best = self.phi(&centre);
-        if best <= 0.0 {
-            if let Some(c) = self.confirm(&centre) {
-                return (Some(c), best);
-            }
+        let (mut best, cex) = self.try_point(&centre, lo, hi);
+        if cex.is_some() {
+            return (cex, best);
         }
         for d in &self.disjuncts {
             let mut dir = vec![0.0; f];
@@ -502,12 +541,10 @@ impl Problem {
                     }
                 })
                 .collect();
-            let phi = self.phi(&x);
+            let (phi, cex) = self.try_point(&x, lo, hi);
             best = best.min(phi);
-            if phi <= 0.0 {
-                if let Some(c) = self.confirm(&x) {
-                    return (Some(c), best);
-                }
+            if cex.is_some() {
+                return (cex, best);
             }
         }
         (None, best)
@@ -568,9 +605,13 @@ pub(crate) struct Search<'a> {
     /// Boxes that cannot be split (a point, or at the limit of f64): open for good.
     stuck: Vec<Node>,
     seq: u64,
-    /// Sums of certified volume; `err` bounds their accumulated rounding.
+    /// Sums of certified volume (inside the input polytope); `err` bounds their accumulated
+    /// rounding.
     safe_sum: f64,
     unsafe_sum: f64,
+    /// With input constraints: the other sums of the polytope's volume bounds
+    /// (`crate::polytope`).
+    mass: Mass,
     err: f64,
     unsafe_full: f64,
     safe_boxes: u64,
@@ -600,10 +641,15 @@ impl<'a> Search<'a> {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
         let mut s = Scratch::default();
         let mut rb = RowBounds::default();
-        let (root_lo, root_hi) = (p.root_lo.clone(), p.root_hi.clone());
+        // The root tightened to the input polytope (the root itself for a plain box).
+        let alpha = opts.decision_alpha_iters.min(255);
+        let ev = p.evaluate_child(&p.root_lo, &p.root_hi, opts, alpha, false, &mut s, &mut rb);
+        let (root_lo, root_hi, inside, root) = (ev.lo, ev.hi, ev.inside, ev.outcome);
+        let (p_lo, p_hi) = ev.frac;
+        let vol = if p.constraints.is_empty() { 1.0 } else { p.rel_volume(&root_lo, &root_hi) };
         // A point box: its one forward pass decides everything the bounds do not.
         let mut cex = None;
-        if opts.attack_samples > 0 || f == 0 {
+        if (opts.attack_samples > 0 || f == 0) && !matches!(root, Outcome::Empty) {
             cex = p.search(
                 &root_lo,
                 &root_hi,
@@ -613,17 +659,9 @@ impl<'a> Search<'a> {
                 &mut rng,
             );
         }
-        let root = p.evaluate(
-            &root_lo,
-            &root_hi,
-            opts,
-            opts.decision_alpha_iters.min(255),
-            &mut s,
-            &mut rb,
-        );
         if matches!(root, Outcome::Unsafe) && cex.is_none() {
             let c: Vec<f64> = (0..f).map(|i| 0.5 * (root_lo[i] + root_hi[i])).collect();
-            cex = p.confirm(&c);
+            cex = p.constraints.inside(&c, &root_lo, &root_hi).and_then(|c| p.confirm(&c));
         }
         let weight = p.weight(opts);
         let mut search = Search {
@@ -635,6 +673,7 @@ impl<'a> Search<'a> {
             seq: 1,
             safe_sum: 0.0,
             unsafe_sum: 0.0,
+            mass: Mass::default(),
             err: 0.0,
             unsafe_full: 0.0,
             safe_boxes: 0,
@@ -653,29 +692,34 @@ impl<'a> Search<'a> {
             next_checkpoint: 0,
         };
         match root {
+            Outcome::Empty => {}
             Outcome::Safe => {
-                search.safe_sum = 1.0;
+                search.safe_sum = vol * p_lo;
                 search.safe_boxes = 1;
+                search.mass.add(1.0, vol, p_hi, Kind::Safe);
             }
             Outcome::Unsafe => {
-                search.unsafe_sum = 1.0;
-                search.unsafe_full = 1.0;
+                search.unsafe_sum = vol * p_lo;
+                search.unsafe_full = if inside { vol } else { 0.0 };
                 search.unsafe_boxes = 1;
+                search.mass.add(1.0, vol, p_hi, Kind::Unsafe);
             }
             Outcome::Undecided { safe, unsafe_, split, hybrid } => {
-                search.safe_sum = safe;
-                search.unsafe_sum = unsafe_;
+                search.safe_sum = vol * safe;
+                search.unsafe_sum = vol * unsafe_;
+                search.mass.add(1.0, vol, p_hi, Kind::Open { safe, unsafe_ });
                 let mut node = Node {
                     lo: root_lo,
                     hi: root_hi,
-                    vol: 1.0,
+                    vol,
                     safe,
                     unsafe_,
                     split,
                     seq: 0,
                     key: 0.0,
-                    alpha: opts.decision_alpha_iters.min(255) as u8,
+                    alpha: alpha as u8,
                     hybrid,
+                    p_hi,
                 };
                 node.key = if cex.is_some() { node.priority(weight) } else { 0.0 };
                 if f > 0 {
@@ -713,10 +757,15 @@ impl<'a> Search<'a> {
         self.cex.as_ref()
     }
 
-    /// Sound bounds on the violation so far.
+    /// Sound bounds on the violation so far: for a polytope, the violating fraction of its
+    /// volume (`crate::polytope`).
     fn bounds(&mut self) -> (f64, f64) {
-        let lower = (self.unsafe_sum - self.err).clamp(0.0, 1.0);
-        let upper = (1.0 - self.safe_sum + self.err).clamp(0.0, 1.0);
+        let (lower, upper) = if self.p.constraints.is_empty() {
+            (self.unsafe_sum - self.err, 1.0 - self.safe_sum + self.err)
+        } else {
+            self.mass.bounds(self.unsafe_sum, self.safe_sum, self.err)
+        };
+        let (lower, upper) = (lower.clamp(0.0, 1.0), upper.clamp(0.0, 1.0));
         self.best_lower = self.best_lower.max(lower);
         self.best_upper = self.best_upper.min(upper);
         if self.proven_safe() {
@@ -858,7 +907,7 @@ impl<'a> Search<'a> {
         self.boxes += results.len() as u64;
         if tries > 1 {
             let certified = |e: &Evaluated| match e.outcome {
-                Outcome::Safe | Outcome::Unsafe => 1.0,
+                Outcome::Safe | Outcome::Unsafe | Outcome::Empty => 1.0,
                 Outcome::Undecided { safe, unsafe_, .. } => safe + unsafe_,
             };
             let mut keep_kids = Vec::with_capacity(2 * parents.len());
@@ -897,19 +946,49 @@ impl<'a> Search<'a> {
             kids = keep_kids;
             results = keep_results;
         }
+        let polytope = !p.constraints.is_empty();
         for n in &parents {
             self.safe_sum -= n.vol * n.safe;
             self.unsafe_sum -= n.vol * n.unsafe_;
             self.err += 2.0 * eps * (self.safe_sum.abs() + self.unsafe_sum.abs() + 2.0 * n.vol);
+            if polytope {
+                let kind = Kind::Open { safe: n.safe, unsafe_: n.unsafe_ };
+                self.mass.add(-1.0, n.vol, n.p_hi, kind);
+                self.err += 2.0 * eps * self.mass.magnitude();
+            }
         }
-        for ((lo, hi), ev) in kids.into_iter().zip(results) {
+        drop(kids);
+        for ev in results {
             if self.cex.is_none() {
                 self.cex = ev.cex;
             }
+            let (lo, hi, inside) = (ev.lo, ev.hi, ev.inside);
+            let (p_lo, p_hi) = ev.frac;
             let vol = p.rel_volume(&lo, &hi);
             // Volume rounding: one relative error per factor.
             self.err += (2.0 * f as f64 + 4.0) * eps * vol;
+            if polytope {
+                let kind = match ev.outcome {
+                    Outcome::Empty => None,
+                    Outcome::Safe => Some(Kind::Safe),
+                    Outcome::Unsafe => Some(Kind::Unsafe),
+                    Outcome::Undecided { safe, unsafe_, .. } => Some(Kind::Open { safe, unsafe_ }),
+                };
+                if let Some(kind) = kind {
+                    self.mass.add(1.0, vol, p_hi, kind);
+                    self.err += 2.0 * eps * self.mass.magnitude();
+                }
+            }
             match ev.outcome {
+                Outcome::Empty => {}
+                Outcome::Safe if !inside => {
+                    self.safe_sum += vol * p_lo;
+                    self.safe_boxes += 1;
+                }
+                Outcome::Unsafe if !inside => {
+                    self.unsafe_sum += vol * p_lo;
+                    self.unsafe_boxes += 1;
+                }
                 Outcome::Safe => {
                     self.safe_sum += vol;
                     self.safe_boxes += 1;
@@ -936,6 +1015,7 @@ impl<'a> Search<'a> {
                         key: 0.0,
                         alpha: alpha as u8,
                         hybrid,
+                        p_hi,
                     };
                     node.key = if self.deciding { -ev.hint } else { node.priority(p.weight(opts)) };
                     if node.lo[d] < mid && mid < node.hi[d] {
@@ -1102,7 +1182,9 @@ impl Problem {
             if opts.stop_at_decision { opts.decision_alpha_iters } else { opts.alpha_iters };
         let outcome = self.evaluate(lo, hi, opts, alpha, &mut s, &mut rb);
         let (decision, safe_fraction, unsafe_fraction) = match outcome {
-            Outcome::Safe => (Decision::Safe, 1.0, 0.0),
+            // `evaluate` does not look at the input constraints, so it never says `Empty`;
+            // were it to, no input there is unsafe.
+            Outcome::Safe | Outcome::Empty => (Decision::Safe, 1.0, 0.0),
             Outcome::Unsafe => (Decision::Unsafe, 0.0, 1.0),
             Outcome::Undecided { safe, unsafe_, .. } => (Decision::Undecided, safe, unsafe_),
         };

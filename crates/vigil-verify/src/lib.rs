@@ -10,6 +10,9 @@
 //!
 //! and bounds the **violation** `vol{x ∈ R : N(x) ∈ U} / vol(R)` soundly from both sides,
 //! anytime (volumes are over the free dimensions of `R`; fixed dimensions are never split).
+//! `R` may be a box cut by linear input constraints (a polytope): boxes of the partition are
+//! then tightened to it, dropped when they miss it, and the volume bounds are fractions of the
+//! polytope's volume (`polytope`).
 //!
 //! How: the property's constraint rows are appended to the network as a last linear layer
 //! ([`Problem`]); boxes are bounded by interval arithmetic, forward symbolic intervals and
@@ -47,6 +50,7 @@ mod attack;
 mod bab;
 mod bounds;
 mod cover;
+mod polytope;
 mod problem;
 mod rounding;
 pub mod vnncomp;
@@ -217,6 +221,22 @@ impl Options {
         }
         Ok(())
     }
+
+    /// [`Options::check`], and that the options apply to every property: the hybrid interval
+    /// ([`Options::confidence`]) samples boxes, not polytopes, so it is refused for a property
+    /// with linear input constraints.
+    fn check_for(&self, properties: &[Property]) -> Result<(), VerifyError> {
+        self.check()?;
+        match properties.iter().find(|p| !p.input.is_box()) {
+            Some(p) if self.confidence.is_some() => Err(VerifyError::Property {
+                name: vigil_nn::text::excerpt(&p.name),
+                message: "the hybrid interval (confidence) is not available for properties with \
+                          linear input constraints; drop the confidence option"
+                    .into(),
+            }),
+            _ => Ok(()),
+        }
+    }
 }
 
 /// The decision.
@@ -384,7 +404,7 @@ pub fn verify_all_with(
     opts: &Options,
     on_verdict: &mut dyn FnMut(&VerdictNotice),
 ) -> Result<Vec<Report>, VerifyError> {
-    opts.check()?;
+    opts.check_for(properties)?;
     properties.iter().try_for_each(|p| Problem::check(network, p))?;
     properties
         .iter()
@@ -424,7 +444,7 @@ pub fn verify_instance_with(
     opts: &Options,
     on_verdict: &mut dyn FnMut(&VerdictNotice),
 ) -> Result<Vec<Report>, VerifyError> {
-    opts.check()?;
+    opts.check_for(properties)?;
     properties.iter().try_for_each(|p| Problem::check(network, p))?;
     let start = std::time::Instant::now();
     let left = || opts.timeout - start.elapsed().as_secs_f64();
@@ -553,7 +573,7 @@ impl Problem {
         opts: &Options,
         on_verdict: &mut dyn FnMut(&VerdictNotice),
     ) -> Result<Report, VerifyError> {
-        opts.check()?;
+        opts.check_for(std::slice::from_ref(&self.property))?;
         let mut search = bab::Search::new(Cow::Borrowed(self), opts);
         search.run(bab::Goal::Gap, opts.timeout, &mut |verdict, seconds, cex| {
             on_verdict(&VerdictNotice { index: 0, verdict, seconds, counterexample: cex })

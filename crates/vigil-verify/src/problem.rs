@@ -7,6 +7,7 @@
 //! fixed inputs are folded into the first layer's bias, so they are never split and never cost
 //! anything.
 
+use crate::polytope::Constraints;
 use crate::VerifyError;
 use std::ops::Range;
 use vigil_nn::{Activation, Network};
@@ -71,6 +72,8 @@ pub struct Problem {
     pub(crate) root_hi: Vec<f64>,
     /// Row ranges of each disjunct of the unsafe region.
     pub(crate) disjuncts: Vec<Range<usize>>,
+    /// The property's linear input constraints over the free dimensions (none for a box).
+    pub(crate) constraints: Constraints,
     /// The original network and property: counterexamples are re-checked on them.
     pub(crate) network: Network,
     pub(crate) property: Property,
@@ -249,12 +252,14 @@ impl Problem {
 
         let root_lo = free.iter().map(|&i| input.lo[i]).collect();
         let root_hi = free.iter().map(|&i| input.hi[i]).collect();
+        let constraints = Constraints::new(property, &free);
         Ok(Problem {
             layers,
             free,
             template,
             root_lo,
             root_hi,
+            constraints,
             disjuncts,
             network: network.clone(),
             property: property.clone(),

@@ -39,7 +39,7 @@ fn mismatched_dimensions_are_rejected_clearly() {
 #[test]
 fn empty_boxes_and_bad_options_are_rejected_clearly() {
     let mut prop = below_property(vec![0.0; 2], vec![1.0; 2], 1, 0.0);
-    prop.input = BoxRegion { lo: vec![0.0, 0.5], hi: vec![1.0, 0.4] };
+    prop.input = BoxRegion { lo: vec![0.0, 0.5], hi: vec![1.0, 0.4] }.into();
     let err = verify(&two_d_net(), &prop, &Options::default()).unwrap_err().to_string();
     assert!(err.contains("input 1 has an empty or non-finite interval"), "{err}");
     let prop = below_property(vec![0.0; 2], vec![1.0; 2], 1, 0.0);

@@ -203,3 +203,90 @@ fn whole_runs_bound_the_sampled_violation() {
         }
     }
 }
+
+/// A random polytope pre-condition: the box cut by one or two random constraints through one
+/// random point of it, each with some slack (so the polytope has volume).
+fn random_polytope(lo: &[f64], hi: &[f64], rng: &mut Xoshiro256PlusPlus) -> Vec<Halfspace> {
+    let n = lo.len();
+    let point: Vec<f64> = (0..n).map(|i| lo[i] + (hi[i] - lo[i]) * uniform(rng)).collect();
+    (0..1 + (uniform(rng) * 2.0) as usize)
+        .map(|_| {
+            let coeffs: Vec<f64> = (0..n).map(|_| 2.0 * uniform(rng) - 1.0).collect();
+            let rhs = coeffs.iter().zip(&point).map(|(a, x)| a * x).sum::<f64>() + 0.05;
+            Halfspace { coeffs, rhs }
+        })
+        .collect()
+}
+
+#[test]
+fn whole_runs_bound_the_sampled_violation_of_polytopes() {
+    let (mut sat, mut unsat) = (0, 0);
+    for seed in 0..40u64 {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x9017);
+        let inputs = 2 + (seed % 3) as usize;
+        let outputs = 2 + (seed % 2) as usize;
+        let net = random_net(&[inputs, 10, 10, outputs], seed);
+        let lo: Vec<f64> = (0..inputs).map(|_| -uniform(&mut rng)).collect();
+        let hi: Vec<f64> = (0..inputs).map(|_| uniform(&mut rng)).collect();
+        let constraints = random_polytope(&lo, &hi, &mut rng);
+        let input = vigil_spec::InputRegion::new(
+            BoxRegion::new(lo.clone(), hi.clone()).unwrap(),
+            constraints,
+        )
+        .unwrap();
+        let prop = Property::new("r", input, random_region(outputs, &mut rng));
+        let problem = Problem::new(&net, &prop).unwrap();
+        let run = |stop_at_decision: bool| {
+            let o = Options {
+                max_boxes: Some(3000),
+                timeout: 30.0,
+                gap: 0.0,
+                stop_at_decision,
+                ..Options::default()
+            };
+            problem.verify(&o).unwrap()
+        };
+        let (r, d) = (run(false), run(true));
+        // The truth by rejection sampling from the box.
+        let (mut n, mut k, mut drawn) = (0u64, 0u64, 0u64);
+        while n < 20_000 {
+            drawn += 1;
+            assert!(drawn < 100_000_000, "seed {seed}: the polytope is too thin to sample");
+            let x: Vec<f64> =
+                (0..inputs).map(|i| lo[i] + (hi[i] - lo[i]) * uniform(&mut rng)).collect();
+            if prop.input.contains_f64(&x) {
+                n += 1;
+                k += u64::from(problem.unsafety_at(&x) <= 0.0);
+            }
+        }
+        let (plo, phi) = vigil_spec::stats::clopper_pearson(k, n, 0.9999);
+        let v = &r.violation;
+        assert!(v.lower <= phi && plo <= v.upper, "seed {seed}: sampled [{plo}, {phi}] vs {v:?}");
+        for r in [&r, &d] {
+            if r.verdict == vigil_verify::Verdict::Unsat {
+                assert_eq!(
+                    k, 0,
+                    "seed {seed}: proven unsat but a sample of the polytope is unsafe"
+                );
+                unsat += 1;
+            }
+            if let Some(c) = &r.counterexample {
+                assert!(prop.input.contains(&c.inputs), "seed {seed}: {c:?} outside the polytope");
+                let xf: Vec<f64> = c.inputs.iter().map(|&v| v as f64).collect();
+                assert!(prop.input.contains_f64(&xf));
+                assert!(prop.unsafe_region.contains(&net.forward(&c.inputs).unwrap()));
+                sat += 1;
+            }
+        }
+        assert!(
+            r.verdict == d.verdict
+                || r.verdict == vigil_verify::Verdict::Unknown
+                || d.verdict == vigil_verify::Verdict::Unknown,
+            "seed {seed}: {:?} vs {:?} in VNN-COMP mode",
+            r.verdict,
+            d.verdict
+        );
+    }
+    // Both verdicts occur, so both paths were exercised.
+    assert!(sat > 0 && unsat > 0, "sat {sat}, unsat {unsat}");
+}

@@ -1,0 +1,88 @@
+//! Polytope pre-conditions (a box cut by linear input constraints) against closed forms: the
+//! sound volume bounds hold the violating fraction of the polytope, counterexamples satisfy
+//! the constraints, and an unsafe region the polytope avoids is proven unsat.
+
+use vigil_nn::{Activation, Dense, Network};
+use vigil_spec::{BoxRegion, Conjunction, Halfspace, InputRegion, OutputRegion, Property};
+use vigil_verify::{verify, Options, Verdict};
+
+/// y = x on two inputs.
+fn identity() -> Network {
+    let layer = Dense::new(2, 2, vec![1.0, 0.0, 0.0, 1.0], vec![0.0, 0.0], Activation::Identity);
+    Network::new(vec![layer.unwrap()]).unwrap()
+}
+
+fn row(coeffs: &[f64], rhs: f64) -> Halfspace {
+    Halfspace { coeffs: coeffs.to_vec(), rhs }
+}
+
+/// The unit square cut by `constraints`, unsafe where every `rows` holds (over y = x).
+fn property(constraints: Vec<Halfspace>, rows: Vec<Halfspace>) -> Property {
+    let square = BoxRegion::new(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap();
+    let input = InputRegion::new(square, constraints).unwrap();
+    Property::new("p", input, OutputRegion::new(2, vec![Conjunction { rows }]).unwrap())
+}
+
+fn opts(boxes: u64) -> Options {
+    Options { max_boxes: Some(boxes), timeout: 60.0, gap: 0.0, ..Options::default() }
+}
+
+#[test]
+fn the_triangle_s_violating_fraction_is_bounded_soundly_and_tightly() {
+    // Triangle x0 + x1 <= 1; unsafe where x0 >= 0.5: area 1/8 of 1/2, a quarter. (The whole
+    // square's fraction would be a half.)
+    let p = property(vec![row(&[1.0, 1.0], 1.0)], vec![row(&[-1.0, 0.0], -0.5)]);
+    let r = verify(&identity(), &p, &opts(4000)).unwrap();
+    let v = &r.violation;
+    assert!(v.lower <= 0.25 && 0.25 <= v.upper, "{v:?}");
+    assert!(v.upper - v.lower < 0.05, "the straddling boxes along the diagonal shrink: {r:?}");
+    assert_eq!(r.verdict, Verdict::Sat);
+    let c = r.counterexample.unwrap();
+    let (x0, x1) = (c.inputs[0] as f64, c.inputs[1] as f64);
+    assert!(x0 + x1 <= 1.0 && x0 >= 0.5, "{c:?}");
+}
+
+#[test]
+fn the_only_unsafe_corner_is_found_inside_the_constraint() {
+    // Unsafe where x0 >= 0.9; inside x0 + x1 <= 1 that is the corner near (1, 0), 1% of the
+    // triangle. Most unsafe points of the square (x1 > 0.1) violate the constraint.
+    let p = property(vec![row(&[1.0, 1.0], 1.0)], vec![row(&[-1.0, 0.0], -0.9)]);
+    let r = verify(&identity(), &p, &opts(3000)).unwrap();
+    assert_eq!(r.verdict, Verdict::Sat);
+    let c = r.counterexample.as_ref().unwrap();
+    let (x0, x1) = (c.inputs[0] as f64, c.inputs[1] as f64);
+    assert!(x0 >= 0.9 && x0 + x1 <= 1.0 && x1 >= 0.0, "{c:?}");
+    assert!(p.input.contains(&c.inputs));
+    let v = &r.violation;
+    assert!(v.lower <= 0.01 && 0.01 <= v.upper, "{v:?}");
+}
+
+#[test]
+fn an_unsafe_region_outside_the_polytope_is_unsat() {
+    // x0 >= 0.9 and x1 >= 0.2 needs x0 + x1 >= 1.1: unsafe in the square, not in the triangle.
+    let unsafe_rows = vec![row(&[-1.0, 0.0], -0.9), row(&[0.0, -1.0], -0.2)];
+    let p = property(vec![row(&[1.0, 1.0], 1.0)], unsafe_rows.clone());
+    let r = verify(&identity(), &p, &opts(20_000)).unwrap();
+    assert_eq!(r.verdict, Verdict::Unsat, "{r:?}");
+    assert_eq!((r.violation.lower, r.violation.upper), (0.0, 0.0));
+    // The square alone is sat.
+    let square = property(vec![], unsafe_rows);
+    assert_eq!(verify(&identity(), &square, &opts(20_000)).unwrap().verdict, Verdict::Sat);
+}
+
+#[test]
+fn an_empty_polytope_is_vacuously_unsat() {
+    let p = property(vec![row(&[1.0, 1.0], -0.5)], vec![row(&[-1.0, 0.0], -0.5)]);
+    let r = verify(&identity(), &p, &opts(100)).unwrap();
+    assert_eq!(r.verdict, Verdict::Unsat);
+    assert_eq!((r.violation.lower, r.violation.upper), (0.0, 0.0));
+    assert!(r.counterexample.is_none());
+}
+
+#[test]
+fn the_hybrid_interval_is_refused_for_polytopes() {
+    let p = property(vec![row(&[1.0, 1.0], 1.0)], vec![row(&[-1.0, 0.0], -0.5)]);
+    let o = Options { confidence: Some(0.95), ..opts(10) };
+    let e = verify(&identity(), &p, &o).unwrap_err().to_string();
+    assert!(e.contains("linear input constraints"), "{e}");
+}
