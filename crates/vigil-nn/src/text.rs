@@ -87,6 +87,24 @@ pub fn one_line(s: &str, max_chars: usize) -> String {
     out
 }
 
+/// 1-based line and column (in characters) of byte `offset` of `text`, for `file:line:column`
+/// error locations; an offset past the end or inside a character counts from the character
+/// boundary before it.
+///
+/// ```
+/// assert_eq!(vigil_nn::text::line_column("a = 1\nbé = x", 10), (2, 4));
+/// ```
+pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let mut at = offset.min(text.len());
+    while !text.is_char_boundary(at) {
+        at -= 1;
+    }
+    let before = &text[..at];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -12,6 +12,14 @@ use vigil_env::{GreedyPolicy, Policy, RandomPolicy};
 use vigil_nn::Network;
 use vigil_rl::NetworkPolicy;
 
+/// The `--env` argument of `vigil rollout` and `vigil render`.
+#[derive(clap::Args)]
+pub struct TaskArg {
+    /// Task: a built-in name (see `vigil envs`) or a path to a task .toml file.
+    #[arg(long)]
+    pub env: String,
+}
+
 /// Who picks the actions when no model is given.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum PolicyKind {

@@ -4,7 +4,7 @@ mod draw;
 mod raster;
 mod svg;
 
-use crate::driver::{load_model, load_task, Driver, PolicyKind};
+use crate::driver::{load_model, load_task, Driver, PolicyKind, TaskArg};
 use anyhow::{bail, Context, Result};
 use draw::{Canvas, Episode, Frame, View};
 use std::path::PathBuf;
@@ -13,9 +13,9 @@ use vigil_env::{evaluation_seed, Env, NavEnv};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Task: a built-in name (see `vigil envs`) or a path to a task .toml file.
-    #[arg(long)]
-    env: String,
+    // --env, first in the help as before.
+    #[command(flatten)]
+    task: TaskArg,
     /// Policy network (.safetensors or .onnx); without one the `--policy` drives.
     #[arg(long)]
     model: Option<PathBuf>,
@@ -164,7 +164,7 @@ pub fn run(args: Args) -> Result<()> {
             bail!("--out {}: {} is not a directory", args.out.display(), dir.display());
         }
     }
-    let mut env = load_task(&args.env, args.continuous)?;
+    let mut env = load_task(&args.task.env, args.continuous)?;
     let max_steps = render_steps(env.config().episode.max_steps, args.max_steps)?;
     let model = args.model.as_deref().map(|p| load_model(p, &env)).transpose()?;
     // The same episode, and the same random policy, as episode `--episode` of `vigil rollout`.

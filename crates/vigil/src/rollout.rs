@@ -1,6 +1,6 @@
 //! `vigil rollout`: run episodes of a task and report their returns, costs and goals.
 
-use crate::driver::{load_model, load_task, Driver, PolicyKind};
+use crate::driver::{load_model, load_task, Driver, PolicyKind, TaskArg};
 use crate::output::{emit, name, outln};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
@@ -10,9 +10,9 @@ use vigil_env::{evaluation_seed, Env, Pose};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Task: a built-in name (see `vigil envs`) or a path to a task .toml file.
-    #[arg(long)]
-    env: String,
+    // --env, first in the help as before.
+    #[command(flatten)]
+    task: TaskArg,
     /// Policy network (.safetensors or .onnx); discrete tasks act by the arg-max of its
     /// outputs, continuous ones take its first two outputs as the action.
     #[arg(long)]
@@ -82,7 +82,7 @@ struct EpisodeResult {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let mut env = load_task(&args.env, args.continuous)?;
+    let mut env = load_task(&args.task.env, args.continuous)?;
     check_episodes(args.episodes, env.config().episode.max_steps)?;
     let model = args.model.as_deref().map(|p| load_model(p, &env)).transpose()?;
     let mut results = Vec::new();

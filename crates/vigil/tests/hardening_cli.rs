@@ -309,18 +309,21 @@ fn vnncomp_results_go_into_special_files_without_replacing_them() {
         "small.vnnlib",
         &format!("{}{}(assert (>= Y_4 Y_0))\n", nav_vnnlib_header(), unit_box(0)),
     );
+    let verify_into = |result: &str| {
+        vigil(&[
+            "verify",
+            "--model",
+            ONNX,
+            "--property",
+            &prop,
+            "--timeout",
+            "2",
+            "--vnncomp-result",
+            result,
+        ])
+    };
     // /dev/stdout: the result is written into the captured stdout; the link stays.
-    let out = vigil(&[
-        "verify",
-        "--model",
-        ONNX,
-        "--property",
-        &prop,
-        "--timeout",
-        "2",
-        "--vnncomp-result",
-        "/dev/stdout",
-    ]);
+    let out = verify_into("/dev/stdout");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(["sat\n", "unsat\n", "timeout\n"].iter().any(|v| stdout.starts_with(v)), "{stdout}");
@@ -331,19 +334,7 @@ fn vnncomp_results_go_into_special_files_without_replacing_them() {
     let link = temp_path("hardening", "link.txt");
     let _ = std::fs::remove_file(&link);
     symlink(&target, &link).unwrap();
-    assert!(vigil(&[
-        "verify",
-        "--model",
-        ONNX,
-        "--property",
-        &prop,
-        "--timeout",
-        "2",
-        "--vnncomp-result",
-        link.to_str().unwrap()
-    ])
-    .status
-    .success());
+    assert!(verify_into(link.to_str().unwrap()).status.success());
     assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
     assert_ne!(std::fs::read_to_string(&target).unwrap(), "old");
     // A FIFO with a reader.
@@ -354,19 +345,7 @@ fn vnncomp_results_go_into_special_files_without_replacing_them() {
             let fifo = fifo.clone();
             std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
         };
-        assert!(vigil(&[
-            "verify",
-            "--model",
-            ONNX,
-            "--property",
-            &prop,
-            "--timeout",
-            "2",
-            "--vnncomp-result",
-            fifo.to_str().unwrap()
-        ])
-        .status
-        .success());
+        assert!(verify_into(fifo.to_str().unwrap()).status.success());
         let got = reader.join().unwrap();
         assert!(got.ends_with('\n') && !got.is_empty(), "{got}");
         assert!(std::fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());

@@ -952,24 +952,12 @@ mod locate {
     use crate::EnvError;
     use toml::de::{DeTable, DeValue};
     use toml::Spanned;
-    use vigil_nn::text::{excerpt, one_line};
+    use vigil_nn::text::{excerpt, line_column, one_line};
 
     type Span = std::ops::Range<usize>;
 
     /// Longest reason quoted from the TOML parser, in characters.
     const MAX_REASON_CHARS: usize = 300;
-
-    /// 1-based line and column (in characters) of byte `offset` of `text`.
-    fn line_column(text: &str, offset: usize) -> (usize, usize) {
-        let mut at = offset.min(text.len());
-        while !text.is_char_boundary(at) {
-            at -= 1;
-        }
-        let before = &text[..at];
-        let line = before.matches('\n').count() + 1;
-        let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-        (line, column)
-    }
 
     /// serde's type names, in the words of the task file.
     fn plain(message: &str) -> String {
