@@ -156,7 +156,8 @@ pub struct Options {
     pub attack_starts: usize,
     /// Steps per gradient descent (0 = none).
     pub pgd_steps: usize,
-    /// With a confidence level in (0, 1): add the hybrid probabilistic interval.
+    /// With a confidence level in (0, 1): add the hybrid probabilistic interval (for properties
+    /// whose input set is a box; left out for polytopes, whose open boxes it cannot sample).
     pub confidence: Option<f64>,
     /// Samples of the undecided boxes for the probabilistic interval.
     pub prob_samples: u64,
@@ -220,22 +221,6 @@ impl Options {
             return Err(VerifyError::Options("checkpoints must be ascending".into()));
         }
         Ok(())
-    }
-
-    /// [`Options::check`], and that the options apply to every property: the hybrid interval
-    /// ([`Options::confidence`]) samples boxes, not polytopes, so it is refused for a property
-    /// with linear input constraints.
-    fn check_for(&self, properties: &[Property]) -> Result<(), VerifyError> {
-        self.check()?;
-        match properties.iter().find(|p| !p.input.is_box()) {
-            Some(p) if self.confidence.is_some() => Err(VerifyError::Property {
-                name: vigil_nn::text::excerpt(&p.name),
-                message: "the hybrid interval (confidence) is not available for properties with \
-                          linear input constraints; drop the confidence option"
-                    .into(),
-            }),
-            _ => Ok(()),
-        }
     }
 }
 
@@ -404,7 +389,7 @@ pub fn verify_all_with(
     opts: &Options,
     on_verdict: &mut dyn FnMut(&VerdictNotice),
 ) -> Result<Vec<Report>, VerifyError> {
-    opts.check_for(properties)?;
+    opts.check()?;
     properties.iter().try_for_each(|p| Problem::check(network, p))?;
     properties
         .iter()
@@ -444,7 +429,7 @@ pub fn verify_instance_with(
     opts: &Options,
     on_verdict: &mut dyn FnMut(&VerdictNotice),
 ) -> Result<Vec<Report>, VerifyError> {
-    opts.check_for(properties)?;
+    opts.check()?;
     properties.iter().try_for_each(|p| Problem::check(network, p))?;
     let start = std::time::Instant::now();
     let left = || opts.timeout - start.elapsed().as_secs_f64();
@@ -573,7 +558,7 @@ impl Problem {
         opts: &Options,
         on_verdict: &mut dyn FnMut(&VerdictNotice),
     ) -> Result<Report, VerifyError> {
-        opts.check_for(std::slice::from_ref(&self.property))?;
+        opts.check()?;
         let mut search = bab::Search::new(Cow::Borrowed(self), opts);
         search.run(bab::Goal::Gap, opts.timeout, &mut |verdict, seconds, cex| {
             on_verdict(&VerdictNotice { index: 0, verdict, seconds, counterexample: cex })
@@ -591,7 +576,11 @@ impl Problem {
             Verdict::Unknown
         };
         let (lower, upper) = (run.lower, run.upper);
-        let probabilistic = opts.confidence.map(|c| self.probabilistic(&run, c, opts));
+        // The hybrid samples the open boxes whole, not their part in an input polytope.
+        let probabilistic = opts
+            .confidence
+            .filter(|_| self.constraints.is_empty())
+            .map(|c| self.probabilistic(&run, c, opts));
         Report {
             property: self.property.name.clone(),
             verdict,

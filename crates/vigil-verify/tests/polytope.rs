@@ -80,9 +80,10 @@ fn an_empty_polytope_is_vacuously_unsat() {
 }
 
 #[test]
-fn the_hybrid_interval_is_refused_for_polytopes() {
+fn the_hybrid_interval_is_left_out_for_polytopes() {
+    let o = Options { confidence: Some(0.95), ..opts(50) };
     let p = property(vec![row(&[1.0, 1.0], 1.0)], vec![row(&[-1.0, 0.0], -0.5)]);
-    let o = Options { confidence: Some(0.95), ..opts(10) };
-    let e = verify(&identity(), &p, &o).unwrap_err().to_string();
-    assert!(e.contains("linear input constraints"), "{e}");
+    assert!(verify(&identity(), &p, &o).unwrap().probabilistic.is_none());
+    let square = property(vec![], vec![row(&[-1.0, 0.0], -0.5)]);
+    assert!(verify(&identity(), &square, &o).unwrap().probabilistic.is_some());
 }

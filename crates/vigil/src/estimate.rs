@@ -129,7 +129,9 @@ pub fn run(args: Args) -> Result<()> {
                     a.violation
                 )
             }
-            None => outln!(text, "{:<24} {:>10}   (state outside its box)", name(&p.name), "-"),
+            None => {
+                outln!(text, "{:<24} {:>10}   (state outside its input set)", name(&p.name), "-")
+            }
         }
     }
     outln!(text);

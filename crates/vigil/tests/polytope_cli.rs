@@ -1,0 +1,85 @@
+//! Properties with linear input constraints through the command line: the example
+//! "obstacle closer on the left than on the right ⇒ do not turn left" in both formats.
+
+mod common;
+
+use common::{assert_fails, json, temp_path, vigil};
+
+const MODEL: &str = "examples/nav-policy.safetensors";
+const TOML: &str = "examples/properties/closer_left.toml";
+const VNNLIB: &str = "examples/properties/closer_left.vnnlib";
+
+#[test]
+fn inspect_lists_the_constraints() {
+    let out = vigil(&["inspect", "--model", MODEL, "--property", TOML]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("subject to x3 - x7 <= -0.1"), "{text}");
+    let j = json(&vigil(&["inspect", "--model", MODEL, "--property", VNNLIB, "--json"]));
+    let c = &j["properties"][0]["constraints"][0];
+    assert_eq!(c["coeffs"]["3"], 1.0);
+    assert_eq!(c["coeffs"]["7"], -1.0);
+    assert_eq!(c["rhs"], -0.1);
+}
+
+#[test]
+fn both_formats_give_the_same_estimate_and_the_state_must_satisfy_the_constraint() {
+    let est = |file: &str, state: Option<&str>| {
+        let mut args = vec!["estimate", "--model", MODEL, "--property", file, "--samples", "5000"];
+        args.extend(["--seed", "3", "--json"]);
+        if let Some(s) = state {
+            args.extend(["--state", s]);
+        }
+        json(&vigil(&args))
+    };
+    let (a, b) = (est(TOML, None), est(VNNLIB, None));
+    assert_eq!(a["violations"], b["violations"]);
+    assert!(a["violations"].as_u64().unwrap() > 0);
+    // x3 = 0.1, x7 = 0.5: inside; x7 = 0.15: in the box but x3 − x7 > −0.1.
+    let inside = est(TOML, Some("1,1,1,0.1,1,1,1,0.5,1,1,1,0.5,0"));
+    assert_eq!(inside["samples"], 5000);
+    let outside = est(TOML, Some("1,1,1,0.1,1,1,1,0.15,1,1,1,0.5,0"));
+    assert_eq!(outside["samples"], 0);
+}
+
+#[test]
+fn check_and_verify_report_a_counterexample_inside_the_polytope() {
+    let j = json(&vigil(&[
+        "verify",
+        "--model",
+        MODEL,
+        "--property",
+        TOML,
+        "--timeout",
+        "2",
+        "--gap",
+        "1",
+        "--json",
+    ]));
+    let r = if j["reports"].is_array() { j["reports"][0].clone() } else { j.clone() };
+    assert_eq!(r["verdict"], "sat", "{r}");
+    let x: Vec<f64> = r["counterexample"]["inputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(x[3] <= 0.3 && x[3] - x[7] <= -0.1, "{x:?}");
+    let out = vigil(&["check", "--model", MODEL, "--property", VNNLIB, "--timeout", "1"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8(out.stdout).unwrap().contains("closer_left"));
+}
+
+#[test]
+fn out_of_scope_vnnlib_fails_naming_line_and_column() {
+    let path = temp_path("polytope", "nonlinear.vnnlib");
+    let mut text = String::new();
+    for i in 0..13 {
+        text.push_str(&format!("(declare-fun X_{i} () Real)\n"));
+    }
+    text.push_str("(declare-fun Y_0 () Real)\n(assert (<= (* X_0 X_1) 0.5))\n");
+    std::fs::write(&path, text).unwrap();
+    let p = path.to_str().unwrap();
+    let args = ["estimate", "--model", MODEL, "--property", p];
+    assert_fails(&args, &vigil(&args), &["nonlinear.vnnlib:15:14", "constant factors"]);
+}
