@@ -343,6 +343,26 @@ impl Halfspace {
         self.value(y) <= self.rhs
     }
 
+    /// The inequality as text over variables `{var}{j}`, zero coefficients left out:
+    /// `x3 - x7 <= 0`, `1.5*x1 - x2 <= -5`.
+    pub fn to_text(&self, var: &str) -> String {
+        let mut s = String::new();
+        for (j, &c) in self.coeffs.iter().enumerate().filter(|(_, c)| **c != 0.0) {
+            let sign = if c < 0.0 { "-" } else { "+" };
+            match (s.is_empty(), c.abs() == 1.0) {
+                (true, true) => s.push_str(if c < 0.0 { "-" } else { "" }),
+                (true, false) => s.push_str(&format!("{c}*")),
+                (false, true) => s.push_str(&format!(" {sign} ")),
+                (false, false) => s.push_str(&format!(" {sign} {}*", c.abs())),
+            }
+            s.push_str(&format!("{var}{j}"));
+        }
+        if s.is_empty() {
+            s.push('0');
+        }
+        format!("{s} <= {}", self.rhs)
+    }
+
     /// `Σ coeffs[j] · y[j]`, in f64.
     #[inline]
     pub fn value(&self, y: &[f32]) -> f64 {
@@ -543,6 +563,15 @@ mod tests {
         assert!(r.contains(&[0.55, -0.45]));
         assert!(!r.contains(&[0.65, -0.5]));
         assert!(!r.contains(&[0.5, -0.7]));
+    }
+
+    #[test]
+    fn halfspaces_print_readably() {
+        let h = |coeffs: &[f64], rhs| Halfspace { coeffs: coeffs.to_vec(), rhs };
+        assert_eq!(h(&[0.0, 0.0, 0.0, 1.0, 0.0, -1.0], 0.0).to_text("x"), "x3 - x5 <= 0");
+        assert_eq!(h(&[0.0, 1.5, -1.0], -5.0).to_text("x"), "1.5*x1 - x2 <= -5");
+        assert_eq!(h(&[-1.0, -0.25], 2.5).to_text("y"), "-y0 - 0.25*y1 <= 2.5");
+        assert_eq!(h(&[0.0], 1.0).to_text("x"), "0 <= 1");
     }
 
     #[test]
