@@ -40,8 +40,9 @@ pub fn load_task(name: &str, continuous: bool) -> Result<NavEnv> {
 
 /// A network (the policy `vigil eval` and the ROS node use), a seeded random policy or the
 /// scripted one.
-pub enum Driver {
-    Net(NetworkPolicy),
+pub(crate) enum Driver {
+    // Boxed: the network policy is several times the size of the others.
+    Net(Box<NetworkPolicy>),
     Random(RandomPolicy),
     Greedy(GreedyPolicy),
 }
@@ -49,10 +50,10 @@ pub enum Driver {
 impl Driver {
     pub fn new(env: &NavEnv, model: Option<&Network>, kind: PolicyKind, seed: u64) -> Driver {
         match (model, kind) {
-            (Some(net), _) => Driver::Net(
+            (Some(net), _) => Driver::Net(Box::new(
                 NetworkPolicy::new(net.clone(), env.observation_space(), env.action_space())
                     .expect("load_model checked the model against the task"),
-            ),
+            )),
             // A seed stream apart from the environment's.
             (None, PolicyKind::Random) => {
                 Driver::Random(RandomPolicy::new(env.action_space(), seed ^ 0x5EED_F00D))

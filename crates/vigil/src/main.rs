@@ -1,6 +1,10 @@
 //! `vigil`: the command line of vigil — safe deep reinforcement learning by verifying
 //! task-level properties.
 
+// The doc comments of the argument structs are clap's --help text, plain text with
+// <placeholders>, not rustdoc HTML.
+#![allow(rustdoc::invalid_html_tags)]
+
 mod check;
 mod driver;
 mod envs;
