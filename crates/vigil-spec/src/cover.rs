@@ -23,10 +23,10 @@
 //! Volumes are over the box's free dimensions (fixed inputs stay fixed).
 
 use crate::property::{BoxRegion, Halfspace};
-use rand_core::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
+use vigil_nn::rng::uniform01;
 
 /// The acceptance rate (proven-inside volume over cover volume) the cover is refined to.
 pub const TARGET: f64 = 0.5;
@@ -229,18 +229,13 @@ impl Cover {
     /// empty).
     pub(crate) fn draw(&self, rng: &mut Xoshiro256PlusPlus, x: &mut [f32]) {
         let total = *self.cum.last().expect("a non-empty cover");
-        let pick = unit(rng) * total;
+        let pick = uniform01(rng) * total;
         let k = self.cum.partition_point(|&c| c <= pick).min(self.cum.len() - 1);
         let (lo, w) = (&self.lo[k * self.dims..], &self.width[k * self.dims..]);
         for ((v, l), w) in x.iter_mut().zip(lo).zip(w) {
-            *v = (l + unit(rng) * w) as f32;
+            *v = (l + uniform01(rng) * w) as f32;
         }
     }
-}
-
-/// A uniform f64 in [0, 1) on the 2⁻⁵³ grid.
-fn unit(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
 #[cfg(test)]

@@ -51,6 +51,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
 use std::borrow::Borrow;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use vigil_nn::rng::{mix64, GOLDEN_GAMMA};
 use vigil_nn::{Activation, Dense, Network, Workspace};
 
 /// Rows per chunk: one generator, one forward pass and one round of checks each. Small enough
@@ -69,8 +70,11 @@ pub const PARALLEL_FROM: usize = 4 * 8192;
 pub struct PropertyEstimate {
     /// Position of the property in the list given to the estimator.
     pub index: usize,
+    /// The property's name.
     pub name: String,
+    /// Samples drawn from its input set (m).
     pub samples: u64,
+    /// Samples whose output lies in the unsafe region.
     pub violations: u64,
     /// `violations / samples`.
     pub violation: f64,
@@ -89,7 +93,9 @@ impl PropertyEstimate {
 pub struct Estimate {
     /// `Σ violations / (m · |P′|)`; 0 when no property is active.
     pub violation: f64,
+    /// Samples over all active properties (`m · |P′|`).
     pub samples: u64,
+    /// Unsafe samples over all active properties.
     pub violations: u64,
     /// One entry per active property (P′), in the order given.
     pub active: Vec<PropertyEstimate>,
@@ -297,12 +303,10 @@ pub fn chunk_rows(inputs: usize, outputs: usize) -> usize {
     (CHUNK_VALUES / inputs.max(outputs).max(1)).clamp(1, CHUNK)
 }
 
-/// A well-mixed seed for chunk `chunk` of a call seeded with `base` (SplitMix64 finaliser).
+/// A well-mixed seed for chunk `chunk` of a call seeded with `base` (the SplitMix64
+/// finaliser of `base` xor the spread chunk counter).
 fn chunk_seed(base: u64, chunk: u64) -> u64 {
-    let mut z = base ^ chunk.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    mix64(base ^ chunk.wrapping_add(1).wrapping_mul(GOLDEN_GAMMA))
 }
 
 /// Mixed into a call's seed for the generators of polytope samples.
@@ -624,6 +628,7 @@ impl ViolationEstimator {
         Ok(ViolationEstimator { sampler: Sampler::new(samples, seed)? })
     }
 
+    /// m: samples per active property.
     pub fn samples(&self) -> usize {
         self.sampler.samples
     }
@@ -752,10 +757,12 @@ impl BatchEstimator {
         Ok(BatchEstimator { inputs, outputs, sampler })
     }
 
+    /// Inputs of the networks this estimator is prepared for.
     pub fn inputs(&self) -> usize {
         self.inputs
     }
 
+    /// Outputs of the networks this estimator is prepared for.
     pub fn outputs(&self) -> usize {
         self.outputs
     }

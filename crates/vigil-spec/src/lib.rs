@@ -28,18 +28,43 @@ use std::path::{Path, PathBuf};
 /// Everything that can go wrong building or reading a property.
 #[derive(Debug, thiserror::Error)]
 pub enum SpecError {
+    /// A property that breaks a rule of its type (an empty interval, a row of the wrong
+    /// length, a non-finite number, a size limit).
     #[error("invalid property: {0}")]
     Invalid(String),
     /// A bad argument that is not part of a property: a sample count of 0, a state of the
     /// wrong length or with a non-finite value.
     #[error("invalid argument: {0}")]
     Argument(String),
+    /// A syntax or semantic error at a place of a property file.
     #[error("{}:{line}:{column}: {message}", path.display())]
-    Parse { path: PathBuf, line: usize, column: usize, message: String },
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line of the offending token.
+        line: usize,
+        /// 1-based column, in characters.
+        column: usize,
+        /// What is wrong and what was expected.
+        message: String,
+    },
+    /// A property file that cannot be read.
     #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why reading it failed.
+        source: std::io::Error,
+    },
+    /// An error about a whole property file (its extension, no property in it, a property
+    /// that does not fit the network).
     #[error("{}: {message}", path.display())]
-    File { path: PathBuf, message: String },
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 /// Reads the properties of a `.vnnlib` or `.toml` file.

@@ -85,11 +85,15 @@ pub fn check_dim(what: &str, n: usize) -> Result<(), SpecError> {
 /// in f32 too (at most 3.4e38): a box of ±3e38 would have an infinite f32 width.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BoxRegion {
+    /// Lower bounds, one per input.
     pub lo: Vec<f64>,
+    /// Upper bounds, one per input.
     pub hi: Vec<f64>,
 }
 
 impl BoxRegion {
+    /// The box `[lo, hi]`: errors unless both have the same length (1 to [`MAX_DIMS`]) and
+    /// every interval is non-empty with bounds and width finite in f32.
     pub fn new(lo: Vec<f64>, hi: Vec<f64>) -> Result<Self, SpecError> {
         if lo.len() != hi.len() {
             return Err(SpecError::Invalid(format!(
@@ -138,6 +142,7 @@ impl BoxRegion {
         Ok(BoxRegion { lo, hi })
     }
 
+    /// Number of inputs.
     pub fn dim(&self) -> usize {
         self.lo.len()
     }
@@ -333,11 +338,14 @@ impl InputRegion {
 /// over the inputs as an input constraint.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Halfspace {
+    /// One coefficient per variable.
     pub coeffs: Vec<f64>,
+    /// The right-hand side.
     pub rhs: f64,
 }
 
 impl Halfspace {
+    /// Whether `Σ coeffs[j]·y[j] <= rhs` (in f64).
     #[inline]
     pub fn holds(&self, y: &[f32]) -> bool {
         self.value(y) <= self.rhs
@@ -373,10 +381,12 @@ impl Halfspace {
 /// A conjunction of half-spaces (a polyhedron of outputs).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Conjunction {
+    /// The inequalities, all of which must hold.
     pub rows: Vec<Halfspace>,
 }
 
 impl Conjunction {
+    /// Whether every row holds (true for no rows).
     pub fn holds(&self, y: &[f32]) -> bool {
         self.rows.iter().all(|r| r.holds(y))
     }
@@ -386,7 +396,9 @@ impl Conjunction {
 /// semantics). An output is unsafe when it satisfies any of the conjunctions.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OutputRegion {
+    /// Number of outputs every row has a coefficient for.
     pub outputs: usize,
+    /// The conjunctions, any of which makes an output unsafe.
     pub disjuncts: Vec<Conjunction>,
 }
 
@@ -499,9 +511,11 @@ impl OutputRegion {
 /// A task-level property: inside `input`, outputs in `unsafe_region` are violations.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Property {
+    /// The name reports and errors use.
     pub name: String,
     /// The input set: a box, or a box cut by linear constraints.
     pub input: InputRegion,
+    /// The outputs that are violations inside `input`.
     pub unsafe_region: OutputRegion,
 }
 

@@ -1,283 +1,26 @@
-//! Reader and writer for the subset of VNN-LIB that VNN-COMP benchmarks use.
-//!
-//! # What is read
-//!
-//! - Comments from `;` to the end of the line.
-//! - `(declare-const X_i Real)` for the inputs and `(declare-const Y_j Real)` for the outputs,
-//!   or their SMT-LIB spelling as functions of no arguments, `(declare-fun X_i () Real)`.
-//!   Indices must run from 0 without gaps; the number of outputs is the number of declared `Y`.
-//!   A variable must be declared before it is used. Functions with arguments and sorts other
-//!   than `Real` are errors.
-//! - `(assert F)` where `F` is built from `and`, `or` and comparisons `(op t1 t2 ...)` with `op`
-//!   one of `<=`, `>=`, `<`, `>`, `=`. **Strict comparisons are read as their non-strict
-//!   versions**: the sets differ only on their boundary, which has measure zero for the sampled
-//!   estimator and which sound verifiers treat the same way. A chain `(<= a b c)` means
-//!   `a <= b` and `b <= c`. `(and)` with no arguments is true.
-//! - Terms are linear: numbers (decimal or scientific, negative literals such as `-0.5`
-//!   allowed), variables, `(+ a b ...)`, `(- a b ...)`, `(- a)` and `(* c t)` where all factors
-//!   but at most one are constants.
-//!
-//! A comparison over inputs only that bounds a single `X_i` by a constant (on either side; `=`
-//! fixes it) is a bound of the input box; one over several inputs is a linear input constraint
-//! `Σ a_i x_i <= b` (the input set is then a polytope, [`InputRegion`]); one whose inputs
-//! cancel out is true (and dropped) or false (and its term of the normal form with it). A
-//! comparison over outputs only becomes one or more rows `Σ c_j y_j <= rhs`. A comparison that
-//! mixes inputs and outputs is an error, and so is a product of two variables.
-//!
-//! # Meaning
-//!
-//! The file states the conjunction of its assertions, which is brought into disjunctive normal
-//! form (at most [`MAX_DNF_TERMS`] terms). In every term the input bounds are intersected into a
-//! box (every input must end up bounded on both sides by bounds alone: the box is what is
-//! sampled and split), the input constraints cut it, and the output comparisons form one
-//! [`Conjunction`]; a term without output comparisons is a conjunction of zero rows (every output
-//! is unsafe). Terms whose input bounds contradict each other are dropped. Terms with identical
-//! input sets (box and constraints, in the order written) become one [`Property`] whose unsafe
-//! region is the disjunction of their conjunctions,
-//! so ACAS Xu's `prop_6` (a union of two boxes) yields two properties. Properties are named after
-//! the file stem, with `#k` appended when there are several.
-//!
-//! Sizes are bounded before anything is built: at most [`MAX_DNF_TERMS`] terms and
-//! [`MAX_DNF_ENTRIES`] entries in the normal form, and the properties of one file at most
-//! [`MAX_COEFFICIENTS`] numbers (box bounds and dense row coefficients) and
-//! [`MAX_ROWS`](crate::property::MAX_ROWS) rows. A leading UTF-8 byte-order mark is skipped.
-//!
-//! Errors are [`SpecError::Parse`] with the 1-based line and column (in characters) of the
-//! offending token; semantic errors point at the comparison, or for an unbounded input at its
-//! declaration. No input makes the parser panic.
-//!
-//! # Writing
-//!
-//! [`write()`] emits one property per file — the box as bounds, each input constraint as
-//! `(assert (<= (+ (* a X_i) ...) b))` — with every number in shortest round-trip form, so
-//! that `parse(write(p))` gives back `p` exactly (named after the file stem).
+//! The parser: s-expressions to declarations and assertions, the disjunctive normal form,
+//! and the properties (one per distinct input set).
 
 use std::collections::HashMap;
-use std::fmt::Write as _;
 use std::path::Path;
 
+use super::linear::{parse_number, parse_var_name, Lin, Side, Term, Var};
+use super::sexpr::{last_pos, tokenize, Pos, SExpr, Tok};
+use super::{MAX_DEPTH, MAX_DNF_ENTRIES, MAX_DNF_TERMS};
 use crate::property::{check_region_size, MAX_COEFFICIENTS};
 use crate::{BoxRegion, Conjunction, Halfspace, InputRegion, OutputRegion, Property, SpecError};
 use vigil_nn::text::excerpt;
 
-/// The largest disjunctive normal form accepted (guards against exponential blow-up).
-pub const MAX_DNF_TERMS: usize = 10_000;
-
-/// The most entries (input bounds, and output rows counted as one plus their non-zero
-/// coefficients) the disjunctive normal form may hold over all its terms. Each assertion is
-/// added to every term, so an `or` of 10⁴ boxes followed by 10⁵ output assertions would copy
-/// 10⁹ rows; the size is computed before the copy is made, and past this limit the assertion
-/// that would cross it is an error.
-pub const MAX_DNF_ENTRIES: usize = 1 << 21;
-
-/// Deepest parenthesis nesting accepted (keeps the recursive evaluation off the stack limit).
-const MAX_DEPTH: usize = 200;
-
-/// Parses a VNN-LIB file into one property per distinct input box. `path` names the file in
-/// errors and gives the properties their names.
-pub fn parse(text: &str, path: &Path) -> Result<Vec<Property>, SpecError> {
-    parse_for(text, path, None)
+pub(super) struct Parser<'p> {
+    pub(super) path: &'p Path,
 }
 
-/// [`parse`], checking the declared inputs and outputs against a network's `(inputs,
-/// outputs)` before the properties are built.
-pub fn parse_for(
-    text: &str,
-    path: &Path,
-    network: Option<(usize, usize)>,
-) -> Result<Vec<Property>, SpecError> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    Parser { path }.run(text, network)
-}
-
-// ---------------------------------------------------------------------------------------------
-// Tokens and s-expressions
-
-#[derive(Clone, Copy, Debug)]
-struct Pos {
-    line: usize,
-    column: usize,
-}
-
-enum Tok<'a> {
-    Open,
-    Close,
-    Atom(&'a str),
-}
-
-fn tokenize(text: &str) -> Vec<(Tok<'_>, Pos)> {
-    let mut out = Vec::new();
-    let mut line = 1;
-    let mut column = 1;
-    let mut chars = text.char_indices().peekable();
-    while let Some((i, c)) = chars.next() {
-        let pos = Pos { line, column };
-        match c {
-            '\n' => {
-                line += 1;
-                column = 1;
-                continue;
-            }
-            ';' => {
-                column += 1;
-                while let Some(&(_, c)) = chars.peek() {
-                    if c == '\n' {
-                        break;
-                    }
-                    chars.next();
-                    column += 1;
-                }
-                continue;
-            }
-            '(' => out.push((Tok::Open, pos)),
-            ')' => out.push((Tok::Close, pos)),
-            c if c.is_whitespace() => {}
-            _ => {
-                let mut end = i + c.len_utf8();
-                while let Some(&(j, c)) = chars.peek() {
-                    if c.is_whitespace() || c == '(' || c == ')' || c == ';' {
-                        break;
-                    }
-                    end = j + c.len_utf8();
-                    chars.next();
-                    column += 1;
-                }
-                out.push((Tok::Atom(&text[i..end]), pos));
-            }
-        }
-        column += 1;
-    }
-    out
-}
-
-enum SExpr<'a> {
-    Atom(&'a str, Pos),
-    List(Vec<SExpr<'a>>, Pos),
-}
-
-impl SExpr<'_> {
-    fn pos(&self) -> Pos {
-        match self {
-            SExpr::Atom(_, p) | SExpr::List(_, p) => *p,
-        }
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// Linear expressions and DNF terms
-
-#[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
-enum Var {
-    X(usize),
-    Y(usize),
-}
-
-/// `Σ coeff·var + constant`, remembering which kinds of variable were written (a row whose
-/// coefficients cancel to zero is still an output row).
-#[derive(Clone, Default)]
-struct Lin {
-    terms: Vec<(Var, f64)>,
-    constant: f64,
-    mentions_x: bool,
-    mentions_y: bool,
-}
-
-impl Lin {
-    fn constant(c: f64) -> Lin {
-        Lin { constant: c, ..Lin::default() }
-    }
-
-    fn var(v: Var) -> Lin {
-        Lin {
-            terms: vec![(v, 1.0)],
-            constant: 0.0,
-            mentions_x: matches!(v, Var::X(_)),
-            mentions_y: matches!(v, Var::Y(_)),
-        }
-    }
-
-    fn is_constant(&self) -> bool {
-        !self.mentions_x && !self.mentions_y
-    }
-
-    fn add_scaled(&mut self, other: &Lin, scale: f64) {
-        for &(v, c) in &other.terms {
-            match self.terms.iter_mut().find(|(w, _)| *w == v) {
-                Some((_, d)) => *d += scale * c,
-                None => self.terms.push((v, scale * c)),
-            }
-        }
-        self.constant += scale * other.constant;
-        self.mentions_x |= other.mentions_x;
-        self.mentions_y |= other.mentions_y;
-    }
-
-    fn scale(&mut self, s: f64) {
-        for (_, c) in &mut self.terms {
-            *c *= s;
-        }
-        self.constant *= s;
-    }
-
-    fn is_finite(&self) -> bool {
-        self.constant.is_finite() && self.terms.iter().all(|(_, c)| c.is_finite())
-    }
-}
-
-#[derive(Clone, Copy, PartialEq, Debug)]
-enum Side {
-    Lower,
-    Upper,
-}
-
-/// A row `Σ c·v <= rhs` as a sparse coefficient list (the variable counts are known only at
-/// the end).
-type SparseRow = (Vec<(usize, f64)>, f64);
-
-/// One term of the disjunctive normal form.
-#[derive(Clone, Default)]
-struct Term {
-    bounds: Vec<(usize, Side, f64)>,
-    /// Output rows.
-    rows: Vec<SparseRow>,
-    /// Input constraints over two or more inputs (an empty row: a constant comparison).
-    input_rows: Vec<SparseRow>,
-}
-
-impl Term {
-    /// Entries held: one per bound, one per row plus its coefficients.
-    fn size(&self) -> usize {
-        let rows = |r: &[SparseRow]| r.iter().map(|(c, _)| 1 + c.len()).sum::<usize>();
-        self.bounds.len() + rows(&self.rows) + rows(&self.input_rows)
-    }
-
-    /// Adds the bounds and rows of `other`.
-    fn extend(&mut self, other: &Term) {
-        self.bounds.extend_from_slice(&other.bounds);
-        self.rows.extend(other.rows.iter().cloned());
-        self.input_rows.extend(other.input_rows.iter().cloned());
-    }
-
-    fn join(&self, other: &Term) -> Term {
-        let mut t = self.clone();
-        t.extend(other);
-        t
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// The parser
-
-struct Parser<'p> {
-    path: &'p Path,
-}
-
-struct Decls {
-    pos: HashMap<Var, Pos>,
+pub(super) struct Decls {
+    pub(super) pos: HashMap<Var, Pos>,
 }
 
 impl Parser<'_> {
-    fn err(&self, pos: Pos, message: impl Into<String>) -> SpecError {
+    pub(super) fn err(&self, pos: Pos, message: impl Into<String>) -> SpecError {
         SpecError::Parse {
             path: self.path.to_path_buf(),
             line: pos.line,
@@ -286,7 +29,11 @@ impl Parser<'_> {
         }
     }
 
-    fn run(&self, text: &str, network: Option<(usize, usize)>) -> Result<Vec<Property>, SpecError> {
+    pub(super) fn run(
+        &self,
+        text: &str,
+        network: Option<(usize, usize)>,
+    ) -> Result<Vec<Property>, SpecError> {
         let exprs = self.read_sexprs(text)?;
         let mut decls = Decls { pos: HashMap::new() };
         // The conjunction of all assertions, kept in DNF as assertions are read.
@@ -349,7 +96,7 @@ impl Parser<'_> {
     }
 
     /// Builds the s-expression trees with an explicit stack, so deep nesting cannot overflow.
-    fn read_sexprs<'a>(&self, text: &'a str) -> Result<Vec<SExpr<'a>>, SpecError> {
+    pub(super) fn read_sexprs<'a>(&self, text: &'a str) -> Result<Vec<SExpr<'a>>, SpecError> {
         let mut stack: Vec<(Vec<SExpr<'a>>, Pos)> = Vec::new();
         let mut top = Vec::new();
         for (tok, pos) in tokenize(text) {
@@ -387,7 +134,12 @@ impl Parser<'_> {
 
     /// `(declare-const X_0 Real)`, or its SMT-LIB spelling as a function of no arguments,
     /// `(declare-fun X_0 () Real)`.
-    fn declare(&self, items: &[SExpr], pos: Pos, decls: &mut Decls) -> Result<(), SpecError> {
+    pub(super) fn declare(
+        &self,
+        items: &[SExpr],
+        pos: Pos,
+        decls: &mut Decls,
+    ) -> Result<(), SpecError> {
         let items = match items {
             [SExpr::Atom("declare-fun", _), name, SExpr::List(args, _), sort]
                 if args.is_empty() =>
@@ -463,7 +215,7 @@ impl Parser<'_> {
     }
 
     /// Number of inputs (or outputs), checking the indices have no gap.
-    fn count(&self, decls: &Decls, inputs: bool, end: Pos) -> Result<usize, SpecError> {
+    pub(super) fn count(&self, decls: &Decls, inputs: bool, end: Pos) -> Result<usize, SpecError> {
         let mut idx: Vec<(usize, Pos)> = decls
             .pos
             .iter()
@@ -489,7 +241,7 @@ impl Parser<'_> {
         Ok(idx.len())
     }
 
-    fn formula(&self, e: &SExpr, decls: &Decls) -> Result<Vec<Term>, SpecError> {
+    pub(super) fn formula(&self, e: &SExpr, decls: &Decls) -> Result<Vec<Term>, SpecError> {
         let (items, pos) = match e {
             SExpr::List(items, pos) => (items, *pos),
             SExpr::Atom(a, pos) => {
@@ -571,7 +323,7 @@ impl Parser<'_> {
     }
 
     /// Adds the constraint `d <= 0` to `t`.
-    fn atom(&self, d: Lin, pos: Pos, t: &mut Term) -> Result<(), SpecError> {
+    pub(super) fn atom(&self, d: Lin, pos: Pos, t: &mut Term) -> Result<(), SpecError> {
         if !d.is_finite() {
             return Err(self.err(pos, "a number in this comparison overflows"));
         }
@@ -621,7 +373,7 @@ impl Parser<'_> {
         }
     }
 
-    fn term(&self, e: &SExpr, decls: &Decls) -> Result<Lin, SpecError> {
+    pub(super) fn term(&self, e: &SExpr, decls: &Decls) -> Result<Lin, SpecError> {
         match e {
             SExpr::Atom(a, pos) => self.leaf(a, *pos, decls),
             SExpr::List(items, pos) => {
@@ -692,7 +444,7 @@ impl Parser<'_> {
         }
     }
 
-    fn leaf(&self, a: &str, pos: Pos, decls: &Decls) -> Result<Lin, SpecError> {
+    pub(super) fn leaf(&self, a: &str, pos: Pos, decls: &Decls) -> Result<Lin, SpecError> {
         let first = a.chars().next().unwrap_or(' ');
         if first.is_ascii_digit() || first == '-' || first == '+' || first == '.' {
             return parse_number(a).map(Lin::constant).ok_or_else(|| {
@@ -713,7 +465,12 @@ impl Parser<'_> {
     }
 
     /// The DNF of `a ∧ b`.
-    fn product(&self, mut a: Vec<Term>, b: &[Term], pos: Pos) -> Result<Vec<Term>, SpecError> {
+    pub(super) fn product(
+        &self,
+        mut a: Vec<Term>,
+        b: &[Term],
+        pos: Pos,
+    ) -> Result<Vec<Term>, SpecError> {
         if a.len().saturating_mul(b.len()) > MAX_DNF_TERMS {
             return Err(self.too_many(pos));
         }
@@ -736,7 +493,7 @@ impl Parser<'_> {
         Ok(a.iter().flat_map(|x| b.iter().map(move |y| x.join(y))).collect())
     }
 
-    fn too_big(&self, pos: Pos, size: usize, terms: usize) -> SpecError {
+    pub(super) fn too_big(&self, pos: Pos, size: usize, terms: usize) -> SpecError {
         self.err(
             pos,
             format!(
@@ -747,11 +504,11 @@ impl Parser<'_> {
         )
     }
 
-    fn too_many(&self, pos: Pos) -> SpecError {
+    pub(super) fn too_many(&self, pos: Pos) -> SpecError {
         self.err(pos, format!("the disjunctive normal form has more than {MAX_DNF_TERMS} terms"))
     }
 
-    fn properties(
+    pub(super) fn properties(
         &self,
         dnf: Vec<Term>,
         n_in: usize,
@@ -888,151 +645,9 @@ impl Parser<'_> {
 }
 
 /// The message of a validation error without its `invalid property: ` prefix.
-fn strip_invalid(e: SpecError) -> String {
+pub(super) fn strip_invalid(e: SpecError) -> String {
     match e {
         SpecError::Invalid(m) => m,
         other => other.to_string(),
     }
-}
-
-fn last_pos(text: &str) -> Pos {
-    let line = text.split('\n').count();
-    let column = text.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    Pos { line, column }
-}
-
-/// `X_<i>` / `Y_<j>` with a canonical decimal index (`X_01` is rejected so that two spellings
-/// cannot name one variable).
-fn parse_var_name(name: &str) -> Option<Var> {
-    let (kind, digits) = if let Some(d) = name.strip_prefix("X_") {
-        (true, d)
-    } else if let Some(d) = name.strip_prefix("Y_") {
-        (false, d)
-    } else {
-        return None;
-    };
-    if digits.is_empty()
-        || !digits.bytes().all(|b| b.is_ascii_digit())
-        || (digits.len() > 1 && digits.starts_with('0'))
-    {
-        return None;
-    }
-    let i: usize = digits.parse().ok()?;
-    Some(if kind { Var::X(i) } else { Var::Y(i) })
-}
-
-/// A finite decimal or scientific literal. Rust's parser alone would also take `inf`, `NaN`.
-fn parse_number(s: &str) -> Option<f64> {
-    let body = s.strip_prefix(['-', '+']).unwrap_or(s);
-    if !body.starts_with(|c: char| c.is_ascii_digit() || c == '.') {
-        return None;
-    }
-    if !body.bytes().all(|b| b.is_ascii_digit() || matches!(b, b'.' | b'e' | b'E' | b'+' | b'-')) {
-        return None;
-    }
-    s.parse::<f64>().ok().filter(|v| v.is_finite())
-}
-
-// ---------------------------------------------------------------------------------------------
-// Writer
-
-/// Shortest text that parses back to the same f64. Validated properties hold only finite
-/// numbers; should an unvalidated one hold an infinity it is written as the largest finite f64
-/// of that sign (and NaN as 0.0) so that the output always stays a readable file.
-fn num(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v:?}")
-    } else if v.is_nan() {
-        "0.0".into()
-    } else if v > 0.0 {
-        format!("{:?}", f64::MAX)
-    } else {
-        format!("{:?}", f64::MIN)
-    }
-}
-
-fn row_text(row: &Halfspace) -> String {
-    let nz: Vec<(usize, f64)> =
-        row.coeffs.iter().copied().enumerate().filter(|(_, c)| *c != 0.0).collect();
-    match nz[..] {
-        [(a, ca), (b, cb)] if row.rhs == 0.0 && ca == -cb && ca.abs() == 1.0 => {
-            let (p, m) = if ca > 0.0 { (a, b) } else { (b, a) };
-            format!("(<= Y_{p} Y_{m})")
-        }
-        [(a, 1.0)] => format!("(<= Y_{a} {})", num(row.rhs)),
-        [(a, -1.0)] => format!("(>= Y_{a} {})", num(0.0 - row.rhs)),
-        _ => linear_text(row, 'Y'),
-    }
-}
-
-/// `(<= (+ (* c v_i) ...) rhs)` over the variables `X_i` or `Y_i` (`letter`). An all-zero row
-/// still names a variable, so that it reads back as a row over the same kind.
-fn linear_text(row: &Halfspace, letter: char) -> String {
-    let parts: Vec<String> = row
-        .coeffs
-        .iter()
-        .enumerate()
-        .filter(|(_, c)| **c != 0.0)
-        .map(|(j, c)| format!("(* {} {letter}_{j})", num(*c)))
-        .collect();
-    let lhs = match &parts[..] {
-        [] => format!("(* 0.0 {letter}_0)"),
-        [one] => one.clone(),
-        _ => format!("(+ {})", parts.join(" ")),
-    };
-    format!("(<= {lhs} {})", num(row.rhs))
-}
-
-/// Writes one property as VNN-LIB: declarations, the box bounds, and the unsafe region (one
-/// `assert` per row when it is a single conjunction, an `or` of `and`s otherwise).
-pub fn write(property: &Property) -> String {
-    let mut s = String::new();
-    let name = property.name.replace('\n', " ");
-    let _ = writeln!(
-        s,
-        "; {name}: a point of the input box whose outputs satisfy the output assertions is unsafe"
-    );
-    let n_in = property.input.dim();
-    let n_out = property.unsafe_region.outputs;
-    s.push('\n');
-    for i in 0..n_in {
-        let _ = writeln!(s, "(declare-const X_{i} Real)");
-    }
-    s.push('\n');
-    for j in 0..n_out {
-        let _ = writeln!(s, "(declare-const Y_{j} Real)");
-    }
-    s.push_str("\n; input box\n");
-    let b = property.input.bounds();
-    for i in 0..n_in {
-        let _ = writeln!(s, "(assert (>= X_{i} {}))", num(b.lo[i]));
-        let _ = writeln!(s, "(assert (<= X_{i} {}))", num(b.hi[i]));
-    }
-    if !property.input.is_box() {
-        s.push_str("\n; input constraints\n");
-        for c in property.input.constraints() {
-            let _ = writeln!(s, "(assert {})", linear_text(c, 'X'));
-        }
-    }
-    s.push_str("\n; unsafe outputs\n");
-    match &property.unsafe_region.disjuncts[..] {
-        [one] => {
-            for row in &one.rows {
-                let _ = writeln!(s, "(assert {})", row_text(row));
-            }
-        }
-        many => {
-            s.push_str("(assert (or\n");
-            for conj in many {
-                let rows: Vec<String> = conj.rows.iter().map(row_text).collect();
-                if rows.is_empty() {
-                    s.push_str("    (and)\n");
-                } else {
-                    let _ = writeln!(s, "    (and {})", rows.join(" "));
-                }
-            }
-            s.push_str("))\n");
-        }
-    }
-    s
 }
