@@ -1,7 +1,7 @@
 //! Weight initialisation: orthogonal (the PPO default) and Xavier/Glorot uniform.
 
 use crate::network::{Activation, Dense, Network};
-use crate::rng::uniform01 as uniform;
+use crate::rng::{standard_normal as normal, uniform01 as uniform};
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -16,13 +16,6 @@ pub enum Init {
     },
     /// Uniform in ±√(6 / (fan_in + fan_out)) (Glorot & Bengio 2010).
     Xavier,
-}
-
-/// Standard normal by Box–Muller (two uniforms per draw; init is not a hot path).
-fn normal(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    let u1 = 1.0 - uniform(rng); // in (0, 1], so the log is finite
-    let u2 = uniform(rng);
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 /// An `rows × cols` matrix (row-major) with orthonormal rows if rows <= cols, else orthonormal

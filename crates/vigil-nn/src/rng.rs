@@ -42,6 +42,16 @@ pub fn uniform01<R: Rng + ?Sized>(rng: &mut R) -> f64 {
     (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
+/// A standard normal draw by Box–Muller from two [`uniform01`] draws (the cosine branch only:
+/// simple and deterministic per pair; initialisation and Gaussian exploration are not hot
+/// paths).
+#[inline]
+pub fn standard_normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
+    let u1 = 1.0 - uniform01(rng); // in (0, 1], so the log is finite
+    let u2 = uniform01(rng);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -17,6 +17,7 @@ use crate::ppo::mlp;
 use crate::{seeded_rng, RlError};
 use rand_core::Rng;
 use vigil_env::{Env, Space};
+use vigil_nn::rng::uniform01;
 use vigil_nn::{Adam, Dense, Gradients, Network, Tape, Workspace};
 
 /// The Q-network of a dueling network: its head V + A − mean(A) as one dense layer.
@@ -195,7 +196,7 @@ impl Dqn {
             let obs = col.observations();
             let q = self.greedy.forward_batch(obs, n, &mut self.ws)?;
             for (i, a) in actions.iter_mut().enumerate() {
-                let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+                let u = uniform01(&mut rng);
                 *a = if u < eps {
                     ((rng.next_u64() as u128 * self.actions as u128) >> 64) as f32
                 } else {

@@ -24,6 +24,7 @@ use crate::{seeded_rng, RlError};
 use rand_core::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use vigil_env::{Env, Space};
+use vigil_nn::rng::{standard_normal as normal, uniform01};
 use vigil_nn::{Activation, Adam, Gradients, Init, Network, Tape, Workspace};
 
 /// The rollout of one iteration, step-major (`t · envs + i`).
@@ -226,7 +227,7 @@ impl Ppo {
                 let start = r.actions.len();
                 match dist {
                     Distribution::Categorical => {
-                        let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+                        let u = uniform01(rng);
                         let a = sample_categorical(out, u, scratch);
                         r.actions.push(a as f32);
                         env_actions[i] = a as f32;
@@ -549,13 +550,6 @@ fn distribution(log_std: &[f32]) -> Distribution<'_> {
     } else {
         Distribution::Gaussian { log_std }
     }
-}
-
-/// Standard normal by Box–Muller.
-fn normal(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    let u1 = 1.0 - (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-    let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 /// Fisher–Yates.

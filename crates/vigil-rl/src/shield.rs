@@ -204,7 +204,7 @@ mod tests {
     use vigil_spec::{BoxRegion, OutputRegion};
 
     fn unit(rng: &mut impl Rng) -> f64 {
-        (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        vigil_nn::rng::uniform01(rng)
     }
 
     /// Random arg-max properties over random boxes, random observations and outputs (with
