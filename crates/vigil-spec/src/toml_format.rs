@@ -92,7 +92,7 @@ use toml::Spanned;
 
 use crate::property::{check_dim, SizeBudget, MAX_INPUT_CONSTRAINTS};
 use crate::{BoxRegion, Conjunction, Halfspace, InputRegion, OutputRegion, Property, SpecError};
-use vigil_nn::text::{excerpt, one_line};
+use vigil_nn::text::{excerpt, line_column, one_line};
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -159,18 +159,6 @@ struct RawConjunction {
 struct RawRow {
     coeffs: Vec<f64>,
     rhs: f64,
-}
-
-/// 1-based line and column (in characters) of byte offset `at`.
-fn line_column(text: &str, at: usize) -> (usize, usize) {
-    let mut at = at.min(text.len());
-    while !text.is_char_boundary(at) {
-        at -= 1;
-    }
-    let before = &text[..at];
-    let line = before.matches('\n').count() + 1;
-    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    (line, column)
 }
 
 /// Parses every `[[property]]` of a TOML file. `path` names the file in errors.

@@ -63,7 +63,7 @@ impl Problem {
 
     /// `x` moved into the input polytope within `[lo, hi]` when it has constraints and that
     /// succeeds; `x` unchanged otherwise (and always for a plain box).
-    fn into_polytope(&self, x: Vec<f64>, lo: &[f64], hi: &[f64]) -> Vec<f64> {
+    fn moved_inside(&self, x: Vec<f64>, lo: &[f64], hi: &[f64]) -> Vec<f64> {
         if self.constraints.is_empty() {
             return x;
         }
@@ -85,7 +85,7 @@ impl Problem {
         start: &[f64],
         steps: usize,
     ) -> (Vec<f64>, f64) {
-        let mut x = self.into_polytope(start.to_vec(), lo, hi);
+        let mut x = self.moved_inside(start.to_vec(), lo, hi);
         let mut active = Vec::new();
         let mut best = (x.clone(), f64::INFINITY);
         for step in 0..steps {
@@ -104,7 +104,7 @@ impl Problem {
                 let w = hi[i] - lo[i];
                 x[i] = (x[i] - frac * w * grad[i].signum()).clamp(lo[i], hi[i]);
             }
-            x = self.into_polytope(x, lo, hi);
+            x = self.moved_inside(x, lo, hi);
         }
         let phi = self.phi(&x);
         if phi < best.1 {
@@ -127,11 +127,11 @@ impl Problem {
         let f = lo.len();
         let mut scored: Vec<(f64, Vec<f64>)> = Vec::with_capacity(n + 1);
         let centre: Vec<f64> = (0..f).map(|i| 0.5 * (lo[i] + hi[i])).collect();
-        let centre = self.into_polytope(centre, lo, hi);
+        let centre = self.moved_inside(centre, lo, hi);
         scored.push((self.phi(&centre), centre));
         for _ in 0..n {
             let x: Vec<f64> = (0..f).map(|i| lo[i] + (hi[i] - lo[i]) * uniform(rng)).collect();
-            let x = self.into_polytope(x, lo, hi);
+            let x = self.moved_inside(x, lo, hi);
             scored.push((self.phi(&x), x));
         }
         scored.sort_by(|a, b| a.0.total_cmp(&b.0));
