@@ -138,6 +138,17 @@ proptest! {
     }
 }
 
+/// The default and the VNN-COMP mode never give opposite verdicts.
+fn verdicts_agree(seed: u64, r: &vigil_verify::Report, d: &vigil_verify::Report) {
+    use vigil_verify::Verdict::Unknown;
+    assert!(
+        r.verdict == d.verdict || r.verdict == Unknown || d.verdict == Unknown,
+        "seed {seed}: {:?} vs {:?} in VNN-COMP mode",
+        r.verdict,
+        d.verdict
+    );
+}
+
 #[test]
 fn whole_runs_bound_the_sampled_violation() {
     for seed in 0..40u64 {
@@ -189,14 +200,7 @@ fn whole_runs_bound_the_sampled_violation() {
                 assert!(prop.unsafe_region.contains(&net.forward(&c.inputs).unwrap()));
             }
         }
-        assert!(
-            r.verdict == d.verdict
-                || r.verdict == vigil_verify::Verdict::Unknown
-                || d.verdict == vigil_verify::Verdict::Unknown,
-            "seed {seed}: {:?} vs {:?} in VNN-COMP mode",
-            r.verdict,
-            d.verdict
-        );
+        verdicts_agree(seed, &r, &d);
         if let Some(c) = &r.counterexample {
             assert!(prop.input.contains(&c.inputs));
             assert!(prop.unsafe_region.contains(&net.forward(&c.inputs).unwrap()));
@@ -278,14 +282,7 @@ fn whole_runs_bound_the_sampled_violation_of_polytopes() {
                 sat += 1;
             }
         }
-        assert!(
-            r.verdict == d.verdict
-                || r.verdict == vigil_verify::Verdict::Unknown
-                || d.verdict == vigil_verify::Verdict::Unknown,
-            "seed {seed}: {:?} vs {:?} in VNN-COMP mode",
-            r.verdict,
-            d.verdict
-        );
+        verdicts_agree(seed, &r, &d);
     }
     // Both verdicts occur, so both paths were exercised.
     assert!(sat > 0 && unsat > 0, "sat {sat}, unsat {unsat}");
