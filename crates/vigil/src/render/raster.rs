@@ -14,6 +14,23 @@ pub struct Raster {
 }
 
 impl Raster {
+    /// Fills the pixels whose centres lie between radii `ri` and `ro` of `(cx, cy)` (a disk
+    /// when `ri` is 0).
+    fn annulus(&mut self, cx: f64, cy: f64, ri: f64, ro: f64, c: Color) {
+        let (xa, xb) = self.span(cx - ro - 1.0, cx + ro + 1.0, self.width);
+        let (ya, yb) = self.span(cy - ro - 1.0, cy + ro + 1.0, self.height);
+        for y in ya..yb {
+            let dy = y as f64 + 0.5 - cy;
+            for x in xa..xb {
+                let dx = x as f64 + 0.5 - cx;
+                let d2 = dx * dx + dy * dy;
+                if d2 <= ro * ro && d2 >= ri * ri {
+                    self.pixels[y * self.width + x] = c as u8;
+                }
+            }
+        }
+    }
+
     pub fn new(width: usize, height: usize) -> Raster {
         Raster { width, height, pixels: vec![Color::Margin as u8; width * height] }
     }
@@ -45,34 +62,11 @@ impl Canvas for Raster {
     }
 
     fn disk(&mut self, cx: f64, cy: f64, r: f64, c: Color) {
-        let r = r.max(0.5);
-        let (xa, xb) = self.span(cx - r - 1.0, cx + r + 1.0, self.width);
-        let (ya, yb) = self.span(cy - r - 1.0, cy + r + 1.0, self.height);
-        for y in ya..yb {
-            let dy = y as f64 + 0.5 - cy;
-            for x in xa..xb {
-                let dx = x as f64 + 0.5 - cx;
-                if dx * dx + dy * dy <= r * r {
-                    self.pixels[y * self.width + x] = c as u8;
-                }
-            }
-        }
+        self.annulus(cx, cy, 0.0, r.max(0.5), c);
     }
 
     fn ring(&mut self, cx: f64, cy: f64, r: f64, width: f64, c: Color) {
-        let (ri, ro) = ((r - width / 2.0).max(0.0), r + width / 2.0);
-        let (xa, xb) = self.span(cx - ro - 1.0, cx + ro + 1.0, self.width);
-        let (ya, yb) = self.span(cy - ro - 1.0, cy + ro + 1.0, self.height);
-        for y in ya..yb {
-            let dy = y as f64 + 0.5 - cy;
-            for x in xa..xb {
-                let dx = x as f64 + 0.5 - cx;
-                let d2 = dx * dx + dy * dy;
-                if d2 <= ro * ro && d2 >= ri * ri {
-                    self.pixels[y * self.width + x] = c as u8;
-                }
-            }
-        }
+        self.annulus(cx, cy, (r - width / 2.0).max(0.0), r + width / 2.0, c);
     }
 
     fn line(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, width: f64, c: Color) {
