@@ -5,8 +5,8 @@
 //! tests the constraints on the f32 point too.
 
 use crate::problem::Problem;
-use rand_core::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
+use vigil_nn::rng::uniform01;
 
 /// A counterexample: full network input (f32 values, inside the box) and the network's f32
 /// outputs there.
@@ -17,9 +17,6 @@ pub struct Counterexample {
 }
 
 #[inline]
-pub(crate) fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-}
 
 /// Rounds a real value inside `[lo, hi]` to an f32 inside it when one exists (else nearest).
 fn f32_inside(v: f64, lo: f64, hi: f64) -> f32 {
@@ -130,7 +127,7 @@ impl Problem {
         let centre = self.moved_inside(centre, lo, hi);
         scored.push((self.phi(&centre), centre));
         for _ in 0..n {
-            let x: Vec<f64> = (0..f).map(|i| lo[i] + (hi[i] - lo[i]) * uniform(rng)).collect();
+            let x: Vec<f64> = (0..f).map(|i| lo[i] + (hi[i] - lo[i]) * uniform01(rng)).collect();
             let x = self.moved_inside(x, lo, hi);
             scored.push((self.phi(&x), x));
         }

@@ -6,13 +6,12 @@
 //! (rayon) and pushes back the undecided ones. The round size does not depend on the number of
 //! threads and ties are broken by creation order, so a run with a box budget is deterministic.
 
-use crate::attack::{uniform, Counterexample};
-use crate::bounds::{Method, RowBounds, Scratch};
-use crate::cover::refutes;
-use crate::polytope::{Kind, Mass, Place};
+use crate::attack::Counterexample;
+use crate::bounds::{RowBounds, Scratch};
+use crate::classify::{Evaluated, Outcome, Splits};
+use crate::polytope::{Kind, Mass};
 use crate::problem::Problem;
-use crate::volume::{frac_negative, max_upper, min_lower};
-use crate::{Options, Split, Stop, Verdict};
+use crate::{Options, Stop, Verdict};
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
@@ -20,6 +19,7 @@ use std::borrow::Cow;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::time::Instant;
+use vigil_nn::rng::uniform01;
 
 /// A box of the partition (free dimensions only).
 #[derive(Clone, Debug)]
@@ -82,70 +82,6 @@ impl Ord for Queued {
     }
 }
 
-/// What bounding one box found.
-pub(crate) enum Outcome {
-    /// No point of the input polytope lies in the box (`crate::polytope`): nothing to prove.
-    Empty,
-    Safe,
-    Unsafe,
-    Undecided {
-        safe: f64,
-        unsafe_: f64,
-        split: Splits,
-        hybrid: [f64; 4],
-    },
-}
-
-/// The certificate of an open box that the hybrid interval samples around: one halfspace of
-/// its t-cube proven safe, `{G > 0}` (`G` below the minimum over disjuncts of their best rows'
-/// lower functions), and one proven unsafe, `{H < 0}` (`H` above the maximum of one disjunct's
-/// upper functions), with two-sided bounds on their volume fractions. A point in neither is in
-/// the box's undecided part.
-pub(crate) struct Halfspaces {
-    pub g: Option<Vec<f64>>,
-    pub h: Option<Vec<f64>>,
-    /// `[safe lo, safe hi, unsafe lo, unsafe hi]`.
-    pub vols: [f64; 4],
-}
-
-/// Up to four split dimensions, best first.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Splits {
-    dims: [u32; 4],
-    n: u8,
-}
-
-impl Splits {
-    fn one(d: usize) -> Splits {
-        Splits { dims: [d as u32, 0, 0, 0], n: 1 }
-    }
-
-    pub(crate) fn first(&self) -> usize {
-        self.dims[0] as usize
-    }
-
-    fn get(&self, k: usize) -> &[u32] {
-        &self.dims[..(self.n as usize).min(k.max(1))]
-    }
-}
-
-pub(crate) struct Evaluated {
-    pub outcome: Outcome,
-    /// The box as bounded: the child, tightened to the input polytope.
-    pub lo: Vec<f64>,
-    pub hi: Vec<f64>,
-    /// Whether it lies wholly inside the polytope, and bounds on the fraction that does.
-    pub inside: bool,
-    pub frac: (f64, f64),
-    /// A confirmed counterexample found while looking at this box.
-    pub cex: Option<Counterexample>,
-    /// Lowest unsafety seen at the probe points.
-    pub hint: f64,
-    /// How close the box is to being proven safe: the sum over disjuncts of the best row's
-    /// lower bound, each capped at 0 (for choosing among split candidates).
-    pub margin: f64,
-}
-
 /// The state a run ends in.
 pub(crate) struct RunResult {
     pub cex: Option<Counterexample>,
@@ -168,404 +104,6 @@ pub(crate) struct RunResult {
     pub checkpoints: Vec<Checkpoint>,
 }
 
-impl Problem {
-    /// Bounds one box and classifies it, with `alpha` rounds of slope optimisation.
-    pub(crate) fn evaluate(
-        &self,
-        lo: &[f64],
-        hi: &[f64],
-        opts: &Options,
-        alpha: usize,
-        s: &mut Scratch,
-        rb: &mut RowBounds,
-    ) -> Outcome {
-        s.centre = opts.alpha_centre && alpha > 0;
-        self.bound_box(lo, hi, opts.method, alpha, s, rb);
-        let f = lo.len();
-        let fc = f + 1;
-        // Entirely safe: every disjunct has a row with lower bound > 0, or its rows' lower
-        // functions are positive together (`crate::cover`).
-        let safe = self.disjuncts.iter().all(|d| {
-            d.clone().any(|r| rb.lo[r] > 0.0)
-                || (opts.method == Method::Linear && f > 0 && {
-                    let fns: Vec<&[f64]> = d
-                        .clone()
-                        .filter(|&r| rb.hi[r] > 0.0)
-                        .map(|r| &rb.lo_fn[r * fc..(r + 1) * fc])
-                        .collect();
-                    fns.len() >= 2 && refutes(&fns, f, &mut s.cover)
-                })
-        });
-        if safe {
-            return Outcome::Safe;
-        }
-        // Entirely unsafe: some disjunct whose rows all have upper bound ≤ 0.
-        let unsafe_all = self.disjuncts.iter().any(|d| d.clone().all(|r| rb.hi[r] <= 0.0));
-        if unsafe_all {
-            return Outcome::Unsafe;
-        }
-        // Partial certificates from the linear bounds.
-        let (mut safe_frac, mut unsafe_frac) = (0.0, 0.0);
-        if opts.method == Method::Linear && f > 0 {
-            (safe_frac, unsafe_frac) = self.partial_certificates(f, rb, opts.combine);
-            // Keep the two certified parts disjoint even with rounding.
-            if safe_frac + unsafe_frac > 1.0 {
-                safe_frac = safe_frac.min(1.0);
-                unsafe_frac = 1.0 - safe_frac;
-            }
-            // Small margins for the box being a hair smaller than its t-cube.
-            safe_frac = (safe_frac - 1e-12).max(0.0);
-            unsafe_frac = (unsafe_frac - 1e-12).max(0.0);
-        }
-        let split = self.choose_split(lo, hi, opts, rb);
-        let hybrid = if opts.confidence.is_some() && opts.method == Method::Linear && f > 0 {
-            self.halfspaces(f, rb).vols
-        } else {
-            [0.0; 4]
-        };
-        Outcome::Undecided { safe: safe_frac, unsafe_: unsafe_frac, split, hybrid }
-    }
-
-    /// Lower bounds on the fractions of a box (its t-cube) that the rows' linear bounds prove
-    /// safe and unsafe.
-    ///
-    /// Safe needs every disjunct refuted, i.e. for each some row's lower function `l_r > 0`:
-    /// per disjunct the best single row, combined over disjuncts by Bonferroni (`Σ − (D − 1)`)
-    /// and, with `combine`, also by one linear function below the minimum of the disjuncts'
-    /// best rows (`volume::min_lower`), whose positive part is measured exactly. Unsafe needs
-    /// some disjunct with every row's upper function `u_r ≤ 0`: per disjunct Bonferroni over its
-    /// rows and, with `combine`, one linear function above their maximum (`volume::max_upper`);
-    /// the best disjunct counts. Every region measured lies inside what [`BoxCertificate::at`]
-    /// certifies.
-    fn partial_certificates(&self, f: usize, rb: &RowBounds, combine: bool) -> (f64, f64) {
-        let fc = f + 1;
-        let mut neg = vec![0.0; f];
-        let mut frac_pos = |fun: &[f64]| {
-            for i in 0..f {
-                neg[i] = -fun[i];
-            }
-            frac_negative(&neg, -fun[f])
-        };
-        let mut sum_safe = 0.0;
-        let mut unsafe_frac: f64 = 0.0;
-        // The minimum over disjuncts so far of their best rows' lower functions.
-        let mut low: Option<Vec<f64>> = None;
-        let mut low_ok = combine;
-        let mut tmp = Vec::with_capacity(fc);
-        for d in &self.disjuncts {
-            // Safe for this disjunct where some row's lower function is > 0.
-            let (mut best, mut best_row): (f64, Option<usize>) = (0.0, None);
-            for r in d.clone() {
-                if rb.hi[r] <= 0.0 {
-                    continue; // this row holds everywhere: it can't make the box safe
-                }
-                let v = frac_pos(&rb.lo_fn[r * fc..(r + 1) * fc]);
-                if v > best || best_row.is_none() {
-                    (best, best_row) = (v.max(best), Some(r));
-                }
-            }
-            sum_safe += best;
-            if low_ok {
-                match best_row {
-                    None => low_ok = false, // a disjunct nothing can refute: nowhere safe
-                    Some(r) => {
-                        let fun = &rb.lo_fn[r * fc..(r + 1) * fc];
-                        low = Some(match low.take() {
-                            None => fun.to_vec(),
-                            Some(prev) => {
-                                min_lower(&prev, fun, &mut tmp);
-                                tmp.clone()
-                            }
-                        });
-                    }
-                }
-            }
-            // Unsafe for this disjunct where every row's upper function is ≤ 0.
-            let mut miss = 0.0;
-            let mut high: Option<Vec<f64>> = None;
-            for r in d.clone() {
-                if rb.hi[r] <= 0.0 {
-                    continue;
-                }
-                let hf = &rb.hi_fn[r * fc..(r + 1) * fc];
-                if miss < 1.0 {
-                    miss += 1.0 - frac_negative(&hf[..f], hf[f]);
-                }
-                if combine {
-                    high = Some(match high.take() {
-                        None => hf.to_vec(),
-                        Some(prev) => {
-                            max_upper(&prev, hf, &mut tmp);
-                            tmp.clone()
-                        }
-                    });
-                }
-            }
-            let mut u = (1.0 - miss).max(0.0);
-            if let Some(h) = &high {
-                u = u.max(frac_negative(&h[..f], h[f]));
-            }
-            unsafe_frac = unsafe_frac.max(u);
-        }
-        let mut safe_frac = (sum_safe - (self.disjuncts.len() as f64 - 1.0)).max(0.0);
-        if low_ok && self.disjuncts.len() > 1 {
-            if let Some(l) = &low {
-                safe_frac = safe_frac.max(frac_pos(l));
-            }
-        }
-        (safe_frac, unsafe_frac)
-    }
-
-    /// The hybrid certificate of a box from its rows' linear bounds (deterministic: bounding
-    /// the same box the same way gives the same halfspaces).
-    pub(crate) fn halfspaces(&self, f: usize, rb: &RowBounds) -> Halfspaces {
-        let fc = f + 1;
-        let mut neg = vec![0.0; f];
-        let mut frac_pos = |fun: &[f64]| {
-            for i in 0..f {
-                neg[i] = -fun[i];
-            }
-            frac_negative(&neg, -fun[f])
-        };
-        let mut tmp = Vec::with_capacity(fc);
-        let mut g: Option<Vec<f64>> = None;
-        let mut g_ok = true;
-        let mut h: Option<(Vec<f64>, f64)> = None;
-        for d in &self.disjuncts {
-            let mut best: Option<(usize, f64)> = None;
-            let mut high: Option<Vec<f64>> = None;
-            for r in d.clone() {
-                if rb.hi[r] <= 0.0 {
-                    continue; // holds everywhere: no use for safety, no constraint for unsafety
-                }
-                let v = frac_pos(&rb.lo_fn[r * fc..(r + 1) * fc]);
-                if best.is_none_or(|(_, b)| v > b) {
-                    best = Some((r, v));
-                }
-                let hf = &rb.hi_fn[r * fc..(r + 1) * fc];
-                high = Some(match high.take() {
-                    None => hf.to_vec(),
-                    Some(prev) => {
-                        max_upper(&prev, hf, &mut tmp);
-                        tmp.clone()
-                    }
-                });
-            }
-            match best {
-                None => g_ok = false,
-                Some((r, _)) if g_ok => {
-                    let fun = &rb.lo_fn[r * fc..(r + 1) * fc];
-                    g = Some(match g.take() {
-                        None => fun.to_vec(),
-                        Some(prev) => {
-                            min_lower(&prev, fun, &mut tmp);
-                            tmp.clone()
-                        }
-                    });
-                }
-                Some(_) => {}
-            }
-            if let Some(hd) = high {
-                let v = frac_negative(&hd[..f], hd[f]);
-                if h.as_ref().is_none_or(|(_, b)| v > *b) {
-                    h = Some((hd, v));
-                }
-            }
-        }
-        let g = if g_ok { g } else { None };
-        // P(G > 0) ≥ frac_pos(G) and ≤ 1 − P(G < 0); likewise for H < 0. Widened by 1e-12 for
-        // the box being a hair smaller than its t-cube.
-        let m = 1e-12;
-        let (s_lo, s_hi) = match &g {
-            Some(g) => {
-                ((frac_pos(g) - m).max(0.0), (1.0 - frac_negative(&g[..f], g[f]) + m).min(1.0))
-            }
-            None => (0.0, 0.0),
-        };
-        let (h, u_lo, u_hi) = match h {
-            Some((hd, v)) => {
-                let hi = (1.0 - frac_pos(&hd) + m).min(1.0);
-                (Some(hd), (v - m).max(0.0), hi)
-            }
-            None => (None, 0.0, 0.0),
-        };
-        Halfspaces { g, h, vols: [s_lo, s_hi, u_lo, u_hi] }
-    }
-
-    /// The dimensions to bisect along next, best first.
-    fn choose_split(&self, lo: &[f64], hi: &[f64], opts: &Options, rb: &RowBounds) -> Splits {
-        let f = lo.len();
-        let fc = f + 1;
-        let widest = || {
-            let mut best = (0, f64::NEG_INFINITY);
-            for i in 0..f {
-                let w = (hi[i] - lo[i]) / (self.root_hi[i] - self.root_lo[i]);
-                if w > best.1 {
-                    best = (i, w);
-                }
-            }
-            Splits::one(best.0)
-        };
-        if opts.split == Split::Widest || opts.method == Method::Interval {
-            return widest();
-        }
-        // Influence: how much each dimension moves the undecided rows' bounds (|coefficient| of
-        // the linear bounds over t, i.e. gradient × half-width).
-        let mut score = vec![0.0; f];
-        let mut any = false;
-        for r in 0..self.rows() {
-            if rb.lo[r] > 0.0 || rb.hi[r] <= 0.0 {
-                continue;
-            }
-            any = true;
-            let lf = &rb.lo_fn[r * fc..(r + 1) * fc];
-            let hf = &rb.hi_fn[r * fc..(r + 1) * fc];
-            for i in 0..f {
-                score[i] += lf[i].abs() + hf[i].abs();
-            }
-        }
-        if !any {
-            return widest();
-        }
-        // The four best by score (ties to the lower index), among splittable dimensions.
-        let mut out = Splits { dims: [0; 4], n: 0 };
-        let mut taken = [usize::MAX; 4];
-        for k in 0..4 {
-            let mut best = (usize::MAX, f64::NEG_INFINITY);
-            for (i, &sc) in score.iter().enumerate() {
-                if hi[i] > lo[i] && sc > best.1 && !taken[..k].contains(&i) {
-                    best = (i, sc);
-                }
-            }
-            if best.0 == usize::MAX {
-                break;
-            }
-            taken[k] = best.0;
-            out.dims[k] = best.0 as u32;
-            out.n += 1;
-        }
-        if out.n == 0 {
-            return Splits::one(0);
-        }
-        out
-    }
-
-    /// Bounds a child box and looks for a counterexample at a few cheap points.
-    #[allow(clippy::too_many_arguments)]
-    fn evaluate_child(
-        &self,
-        lo: &[f64],
-        hi: &[f64],
-        opts: &Options,
-        alpha: usize,
-        look: bool,
-        s: &mut Scratch,
-        rb: &mut RowBounds,
-    ) -> Evaluated {
-        let (mut lo, mut hi) = (lo.to_vec(), hi.to_vec());
-        let place = self.constraints.tighten(&mut lo, &mut hi);
-        let inside = place == Place::Inside;
-        let frac = self.constraints.fraction(&lo, &hi, place);
-        if place == Place::Empty {
-            let (outcome, cex, hint, margin) = (Outcome::Empty, None, f64::INFINITY, 0.0);
-            return Evaluated { outcome, lo, hi, inside, frac, cex, hint, margin };
-        }
-        let (lo, hi) = (lo, hi);
-        let mut outcome = self.evaluate(&lo, &hi, opts, alpha, s, rb);
-        if let Outcome::Undecided { safe, unsafe_, hybrid, .. } = &mut outcome {
-            if !inside {
-                // Partial certificates measure parts of the box, not of the polytope.
-                (*safe, *unsafe_, *hybrid) = (0.0, 0.0, [0.0; 4]);
-            }
-        }
-        let margin = match outcome {
-            Outcome::Safe | Outcome::Empty => 0.0,
-            _ => self
-                .disjuncts
-                .iter()
-                .map(|d| d.clone().map(|r| rb.lo[r]).fold(f64::NEG_INFINITY, f64::max).min(0.0))
-                .sum(),
-        };
-        let mut cex = None;
-        let mut hint = f64::INFINITY;
-        if look {
-            match outcome {
-                Outcome::Safe | Outcome::Empty => {}
-                Outcome::Unsafe => {
-                    let c: Vec<f64> = (0..lo.len()).map(|i| 0.5 * (lo[i] + hi[i])).collect();
-                    cex = self.constraints.inside(&c, &lo, &hi).and_then(|c| self.confirm(&c));
-                }
-                Outcome::Undecided { .. } => {
-                    (cex, hint) = self.probe(&lo, &hi, rb);
-                }
-            }
-        }
-        Evaluated { outcome, lo, hi, inside, frac, cex, hint, margin }
-    }
-
-    /// The unsafety at `x` moved into the input polytope (`x` itself for a plain box), and
-    /// the counterexample there when it is unsafe and confirmed.
-    fn try_point(&self, x: &[f64], lo: &[f64], hi: &[f64]) -> (f64, Option<Counterexample>) {
-        let Some(y) = self.constraints.inside(x, lo, hi) else {
-            return (self.phi(x), None);
-        };
-        let phi = self.phi(&y);
-        (phi, if phi <= 0.0 { self.confirm(&y) } else { None })
-    }
-
-    /// Cheap counterexample probes in an undecided box: its centre, and per disjunct the corner
-    /// that minimises the sum of the disjunct's upper bound functions.
-    fn probe(&self, lo: &[f64], hi: &[f64], rb: &RowBounds) -> (Option<Counterexample>, f64) {
-        let f = lo.len();
-        let fc = f + 1;
-        let centre: Vec<f64> = (0..f).map(|i| 0.5 * (lo[i] + hi[i])).collect();
-        let (mut best, cex) = self.try_point(&centre, lo, hi);
-        if cex.is_some() {
-            return (cex, best);
-        }
-        for d in &self.disjuncts {
-            let mut dir = vec![0.0; f];
-            for r in d.clone() {
-                for i in 0..f {
-                    dir[i] += rb.hi_fn[r * fc + i];
-                }
-            }
-            let x: Vec<f64> = (0..f)
-                .map(|i| {
-                    if dir[i] > 0.0 {
-                        lo[i]
-                    } else if dir[i] < 0.0 {
-                        hi[i]
-                    } else {
-                        centre[i]
-                    }
-                })
-                .collect();
-            let (phi, cex) = self.try_point(&x, lo, hi);
-            best = best.min(phi);
-            if cex.is_some() {
-                return (cex, best);
-            }
-        }
-        (None, best)
-    }
-
-    /// The volume phase's queue weight ([`crate::Options::priority_weight`]), for problems of
-    /// at least [`crate::PRIORITY_MIN_DIMS`] free inputs.
-    pub(crate) fn weight(&self, opts: &Options) -> Option<f64> {
-        opts.priority_weight.filter(|_| self.free_dims() >= crate::PRIORITY_MIN_DIMS)
-    }
-
-    /// Relative volume of a box over the free dimensions.
-    fn rel_volume(&self, lo: &[f64], hi: &[f64]) -> f64 {
-        let mut v = 1.0;
-        for i in 0..lo.len() {
-            v *= (hi[i] - lo[i]) / (self.root_hi[i] - self.root_lo[i]);
-        }
-        v
-    }
-}
-
 /// What a call of [`Search::run`] works towards.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Goal {
@@ -583,6 +121,86 @@ pub struct Checkpoint {
     pub lower: f64,
     pub upper: f64,
     pub boxes: u64,
+}
+
+/// The partition's running totals: the certified volumes, the polytope's volume bounds, a bound
+/// on the rounding they have accumulated, and the decided-box counters. Volumes are relative
+/// to the root box over the free dimensions.
+#[derive(Default)]
+struct Ledger {
+    /// Certified-safe and certified-unsafe volume (inside the input polytope).
+    safe: f64,
+    unsafe_: f64,
+    /// With input constraints: the other sums of the polytope's volume bounds
+    /// (`crate::polytope`).
+    mass: Mass,
+    /// Bounds the accumulated rounding of every sum.
+    err: f64,
+    /// Volume of the boxes proven entirely unsafe and inside the polytope.
+    unsafe_full: f64,
+    safe_boxes: u64,
+    unsafe_boxes: u64,
+}
+
+impl Ledger {
+    /// Counts a box of volume `vol` by what bounding it found; `inside` and `frac` say whether it
+    /// lies wholly inside the input polytope and bound the fraction of it that does.
+    fn count(&mut self, outcome: &Outcome, vol: f64, inside: bool, (p_lo, p_hi): (f64, f64)) {
+        let in_polytope = if inside { vol } else { vol * p_lo };
+        match *outcome {
+            Outcome::Empty => {}
+            Outcome::Safe => {
+                self.mass.add(1.0, vol, p_hi, Kind::Safe);
+                self.safe += in_polytope;
+                self.safe_boxes += 1;
+            }
+            Outcome::Unsafe => {
+                self.mass.add(1.0, vol, p_hi, Kind::Unsafe);
+                self.unsafe_ += in_polytope;
+                if inside {
+                    self.unsafe_full += vol;
+                }
+                self.unsafe_boxes += 1;
+            }
+            Outcome::Undecided { safe, unsafe_, .. } => {
+                self.mass.add(1.0, vol, p_hi, Kind::Open { safe, unsafe_ });
+                self.safe += vol * safe;
+                self.unsafe_ += vol * unsafe_;
+            }
+        }
+    }
+
+    /// Takes an open box out (it is about to be replaced by its children), with the rounding
+    /// of the subtraction.
+    fn remove_open(&mut self, n: &Node, polytope: bool, eps: f64) {
+        self.safe -= n.vol * n.safe;
+        self.unsafe_ -= n.vol * n.unsafe_;
+        self.err += 2.0 * eps * (self.safe.abs() + self.unsafe_.abs() + 2.0 * n.vol);
+        if polytope {
+            let kind = Kind::Open { safe: n.safe, unsafe_: n.unsafe_ };
+            self.mass.add(-1.0, n.vol, n.p_hi, kind);
+            self.charge_mass(eps);
+        }
+    }
+
+    /// The rounding of the last update of the polytope's sums.
+    fn charge_mass(&mut self, eps: f64) {
+        self.err += 2.0 * eps * self.mass.magnitude();
+    }
+
+    /// The rounding of the last update of the certified sums.
+    fn charge_sums(&mut self, eps: f64) {
+        self.err += 2.0 * eps * (self.safe.abs() + self.unsafe_.abs());
+    }
+
+    /// Sound bounds on the violating fraction (of the polytope's volume with `polytope`).
+    fn bounds(&self, polytope: bool) -> (f64, f64) {
+        if polytope {
+            self.mass.bounds(self.unsafe_, self.safe, self.err)
+        } else {
+            (self.unsafe_ - self.err, 1.0 - self.safe + self.err)
+        }
+    }
 }
 
 /// A branch-and-bound run that can be paused and resumed (one instance's boxes are first all
@@ -605,17 +223,7 @@ pub(crate) struct Search<'a> {
     /// Boxes that cannot be split (a point, or at the limit of f64): open for good.
     stuck: Vec<Node>,
     seq: u64,
-    /// Sums of certified volume (inside the input polytope); `err` bounds their accumulated
-    /// rounding.
-    safe_sum: f64,
-    unsafe_sum: f64,
-    /// With input constraints: the other sums of the polytope's volume bounds
-    /// (`crate::polytope`).
-    mass: Mass,
-    err: f64,
-    unsafe_full: f64,
-    safe_boxes: u64,
-    unsafe_boxes: u64,
+    ledger: Ledger,
     boxes: u64,
     rounds: u64,
     best_lower: f64,
@@ -671,13 +279,7 @@ impl<'a> Search<'a> {
             heap: BinaryHeap::new(),
             stuck: Vec::new(),
             seq: 1,
-            safe_sum: 0.0,
-            unsafe_sum: 0.0,
-            mass: Mass::default(),
-            err: 0.0,
-            unsafe_full: 0.0,
-            safe_boxes: 0,
-            unsafe_boxes: 0,
+            ledger: Ledger::default(),
             boxes: 1,
             rounds: 0,
             best_lower: 0.0,
@@ -691,23 +293,10 @@ impl<'a> Search<'a> {
             checkpoints: Vec::new(),
             next_checkpoint: 0,
         };
+        search.ledger.count(&root, vol, inside, (p_lo, p_hi));
         match root {
-            Outcome::Empty => {}
-            Outcome::Safe => {
-                search.safe_sum = vol * p_lo;
-                search.safe_boxes = 1;
-                search.mass.add(1.0, vol, p_hi, Kind::Safe);
-            }
-            Outcome::Unsafe => {
-                search.unsafe_sum = vol * p_lo;
-                search.unsafe_full = if inside { vol } else { 0.0 };
-                search.unsafe_boxes = 1;
-                search.mass.add(1.0, vol, p_hi, Kind::Unsafe);
-            }
+            Outcome::Empty | Outcome::Safe | Outcome::Unsafe => {}
             Outcome::Undecided { safe, unsafe_, split, hybrid } => {
-                search.safe_sum = vol * safe;
-                search.unsafe_sum = vol * unsafe_;
-                search.mass.add(1.0, vol, p_hi, Kind::Open { safe, unsafe_ });
                 let mut node = Node {
                     lo: root_lo,
                     hi: root_hi,
@@ -750,7 +339,7 @@ impl<'a> Search<'a> {
     }
 
     fn proven_safe(&self) -> bool {
-        self.heap.is_empty() && self.stuck.is_empty() && self.unsafe_boxes == 0
+        self.heap.is_empty() && self.stuck.is_empty() && self.ledger.unsafe_boxes == 0
     }
 
     pub(crate) fn counterexample(&self) -> Option<&Counterexample> {
@@ -760,11 +349,7 @@ impl<'a> Search<'a> {
     /// Sound bounds on the violation so far: for a polytope, the violating fraction of its
     /// volume (`crate::polytope`).
     fn bounds(&mut self) -> (f64, f64) {
-        let (lower, upper) = if self.p.constraints.is_empty() {
-            (self.unsafe_sum - self.err, 1.0 - self.safe_sum + self.err)
-        } else {
-            self.mass.bounds(self.unsafe_sum, self.safe_sum, self.err)
-        };
+        let (lower, upper) = self.ledger.bounds(!self.p.constraints.is_empty());
         let (lower, upper) = (lower.clamp(0.0, 1.0), upper.clamp(0.0, 1.0));
         self.best_lower = self.best_lower.max(lower);
         self.best_upper = self.best_upper.min(upper);
@@ -948,14 +533,7 @@ impl<'a> Search<'a> {
         }
         let polytope = !p.constraints.is_empty();
         for n in &parents {
-            self.safe_sum -= n.vol * n.safe;
-            self.unsafe_sum -= n.vol * n.unsafe_;
-            self.err += 2.0 * eps * (self.safe_sum.abs() + self.unsafe_sum.abs() + 2.0 * n.vol);
-            if polytope {
-                let kind = Kind::Open { safe: n.safe, unsafe_: n.unsafe_ };
-                self.mass.add(-1.0, n.vol, n.p_hi, kind);
-                self.err += 2.0 * eps * self.mass.magnitude();
-            }
+            self.ledger.remove_open(n, polytope, eps);
         }
         drop(kids);
         for ev in results {
@@ -966,41 +544,14 @@ impl<'a> Search<'a> {
             let (p_lo, p_hi) = ev.frac;
             let vol = p.rel_volume(&lo, &hi);
             // Volume rounding: one relative error per factor.
-            self.err += (2.0 * f as f64 + 4.0) * eps * vol;
-            if polytope {
-                let kind = match ev.outcome {
-                    Outcome::Empty => None,
-                    Outcome::Safe => Some(Kind::Safe),
-                    Outcome::Unsafe => Some(Kind::Unsafe),
-                    Outcome::Undecided { safe, unsafe_, .. } => Some(Kind::Open { safe, unsafe_ }),
-                };
-                if let Some(kind) = kind {
-                    self.mass.add(1.0, vol, p_hi, kind);
-                    self.err += 2.0 * eps * self.mass.magnitude();
-                }
+            self.ledger.err += (2.0 * f as f64 + 4.0) * eps * vol;
+            self.ledger.count(&ev.outcome, vol, inside, (p_lo, p_hi));
+            if polytope && !matches!(ev.outcome, Outcome::Empty) {
+                self.ledger.charge_mass(eps);
             }
             match ev.outcome {
-                Outcome::Empty => {}
-                Outcome::Safe if !inside => {
-                    self.safe_sum += vol * p_lo;
-                    self.safe_boxes += 1;
-                }
-                Outcome::Unsafe if !inside => {
-                    self.unsafe_sum += vol * p_lo;
-                    self.unsafe_boxes += 1;
-                }
-                Outcome::Safe => {
-                    self.safe_sum += vol;
-                    self.safe_boxes += 1;
-                }
-                Outcome::Unsafe => {
-                    self.unsafe_sum += vol;
-                    self.unsafe_full += vol;
-                    self.unsafe_boxes += 1;
-                }
+                Outcome::Empty | Outcome::Safe | Outcome::Unsafe => {}
                 Outcome::Undecided { safe, unsafe_, split, hybrid } => {
-                    self.safe_sum += vol * safe;
-                    self.unsafe_sum += vol * unsafe_;
                     let d = split.first();
                     let mid = 0.5 * (lo[d] + hi[d]);
                     let seq = self.seq;
@@ -1027,16 +578,19 @@ impl<'a> Search<'a> {
                     self.seq += 1;
                 }
             }
-            self.err += 2.0 * eps * (self.safe_sum.abs() + self.unsafe_sum.abs());
+            self.ledger.charge_sums(eps);
         }
         self.rounds += 1;
-        // Every so often, descend from the most promising open boxes.
+        // Every so often, descend from the four most promising open boxes (popped in queue
+        // order and pushed back: a binary heap's array order is not its order).
         if self.cex.is_none() && opts.pgd_steps > 0 && self.rounds.is_multiple_of(16) {
+            let best: Vec<Queued> = std::iter::from_fn(|| self.heap.pop()).take(4).collect();
             let tops: Vec<(Vec<f64>, Vec<f64>)> =
-                self.heap.iter().take(4).map(|q| (q.0.lo.clone(), q.0.hi.clone())).collect();
+                best.iter().map(|q| (q.0.lo.clone(), q.0.hi.clone())).collect();
+            self.heap.extend(best);
             for (lo, hi) in tops {
                 let startp: Vec<f64> =
-                    (0..f).map(|i| lo[i] + (hi[i] - lo[i]) * uniform(&mut self.rng)).collect();
+                    (0..f).map(|i| lo[i] + (hi[i] - lo[i]) * uniform01(&mut self.rng)).collect();
                 let (x, phi) = p.pgd(&lo, &hi, &startp, opts.pgd_steps);
                 if phi <= 0.0 {
                     if let Some(c) = p.confirm(&x) {
@@ -1083,216 +637,11 @@ impl<'a> Search<'a> {
             },
             stop: self.stop,
             open,
-            unsafe_full: self.unsafe_full,
-            safe_boxes: self.safe_boxes,
-            unsafe_boxes: self.unsafe_boxes,
+            unsafe_full: self.ledger.unsafe_full,
+            safe_boxes: self.ledger.safe_boxes,
+            unsafe_boxes: self.ledger.unsafe_boxes,
             checkpoints: self.checkpoints,
         };
         (run, self.p)
-    }
-}
-
-/// What a certificate proves about a box or a point.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Decision {
-    /// Proven safe: no output there lies in the unsafe region.
-    Safe,
-    /// Proven unsafe: every output there lies in the unsafe region.
-    Unsafe,
-    /// Neither is proven.
-    Undecided,
-}
-
-/// What the verifier proves about one box (see [`Problem::certify`]).
-#[derive(Clone, Debug)]
-pub struct BoxCertificate {
-    /// What is proven about the whole box.
-    pub decision: Decision,
-    /// Lower bounds on the fractions of the box proven safe and proven unsafe.
-    pub safe_fraction: f64,
-    pub unsafe_fraction: f64,
-    /// Sound bounds of each constraint row over the box.
-    pub row_lower: Vec<f64>,
-    pub row_upper: Vec<f64>,
-    lo: Vec<f64>,
-    hi: Vec<f64>,
-    lo_fn: Vec<f64>,
-    hi_fn: Vec<f64>,
-    disjuncts: Vec<std::ops::Range<usize>>,
-    linear: bool,
-}
-
-impl BoxCertificate {
-    /// What the certificate proves about a point of the box (free dimensions).
-    pub fn at(&self, x: &[f64]) -> Decision {
-        match self.decision {
-            Decision::Undecided if self.linear => {}
-            whole => return whole,
-        }
-        let f = self.lo.len();
-        let fc = f + 1;
-        let t: Vec<f64> = (0..f)
-            .map(|i| {
-                let c = 0.5 * (self.lo[i] + self.hi[i]);
-                let r = (self.hi[i] - c).max(c - self.lo[i]) * (1.0 + 4.0 * f64::EPSILON);
-                if r > 0.0 {
-                    (x[i] - c) / r
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        let eval = |fun: &[f64]| -> f64 {
-            let mut v = fun[f];
-            for i in 0..f {
-                v += fun[i] * t[i];
-            }
-            v
-        };
-        // Only the regions the volume fractions count, with a margin for this evaluation's
-        // own rounding.
-        let safe = self.disjuncts.iter().all(|d| {
-            d.clone()
-                .any(|r| self.row_upper[r] > 0.0 && eval(&self.lo_fn[r * fc..(r + 1) * fc]) > 1e-9)
-        });
-        if safe {
-            return Decision::Safe;
-        }
-        let unsafe_ = self.disjuncts.iter().any(|d| {
-            d.clone().all(|r| {
-                self.row_upper[r] <= 0.0 || eval(&self.hi_fn[r * fc..(r + 1) * fc]) < -1e-9
-            })
-        });
-        if unsafe_ {
-            return Decision::Unsafe;
-        }
-        Decision::Undecided
-    }
-}
-
-impl Problem {
-    /// Bounds one box (free dimensions) and returns what it proves: the building block of the
-    /// branch and bound, exposed for tests and tools. Bounded as phase 1 bounds boxes (with
-    /// [`Options::decision_alpha_iters`] slope rounds) when `opts.stop_at_decision` is set, as
-    /// phase 2 does (with [`Options::alpha_iters`]) otherwise.
-    pub fn certify(&self, lo: &[f64], hi: &[f64], opts: &Options) -> BoxCertificate {
-        let mut s = Scratch::default();
-        let mut rb = RowBounds::default();
-        let alpha =
-            if opts.stop_at_decision { opts.decision_alpha_iters } else { opts.alpha_iters };
-        let outcome = self.evaluate(lo, hi, opts, alpha, &mut s, &mut rb);
-        let (decision, safe_fraction, unsafe_fraction) = match outcome {
-            // `evaluate` does not look at the input constraints, so it never says `Empty`;
-            // were it to, no input there is unsafe.
-            Outcome::Safe | Outcome::Empty => (Decision::Safe, 1.0, 0.0),
-            Outcome::Unsafe => (Decision::Unsafe, 0.0, 1.0),
-            Outcome::Undecided { safe, unsafe_, .. } => (Decision::Undecided, safe, unsafe_),
-        };
-        BoxCertificate {
-            decision,
-            safe_fraction,
-            unsafe_fraction,
-            row_lower: rb.lo.clone(),
-            row_upper: rb.hi.clone(),
-            lo: lo.to_vec(),
-            hi: hi.to_vec(),
-            lo_fn: rb.lo_fn,
-            hi_fn: rb.hi_fn,
-            disjuncts: self.disjuncts.clone(),
-            linear: opts.method == Method::Linear,
-        }
-    }
-
-    /// The root box over the free dimensions.
-    pub fn root_box(&self) -> (Vec<f64>, Vec<f64>) {
-        (self.root_lo.clone(), self.root_hi.clone())
-    }
-
-    /// The property's unsafety at a point of the free dimensions (f64 forward pass): `≤ 0`
-    /// means unsafe.
-    pub fn unsafety_at(&self, x: &[f64]) -> f64 {
-        self.phi(x)
-    }
-}
-
-impl Problem {
-    /// The constraint rows `g_r(x) = c_r·N(x) − rhs_r` at a point of the free dimensions (f64
-    /// forward pass); row `r` holds when `g_r ≤ 0`.
-    pub fn rows_at_point(&self, x: &[f64]) -> Vec<f64> {
-        self.rows_at(x, None)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use vigil_nn::{Activation, Init, Network};
-    use vigil_spec::{BoxRegion, OutputRegion, Property};
-
-    /// The hybrid halfspaces are certificates (`G > 0` only at safe points, `H < 0` only at
-    /// unsafe ones) and their volume bounds bracket the sampled volumes.
-    #[test]
-    fn hybrid_halfspaces_are_sound() {
-        let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
-        let (mut seen_g, mut seen_h) = (0, 0);
-        for seed in 0..60u64 {
-            let inputs = 2 + (seed % 3) as usize;
-            let outputs = 3;
-            let net = Network::random(
-                &[inputs, 10, 10, outputs],
-                Activation::Relu,
-                Activation::Identity,
-                Init::Xavier,
-                seed,
-            );
-            let c: Vec<f64> = (0..inputs).map(|_| 2.0 * uniform(&mut rng) - 1.0).collect();
-            let w = 0.05 + 0.5 * uniform(&mut rng);
-            let lo: Vec<f64> = c.iter().map(|v| v - w).collect();
-            let hi: Vec<f64> = c.iter().map(|v| v + w).collect();
-            let region = if seed % 2 == 0 {
-                OutputRegion::argmax_is(outputs, (seed % 3) as usize).unwrap()
-            } else {
-                OutputRegion::argmax_in(outputs, &[0, 1]).unwrap()
-            };
-            let prop = Property::new("p", BoxRegion::new(lo.clone(), hi.clone()).unwrap(), region);
-            let p = Problem::new(&net, &prop).unwrap();
-            let (mut s, mut rb) = (Scratch::default(), RowBounds::default());
-            p.bound_box(&lo, &hi, Method::Linear, 0, &mut s, &mut rb);
-            let hs = p.halfspaces(inputs, &rb);
-            let (ctr, rad) = crate::bounds::cube(&lo, &hi);
-            let n = 4000;
-            let (mut in_g, mut in_h) = (0, 0);
-            for _ in 0..n {
-                let x: Vec<f64> =
-                    (0..inputs).map(|i| lo[i] + (hi[i] - lo[i]) * uniform(&mut rng)).collect();
-                let at = |fun: &[f64]| {
-                    fun[inputs]
-                        + (0..inputs).map(|i| fun[i] * (x[i] - ctr[i]) / rad[i]).sum::<f64>()
-                };
-                let unsafe_here = p.phi(&x) <= 0.0;
-                if hs.g.as_deref().is_some_and(|g| at(g) > 0.0) {
-                    assert!(!unsafe_here, "seed {seed}: G > 0 at an unsafe point");
-                    in_g += 1;
-                }
-                if hs.h.as_deref().is_some_and(|h| at(h) < 0.0) {
-                    assert!(unsafe_here, "seed {seed}: H < 0 at a safe point");
-                    in_h += 1;
-                }
-            }
-            let [s_lo, s_hi, u_lo, u_hi] = hs.vols;
-            let (fg, fh) = (in_g as f64 / n as f64, in_h as f64 / n as f64);
-            // 5 standard errors of a proportion at n = 4000 is below 0.04.
-            assert!(
-                s_lo <= fg + 0.04 && fg <= s_hi + 0.04,
-                "seed {seed}: {fg} vs [{s_lo}, {s_hi}]"
-            );
-            assert!(
-                u_lo <= fh + 0.04 && fh <= u_hi + 0.04,
-                "seed {seed}: {fh} vs [{u_lo}, {u_hi}]"
-            );
-            seen_g += usize::from(in_g > 0 && in_g < n);
-            seen_h += usize::from(in_h > 0 && in_h < n);
-        }
-        assert!(seen_g > 5 && seen_h > 5, "too few partial halfspaces: {seen_g}, {seen_h}");
     }
 }

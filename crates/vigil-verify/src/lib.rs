@@ -49,6 +49,8 @@
 mod attack;
 mod bab;
 mod bounds;
+mod certificate;
+mod classify;
 mod cover;
 mod polytope;
 mod problem;
@@ -57,13 +59,15 @@ pub mod vnncomp;
 mod volume;
 
 pub use attack::Counterexample;
-pub use bab::{BoxCertificate, Checkpoint, Decision};
+pub use bab::Checkpoint;
 pub use bounds::Method;
+pub use certificate::{BoxCertificate, Decision};
 pub use problem::Problem;
 
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::borrow::Cow;
+use vigil_nn::rng::uniform01;
 use vigil_nn::Network;
 use vigil_spec::Property;
 
@@ -606,7 +610,7 @@ impl Problem {
     /// The hybrid interval: uniform samples of the **undecided parts** of the open boxes.
     ///
     /// Each open box `B` comes with two halfspaces of its own, one proven safe and one proven
-    /// unsafe (`bab::Halfspaces`), whose volumes `cs_B`, `cu_B` are bounded from both sides. A
+    /// unsafe (`classify::Halfspaces`), whose volumes `cs_B`, `cu_B` are bounded from both sides. A
     /// box is picked by volume, a point uniformly in it, and the point is kept only when it lies
     /// in neither halfspace: the kept points are uniform on the undecided rest `R`, and an
     /// exact Clopper–Pearson interval `[pl, pu]` (at `confidence`) covers the unsafe fraction
@@ -665,21 +669,21 @@ impl Problem {
             }
             let f = self.free_dims();
             let linear = parts && f > 0;
-            let mut certs: std::collections::HashMap<usize, (bab::Halfspaces, Vec<f64>, Vec<f64>)> =
-                Default::default();
+            let mut certs: std::collections::HashMap<
+                usize,
+                (classify::Halfspaces, Vec<f64>, Vec<f64>),
+            > = Default::default();
             // Draw in batches; give up on a region too small to hit (at most 64× the samples).
             let max_draws = opts.prob_samples.saturating_mul(64);
             while n < opts.prob_samples && drawn < max_draws {
                 let want = (opts.prob_samples - n).max(256).min(max_draws - drawn);
                 let batch: Vec<(usize, Vec<f64>)> = (0..want)
                     .map(|_| {
-                        let pick = attack::uniform(&mut rng) * acc;
+                        let pick = uniform01(&mut rng) * acc;
                         let idx = cum.partition_point(|&c| c <= pick).min(run.open.len() - 1);
                         let node = &run.open[idx];
                         let x = (0..f)
-                            .map(|i| {
-                                node.lo[i] + (node.hi[i] - node.lo[i]) * attack::uniform(&mut rng)
-                            })
+                            .map(|i| node.lo[i] + (node.hi[i] - node.lo[i]) * uniform01(&mut rng))
                             .collect();
                         (idx, x)
                     })
@@ -690,7 +694,7 @@ impl Problem {
                         batch.iter().map(|b| b.0).filter(|i| !certs.contains_key(i)).collect();
                     fresh.sort_unstable();
                     fresh.dedup();
-                    let made: Vec<(usize, (bab::Halfspaces, Vec<f64>, Vec<f64>))> = fresh
+                    let made: Vec<(usize, (classify::Halfspaces, Vec<f64>, Vec<f64>))> = fresh
                         .par_iter()
                         .map(|&i| (i, self.open_certificate(&run.open[i], opts)))
                         .collect();
@@ -763,7 +767,7 @@ impl Problem {
         &self,
         node: &bab::Node,
         opts: &Options,
-    ) -> (bab::Halfspaces, Vec<f64>, Vec<f64>) {
+    ) -> (classify::Halfspaces, Vec<f64>, Vec<f64>) {
         let mut s = bounds::Scratch::default();
         let mut rb = bounds::RowBounds::default();
         // Exactly as `bab::Problem::evaluate` bounded it.
@@ -811,7 +815,7 @@ mod measurements {
                     let (mut a, mut b) = (vec![0.0; f], vec![0.0; f]);
                     for i in 0..f {
                         let w = (hi[i] - lo[i]) * scale;
-                        let l = lo[i] + (hi[i] - lo[i] - w) * attack::uniform(&mut rng);
+                        let l = lo[i] + (hi[i] - lo[i] - w) * uniform01(&mut rng);
                         a[i] = l;
                         b[i] = l + w;
                     }
@@ -819,7 +823,7 @@ mod measurements {
                     let mut rb = RowBounds::default();
                     p.bound_box(&a, &b, Method::Linear, 0, &mut s, &mut rb);
                     let (plo, phi) = (s.pre_lo.clone(), s.pre_hi.clone());
-                    let d = (attack::uniform(&mut rng) * f as f64) as usize;
+                    let d = (uniform01(&mut rng) * f as f64) as usize;
                     let mid = 0.5 * (a[d] + b[d]);
                     let mut b2 = b.clone();
                     b2[d] = mid;

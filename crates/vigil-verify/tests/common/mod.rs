@@ -1,7 +1,7 @@
 //! Shared helpers of the integration tests: seeded random networks and simple properties.
 #![allow(dead_code)]
 
-use rand_core::{Rng, SeedableRng};
+use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::path::{Path, PathBuf};
 use vigil_nn::{Activation, Dense, Network};
@@ -12,9 +12,8 @@ pub fn data_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data")
 }
 
-pub fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-}
+/// A uniform draw from [0, 1) (vigil's one definition).
+pub use vigil_nn::rng::uniform01 as uniform;
 
 /// A random ReLU network with the given layer sizes (identity output), weights ~ U(−1, 1)
 /// scaled by 1/√fan_in·1.5, biases ~ U(−0.3, 0.3).
