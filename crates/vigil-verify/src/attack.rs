@@ -12,13 +12,14 @@ use vigil_nn::rng::uniform01;
 /// outputs there.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Counterexample {
+    /// Every input of the network (fixed ones included), f32.
     pub inputs: Vec<f32>,
+    /// The network's outputs at `inputs` by a float32 forward pass: in the unsafe region.
     pub outputs: Vec<f32>,
 }
 
-#[inline]
-
 /// Rounds a real value inside `[lo, hi]` to an f32 inside it when one exists (else nearest).
+#[inline]
 fn f32_inside(v: f64, lo: f64, hi: f64) -> f32 {
     let mut x = v.clamp(lo, hi) as f32;
     if (x as f64) < lo {

@@ -104,6 +104,9 @@ pub(crate) struct RunResult {
     pub checkpoints: Vec<Checkpoint>,
 }
 
+/// A child box to bound: its lower and upper corners (free dimensions).
+type Child = (Vec<f64>, Vec<f64>);
+
 /// What a call of [`Search::run`] works towards.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Goal {
@@ -118,8 +121,11 @@ pub(crate) enum Goal {
 pub struct Checkpoint {
     /// Seconds of this property's run.
     pub seconds: f64,
+    /// The sound violation bounds then.
     pub lower: f64,
+    /// See `lower`.
     pub upper: f64,
+    /// Boxes bounded by then.
     pub boxes: u64,
 }
 
@@ -466,7 +472,7 @@ impl<'a> Search<'a> {
         // Candidate splits per parent: one in phase 1, up to `split_candidates` in phase 2
         // (the pair of children that certifies the most volume is kept).
         let tries = if self.deciding { 1 } else { opts.split_candidates.max(1) };
-        let mut kids: Vec<(Vec<f64>, Vec<f64>)> = Vec::with_capacity(2 * tries * parents.len());
+        let mut kids: Vec<Child> = Vec::with_capacity(2 * tries * parents.len());
         let mut offsets = Vec::with_capacity(parents.len() + 1);
         for n in &parents {
             offsets.push(kids.len());
@@ -497,7 +503,7 @@ impl<'a> Search<'a> {
             };
             let mut keep_kids = Vec::with_capacity(2 * parents.len());
             let mut keep_results = Vec::with_capacity(2 * parents.len());
-            let mut all: Vec<Option<((Vec<f64>, Vec<f64>), Evaluated)>> =
+            let mut all: Vec<Option<(Child, Evaluated)>> =
                 kids.into_iter().zip(results).map(Some).collect();
             for w in offsets.windows(2) {
                 let (a, b) = (w[0], w[1]);

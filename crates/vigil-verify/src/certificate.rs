@@ -23,11 +23,13 @@ pub enum Decision {
 pub struct BoxCertificate {
     /// What is proven about the whole box.
     pub decision: Decision,
-    /// Lower bounds on the fractions of the box proven safe and proven unsafe.
+    /// A lower bound on the fraction of the box proven safe.
     pub safe_fraction: f64,
+    /// A lower bound on the fraction of the box proven unsafe.
     pub unsafe_fraction: f64,
-    /// Sound bounds of each constraint row over the box.
+    /// Sound lower bounds of each constraint row `g_r = c·y − rhs` over the box.
     pub row_lower: Vec<f64>,
+    /// Sound upper bounds of each constraint row over the box.
     pub row_upper: Vec<f64>,
     lo: Vec<f64>,
     hi: Vec<f64>,

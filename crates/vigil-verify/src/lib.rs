@@ -64,6 +64,9 @@ pub use bounds::Method;
 pub use certificate::{BoxCertificate, Decision};
 pub use problem::Problem;
 
+/// An open box's hybrid halfspaces and the centre and radius of its t-cube.
+type OpenCertificate = (classify::Halfspaces, Vec<f64>, Vec<f64>);
+
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::borrow::Cow;
@@ -74,15 +77,29 @@ use vigil_spec::Property;
 /// Everything that can go wrong setting up a verification.
 #[derive(Debug, thiserror::Error)]
 pub enum VerifyError {
+    /// A layer's activation has no relaxation in the verifier (Tanh today).
     #[error(
         "layer {layer} uses the `{activation}` activation; the verifier's relaxation supports \
          only relu and identity"
     )]
-    UnsupportedActivation { layer: usize, activation: &'static str },
+    UnsupportedActivation {
+        /// The layer's index (0 = the first).
+        layer: usize,
+        /// The activation's name.
+        activation: &'static str,
+    },
+    /// The property could not be read or does not fit the network.
     #[error(transparent)]
     Spec(#[from] vigil_spec::SpecError),
+    /// The property is not one the verifier can take (e.g. dimensions that do not match).
     #[error("property `{name}`: {message}")]
-    Property { name: String, message: String },
+    Property {
+        /// The property's name.
+        name: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// An [`Options`] value out of range.
     #[error("invalid verifier option: {0}")]
     Options(String),
 }
@@ -122,7 +139,9 @@ pub struct Options {
     pub stop_at_decision: bool,
     /// Keep refining past the gap until the verdict is known.
     pub require_decision: bool,
+    /// How boxes are bounded.
     pub method: Method,
+    /// How the split dimension is chosen.
     pub split: Split,
     /// Rounds of ReLU-slope optimisation for rows the first back-substitution leaves open, in
     /// the volume phase.
@@ -165,6 +184,7 @@ pub struct Options {
     pub confidence: Option<f64>,
     /// Samples of the undecided boxes for the probabilistic interval.
     pub prob_samples: u64,
+    /// Seed of the counterexample search and the hybrid's samples.
     pub seed: u64,
     /// Times (seconds of the run, ascending) at which to record the sound bounds into
     /// [`Report::checkpoints`]: the gap against time in one run.
@@ -221,7 +241,8 @@ impl Options {
         if self.batch == 0 {
             return Err(VerifyError::Options("batch must be at least 1".into()));
         }
-        if self.checkpoints.windows(2).any(|w| !(w[0] <= w[1])) {
+        // Not ascending, or NaN.
+        if self.checkpoints.windows(2).any(|w| w[0].partial_cmp(&w[1]).is_none_or(|o| o.is_gt())) {
             return Err(VerifyError::Options("checkpoints must be ascending".into()));
         }
         Ok(())
@@ -232,12 +253,16 @@ impl Options {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Verdict {
+    /// A counterexample was found (and re-checked): the property is violated.
     Sat,
+    /// No input of the property's input set is unsafe: proven.
     Unsat,
+    /// Neither, within the budget.
     Unknown,
 }
 
 impl Verdict {
+    /// The VNN-COMP spelling: `sat`, `unsat`, `unknown`.
     pub fn as_str(self) -> &'static str {
         match self {
             Verdict::Sat => "sat",
@@ -309,12 +334,16 @@ pub struct Violation {
 /// `confidence`, not always.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Probabilistic {
+    /// The interval's lower end.
     pub lower: f64,
+    /// The interval's upper end.
     pub upper: f64,
+    /// The probability with which it holds.
     pub confidence: f64,
     /// Samples drawn from the undecided parts of the open boxes, and how many of them were
     /// unsafe.
     pub samples: u64,
+    /// How many of `samples` were unsafe.
     pub unsafe_samples: u64,
     /// Volume fraction of the region the samples were drawn from: the undecided parts of the
     /// open boxes (midpoint of its bounds), or the open boxes whole when their certified parts
@@ -330,17 +359,24 @@ pub struct Probabilistic {
 /// The result of verifying one property.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Report {
+    /// The property's name.
     pub property: String,
+    /// The decision.
     pub verdict: Verdict,
+    /// With `sat`: the counterexample.
     pub counterexample: Option<Counterexample>,
+    /// Sound bounds on the violating fraction.
     pub violation: Violation,
+    /// With [`Options::confidence`]: the hybrid interval.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub probabilistic: Option<Probabilistic>,
     /// Boxes bounded (the root counts as one).
     pub boxes: u64,
-    /// Boxes proven entirely safe / unsafe, and still open at the end.
+    /// Boxes proven entirely safe.
     pub safe_boxes: u64,
+    /// Boxes proven entirely unsafe.
     pub unsafe_boxes: u64,
+    /// Boxes still open at the end.
     pub open_boxes: u64,
     /// Seconds of the whole run (both phases).
     pub seconds: f64,
@@ -358,10 +394,12 @@ pub struct Report {
 pub struct VerdictNotice<'a> {
     /// The property (in [`verify_all_with`]) or the instance's box that decided it.
     pub index: usize,
+    /// `sat` or `unsat` (an unknown verdict is never announced).
     pub verdict: Verdict,
     /// Seconds since the start of the property's run ([`verify_all_with`]) or of the instance
     /// ([`verify_instance_with`]).
     pub seconds: f64,
+    /// With `sat`: the counterexample.
     pub counterexample: Option<&'a Counterexample>,
 }
 
@@ -669,10 +707,7 @@ impl Problem {
             }
             let f = self.free_dims();
             let linear = parts && f > 0;
-            let mut certs: std::collections::HashMap<
-                usize,
-                (classify::Halfspaces, Vec<f64>, Vec<f64>),
-            > = Default::default();
+            let mut certs: std::collections::HashMap<usize, OpenCertificate> = Default::default();
             // Draw in batches; give up on a region too small to hit (at most 64× the samples).
             let max_draws = opts.prob_samples.saturating_mul(64);
             while n < opts.prob_samples && drawn < max_draws {
@@ -694,7 +729,7 @@ impl Problem {
                         batch.iter().map(|b| b.0).filter(|i| !certs.contains_key(i)).collect();
                     fresh.sort_unstable();
                     fresh.dedup();
-                    let made: Vec<(usize, (classify::Halfspaces, Vec<f64>, Vec<f64>))> = fresh
+                    let made: Vec<(usize, OpenCertificate)> = fresh
                         .par_iter()
                         .map(|&i| (i, self.open_certificate(&run.open[i], opts)))
                         .collect();
@@ -761,13 +796,8 @@ impl Problem {
         }
     }
 
-    /// An open box bounded again the way the search bounded it: its hybrid halfspaces and the
-    /// centre and radius of its t-cube.
-    fn open_certificate(
-        &self,
-        node: &bab::Node,
-        opts: &Options,
-    ) -> (classify::Halfspaces, Vec<f64>, Vec<f64>) {
+    /// An open box bounded again the way the search bounded it.
+    fn open_certificate(&self, node: &bab::Node, opts: &Options) -> OpenCertificate {
         let mut s = bounds::Scratch::default();
         let mut rb = bounds::RowBounds::default();
         // Exactly as `bab::Problem::evaluate` bounded it.
