@@ -87,34 +87,20 @@ fn a_box_too_wide_for_f32_is_refused_by_estimate_and_verify() {
 fn a_state_typed_on_an_edge_is_inside() {
     // x5 = 0.05 is p_forward's upper edge (0.05 as f32 is above 0.05).
     let state = "1,1,1,1,1,0.05,1,1,1,1,1,0.5,0.0";
-    let v = json(&vigil(&[
-        "estimate",
-        "--model",
-        MODEL,
-        "--property",
-        NAV,
-        "--state",
-        state,
-        "--samples",
-        "100",
-        "--json",
-    ]));
+    let estimate_at = |state: &str, extra: &[&str]| {
+        let mut args = vec!["estimate", "--model", MODEL, "--property", NAV, "--state", state];
+        args.extend_from_slice(extra);
+        args.push("--json");
+        json(&vigil(&args))
+    };
+    let v = estimate_at(state, &["--samples", "100"]);
     assert_eq!(v["active_properties"], 1, "{v}");
     assert_eq!(v["properties"][0]["property"], "p_forward");
     assert_eq!(v["properties"][0]["active"], true, "{v}");
     assert_eq!(v["state"][5], 0.05);
     // Just above the edge: outside.
     let above = "1,1,1,1,1,0.0500001,1,1,1,1,1,0.5,0.0";
-    let v = json(&vigil(&[
-        "estimate",
-        "--model",
-        MODEL,
-        "--property",
-        NAV,
-        "--state",
-        above,
-        "--json",
-    ]));
+    let v = estimate_at(above, &[]);
     assert_eq!(v["active_properties"], 0, "{v}");
 }
 
