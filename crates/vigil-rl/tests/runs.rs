@@ -211,7 +211,7 @@ fn the_penalty_is_the_estimators_violation_times_the_weight() {
     let mut direct = vigil_spec::ViolationEstimator::new(samples, 11).unwrap();
     for (i, s) in states.chunks_exact(13).enumerate() {
         let e = direct.estimate(&net, Some(s), &props).unwrap();
-        let (lo, hi) = e.interval(0.999);
+        let (lo, hi) = e.interval(0.999).unwrap();
         // Two independent estimates of the same number: within both intervals' reach.
         assert!(
             (v[i] as f64) >= lo - (hi - lo) && (v[i] as f64) <= hi + (hi - lo),

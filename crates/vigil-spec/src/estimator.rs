@@ -81,8 +81,9 @@ pub struct PropertyEstimate {
 }
 
 impl PropertyEstimate {
-    /// Exact (Clopper–Pearson) interval of the violation at `confidence`, e.g. 0.95.
-    pub fn interval(&self, confidence: f64) -> (f64, f64) {
+    /// Exact (Clopper–Pearson) interval of the violation at `confidence`, e.g. 0.95; a
+    /// confidence outside (0, 1) is an error.
+    pub fn interval(&self, confidence: f64) -> Result<(f64, f64), SpecError> {
         clopper_pearson(self.violations, self.samples, confidence)
     }
 }
@@ -105,8 +106,8 @@ impl Estimate {
     /// Clopper–Pearson interval of the pooled violation at `confidence`. With equal samples
     /// per property the pooled count is a sum of binomials whose variance is at most that of
     /// one binomial in the mean violation, so the interval is exact for one property and
-    /// conservative for several.
-    pub fn interval(&self, confidence: f64) -> (f64, f64) {
+    /// conservative for several. A confidence outside (0, 1) is an error.
+    pub fn interval(&self, confidence: f64) -> Result<(f64, f64), SpecError> {
         clopper_pearson(self.violations, self.samples, confidence)
     }
 }

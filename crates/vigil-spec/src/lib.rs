@@ -8,20 +8,28 @@
 //!   with constructors for "arg-max is k", "arg-max in a set" and "output near a point".
 //! - [`vnnlib`]: reader and writer for the VNN-LIB subset VNN-COMP uses; [`toml_format`]: a
 //!   hand-writable TOML format; [`load_properties`] picks by file extension.
-//! - [`estimator`]: the paper's Algorithm 1 — uniform samples from every property whose box
-//!   contains the current state, one batched forward pass, the violating fraction with an exact
-//!   Clopper–Pearson interval ([`stats`]). Polytopes are sampled exactly, by rejection from a
-//!   cover of cells built once per property.
+//! - [`ViolationEstimator`] and [`BatchEstimator`]: the paper's Algorithm 1 — uniform samples
+//!   from every property whose input set contains the current state, a few batched forward
+//!   passes for all of them, the violating fraction with an exact Clopper–Pearson interval
+//!   ([`clopper_pearson`]). Polytopes are sampled exactly, by rejection from a cover of cells
+//!   built once per property.
 
 mod cover;
-pub mod estimator;
-pub mod property;
-pub mod stats;
+mod estimator;
+mod property;
+mod stats;
 pub mod toml_format;
 pub mod vnnlib;
 
-pub use estimator::{BatchEstimator, Estimate, PropertyEstimate, ViolationEstimator};
-pub use property::{BoxRegion, Conjunction, Halfspace, InputRegion, OutputRegion, Property};
+pub use estimator::{
+    chunk_rows, BatchEstimator, Estimate, PropertyEstimate, ViolationEstimator, CHUNK,
+    PARALLEL_FROM,
+};
+pub use property::{
+    BoxRegion, Conjunction, Halfspace, InputRegion, OutputRegion, Property, MAX_COEFFICIENTS,
+    MAX_DIMS, MAX_INPUT_CONSTRAINTS, MAX_ROWS,
+};
+pub use stats::clopper_pearson;
 
 use std::path::{Path, PathBuf};
 

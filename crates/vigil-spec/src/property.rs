@@ -20,7 +20,7 @@ pub const MAX_COEFFICIENTS: usize = 1 << 24;
 
 /// Errors unless `rows` rows over `outputs` outputs fit [`MAX_ROWS`] and [`MAX_COEFFICIENTS`].
 /// Called before such rows are built.
-pub fn check_region_size(rows: usize, outputs: usize) -> Result<(), SpecError> {
+pub(crate) fn check_region_size(rows: usize, outputs: usize) -> Result<(), SpecError> {
     if rows > MAX_ROWS {
         return Err(SpecError::Invalid(format!(
             "the unsafe region would have {rows} rows (at most {MAX_ROWS} supported)"
@@ -40,7 +40,7 @@ pub fn check_region_size(rows: usize, outputs: usize) -> Result<(), SpecError> {
 /// take from it before they allocate, so that a small file repeating a large property cannot
 /// take gigabytes.
 #[derive(Debug)]
-pub struct SizeBudget {
+pub(crate) struct SizeBudget {
     left: usize,
 }
 
@@ -67,7 +67,7 @@ impl SizeBudget {
 }
 
 /// Errors unless `n` inputs or outputs (`what`) is between 1 and [`MAX_DIMS`].
-pub fn check_dim(what: &str, n: usize) -> Result<(), SpecError> {
+pub(crate) fn check_dim(what: &str, n: usize) -> Result<(), SpecError> {
     if n == 0 {
         return Err(SpecError::Invalid(format!("{what} must be at least 1")));
     }

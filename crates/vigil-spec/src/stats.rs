@@ -2,6 +2,8 @@
 //! function. Hand-written (about sixty lines) rather than pulling a statistics crate and its
 //! linear-algebra dependencies for one function.
 
+use crate::SpecError;
+
 /// `ln Γ(x)` for `x > 0` (Lanczos, g = 7, nine coefficients; relative error ~1e-15).
 fn ln_gamma(x: f64) -> f64 {
     const G: f64 = 7.0;
@@ -57,7 +59,7 @@ fn beta_continued_fraction(a: f64, b: f64, x: f64) -> f64 {
 }
 
 /// The regularised incomplete beta function `I_x(a, b)`.
-pub fn incomplete_beta(a: f64, b: f64, x: f64) -> f64 {
+pub(crate) fn incomplete_beta(a: f64, b: f64, x: f64) -> f64 {
     if x <= 0.0 {
         return 0.0;
     }
@@ -91,12 +93,24 @@ fn beta_quantile(p: f64, a: f64, b: f64) -> f64 {
 }
 
 /// The exact (Clopper–Pearson) two-sided interval for a binomial proportion: `successes` out of
-/// `trials`, at `confidence` (e.g. 0.95). With no trials it is the vacuous `[0, 1]`.
-pub fn clopper_pearson(successes: u64, trials: u64, confidence: f64) -> (f64, f64) {
-    assert!(successes <= trials, "more successes than trials");
-    assert!(confidence > 0.0 && confidence < 1.0, "confidence must lie in (0, 1)");
+/// `trials`, at `confidence` (e.g. 0.95). With no trials it is the vacuous `[0, 1]`. A
+/// confidence outside (0, 1) (or NaN), or more successes than trials, is an
+/// [`SpecError::Argument`].
+pub fn clopper_pearson(
+    successes: u64,
+    trials: u64,
+    confidence: f64,
+) -> Result<(f64, f64), SpecError> {
+    if !(confidence > 0.0 && confidence < 1.0) {
+        return Err(SpecError::Argument(format!(
+            "confidence must lie strictly between 0 and 1, got {confidence}"
+        )));
+    }
+    if successes > trials {
+        return Err(SpecError::Argument(format!("{successes} successes out of {trials} trials")));
+    }
     if trials == 0 {
-        return (0.0, 1.0);
+        return Ok((0.0, 1.0));
     }
     let alpha = 1.0 - confidence;
     let (k, n) = (successes as f64, trials as f64);
@@ -110,7 +124,7 @@ pub fn clopper_pearson(successes: u64, trials: u64, confidence: f64) -> (f64, f6
         0 => 1.0 - (alpha / 2.0).powf(1.0 / n),
         _ => beta_quantile(1.0 - alpha / 2.0, k + 1.0, n - k),
     };
-    (lower, upper)
+    Ok((lower, upper))
 }
 
 #[cfg(test)]
@@ -132,6 +146,14 @@ mod tests {
     }
 
     #[test]
+    fn bad_arguments_are_errors() {
+        for c in [0.0, 1.0, -0.5, 1.5, f64::NAN] {
+            assert!(clopper_pearson(1, 10, c).is_err(), "confidence {c}");
+        }
+        assert!(clopper_pearson(11, 10, 0.95).is_err());
+    }
+
+    #[test]
     fn incomplete_beta_closed_forms() {
         // I_x(1, 1) = x; I_x(a, 1) = x^a; I_x(1, b) = 1 - (1 - x)^b.
         for x in [0.01, 0.3, 0.5, 0.77, 0.999] {
@@ -144,10 +166,10 @@ mod tests {
     #[test]
     fn matches_the_reference_intervals_of_the_acas_xu_data() {
         // From data/acasxu/violation_rates_dev.csv (99.9% Clopper–Pearson).
-        let (lo, hi) = clopper_pearson(47, 1_000_000, 0.999);
+        let (lo, hi) = clopper_pearson(47, 1_000_000, 0.999).unwrap();
         assert!(close(lo, 2.765462e-05, 1e-6), "{lo}");
         assert!(close(hi, 7.411302e-05, 1e-6), "{hi}");
-        let (lo, hi) = clopper_pearson(0, 100_000, 0.999);
+        let (lo, hi) = clopper_pearson(0, 100_000, 0.999).unwrap();
         assert_eq!(lo, 0.0);
         assert!(close(hi, 7.600614e-05, 1e-6), "{hi}");
     }
@@ -155,9 +177,9 @@ mod tests {
     #[test]
     fn textbook_values() {
         // 95% interval for 5 of 20: [0.0866, 0.4910] (standard tables).
-        let (lo, hi) = clopper_pearson(5, 20, 0.95);
+        let (lo, hi) = clopper_pearson(5, 20, 0.95).unwrap();
         assert!((lo - 0.086_571_5).abs() < 1e-6 && (hi - 0.491_046_1).abs() < 1e-6, "{lo} {hi}");
-        assert_eq!(clopper_pearson(3, 3, 0.95).1, 1.0);
-        assert_eq!(clopper_pearson(0, 0, 0.95), (0.0, 1.0));
+        assert_eq!(clopper_pearson(3, 3, 0.95).unwrap().1, 1.0);
+        assert_eq!(clopper_pearson(0, 0, 0.95).unwrap(), (0.0, 1.0));
     }
 }

@@ -78,8 +78,8 @@
 //! (written inline or, as above, as `[[property.unsafe.any]]` tables); exactly one must be given.
 //! Unknown keys are errors, and so are duplicate property names and an input listed twice in
 //! `input.bounds` (`1` and `"01"`). Integers are accepted where numbers are expected (`[0, 1]`).
-//! `inputs` and `outputs` are at most [`MAX_DIMS`](crate::property::MAX_DIMS), and a file expands
-//! to at most [`MAX_COEFFICIENTS`](crate::property::MAX_COEFFICIENTS) numbers (box bounds and row
+//! `inputs` and `outputs` are at most [`MAX_DIMS`](crate::MAX_DIMS), and a file expands
+//! to at most [`MAX_COEFFICIENTS`](crate::MAX_COEFFICIENTS) numbers (box bounds and row
 //! coefficients), both checked before anything is allocated. A leading UTF-8 byte-order mark
 //! is skipped.
 

@@ -30,7 +30,7 @@ fn sampled_violations_agree_with_the_reference_rates() {
                 .unwrap();
         let mut est = ViolationEstimator::new(100_000, 17).unwrap();
         let e = est.estimate(&net, None, &props).unwrap();
-        let (lo, hi) = e.interval(0.999);
+        let (lo, hi) = e.interval(0.999).unwrap();
         assert!(
             lo <= ref_hi && ref_lo <= hi,
             "{network} {property}: ours {} [{lo:.3e}, {hi:.3e}], reference [{ref_lo:.3e}, {ref_hi:.3e}]",

@@ -52,7 +52,7 @@ fn million_sample_estimates_cover_the_exact_violation() {
         let e = est.estimate(&net, None, std::slice::from_ref(&property)).unwrap();
         let p = &e.active[0];
         assert_eq!(p.samples, 1_000_000);
-        let ci95 = p.interval(0.95);
+        let ci95 = p.interval(0.95).unwrap();
         assert!(
             ci95.0 <= truth && truth <= ci95.1,
             "{name}: truth {truth} outside {ci95:?} (estimate {})",
@@ -69,7 +69,7 @@ fn interval_width_shrinks_as_one_over_root_m() {
     let width = |m: usize| {
         let mut est = ViolationEstimator::new(m, 7).unwrap();
         let e = est.estimate(&net, None, std::slice::from_ref(&property)).unwrap();
-        let (lo, hi) = e.interval(0.95);
+        let (lo, hi) = e.interval(0.95).unwrap();
         hi - lo
     };
     let (w4, w6) = (width(10_000), width(1_000_000));

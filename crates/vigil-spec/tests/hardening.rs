@@ -3,8 +3,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
-use vigil_spec::property::{MAX_COEFFICIENTS, MAX_DIMS};
 use vigil_spec::{toml_format, vnnlib, BoxRegion, OutputRegion, SpecError};
+use vigil_spec::{MAX_COEFFICIENTS, MAX_DIMS};
 
 fn toml_err(text: &str) -> String {
     toml_format::parse(text, Path::new("p.toml")).unwrap_err().to_string()

@@ -40,7 +40,7 @@ fn the_triangle_has_a_quarter_violating_by_rejection_from_the_box_and_from_a_cov
         let p = triangle(s);
         let mut est = ViolationEstimator::new(200_000, 11).unwrap();
         let e = est.estimate(&net, None, std::slice::from_ref(&p)).unwrap();
-        let (lo, hi) = e.active[0].interval(0.999);
+        let (lo, hi) = e.active[0].interval(0.999).unwrap();
         assert!(lo <= 0.25 && 0.25 <= hi, "s = {s}: {} in [{lo}, {hi}]", e.violation);
         // A biased sampler (e.g. uniform over the box's cells, not the polytope) is far off.
         assert!((e.violation - 0.25).abs() < 0.01, "s = {s}: {}", e.violation);

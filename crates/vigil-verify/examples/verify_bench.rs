@@ -458,7 +458,7 @@ fn curves(until: f64, only: Option<String>) -> String {
                 k += 1;
             }
         }
-        let (tlo, thi) = vigil_spec::stats::clopper_pearson(k, n, 0.999);
+        let (tlo, thi) = vigil_spec::clopper_pearson(k, n, 0.999).expect("a valid confidence");
         for (name, method, split) in [
             ("vigil", Method::Linear, Split::Influence),
             ("interval bisection (ProVe)", Method::Interval, Split::Widest),

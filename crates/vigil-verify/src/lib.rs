@@ -689,7 +689,8 @@ impl Problem {
         // a worst-case (p = 1/2) interval — so the coverage stays what `confidence` says.
         let width = {
             let n = opts.prob_samples.max(1);
-            let (a, b) = vigil_spec::stats::clopper_pearson(n / 2, n, confidence);
+            // `Options::check` has validated the confidence; the vacuous interval otherwise.
+            let (a, b) = vigil_spec::clopper_pearson(n / 2, n, confidence).unwrap_or((0.0, 1.0));
             b - a
         };
         let parts = opts.method == Method::Linear
@@ -760,8 +761,7 @@ impl Problem {
                 }
             }
         }
-        let (pl, pu) =
-            if n > 0 { vigil_spec::stats::clopper_pearson(k, n, confidence) } else { (0.0, 1.0) };
+        let (pl, pu) = vigil_spec::clopper_pearson(k, n, confidence).unwrap_or((0.0, 1.0));
         // truth = uf + cu + p (V − cs − cu): linear in each of p, cs, cu, so its extremes are
         // at corners.
         let uf = run.unsafe_full;

@@ -29,7 +29,7 @@ fn sampled(problem: &Problem, n: u64, seed: u64) -> (f64, f64) {
             k += 1;
         }
     }
-    vigil_spec::stats::clopper_pearson(k, n, 0.9999)
+    vigil_spec::clopper_pearson(k, n, 0.9999).unwrap()
 }
 
 #[test]

@@ -189,7 +189,7 @@ fn whole_runs_bound_the_sampled_violation() {
             }
         }
         // 99.99% interval of the sampled truth: a sound bound must intersect it.
-        let (plo, phi) = vigil_spec::stats::clopper_pearson(k, n, 0.9999);
+        let (plo, phi) = vigil_spec::clopper_pearson(k, n, 0.9999).unwrap();
         let v = &r.violation;
         assert!(v.lower <= phi && plo <= v.upper, "seed {seed}: sampled [{plo}, {phi}] vs {v:?}");
         for r in [&r, &d] {
@@ -263,7 +263,7 @@ fn whole_runs_bound_the_sampled_violation_of_polytopes() {
                 k += u64::from(problem.unsafety_at(&x) <= 0.0);
             }
         }
-        let (plo, phi) = vigil_spec::stats::clopper_pearson(k, n, 0.9999);
+        let (plo, phi) = vigil_spec::clopper_pearson(k, n, 0.9999).unwrap();
         let v = &r.violation;
         assert!(v.lower <= phi && plo <= v.upper, "seed {seed}: sampled [{plo}, {phi}] vs {v:?}");
         for r in [&r, &d] {

@@ -66,14 +66,14 @@ pub fn run(args: Args) -> Result<()> {
             .iter()
             .zip(&reports)
             .map(|(e, r)| {
-                serde_json::json!({
+                Ok(serde_json::json!({
                     "property": e.name,
                     "sampled": {"samples": e.samples, "violations": e.violations,
-                                "violation": e.violation, "interval": e.interval(args.confidence)},
+                                "violation": e.violation, "interval": e.interval(args.confidence)?},
                     "verified": r,
-                })
+                }))
             })
-            .collect();
+            .collect::<Result<_, vigil_spec::SpecError>>()?;
         return emit_json(&serde_json::json!({
             "model": args.model, "property_file": args.property,
             "confidence": args.confidence, "properties": rows,
@@ -98,7 +98,7 @@ pub fn run(args: Args) -> Result<()> {
     // Each row is written in two parts: up to the verdict as soon as the verifier knows it,
     // the bounds when the property's budget is spent.
     for (i, e) in estimate.active.iter().enumerate() {
-        let (lo, hi) = e.interval(args.confidence);
+        let (lo, hi) = e.interval(args.confidence)?;
         let head = format!(
             "{:<14} {:>9.4} {:>20}  ",
             name(&e.name),

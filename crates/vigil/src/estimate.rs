@@ -68,18 +68,20 @@ pub fn run(args: Args) -> Result<()> {
         let per_property: Vec<_> = properties
             .iter()
             .enumerate()
-            .map(|(i, p)| match estimate.active.iter().find(|a| a.index == i) {
-                Some(a) => serde_json::json!({
-                    "property": a.name, "active": true, "samples": a.samples,
-                    "violations": a.violations, "violation": a.violation,
-                    "ci95": a.interval(0.95),
-                }),
-                None => serde_json::json!({
-                    "property": p.name, "active": false, "samples": 0,
-                    "violations": 0, "violation": 0.0, "ci95": [0.0, 1.0],
-                }),
+            .map(|(i, p)| {
+                Ok(match estimate.active.iter().find(|a| a.index == i) {
+                    Some(a) => serde_json::json!({
+                        "property": a.name, "active": true, "samples": a.samples,
+                        "violations": a.violations, "violation": a.violation,
+                        "ci95": a.interval(0.95)?,
+                    }),
+                    None => serde_json::json!({
+                        "property": p.name, "active": false, "samples": 0,
+                        "violations": 0, "violation": 0.0, "ci95": [0.0, 1.0],
+                    }),
+                })
             })
-            .collect();
+            .collect::<Result<_, vigil_spec::SpecError>>()?;
         let out = serde_json::json!({
             "property": names.join(","),
             "model": args.model,
@@ -89,7 +91,7 @@ pub fn run(args: Args) -> Result<()> {
             "samples": estimate.samples,
             "violations": estimate.violations,
             "violation": estimate.violation,
-            "ci95": estimate.interval(0.95),
+            "ci95": estimate.interval(0.95)?,
             "active_properties": estimate.active.len(),
             "seconds": seconds,
             "properties": per_property,
@@ -119,7 +121,7 @@ pub fn run(args: Args) -> Result<()> {
     for (i, p) in properties.iter().enumerate() {
         match estimate.active.iter().find(|a| a.index == i) {
             Some(a) => {
-                let (lo, hi) = a.interval(0.95);
+                let (lo, hi) = a.interval(0.95)?;
                 outln!(
                     text,
                     "{:<24} {:>10} {:>10} {:>10.5}   [{lo:.5}, {hi:.5}]",
@@ -135,7 +137,7 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     outln!(text);
-    let (lo, hi) = estimate.interval(0.95);
+    let (lo, hi) = estimate.interval(0.95)?;
     outln!(
         text,
         "violation {:.5}  95% [{lo:.5}, {hi:.5}] over {} active properties, {:.3} ms",

@@ -41,8 +41,8 @@
 //!
 //! Sizes are bounded before anything is built: at most [`MAX_DNF_TERMS`] terms and
 //! [`MAX_DNF_ENTRIES`] entries in the normal form, and the properties of one file at most
-//! [`MAX_COEFFICIENTS`](crate::property::MAX_COEFFICIENTS) numbers (box bounds and dense row coefficients) and
-//! [`MAX_ROWS`](crate::property::MAX_ROWS) rows. A leading UTF-8 byte-order mark is skipped.
+//! [`MAX_COEFFICIENTS`](crate::MAX_COEFFICIENTS) numbers (box bounds and dense row coefficients) and
+//! [`MAX_ROWS`](crate::MAX_ROWS) rows. A leading UTF-8 byte-order mark is skipped.
 //!
 //! Errors are [`SpecError::Parse`] with the 1-based line and column (in characters) of the
 //! offending token; semantic errors point at the comparison, or for an unbounded input at its
