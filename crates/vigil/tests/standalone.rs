@@ -1,6 +1,7 @@
 //! The repository stands alone: no tracked file points outside it at the project's shared
 //! folder (test data and documents live in `data/` and `docs/`). `.ci/run` checks the same
-//! thing the way a user would, by running the test suite in a fresh clone.
+//! thing the way a user would, by running the test suite in a fresh clone — the README's test
+//! command, which the last test here holds it to.
 
 mod common;
 
@@ -45,4 +46,17 @@ fn no_tracked_file_refers_to_the_shared_folder_beside_the_repository() {
         "these tracked files refer to `{needle}` outside the repository (use data/ or docs/):\n{}",
         offenders.join("\n")
     );
+}
+
+/// CI runs the README's test command: the command in `.ci/run` is the README's, up to pip's
+/// quiet flags.
+#[test]
+fn ci_runs_the_readme_test_command() {
+    let root = repo();
+    let read = |p: &str| std::fs::read_to_string(root.join(p)).unwrap();
+    let (readme, ci) = (read("README.md"), read(".ci/run"));
+    let is_command = |l: &&str| l.starts_with(".ci/install-deps && ");
+    let readme_cmd = readme.lines().find(is_command).expect("the README gives the test command");
+    let ci_cmd = ci.lines().find(is_command).expect(".ci/run runs a test command");
+    assert_eq!(ci_cmd.replace(" --quiet --disable-pip-version-check", ""), readme_cmd);
 }
