@@ -155,7 +155,7 @@ pub fn constrained_inputs(prop: &Property, obs_space: &Space) -> Vec<usize> {
     let b = prop.input.bounds();
     let in_constraint = |i: usize| prop.input.constraints().iter().any(|c| c.coeffs[i] != 0.0);
     (0..prop.input.dim().min(lo.len()))
-        .filter(|&i| b.lo[i] > lo[i] as f64 || b.hi[i] < hi[i] as f64 || in_constraint(i))
+        .filter(|&i| b.lo()[i] > lo[i] as f64 || b.hi()[i] < hi[i] as f64 || in_constraint(i))
         .collect()
 }
 
@@ -176,16 +176,19 @@ mod tests {
         let props = hard_coded(11, 6, &paper_properties(0.05)).unwrap();
         let f = &props[0];
         assert_eq!(f.name, "p_forward");
-        assert_eq!((f.input.bounds().lo[5], f.input.bounds().hi[5]), (0.0, 0.05));
+        assert_eq!((f.input.bounds().lo()[5], f.input.bounds().hi()[5]), (0.0, 0.05));
         for i in (0..11).filter(|&i| i != 5) {
-            assert_eq!((f.input.bounds().lo[i], f.input.bounds().hi[i]), (0.0, 1.0));
+            assert_eq!((f.input.bounds().lo()[i], f.input.bounds().hi()[i]), (0.0, 1.0));
         }
-        assert_eq!((f.input.bounds().lo[11], f.input.bounds().hi[11]), (-1.0, 1.0));
-        assert_eq!((f.input.bounds().lo[12], f.input.bounds().hi[12]), (-1.0, 1.0));
+        assert_eq!((f.input.bounds().lo()[11], f.input.bounds().hi()[11]), (-1.0, 1.0));
+        assert_eq!((f.input.bounds().lo()[12], f.input.bounds().hi()[12]), (-1.0, 1.0));
         assert_eq!(f.unsafe_region, OutputRegion::argmax_is(6, 4).unwrap());
         assert_eq!(props[1].unsafe_region, OutputRegion::argmax_in(6, &[0, 1]).unwrap());
         assert_eq!(props[2].unsafe_region, OutputRegion::argmax_in(6, &[2, 3]).unwrap());
-        assert_eq!((props[1].input.bounds().hi[3], props[2].input.bounds().hi[7]), (0.05, 0.05));
+        assert_eq!(
+            (props[1].input.bounds().hi()[3], props[2].input.bounds().hi()[7]),
+            (0.05, 0.05)
+        );
         assert_eq!(constrained_inputs(f, &obs_space()), vec![5]);
         assert!(hard_coded(5, 6, &paper_properties(0.05)).is_err());
     }
@@ -198,9 +201,9 @@ mod tests {
         let p =
             online(&obs, &obs_space(), &Space::Discrete { n: 6 }, Action::Discrete(4), 0.05, 0.05)
                 .unwrap();
-        assert_eq!(p.input.bounds().lo[0], 0.0);
-        assert!((p.input.bounds().hi[0] - 0.06).abs() < 1e-6);
-        assert_eq!(p.input.bounds().hi[12], 1.0);
+        assert_eq!(p.input.bounds().lo()[0], 0.0);
+        assert!((p.input.bounds().hi()[0] - 0.06).abs() < 1e-6);
+        assert_eq!(p.input.bounds().hi()[12], 1.0);
         assert!(p.input.contains(&obs));
         assert_eq!(p.unsafe_region, OutputRegion::argmax_is(6, 4).unwrap());
         let space = Space::Box { lo: vec![-1.0; 2], hi: vec![1.0; 2] };

@@ -16,7 +16,7 @@ fn thresholds(env: &NavEnv) -> Vec<(String, usize, f64)> {
         .map(|p| {
             let ray = vigil_env::properties::constrained_inputs(p, env.observation_space());
             assert_eq!(ray.len(), 1, "{}: one constrained ray", p.name);
-            (p.name.clone(), ray[0], p.input.bounds().hi[ray[0]])
+            (p.name.clone(), ray[0], p.input.bounds().hi()[ray[0]])
         })
         .collect()
 }

@@ -97,11 +97,11 @@ impl Shield {
         let mut forbids = Vec::with_capacity(properties.len() * actions);
         let mut one_hot = vec![0.0f32; actions];
         for p in &properties {
-            if p.unsafe_region.outputs != actions {
+            if p.unsafe_region.outputs() != actions {
                 return Err(SpecError::Invalid(format!(
                     "property `{}` has {} outputs but the policy has {actions} actions",
                     vigil_nn::text::excerpt(&p.name),
-                    p.unsafe_region.outputs
+                    p.unsafe_region.outputs()
                 )));
             }
             for a in 0..actions {

@@ -169,7 +169,8 @@ fn online_properties_are_created_bounded_and_saved() {
     let ids: Vec<u64> = online.iter().map(|p| p.name["online_".len()..].parse().unwrap()).collect();
     assert!(ids.windows(2).all(|w| w[1] == w[0] + 1) && ids[0] > 1, "{ids:?}");
     for p in &online {
-        let (w, lo) = (p.input.bounds().hi[0] - p.input.bounds().lo[0], p.input.bounds().lo[0]);
+        let (w, lo) =
+            (p.input.bounds().hi()[0] - p.input.bounds().lo()[0], p.input.bounds().lo()[0]);
         assert!(w <= 0.1 + 1e-9 && lo >= 0.0, "box s ± 0.05 clipped to the observation bounds");
     }
     let csv = std::fs::read_to_string(dir.join("progress.csv")).unwrap();

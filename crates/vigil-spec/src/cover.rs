@@ -152,10 +152,10 @@ impl Cover {
     /// The cover of `bounds` cut by `rows` (module docs).
     pub(crate) fn build(bounds: &BoxRegion, rows: &[Halfspace]) -> Cover {
         let dims = bounds.dim();
-        let full: Vec<f64> = bounds.lo.iter().zip(&bounds.hi).map(|(l, h)| h - l).collect();
+        let full: Vec<f64> = bounds.lo().iter().zip(bounds.hi()).map(|(l, h)| h - l).collect();
         let mut b =
             Builder { rows, done: Vec::new(), open: BinaryHeap::new(), inside: 0.0, total: 0.0 };
-        b.admit(Cell { lo: bounds.lo.clone(), hi: bounds.hi.clone(), vol: 1.0, seq: 0 });
+        b.admit(Cell { lo: bounds.lo().to_vec(), hi: bounds.hi().to_vec(), vol: 1.0, seq: 0 });
         let mut seq = 1;
         while let Some(ByVolume(cell)) = b.open.pop() {
             let cells = b.done.len() + b.open.len() + 1;

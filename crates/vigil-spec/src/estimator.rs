@@ -168,12 +168,12 @@ impl Regions {
             }
             let region = &properties[pair.property].borrow().unsafe_region;
             let first = self.conjunctions.len();
-            for conjunction in &region.disjuncts {
+            for conjunction in region.disjuncts() {
                 let first_row = self.rows.len();
                 for row in &conjunction.rows {
                     let first_term = self.terms.len();
                     // `zip` in `Halfspace::value` reads at most `outputs` coefficients.
-                    let coeffs = row.coeffs.iter().take(region.outputs).enumerate();
+                    let coeffs = row.coeffs.iter().take(region.outputs()).enumerate();
                     self.terms.extend(coeffs.filter(|(_, c)| **c != 0.0).map(|(j, c)| (j, *c)));
                     let test = match self.terms[first_term..] {
                         [(a, 1.0), (b, -1.0)] | [(b, -1.0), (a, 1.0)] if row.rhs == 0.0 => {
@@ -442,8 +442,8 @@ impl<P: Borrow<Property>> Call<'_, P> {
             lo.clear();
             width.clear();
             for _ in 0..TILE_ROWS {
-                lo.extend_from_slice(&b.lo);
-                width.extend(b.lo.iter().zip(&b.hi).map(|(l, h)| h - l));
+                lo.extend_from_slice(b.lo());
+                width.extend(b.lo().iter().zip(b.hi()).map(|(l, h)| h - l));
             }
             map_to_box(&mut x[begin * n_in..end * n_in], lo, width);
         }
@@ -574,7 +574,7 @@ fn check_property(property: &Property, inputs: usize, outputs: usize) -> Result<
     property.check_dims(inputs, outputs)?;
     let range = f32::MAX as f64;
     let input = property.input.bounds();
-    let bounds = input.lo.iter().zip(&input.hi);
+    let bounds = input.lo().iter().zip(input.hi());
     if let Some((i, (l, h))) =
         bounds.enumerate().find(|(_, (l, h))| !(-range <= **l && **h <= range))
     {

@@ -82,13 +82,12 @@ pub(crate) fn check_dim(what: &str, n: usize) -> Result<(), SpecError> {
 /// An axis-aligned box `lo[i] <= x[i] <= hi[i]`. Bounds are f64 so that decimal bounds read
 /// from a file are kept as written; zero-width intervals fix an input. Networks compute in f32
 /// and the estimator samples in f32, so every bound and every width `hi − lo` must be finite
-/// in f32 too (at most 3.4e38): a box of ±3e38 would have an infinite f32 width.
+/// in f32 too (at most 3.4e38): a box of ±3e38 would have an infinite f32 width. The fields
+/// are private so that every box went through [`BoxRegion::new`]'s checks.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BoxRegion {
-    /// Lower bounds, one per input.
-    pub lo: Vec<f64>,
-    /// Upper bounds, one per input.
-    pub hi: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
 }
 
 impl BoxRegion {
@@ -142,6 +141,16 @@ impl BoxRegion {
         Ok(BoxRegion { lo, hi })
     }
 
+    /// Lower bounds, one per input.
+    pub fn lo(&self) -> &[f64] {
+        &self.lo
+    }
+
+    /// Upper bounds, one per input.
+    pub fn hi(&self) -> &[f64] {
+        &self.hi
+    }
+
     /// Number of inputs.
     pub fn dim(&self) -> usize {
         self.lo.len()
@@ -178,7 +187,7 @@ impl BoxRegion {
 }
 
 /// Most linear input constraints of one property (each is a dense row over the inputs, counted
-/// against the file's [`SizeBudget`] as well).
+/// against the file's budget of [`MAX_COEFFICIENTS`] as well).
 pub const MAX_INPUT_CONSTRAINTS: usize = 1 << 16;
 
 /// A property's input set: a box, optionally cut by linear constraints `Σ a_i·x_i <= b` over
@@ -393,13 +402,12 @@ impl Conjunction {
 }
 
 /// The unsafe outputs: a disjunction of conjunctions of linear inequalities (VNN-LIB's output
-/// semantics). An output is unsafe when it satisfies any of the conjunctions.
+/// semantics). An output is unsafe when it satisfies any of the conjunctions. The fields are
+/// private so that every region went through [`OutputRegion::new`]'s checks.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OutputRegion {
-    /// Number of outputs every row has a coefficient for.
-    pub outputs: usize,
-    /// The conjunctions, any of which makes an output unsafe.
-    pub disjuncts: Vec<Conjunction>,
+    outputs: usize,
+    disjuncts: Vec<Conjunction>,
 }
 
 impl OutputRegion {
@@ -427,6 +435,16 @@ impl OutputRegion {
             }
         }
         Ok(OutputRegion { outputs, disjuncts })
+    }
+
+    /// Number of outputs every row has a coefficient for.
+    pub fn outputs(&self) -> usize {
+        self.outputs
+    }
+
+    /// The conjunctions, any of which makes an output unsafe.
+    pub fn disjuncts(&self) -> &[Conjunction] {
+        &self.disjuncts
     }
 
     /// Unsafe when output `k` is an arg-max: `y[k] >= y[j]` for every `j`. Ties count as

@@ -454,9 +454,9 @@ fn nums(v: &[f64]) -> String {
 
 /// The arg-max set whose [`OutputRegion::argmax_in`] is exactly `region`, if there is one.
 fn argmax_set(region: &OutputRegion) -> Option<Vec<usize>> {
-    let m = region.outputs;
+    let m = region.outputs();
     let set: Vec<usize> = region
-        .disjuncts
+        .disjuncts()
         .iter()
         .map(|c| {
             // In argmax_in's rows the arg-max output k has coefficient -1.
@@ -484,10 +484,10 @@ pub fn to_string(properties: &[Property]) -> String {
         s.push_str("[[property]]\n");
         let _ = writeln!(s, "name = {}", toml::Value::String(p.name.clone()));
         let _ = writeln!(s, "inputs = {}", p.input.dim());
-        let _ = writeln!(s, "outputs = {}", p.unsafe_region.outputs);
+        let _ = writeln!(s, "outputs = {}", p.unsafe_region.outputs());
         let b = p.input.bounds();
-        let _ = writeln!(s, "input.lo = {}", nums(&b.lo));
-        let _ = writeln!(s, "input.hi = {}", nums(&b.hi));
+        let _ = writeln!(s, "input.lo = {}", nums(b.lo()));
+        let _ = writeln!(s, "input.hi = {}", nums(b.hi()));
         if !p.input.is_box() {
             s.push_str("input.constraints = [\n");
             for c in p.input.constraints() {
@@ -516,7 +516,7 @@ pub fn to_string(properties: &[Property]) -> String {
                 let _ = writeln!(s, "unsafe.argmax_in = [{}]", parts.join(", "));
             }
             None => {
-                for conj in &p.unsafe_region.disjuncts {
+                for conj in p.unsafe_region.disjuncts() {
                     s.push_str("[[property.unsafe.any]]\n");
                     if conj.rows.is_empty() {
                         s.push_str("rows = []\n");

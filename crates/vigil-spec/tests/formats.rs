@@ -104,10 +104,10 @@ fn all_acas_properties_parse() {
 #[test]
 fn acas_prop_1_box_and_row() {
     let p = &acas(1)[0];
-    assert_eq!(p.input.bounds().lo, vec![0.6, -0.5, -0.5, 0.45, -0.5]);
-    assert_eq!(p.input.bounds().hi, vec![0.679857769, 0.5, 0.5, 0.5, -0.45]);
-    assert_eq!(p.unsafe_region.disjuncts.len(), 1);
-    assert_eq!(p.unsafe_region.disjuncts[0].rows, vec![row(5, &[(0, -1.0)], -3.991125645861615)]);
+    assert_eq!(p.input.bounds().lo(), vec![0.6, -0.5, -0.5, 0.45, -0.5]);
+    assert_eq!(p.input.bounds().hi(), vec![0.679857769, 0.5, 0.5, 0.5, -0.45]);
+    assert_eq!(p.unsafe_region.disjuncts().len(), 1);
+    assert_eq!(p.unsafe_region.disjuncts()[0].rows, vec![row(5, &[(0, -1.0)], -3.991125645861615)]);
 }
 
 #[test]
@@ -115,10 +115,10 @@ fn acas_prop_3_is_coc_minimal() {
     // (assert (<= Y_0 Y_j)) for j = 1..4: y0 - yj <= 0, in the file's order.
     let p = &acas(3)[0];
     let expected: Vec<Halfspace> = (1..5).map(|j| row(5, &[(0, 1.0), (j, -1.0)], 0.0)).collect();
-    assert_eq!(p.unsafe_region.disjuncts.len(), 1);
-    assert_eq!(p.unsafe_region.disjuncts[0].rows, expected);
-    assert_eq!(p.input.bounds().lo, vec![-0.303531156, -0.009549297, 0.493380324, 0.3, 0.3]);
-    assert_eq!(p.input.bounds().hi, vec![-0.298552812, 0.009549297, 0.5, 0.5, 0.5]);
+    assert_eq!(p.unsafe_region.disjuncts().len(), 1);
+    assert_eq!(p.unsafe_region.disjuncts()[0].rows, expected);
+    assert_eq!(p.input.bounds().lo(), vec![-0.303531156, -0.009549297, 0.493380324, 0.3, 0.3]);
+    assert_eq!(p.input.bounds().hi(), vec![-0.298552812, 0.009549297, 0.5, 0.5, 0.5]);
     // The output (0, 1, 1, 1, 1) has COC minimal: unsafe; (1, 0, 1, 1, 1) does not.
     assert!(p.unsafe_region.contains(&[0.0, 1.0, 1.0, 1.0, 1.0]));
     assert!(!p.unsafe_region.contains(&[1.0, 0.0, 1.0, 1.0, 1.0]));
@@ -127,8 +127,8 @@ fn acas_prop_3_is_coc_minimal() {
 #[test]
 fn acas_prop_4_fixes_an_input() {
     let p = &acas(4)[0];
-    assert_eq!(p.input.bounds().lo[2], 0.0);
-    assert_eq!(p.input.bounds().hi[2], 0.0);
+    assert_eq!(p.input.bounds().lo()[2], 0.0);
+    assert_eq!(p.input.bounds().hi()[2], 0.0);
     assert_eq!(p.input.bounds().free_dims(), vec![0, 1, 3, 4]);
 }
 
@@ -138,20 +138,26 @@ fn acas_prop_6_gives_two_boxes() {
     assert_eq!(props[0].name, "prop_6#0");
     assert_eq!(props[1].name, "prop_6#1");
     assert_eq!(
-        props[0].input.bounds().lo,
+        props[0].input.bounds().lo(),
         vec![-0.129289109, 0.11140846, -0.499999896, -0.5, -0.5]
     );
-    assert_eq!(props[0].input.bounds().hi, vec![0.700434925, 0.499999896, -0.499204121, 0.5, 0.5]);
     assert_eq!(
-        props[1].input.bounds().lo,
+        props[0].input.bounds().hi(),
+        vec![0.700434925, 0.499999896, -0.499204121, 0.5, 0.5]
+    );
+    assert_eq!(
+        props[1].input.bounds().lo(),
         vec![-0.129289109, -0.499999896, -0.499999896, -0.5, -0.5]
     );
-    assert_eq!(props[1].input.bounds().hi, vec![0.700434925, -0.11140846, -0.499204121, 0.5, 0.5]);
+    assert_eq!(
+        props[1].input.bounds().hi(),
+        vec![0.700434925, -0.11140846, -0.499204121, 0.5, 0.5]
+    );
     // Both boxes share the output disjunction "COC is not minimal": (<= Y_j Y_0), j = 1..4.
     let expected: Vec<Conjunction> =
         (1..5).map(|j| Conjunction { rows: vec![row(5, &[(j, 1.0), (0, -1.0)], 0.0)] }).collect();
     for p in &props {
-        assert_eq!(p.unsafe_region.disjuncts, expected);
+        assert_eq!(p.unsafe_region.disjuncts(), expected);
     }
 }
 
@@ -161,15 +167,15 @@ fn acas_output_disjunctions() {
     for (k, disjuncts, rows) in [(2, 1, 4), (5, 4, 1), (7, 2, 3), (8, 3, 2), (9, 4, 1), (10, 4, 1)]
     {
         let p = &acas(k)[0];
-        assert_eq!(p.unsafe_region.disjuncts.len(), disjuncts, "prop_{k}");
-        for c in &p.unsafe_region.disjuncts {
+        assert_eq!(p.unsafe_region.disjuncts().len(), disjuncts, "prop_{k}");
+        for c in p.unsafe_region.disjuncts() {
             assert_eq!(c.rows.len(), rows, "prop_{k}");
         }
     }
     // prop_7: (and (<= Y_4 Y_0) (<= Y_4 Y_1) (<= Y_4 Y_2)) is the second disjunct.
     let p = &acas(7)[0];
     let expected: Vec<Halfspace> = (0..3).map(|j| row(5, &[(4, 1.0), (j, -1.0)], 0.0)).collect();
-    assert_eq!(p.unsafe_region.disjuncts[1].rows, expected);
+    assert_eq!(p.unsafe_region.disjuncts()[1].rows, expected);
 }
 
 #[test]
@@ -180,14 +186,14 @@ fn nav_files_are_argmax_forward() {
         assert_eq!(props.len(), 1);
         let p = &props[0];
         p.check_dims(13, 6).unwrap();
-        assert_eq!(p.unsafe_region.disjuncts.len(), 1);
-        assert_eq!(row_set(&p.unsafe_region.disjuncts[0]), row_set(&argmax.disjuncts[0]));
-        assert_eq!((p.input.bounds().lo[5], p.input.bounds().hi[5]), (0.0, 0.05));
-        assert_eq!((p.input.bounds().lo[11], p.input.bounds().hi[11]), (-1.0, 1.0));
+        assert_eq!(p.unsafe_region.disjuncts().len(), 1);
+        assert_eq!(row_set(&p.unsafe_region.disjuncts()[0]), row_set(&argmax.disjuncts()[0]));
+        assert_eq!((p.input.bounds().lo()[5], p.input.bounds().hi()[5]), (0.0, 0.05));
+        assert_eq!((p.input.bounds().lo()[11], p.input.bounds().hi()[11]), (-1.0, 1.0));
     }
     let slice = &parse_file(&nav_files()[1])[0];
     assert_eq!(slice.input.bounds().free_dims(), vec![0, 1, 5, 11, 12]);
-    assert_eq!(slice.input.bounds().lo[2], 1.0);
+    assert_eq!(slice.input.bounds().lo()[2], 1.0);
 }
 
 // ------------------------------------------------------------------------------------------
@@ -298,9 +304,9 @@ fn linear_terms_and_operators() {
     assert_eq!(props.len(), 1);
     let p = &props[0];
     assert_eq!(p.name, "t");
-    assert_eq!(p.input.bounds().lo, vec![0.25, -1.0]);
-    assert_eq!(p.input.bounds().hi, vec![0.25, 1.0]);
-    let rows = &p.unsafe_region.disjuncts[0].rows;
+    assert_eq!(p.input.bounds().lo(), vec![0.25, -1.0]);
+    assert_eq!(p.input.bounds().hi(), vec![0.25, 1.0]);
+    let rows = &p.unsafe_region.disjuncts()[0].rows;
     let expected = vec![
         // 2 y0 - y1 - 0.1 - 0.5 y2 <= 0
         row(3, &[(0, 2.0), (1, -1.0), (2, -0.5)], 0.1),
@@ -321,16 +327,16 @@ fn input_bounds_on_either_side_and_scaled() {
         "{HEADER}(assert (<= 0 X_0)) (assert (>= 1 X_0)) (assert (<= (* 2 X_1) 4)) (assert (<= (- X_1) 2))\n(assert (<= Y_0 Y_1))"
     );
     let p = &vnn_ok(&text)[0];
-    assert_eq!(p.input.bounds().lo, vec![0.0, -2.0]);
-    assert_eq!(p.input.bounds().hi, vec![1.0, 2.0]);
+    assert_eq!(p.input.bounds().lo(), vec![0.0, -2.0]);
+    assert_eq!(p.input.bounds().hi(), vec![1.0, 2.0]);
 }
 
 #[test]
 fn no_output_atoms_means_everything_unsafe() {
     let p = &vnn_ok(&format!("{HEADER}{BOX}"))[0];
-    assert_eq!(p.unsafe_region.disjuncts, vec![Conjunction { rows: vec![] }]);
+    assert_eq!(p.unsafe_region.disjuncts(), vec![Conjunction { rows: vec![] }]);
     assert!(p.unsafe_region.contains(&[5.0, -3.0, 0.0]));
-    assert_eq!(p.unsafe_region.outputs, 3);
+    assert_eq!(p.unsafe_region.outputs(), 3);
 }
 
 #[test]
@@ -345,10 +351,10 @@ fn input_disjunction_groups_identical_boxes_and_drops_empty_ones() {
     assert_eq!(props.len(), 2);
     assert_eq!(props[0].name, "split#0");
     assert_eq!(props[1].name, "split#1");
-    assert_eq!(props[0].input.bounds().hi[0], 0.5);
-    assert_eq!(props[1].input.bounds().lo[0], 0.5);
+    assert_eq!(props[0].input.bounds().hi()[0], 0.5);
+    assert_eq!(props[1].input.bounds().lo()[0], 0.5);
     for p in &props {
-        assert_eq!(p.unsafe_region.disjuncts.len(), 2);
+        assert_eq!(p.unsafe_region.disjuncts().len(), 2);
     }
 }
 
@@ -457,7 +463,7 @@ fn dnf_blow_up_is_an_error() {
     for _ in 0..13 {
         text.push_str("(assert (or (<= Y_0 1) (<= Y_1 1)))\n");
     }
-    assert_eq!(vnn_ok(&text)[0].unsafe_region.disjuncts.len(), 8192);
+    assert_eq!(vnn_ok(&text)[0].unsafe_region.disjuncts().len(), 8192);
 }
 
 #[test]
@@ -466,7 +472,7 @@ fn deep_nesting_is_an_error_not_a_crash() {
     let (_, _, m) = vnn_err(&text);
     assert!(m.contains("nesting"), "{m}");
     let text = format!("{HEADER}{BOX}(assert (<= Y_0 {}1{}))", "(- ".repeat(150), ")".repeat(150));
-    assert_eq!(vnn_ok(&text)[0].unsafe_region.disjuncts[0].rows[0].rhs, 1.0);
+    assert_eq!(vnn_ok(&text)[0].unsafe_region.disjuncts()[0].rows[0].rhs, 1.0);
 }
 
 #[test]
@@ -505,7 +511,7 @@ fn random_mutations_never_panic() {
                 ok += 1;
                 // Whatever parses must be valid properties that survive a round trip.
                 for p in &props {
-                    assert_eq!(p.input.dim(), p.input.bounds().hi.len());
+                    assert_eq!(p.input.dim(), p.input.bounds().hi().len());
                     assert_round_trip(p);
                 }
             }
@@ -562,8 +568,8 @@ fn nav_toml_is_the_papers_properties() {
     let ours = &nav_toml()[0];
     assert_eq!(benchmark.input, ours.input);
     assert_eq!(
-        row_set(&benchmark.unsafe_region.disjuncts[0]),
-        row_set(&ours.unsafe_region.disjuncts[0])
+        row_set(&benchmark.unsafe_region.disjuncts()[0]),
+        row_set(&ours.unsafe_region.disjuncts()[0])
     );
 }
 
@@ -600,8 +606,9 @@ fn toml_round_trip() {
         .unwrap(),
     ));
     // A region that looks like argmax_in at first glance but has one row changed.
-    let mut almost = OutputRegion::argmax_is(3, 1).unwrap();
-    almost.disjuncts[0].rows[1].rhs = 0.25;
+    let mut changed = OutputRegion::argmax_is(3, 1).unwrap().disjuncts().to_vec();
+    changed[0].rows[1].rhs = 0.25;
+    let almost = OutputRegion::new(3, changed).unwrap();
     all.push(Property::new("almost", BoxRegion::new(vec![0.0], vec![1.0]).unwrap(), almost));
     let text = toml_format::to_string(&all);
     let back =
@@ -634,11 +641,14 @@ input.bounds = { 0 = [0.0, 1.0], 1 = [2.0, 2.0] }
 unsafe.any = [ { rows = [ { coeffs = [1.0, -1.0, 0.0], rhs = 0.0 } ] }, { rows = [] } ]
 "#;
     let props = toml_format::parse(text, Path::new("t.toml")).unwrap();
-    assert_eq!(props[0].input.bounds().lo, vec![0.0, -1.0]);
+    assert_eq!(props[0].input.bounds().lo(), vec![0.0, -1.0]);
     assert_eq!(props[0].unsafe_region, OutputRegion::near(&[0.0, 0.5], 0.1).unwrap());
-    assert_eq!(props[1].input.bounds().hi, vec![1.0, 2.0]);
-    assert_eq!(props[1].unsafe_region.disjuncts.len(), 2);
-    assert_eq!(props[1].unsafe_region.disjuncts[0].rows, vec![row(3, &[(0, 1.0), (1, -1.0)], 0.0)]);
+    assert_eq!(props[1].input.bounds().hi(), vec![1.0, 2.0]);
+    assert_eq!(props[1].unsafe_region.disjuncts().len(), 2);
+    assert_eq!(
+        props[1].unsafe_region.disjuncts()[0].rows,
+        vec![row(3, &[(0, 1.0), (1, -1.0)], 0.0)]
+    );
 }
 
 const P_LEFT_HEAD: &str = "# comment\n[[property]]\nname = \"p_left\"\ninputs = 13\noutputs = 6\n";

@@ -93,13 +93,13 @@ rows = [{ coeffs = [0.0, 0.0, -1.0], rhs = -3.5 }]
 /// What every parsed property must be: validated boxes (finite in f32) and regions.
 fn valid(props: &[Property]) -> Result<(), TestCaseError> {
     for p in props {
-        prop_assert!(!p.input.bounds().lo.is_empty());
-        for (l, h) in p.input.bounds().lo.iter().zip(&p.input.bounds().hi) {
+        prop_assert!(!p.input.bounds().lo().is_empty());
+        for (l, h) in p.input.bounds().lo().iter().zip(p.input.bounds().hi()) {
             prop_assert!(l <= h && ((*h as f32) - (*l as f32)).is_finite());
         }
-        for c in &p.unsafe_region.disjuncts {
+        for c in p.unsafe_region.disjuncts() {
             for r in &c.rows {
-                prop_assert_eq!(r.coeffs.len(), p.unsafe_region.outputs);
+                prop_assert_eq!(r.coeffs.len(), p.unsafe_region.outputs());
                 prop_assert!(r.rhs.is_finite() && r.coeffs.iter().all(|v| v.is_finite()));
             }
         }

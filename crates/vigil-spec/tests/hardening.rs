@@ -261,8 +261,8 @@ fn a_disjunct_without_output_constraints_makes_everything_unsafe() {
          (assert (<= X_1 1))\n(assert (or (<= X_0 0.5) (>= Y_0 Y_1)))\n"
     );
     let props = vnnlib::parse(&text, Path::new("mixed.vnnlib")).unwrap();
-    let trivial = props.iter().find(|p| p.input.bounds().hi[0] == 0.5).unwrap();
-    assert!(trivial.unsafe_region.disjuncts.iter().any(|c| c.rows.is_empty()));
+    let trivial = props.iter().find(|p| p.input.bounds().hi()[0] == 0.5).unwrap();
+    assert!(trivial.unsafe_region.disjuncts().iter().any(|c| c.rows.is_empty()));
     assert!(trivial.unsafe_region.contains(&[0.0, 1.0]));
     // No `Y` assertion at all.
     let text = format!(
@@ -271,5 +271,5 @@ fn a_disjunct_without_output_constraints_makes_everything_unsafe() {
     );
     let props = vnnlib::parse(&text, Path::new("none.vnnlib")).unwrap();
     assert_eq!(props.len(), 1);
-    assert!(props[0].unsafe_region.disjuncts[0].rows.is_empty());
+    assert!(props[0].unsafe_region.disjuncts()[0].rows.is_empty());
 }

@@ -116,7 +116,10 @@ fn one_input_constraints_fold_into_the_box() {
     )
     .unwrap();
     assert!(r.is_box());
-    assert_eq!((r.bounds().lo.clone(), r.bounds().hi.clone()), (vec![0.0, 0.25], vec![0.5, 1.0]));
+    assert_eq!(
+        (r.bounds().lo().to_vec(), r.bounds().hi().to_vec()),
+        (vec![0.0, 0.25], vec![0.5, 1.0])
+    );
     let e = InputRegion::new(square.clone(), vec![row(&[0.0, 1.0], -1.0)]).unwrap_err();
     assert!(e.to_string().contains("empty interval"), "{e}");
     let e = InputRegion::new(square.clone(), vec![row(&[0.0, 0.0], -1.0)]).unwrap_err();
@@ -145,7 +148,7 @@ fn declare_fun_and_a_linear_pre_condition_are_read() {
     let props = vnnlib::parse(ACC, Path::new("acc.vnnlib")).unwrap();
     assert_eq!(props.len(), 1);
     let p = &props[0];
-    assert_eq!(p.input.bounds().lo, vec![0.0, -10.0, -10.0]);
+    assert_eq!(p.input.bounds().lo(), vec![0.0, -10.0, -10.0]);
     assert_eq!(p.input.constraints(), &[row(&[0.0, 1.5, -1.0], -5.0)]);
     assert!(p.input.contains_f64(&[0.5, 0.0, 5.0]));
     assert!(!p.input.contains_f64(&[0.5, 0.0, 4.0]));
@@ -160,7 +163,7 @@ fn input_constraints_inside_or_give_one_property_per_input_set() {
     let props = vnnlib::parse(text, Path::new("or.vnnlib")).unwrap();
     assert_eq!(props.len(), 2, "{props:?}");
     assert_eq!(props[0].input.constraints(), &[row(&[1.0, 1.0], 1.0)]);
-    assert_eq!(props[0].unsafe_region.disjuncts.len(), 2);
+    assert_eq!(props[0].unsafe_region.disjuncts().len(), 2);
     assert_eq!(props[1].input.constraints(), &[row(&[-1.0, 1.0], -0.5)]);
 }
 

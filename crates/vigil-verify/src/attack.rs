@@ -43,7 +43,7 @@ impl Problem {
         let full = self.full_input(free_x);
         let input = self.property.input.bounds();
         let x: Vec<f32> =
-            (0..full.len()).map(|i| f32_inside(full[i], input.lo[i], input.hi[i])).collect();
+            (0..full.len()).map(|i| f32_inside(full[i], input.lo()[i], input.hi()[i])).collect();
         // A counterexample must satisfy the input constraints as the f32 point it is.
         if !self.constraints.is_empty() {
             let xf: Vec<f64> = x.iter().map(|&v| v as f64).collect();

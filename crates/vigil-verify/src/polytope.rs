@@ -127,9 +127,9 @@ impl Constraints {
                 let a: Vec<f64> = free.iter().map(|&i| c.coeffs[i]).collect();
                 let (mut rhs, mut mag) = (c.rhs, c.rhs.abs());
                 for (i, &ai) in c.coeffs.iter().enumerate() {
-                    if b.lo[i] == b.hi[i] && ai != 0.0 {
-                        rhs -= ai * b.lo[i];
-                        mag += (ai * b.lo[i]).abs();
+                    if b.lo()[i] == b.hi()[i] && ai != 0.0 {
+                        rhs -= ai * b.lo()[i];
+                        mag += (ai * b.lo()[i]).abs();
                     }
                 }
                 (a, rhs + sum_err(c.coeffs.len(), mag))

@@ -87,7 +87,7 @@ impl Problem {
         property.check_dims(network.inputs(), network.outputs())?;
         let name = || vigil_nn::text::excerpt(&property.name);
         let region = &property.unsafe_region;
-        if region.disjuncts.is_empty() {
+        if region.disjuncts().is_empty() {
             return Err(VerifyError::Property {
                 name: name(),
                 message: "the unsafe region has no disjuncts".into(),
@@ -95,7 +95,7 @@ impl Problem {
         }
         let input = property.input.bounds();
         for i in 0..input.dim() {
-            let (l, h) = (input.lo[i], input.hi[i]);
+            let (l, h) = (input.lo()[i], input.hi()[i]);
             if !(l.is_finite() && h.is_finite()) || l > h {
                 return Err(VerifyError::Property {
                     name: name(),
@@ -169,7 +169,7 @@ impl Problem {
         let mut c = Vec::new();
         let mut rhs = Vec::new();
         let mut disjuncts = Vec::new();
-        for conj in &region.disjuncts {
+        for conj in region.disjuncts() {
             let start = rhs.len();
             for row in &conj.rows {
                 c.extend_from_slice(&row.coeffs);
@@ -221,7 +221,7 @@ impl Problem {
         // Fixed inputs folded into the first layer.
         let free = input.free_dims();
         let template: Vec<f64> =
-            (0..input.dim()).map(|i| 0.5 * (input.lo[i] + input.hi[i])).collect();
+            (0..input.dim()).map(|i| 0.5 * (input.lo()[i] + input.hi()[i])).collect();
         {
             let first = &layers[0];
             let nf = free.len();
@@ -239,8 +239,8 @@ impl Problem {
                         ew[o * nf + fi] = erow[i];
                         fi += 1;
                     } else {
-                        b[o] += wv * input.lo[i];
-                        eb[o] += erow[i] * input.lo[i].abs();
+                        b[o] += wv * input.lo()[i];
+                        eb[o] += erow[i] * input.lo()[i].abs();
                     }
                 }
             }
@@ -250,8 +250,8 @@ impl Problem {
             layers[0] = reduced;
         }
 
-        let root_lo = free.iter().map(|&i| input.lo[i]).collect();
-        let root_hi = free.iter().map(|&i| input.hi[i]).collect();
+        let root_lo = free.iter().map(|&i| input.lo()[i]).collect();
+        let root_hi = free.iter().map(|&i| input.hi()[i]).collect();
         let constraints = Constraints::new(property, &free);
         Ok(Problem {
             layers,
@@ -284,8 +284,8 @@ impl Problem {
         }
         // Fixed dims take their exact value (lo == hi).
         for i in 0..x.len() {
-            if self.property.input.bounds().lo[i] == self.property.input.bounds().hi[i] {
-                x[i] = self.property.input.bounds().lo[i];
+            if self.property.input.bounds().lo()[i] == self.property.input.bounds().hi()[i] {
+                x[i] = self.property.input.bounds().lo()[i];
             }
         }
         x

@@ -38,10 +38,9 @@ fn mismatched_dimensions_are_rejected_clearly() {
 
 #[test]
 fn empty_boxes_and_bad_options_are_rejected_clearly() {
-    let mut prop = below_property(vec![0.0; 2], vec![1.0; 2], 1, 0.0);
-    prop.input = BoxRegion { lo: vec![0.0, 0.5], hi: vec![1.0, 0.4] }.into();
-    let err = verify(&two_d_net(), &prop, &Options::default()).unwrap_err().to_string();
-    assert!(err.contains("input 1 has an empty or non-finite interval"), "{err}");
+    // An empty box cannot reach the verifier: its only constructor rejects it.
+    let err = BoxRegion::new(vec![0.0, 0.5], vec![1.0, 0.4]).unwrap_err().to_string();
+    assert!(err.contains("input 1 has an empty interval"), "{err}");
     let prop = below_property(vec![0.0; 2], vec![1.0; 2], 1, 0.0);
     let err = verify(&two_d_net(), &prop, &Options { gap: 2.0, ..Options::default() }).unwrap_err();
     assert!(err.to_string().contains("gap"), "{err}");
@@ -201,7 +200,7 @@ trait UnwrapRegion {
 }
 impl UnwrapRegion for Property {
     fn unwrap_region(self) -> Vec<vigil_spec::Conjunction> {
-        self.unsafe_region.disjuncts
+        self.unsafe_region.disjuncts().to_vec()
     }
 }
 

@@ -21,7 +21,7 @@ fn a_disjunct_with_no_rows_is_sat_with_a_rechecked_counterexample() {
         vec![Conjunction { rows: vec![] }],
         // Mixed with an ordinary disjunct: still the whole box.
         vec![
-            OutputRegion::argmax_is(2, 0).unwrap().disjuncts[0].clone(),
+            OutputRegion::argmax_is(2, 0).unwrap().disjuncts()[0].clone(),
             Conjunction { rows: vec![] },
         ],
     ] {

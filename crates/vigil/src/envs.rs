@@ -20,8 +20,8 @@ fn property_json(p: &vigil_spec::Property, env: &NavEnv) -> serde_json::Value {
     let forbidden: Vec<String> = unsafe_actions(p, env);
     serde_json::json!({
         "name": p.name,
-        "lo": p.input.bounds().lo,
-        "hi": p.input.bounds().hi,
+        "lo": p.input.bounds().lo(),
+        "hi": p.input.bounds().hi(),
         "constrained_inputs": vigil_env::properties::constrained_inputs(p, env.observation_space()),
         "forbidden_argmax": forbidden,
     })
@@ -32,7 +32,7 @@ fn property_json(p: &vigil_spec::Property, env: &NavEnv) -> serde_json::Value {
 fn unsafe_actions(p: &vigil_spec::Property, env: &NavEnv) -> Vec<String> {
     let names = env.action_names();
     p.unsafe_region
-        .disjuncts
+        .disjuncts()
         .iter()
         .filter_map(|c| {
             let first = c.rows.first()?;
@@ -52,8 +52,8 @@ fn describe_box(p: &vigil_spec::Property, env: &NavEnv) -> String {
             format!(
                 "x{i} ({}) in [{}, {}]",
                 names[i],
-                p.input.bounds().lo[i],
-                p.input.bounds().hi[i]
+                p.input.bounds().lo()[i],
+                p.input.bounds().hi()[i]
             )
         })
         .collect();

@@ -26,7 +26,7 @@ fn describe(p: &vigil_spec::Property) -> Vec<String> {
     let mut lines = vec![format!(
         "box       {}",
         (0..b.dim())
-            .map(|i| format!("x{i} in [{}, {}]", b.lo[i], b.hi[i]))
+            .map(|i| format!("x{i} in [{}, {}]", b.lo()[i], b.hi()[i]))
             .collect::<Vec<_>>()
             .join(", ")
     )];
@@ -34,7 +34,7 @@ fn describe(p: &vigil_spec::Property) -> Vec<String> {
         lines.push(format!("subject to {}", c.to_text("x")));
     }
     let region = &p.unsafe_region;
-    for (d, conj) in region.disjuncts.iter().enumerate() {
+    for (d, conj) in region.disjuncts().iter().enumerate() {
         let rows: Vec<String> = conj.rows.iter().map(|r| r.to_text("y")).collect();
         let rows = if rows.is_empty() { "every output".to_string() } else { rows.join(" and ") };
         lines.push(format!("{} {rows}", if d == 0 { "unsafe if " } else { "   or if  " }));
@@ -61,10 +61,10 @@ fn property_json(p: &vigil_spec::Property) -> serde_json::Value {
         .collect();
     serde_json::json!({
         "name": p.name,
-        "lo": b.lo,
-        "hi": b.hi,
+        "lo": b.lo(),
+        "hi": b.hi(),
         "constraints": constraints,
-        "unsafe_disjuncts": p.unsafe_region.disjuncts.len(),
+        "unsafe_disjuncts": p.unsafe_region.disjuncts().len(),
     })
 }
 

@@ -61,7 +61,7 @@ pub fn write(property: &Property) -> String {
         "; {name}: a point of the input box whose outputs satisfy the output assertions is unsafe"
     );
     let n_in = property.input.dim();
-    let n_out = property.unsafe_region.outputs;
+    let n_out = property.unsafe_region.outputs();
     s.push('\n');
     for i in 0..n_in {
         let _ = writeln!(s, "(declare-const X_{i} Real)");
@@ -73,8 +73,8 @@ pub fn write(property: &Property) -> String {
     s.push_str("\n; input box\n");
     let b = property.input.bounds();
     for i in 0..n_in {
-        let _ = writeln!(s, "(assert (>= X_{i} {}))", num(b.lo[i]));
-        let _ = writeln!(s, "(assert (<= X_{i} {}))", num(b.hi[i]));
+        let _ = writeln!(s, "(assert (>= X_{i} {}))", num(b.lo()[i]));
+        let _ = writeln!(s, "(assert (<= X_{i} {}))", num(b.hi()[i]));
     }
     if !property.input.is_box() {
         s.push_str("\n; input constraints\n");
@@ -83,7 +83,7 @@ pub fn write(property: &Property) -> String {
         }
     }
     s.push_str("\n; unsafe outputs\n");
-    match &property.unsafe_region.disjuncts[..] {
+    match property.unsafe_region.disjuncts() {
         [one] => {
             for row in &one.rows {
                 let _ = writeln!(s, "(assert {})", row_text(row));
