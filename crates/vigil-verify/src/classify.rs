@@ -10,6 +10,17 @@ use crate::problem::Problem;
 use crate::volume::{frac_negative, max_upper, min_lower};
 use crate::{Options, Split};
 
+/// The fraction of the t-cube where the linear function `fun` (`f` coefficients, constant last)
+/// is positive, from below: `{fun > 0} = {−fun < 0}`, measured by `frac_negative`; `neg` is a
+/// buffer of `f` numbers.
+fn fraction_positive(fun: &[f64], neg: &mut [f64]) -> f64 {
+    let f = neg.len();
+    for i in 0..f {
+        neg[i] = -fun[i];
+    }
+    frac_negative(neg, -fun[f])
+}
+
 /// What bounding one box found.
 pub(crate) enum Outcome {
     /// No point of the input polytope lies in the box (`crate::polytope`): nothing to prove.
@@ -147,12 +158,7 @@ impl Problem {
     fn partial_certificates(&self, f: usize, rb: &RowBounds, combine: bool) -> (f64, f64) {
         let fc = f + 1;
         let mut neg = vec![0.0; f];
-        let mut frac_pos = |fun: &[f64]| {
-            for i in 0..f {
-                neg[i] = -fun[i];
-            }
-            frac_negative(&neg, -fun[f])
-        };
+        let mut frac_pos = |fun: &[f64]| fraction_positive(fun, &mut neg);
         let mut sum_safe = 0.0;
         let mut unsafe_frac: f64 = 0.0;
         // The minimum over disjuncts so far of their best rows' lower functions.
@@ -228,12 +234,7 @@ impl Problem {
     pub(crate) fn halfspaces(&self, f: usize, rb: &RowBounds) -> Halfspaces {
         let fc = f + 1;
         let mut neg = vec![0.0; f];
-        let mut frac_pos = |fun: &[f64]| {
-            for i in 0..f {
-                neg[i] = -fun[i];
-            }
-            frac_negative(&neg, -fun[f])
-        };
+        let mut frac_pos = |fun: &[f64]| fraction_positive(fun, &mut neg);
         let mut tmp = Vec::with_capacity(fc);
         let mut g: Option<Vec<f64>> = None;
         let mut g_ok = true;
