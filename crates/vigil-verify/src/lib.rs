@@ -16,8 +16,10 @@
 //!
 //! How: the property's constraint rows are appended to the network as a last linear layer
 //! ([`Problem`]); boxes are bounded by interval arithmetic, forward symbolic intervals and
-//! CROWN-style back-substitution with optimisable ReLU slopes (`bounds`), with rounding error
-//! bounded and added at every step; boxes are split in a priority queue (`bab`), in parallel
+//! CROWN-style back-substitution with optimisable ReLU slopes (`bounds`, one file per pass and
+//! the activations' relaxations in `bounds/relax.rs`), with rounding error bounded and added at
+//! every step (`rounding`); what one box proves is decided in `classify` (and exposed as
+//! [`BoxCertificate`] by `certificate`); boxes are split in a priority queue (`bab`), in parallel
 //! with rayon and deterministically for a given box budget; a disjunct is refuted on a box also
 //! when its rows' lower bounds are positive only together (`cover`); the linear bounds of a box
 //! that is not decided as a whole still certify the part of it where they are conclusive
