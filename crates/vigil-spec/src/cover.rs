@@ -22,7 +22,7 @@
 //!
 //! Volumes are over the box's free dimensions (fixed inputs stay fixed).
 
-use crate::property::{BoxRegion, Halfspace};
+use crate::property::{BoxRegion, Halfspace, Place};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -70,8 +70,8 @@ struct Builder<'a> {
 impl Builder<'_> {
     /// Files a new cell: dropped when outside, finished when inside, to refine otherwise.
     fn admit(&mut self, cell: Cell) {
-        match place(self.rows, &cell.lo, &cell.hi) {
-            Place::Outside => {}
+        match Halfspace::place(self.rows, &cell.lo, &cell.hi) {
+            Place::Empty => {}
             Place::Inside => {
                 self.inside += cell.vol;
                 self.total += cell.vol;
@@ -102,44 +102,6 @@ impl PartialOrd for ByVolume {
 impl Ord for ByVolume {
     fn cmp(&self, other: &Self) -> Ordering {
         self.0.vol.total_cmp(&other.0.vol).then_with(|| other.0.seq.cmp(&self.0.seq))
-    }
-}
-
-/// Where a cell lies with respect to the constraints.
-#[derive(PartialEq)]
-enum Place {
-    Inside,
-    Outside,
-    Straddles,
-}
-
-/// Min and max of `Σ a_i x_i` over the cell, and a bound on their rounding.
-fn range(row: &Halfspace, lo: &[f64], hi: &[f64]) -> (f64, f64, f64) {
-    let (mut min, mut max, mut mag) = (0.0, 0.0, 0.0);
-    for ((a, l), h) in row.coeffs.iter().zip(lo).zip(hi) {
-        let (p, q) = (a * l, a * h);
-        min += p.min(q);
-        max += p.max(q);
-        mag += p.abs().max(q.abs());
-    }
-    (min, max, 4.0 * f64::EPSILON * (row.coeffs.len() as f64 + 1.0) * (mag + row.rhs.abs()))
-}
-
-fn place(rows: &[Halfspace], lo: &[f64], hi: &[f64]) -> Place {
-    let mut inside = true;
-    for row in rows {
-        let (min, max, err) = range(row, lo, hi);
-        if min - err > row.rhs {
-            return Place::Outside;
-        }
-        if max + err > row.rhs {
-            inside = false;
-        }
-    }
-    if inside {
-        Place::Inside
-    } else {
-        Place::Straddles
     }
 }
 

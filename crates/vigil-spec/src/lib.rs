@@ -26,8 +26,8 @@ pub use estimator::{
     PARALLEL_FROM,
 };
 pub use property::{
-    BoxRegion, Conjunction, Halfspace, InputRegion, OutputRegion, Property, MAX_COEFFICIENTS,
-    MAX_DIMS, MAX_INPUT_CONSTRAINTS, MAX_ROWS,
+    BoxRegion, Conjunction, Halfspace, InputRegion, OutputRegion, Place, Property,
+    MAX_COEFFICIENTS, MAX_DIMS, MAX_INPUT_CONSTRAINTS, MAX_ROWS,
 };
 pub use stats::clopper_pearson;
 

@@ -353,7 +353,53 @@ pub struct Halfspace {
     pub rhs: f64,
 }
 
+/// Where a box lies with respect to a set of linear constraints ([`Halfspace::place`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Place {
+    /// No point of the box satisfies every constraint.
+    Empty,
+    /// Every point of the box satisfies every constraint.
+    Inside,
+    /// Neither is proven.
+    Straddles,
+}
+
 impl Halfspace {
+    /// The minimum and maximum of `Σ coeffs[i]·x[i]` over the box `[lo, hi]`, and a bound on
+    /// the rounding of either and of its comparison with `rhs` (`γ`-style, with room to spare).
+    pub fn range_over(&self, lo: &[f64], hi: &[f64]) -> (f64, f64, f64) {
+        let (mut min, mut max, mut mag) = (0.0, 0.0, self.rhs.abs());
+        for ((a, l), h) in self.coeffs.iter().zip(lo).zip(hi) {
+            let (p, q) = (a * l, a * h);
+            min += p.min(q);
+            max += p.max(q);
+            mag += p.abs().max(q.abs());
+        }
+        let n = self.coeffs.len() as f64;
+        (min, max, 4.0 * f64::EPSILON * (n + 2.0) * mag + f64::MIN_POSITIVE)
+    }
+
+    /// Where the box `[lo, hi]` lies with respect to all of `rows`, with margins for rounding
+    /// that make both calls conservative: empty when some row's minimum exceeds its
+    /// right-hand side, inside when every row's maximum is at most its right-hand side.
+    pub fn place(rows: &[Halfspace], lo: &[f64], hi: &[f64]) -> Place {
+        let mut inside = true;
+        for row in rows {
+            let (min, max, err) = row.range_over(lo, hi);
+            if min - err > row.rhs {
+                return Place::Empty;
+            }
+            if max + err > row.rhs {
+                inside = false;
+            }
+        }
+        if inside {
+            Place::Inside
+        } else {
+            Place::Straddles
+        }
+    }
+
     /// Whether `Σ coeffs[j]·y[j] <= rhs` (in f64).
     #[inline]
     pub fn holds(&self, y: &[f32]) -> bool {

@@ -32,23 +32,14 @@
 //!   safe.
 
 use crate::volume::frac_negative;
+use vigil_spec::Halfspace;
+pub(crate) use vigil_spec::Place;
 
 /// The constraints over the free inputs: rows `a·x <= b` with the fixed inputs folded into
 /// `b` (rounded up, so that the folded constraint is never stricter than the original).
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Constraints {
-    rows: Vec<(Vec<f64>, f64)>,
-}
-
-/// Where a box lies with respect to the polytope.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum Place {
-    /// No point of the polytope is in the box.
-    Empty,
-    /// The whole box is in the polytope.
-    Inside,
-    /// Neither is proven.
-    Straddles,
+    rows: Vec<Halfspace>,
 }
 
 /// Sums of volume bounds over the boxes of a partition (`crate::polytope` module docs): with
@@ -132,7 +123,7 @@ impl Constraints {
                         mag += (ai * b.lo()[i]).abs();
                     }
                 }
-                (a, rhs + sum_err(c.coeffs.len(), mag))
+                Halfspace { coeffs: a, rhs: rhs + sum_err(c.coeffs.len(), mag) }
             })
             .collect();
         Constraints { rows }
@@ -141,18 +132,6 @@ impl Constraints {
     /// Whether there are no constraints (the input set is the box).
     pub(crate) fn is_empty(&self) -> bool {
         self.rows.is_empty()
-    }
-
-    /// Min and max of `a·x` over the box, each with the bound of its rounding.
-    fn range(a: &[f64], lo: &[f64], hi: &[f64]) -> (f64, f64, f64) {
-        let (mut min, mut max, mut mag) = (0.0, 0.0, 0.0);
-        for i in 0..a.len() {
-            let (p, q) = (a[i] * lo[i], a[i] * hi[i]);
-            min += p.min(q);
-            max += p.max(q);
-            mag += p.abs().max(q.abs());
-        }
-        (min, max, sum_err(a.len(), mag))
     }
 
     /// Shrinks `[lo, hi]` to a box that still contains its intersection with the polytope
@@ -164,9 +143,10 @@ impl Constraints {
         }
         for _round in 0..4 {
             let mut moved = false;
-            for (a, b) in &self.rows {
-                let (min, _, err) = Self::range(a, lo, hi);
-                if min - err > *b {
+            for row in &self.rows {
+                let (a, b) = (&row.coeffs, row.rhs);
+                let (min, _, err) = row.range_over(lo, hi);
+                if min - err > b {
                     return Place::Empty;
                 }
                 for i in 0..a.len() {
@@ -209,21 +189,7 @@ impl Constraints {
 
     /// Where the box `[lo, hi]` lies (without tightening it).
     pub(crate) fn place(&self, lo: &[f64], hi: &[f64]) -> Place {
-        let mut inside = true;
-        for (a, b) in &self.rows {
-            let (min, max, err) = Self::range(a, lo, hi);
-            if min - err > *b {
-                return Place::Empty;
-            }
-            if max + err > *b {
-                inside = false;
-            }
-        }
-        if inside {
-            Place::Inside
-        } else {
-            Place::Straddles
-        }
+        Halfspace::place(&self.rows, lo, hi)
     }
 
     /// Sound bounds on the fraction of the box `[lo, hi]` (over its dimensions of non-zero
@@ -238,7 +204,7 @@ impl Constraints {
         }
         let (mut miss, mut top) = (0.0f64, 1.0f64);
         let (mut a_t, mut neg) = (Vec::with_capacity(lo.len()), Vec::with_capacity(lo.len()));
-        for (a, b) in &self.rows {
+        for Halfspace { coeffs: a, rhs: b } in &self.rows {
             // a·x − b = Σ a_i r_i t_i + (a·c − b) over the t-cube, c the centre, r the radii.
             a_t.clear();
             let (mut c, mut mag) = (-b, b.abs());
@@ -276,12 +242,12 @@ impl Constraints {
             let m: f64 = (0..a.len()).map(|i| a[i].abs() * lo[i].abs().max(hi[i].abs())).sum();
             f32::EPSILON as f64 * m + f64::MIN_POSITIVE
         };
-        let margins: Vec<f64> = self.rows.iter().map(|(a, _)| scale(a)).collect();
+        let margins: Vec<f64> = self.rows.iter().map(|r| scale(&r.coeffs)).collect();
         for margin_on in [true, false] {
             let mut y = x.to_vec();
             for _sweep in 0..200 {
                 let mut ok = true;
-                for ((a, b), m) in self.rows.iter().zip(&margins) {
+                for (Halfspace { coeffs: a, rhs: b }, m) in self.rows.iter().zip(&margins) {
                     let target = if margin_on { b - m } else { *b };
                     let v: f64 = a.iter().zip(&y).map(|(p, q)| p * q).sum();
                     if v <= target {
