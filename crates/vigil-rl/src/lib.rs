@@ -12,6 +12,7 @@ mod dqn;
 mod eval;
 mod gae;
 mod lagrange;
+mod lock;
 mod logger;
 mod loss;
 mod normalize;
@@ -29,6 +30,7 @@ pub use config::{
 pub use eval::{
     evaluate, evaluate_with_shield, EvalReport, MeanStd, PropertyCount, PropertyTime, ShieldReport,
 };
+pub use lock::{RunLock, LOCK_FILE};
 pub use logger::RunLog;
 pub use penalty::Penalty;
 pub use policy::{argmax, NetworkPolicy};
@@ -79,6 +81,14 @@ pub enum RlError {
         dir: std::path::PathBuf,
         /// Environment steps done when it stopped.
         env_steps: u64,
+    },
+    /// Another process is writing the run directory (it holds the run's [`RunLock`]).
+    #[error("{}: another vigil process{} is writing this run; wait for it to end or stop it", dir.display(), pid.map(|p| format!(" (PID {p})")).unwrap_or_default())]
+    Busy {
+        /// The run directory.
+        dir: std::path::PathBuf,
+        /// The process holding the lock, when it has written its PID.
+        pid: Option<u32>,
     },
     /// Training produced a non-finite value; the last good checkpoint is kept.
     #[error("{0}")]

@@ -12,6 +12,7 @@ use crate::collect::{Collector, Episode, Segment};
 use crate::config::{Algorithm, Config};
 use crate::dqn::Dqn;
 use crate::eval::{evaluate, EvalReport};
+use crate::lock::RunLock;
 use crate::logger::RunLog;
 use crate::penalty::Penalty;
 use crate::ppo::Ppo;
@@ -161,6 +162,7 @@ pub fn resume(
             message: "not a vigil run directory (no config.toml)".into(),
         });
     }
+    let _lock = RunLock::acquire(dir)?;
     let config = Config::load(&config_path)?;
     if dir.join("final.safetensors").exists() {
         return Err(RlError::Format {
@@ -176,12 +178,31 @@ pub fn resume(
     };
     let task = make_task(&config)?;
     let names = names(&task);
-    train_env(&config, vec![task; config.envs], dir, start, names, observer)
+    run(&config, vec![task; config.envs], dir, start, names, observer)
 }
 
 /// Trains on any environments (all with the same spaces) — the entry point for tasks from
-/// elsewhere. `names` (input and output names, possibly empty) are saved with the policy.
+/// elsewhere. `names` (input and output names, possibly empty) are saved with the policy. The
+/// run holds the directory's [`RunLock`] throughout: a second writer gets [`RlError::Busy`].
 pub fn train_env<E: Env + Clone>(
+    config: &Config,
+    envs: Vec<E>,
+    dir: &Path,
+    start: Start,
+    names: vigil_nn::Metadata,
+    observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
+) -> Result<Summary, RlError> {
+    // A new run takes the lock when it claims the directory, after its configuration is known
+    // to be good (so a refused run leaves no directory behind).
+    let _lock = match start {
+        Start::New => None,
+        Start::Over | Start::Resume(_) => Some(RunLock::acquire(dir)?),
+    };
+    run(config, envs, dir, start, names, observer)
+}
+
+/// [`train_env`] once the caller holds the directory's [`RunLock`] (a new run takes it here).
+fn run<E: Env + Clone>(
     config: &Config,
     envs: Vec<E>,
     dir: &Path,
@@ -209,10 +230,13 @@ pub fn train_env<E: Env + Clone>(
     let columns = learner.columns(config);
 
     // A new run claims its directory; a resumed one restores its state and truncates its logs.
+    let mut _new_run_lock = None;
     let (mut log, mut row) = match &start {
         Start::New | Start::Over => {
             if matches!(start, Start::New) {
                 claim(dir)?;
+                _new_run_lock = Some(RunLock::acquire(dir)?);
+                claim(dir)?; // again under the lock: another run may have claimed it meanwhile
                 vigil_nn::write_atomic(&dir.join("config.toml"), config.to_toml().as_bytes())?;
             } else {
                 for entry in std::fs::read_dir(dir).map_err(io(dir.to_path_buf()))? {
@@ -397,7 +421,9 @@ fn restore_recent(ck: &Checkpoint) -> Result<std::collections::VecDeque<Episode>
     serde_json::from_value(value).map_err(|e| RlError::Resume(format!("run.recent: {e}")))
 }
 
-/// Creates `dir` for a new run; a directory that holds a run is never overwritten.
+/// Creates `dir` for a new run; a directory that holds a run is never overwritten. Called
+/// before the lock is taken (so a refused run creates nothing) and again under it (so two new
+/// runs racing for one directory cannot both start).
 fn claim(dir: &Path) -> Result<(), RlError> {
     if dir.join("config.toml").exists() || dir.join("progress.csv").exists() {
         return Err(RlError::Format {
