@@ -1,5 +1,6 @@
-//! Forward and backward passes of the paper's policy shape (13 → 64 → 64 → 6), and the GEMM
-//! back-ends compared: `gemm` (what vigil uses), `matrixmultiply`, and plain loops.
+//! Forward and backward passes of the paper's policy shape (13 → 64 → 64 → 6), and vigil's
+//! fixed-order kernels compared with the BLAS-style crates `gemm` (what vigil used before its
+//! results had to be the same on every CPU) and `matrixmultiply`, and with plain loops.
 //!
 //! `cargo bench -p vigil-nn --bench forward`
 
@@ -19,6 +20,47 @@ fn policy() -> Network {
 
 fn inputs(rows: usize) -> Vec<f32> {
     (0..rows * 13).map(|i| ((i * 2654435761usize) % 1000) as f32 / 1000.0).collect()
+}
+
+/// The same batched forward pass on `gemm::gemm` (AVX2 or AVX-512 kernels picked at run time),
+/// for comparison.
+fn forward_gemm(net: &Network, x: &[f32], rows: usize, a: &mut Vec<f32>, b: &mut Vec<f32>) {
+    a.clear();
+    a.extend_from_slice(x);
+    for layer in net.layers() {
+        b.resize(rows * layer.outputs, 0.0);
+        // SAFETY: a is rows × inputs, weight is outputs × inputs (read transposed), b is
+        // rows × outputs; all strides stay within them.
+        unsafe {
+            gemm::gemm(
+                rows,
+                layer.outputs,
+                layer.inputs,
+                b.as_mut_ptr(),
+                1,
+                layer.outputs as isize,
+                false,
+                a.as_ptr(),
+                1,
+                layer.inputs as isize,
+                layer.weight.as_ptr(),
+                layer.inputs as isize,
+                1,
+                0.0,
+                1.0,
+                false,
+                false,
+                false,
+                gemm::Parallelism::None,
+            );
+        }
+        for row in b.chunks_exact_mut(layer.outputs) {
+            for (v, bias) in row.iter_mut().zip(&layer.bias) {
+                *v = layer.activation.apply(*v + bias);
+            }
+        }
+        std::mem::swap(a, b);
+    }
 }
 
 /// The same batched forward pass on `matrixmultiply::sgemm`, for comparison.
@@ -87,10 +129,16 @@ fn forward(c: &mut Criterion) {
         let x = inputs(rows);
         group.throughput(Throughput::Elements(rows as u64));
         let mut ws = Workspace::default();
-        group.bench_with_input(BenchmarkId::new("gemm (vigil)", rows), &rows, |b, &rows| {
+        group.bench_with_input(BenchmarkId::new("vigil", rows), &rows, |b, &rows| {
             b.iter(|| black_box(net.forward_batch(black_box(&x), rows, &mut ws).unwrap()[0]))
         });
         let (mut a, mut bb) = (Vec::new(), Vec::new());
+        group.bench_with_input(BenchmarkId::new("gemm", rows), &rows, |b, &rows| {
+            b.iter(|| {
+                forward_gemm(&net, black_box(&x), rows, &mut a, &mut bb);
+                black_box(a[0])
+            })
+        });
         group.bench_with_input(BenchmarkId::new("matrixmultiply", rows), &rows, |b, &rows| {
             b.iter(|| {
                 forward_matrixmultiply(&net, black_box(&x), rows, &mut a, &mut bb);

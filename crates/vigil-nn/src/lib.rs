@@ -5,7 +5,8 @@
 //!
 //! - [`Network`]: dense layers with ReLU, Tanh or identity activations, f32, an optional input
 //!   normalisation; forward for one input without allocating ([`Network::forward_one`]) and for
-//!   row-major batches ([`Network::forward_batch`], GEMM-based).
+//!   row-major batches ([`Network::forward_batch`]), on matrix kernels whose bits do not depend on the CPU
+//!   ([`KernelLevel`]).
 //! - [`Network::forward_train`] and [`Network::backward`]: parameter and input gradients
 //!   ([`Tape`], [`Gradients`]); [`Adam`] with global gradient-norm clipping; [`Init`]:
 //!   orthogonal and Xavier initialisation ([`Network::random`]).
@@ -44,6 +45,7 @@ pub mod text;
 
 pub use backward::{Gradients, Tape};
 pub use init::Init;
+pub use linalg::{KernelLevel, KERNEL_ENV};
 pub use model::{load, save};
 pub use network::{Activation, Dense, Metadata, Network, Normalization, Workspace};
 pub use optim::Adam;

@@ -31,7 +31,7 @@ impl Activation {
     pub fn apply(self, v: f32) -> f32 {
         match self {
             Activation::Relu => v.max(0.0),
-            Activation::Tanh => v.tanh(),
+            Activation::Tanh => libm::tanhf(v),
             Activation::Identity => v,
         }
     }
@@ -116,7 +116,7 @@ impl Dense {
             }
             Activation::Tanh => {
                 for row in y.chunks_exact_mut(self.outputs) {
-                    row.iter_mut().zip(bias).for_each(|(v, b)| *v = (*v + b).tanh());
+                    row.iter_mut().zip(bias).for_each(|(v, b)| *v = libm::tanhf(*v + b));
                 }
             }
             Activation::Identity => {
@@ -218,7 +218,7 @@ pub struct Network {
 }
 
 /// Rows per block of a batched forward pass: small enough that one block's activations stay in
-/// L2 cache through all layers, large enough to keep the GEMM kernels busy.
+/// L2 cache through all layers, large enough to keep the matrix kernels busy.
 const BLOCK_ROWS: usize = 512;
 
 /// Reusable buffers for forward passes, so that acting and estimating allocate nothing.
@@ -357,9 +357,8 @@ impl Network {
 
     /// Forward pass for one input; allocates only the first time a workspace is used.
     ///
-    /// Uses the same GEMM kernels as batches: `gemm` picks AVX2/FMA kernels at run time, which
-    /// beat plain loops compiled for baseline x86-64 (0.6 µs against 2.1 µs on 13→64→64→6;
-    /// see BENCHMARKS.md).
+    /// Uses the same matrix kernels as batches (AVX2/FMA or AVX-512 picked at run time), so one
+    /// input gives the same bits as the same row of a batch.
     pub fn forward_one<'w>(&self, x: &[f32], ws: &'w mut Workspace) -> Result<&'w [f32], NnError> {
         self.check_input(x.len(), 1)?;
         let width = self.max_width();
@@ -454,7 +453,7 @@ mod tests {
     }
 
     #[test]
-    fn batch_equals_single_across_block_boundaries() {
+    fn batch_rows_equal_single_inputs_bit_for_bit_across_block_boundaries() {
         let net = tiny();
         let rows = BLOCK_ROWS * 2 + 37;
         let x: Vec<f32> = (0..rows * 2).map(|i| ((i * 7919) % 113) as f32 / 50.0 - 1.0).collect();
@@ -462,7 +461,7 @@ mod tests {
         let batch = net.forward_batch(&x, rows, &mut ws).unwrap().to_vec();
         for r in 0..rows {
             let one = net.forward(&x[r * 2..r * 2 + 2]).unwrap();
-            assert!((one[0] - batch[r]).abs() < 1e-5, "row {r}: {} vs {}", one[0], batch[r]);
+            assert_eq!(one[0].to_bits(), batch[r].to_bits(), "row {r}: {} vs {}", one[0], batch[r]);
         }
     }
 

@@ -49,7 +49,7 @@ pub fn uniform01<R: Rng + ?Sized>(rng: &mut R) -> f64 {
 pub fn standard_normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
     let u1 = 1.0 - uniform01(rng); // in (0, 1], so the log is finite
     let u2 = uniform01(rng);
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    (-2.0 * libm::log(u1)).sqrt() * libm::cos(std::f64::consts::TAU * u2)
 }
 
 #[cfg(test)]

@@ -17,7 +17,7 @@ const HALF_LOG_TAU: f64 = 0.918_938_533_204_672_7; // ½ ln 2π
 /// `ln softmax(logits)` into `out` (stable: shifted by the maximum).
 pub fn log_softmax(logits: &[f32], out: &mut [f32]) {
     let max = logits.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
-    let lse = max + logits.iter().map(|l| (*l as f64 - max).exp()).sum::<f64>().ln();
+    let lse = max + libm::log(logits.iter().map(|l| libm::exp(*l as f64 - max)).sum::<f64>());
     for (o, l) in out.iter_mut().zip(logits) {
         *o = (*l as f64 - lse) as f32;
     }
@@ -29,7 +29,7 @@ pub fn sample_categorical(logits: &[f32], u: f64, scratch: &mut [f32]) -> usize 
     log_softmax(logits, scratch);
     let mut acc = 0.0;
     for (i, lp) in scratch.iter().enumerate() {
-        acc += (*lp as f64).exp();
+        acc += libm::exp(*lp as f64);
         if u < acc {
             return i;
         }
@@ -54,7 +54,7 @@ pub fn log_prob(
             .zip(action)
             .zip(log_std)
             .map(|((mu, a), ls)| {
-                let z = (*a as f64 - *mu as f64) / (*ls as f64).exp();
+                let z = (*a as f64 - *mu as f64) / libm::exp(*ls as f64);
                 -0.5 * z * z - *ls as f64 - HALF_LOG_TAU
             })
             .sum(),
@@ -103,7 +103,7 @@ pub fn policy_loss(
         let grad = &mut grad_outputs[i * k..(i + 1) * k];
         let logp = log_prob(dist, out, act, scratch);
         let log_ratio = logp - old_log_prob[i] as f64;
-        let ratio = log_ratio.exp();
+        let ratio = libm::exp(log_ratio);
         let adv = advantages[i] as f64;
         let clipped = ratio.clamp(1.0 - clip, 1.0 + clip);
         // The unclipped term is the minimum (or the two agree) → its gradient flows; else the
@@ -116,12 +116,13 @@ pub fn policy_loss(
         match dist {
             Distribution::Categorical => {
                 // scratch holds ln p after log_prob.
-                let entropy: f64 = scratch.iter().map(|lp| -(*lp as f64).exp() * *lp as f64).sum();
+                let entropy: f64 =
+                    scratch.iter().map(|lp| -libm::exp(*lp as f64) * *lp as f64).sum();
                 stats.entropy += inv * entropy;
                 let a = act[0] as usize;
                 for (j, g) in grad.iter_mut().enumerate() {
                     let lp = scratch[j] as f64;
-                    let p = lp.exp();
+                    let p = libm::exp(lp);
                     let d_logp = (j == a) as u8 as f64 - p;
                     // ∂H/∂logit_j = −p_j (ln p_j + H); the loss has −c_H · H / rows.
                     let d_entropy = -p * (lp + entropy);
@@ -132,7 +133,7 @@ pub fn policy_loss(
                 let entropy: f64 = log_std.iter().map(|ls| *ls as f64 + 0.5 + HALF_LOG_TAU).sum();
                 stats.entropy += inv * entropy;
                 for (j, g) in grad.iter_mut().enumerate() {
-                    let var = (2.0 * log_std[j] as f64).exp();
+                    let var = libm::exp(2.0 * log_std[j] as f64);
                     let diff = act[j] as f64 - out[j] as f64;
                     *g = (g_logp * diff / var) as f32;
                     // ∂ln π/∂ln σ = z² − 1; ∂H/∂ln σ = 1.

@@ -234,7 +234,7 @@ impl Ppo {
                     }
                     Distribution::Gaussian { log_std } => {
                         for j in 0..ad {
-                            let a = out[j] + log_std[j].exp() * normal(rng) as f32;
+                            let a = out[j] + libm::expf(log_std[j]) * normal(rng) as f32;
                             r.actions.push(a);
                             let (lo, hi) =
                                 bounds.as_ref().map_or((-1.0, 1.0), |(l, h)| (l[j], h[j]));
@@ -369,7 +369,7 @@ impl Ppo {
             stats.push(("Loss/Loss_cost_critic", c_loss / u));
         }
         if !self.log_std.is_empty() {
-            let mean_std = self.log_std.iter().map(|l| (*l as f64).exp()).sum::<f64>()
+            let mean_std = self.log_std.iter().map(|l| libm::exp(*l as f64)).sum::<f64>()
                 / self.log_std.len() as f64;
             stats.push(("Train/PolicyStd", mean_std));
         }

@@ -20,8 +20,8 @@
 //! unsafe-region checks, and may hold rows of several pairs. So all the samples of a call go
 //! through the same few batched forward passes, not one pass per property, and results depend
 //! only on the seed and the call order — not on the number of threads. From
-//! [`PARALLEL_FROM`] samples in a call on, chunks are spread over rayon's threads (each GEMM
-//! stays on one thread); below that, the call runs on the calling thread.
+//! [`PARALLEL_FROM`] samples in a call on, chunks are spread over rayon's threads (each matrix
+//! product stays on one thread); below that, the call runs on the calling thread.
 //!
 //! **Polytopes.** A property whose input set is cut by linear constraints is active when the
 //! state lies in the box *and* satisfies them ([`InputRegion::contains`]), and its samples are
@@ -52,7 +52,7 @@ use rayon::prelude::*;
 use std::borrow::Borrow;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use vigil_nn::rng::{mix64, GOLDEN_GAMMA};
-use vigil_nn::{Activation, Dense, Network, Workspace};
+use vigil_nn::{Network, Workspace};
 
 /// Rows per chunk: one generator, one forward pass and one round of checks each. Small enough
 /// that a chunk's samples and outputs stay in L2 cache (2,048 × 13 inputs = 104 KiB) and a
@@ -349,24 +349,6 @@ fn draw_polytope(
     Ok(())
 }
 
-/// Runs once per process: one tiny GEMM, so that `gemm`'s one-off start-up — reading the
-/// cache sizes of every CPU from sysfs (about 0.8–1.5 ms here) and picking its kernels — is
-/// paid when an estimator is built, not inside the first estimate.
-fn warm_up_gemm() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // Large enough (64 × 16 outputs > 16²) for `gemm`'s blocked path, which reads the
-        // cache sizes; smaller products take a path that does not.
-        const W: usize = 16;
-        const ROWS: usize = 64;
-        let layer = Dense::new(W, W, vec![0.0; W * W], vec![0.0; W], Activation::Identity)
-            .expect("a valid layer");
-        let net = Network::new(vec![layer]).expect("a valid network");
-        let mut ws = Workspace::default();
-        let _ = net.forward_batch(&[0.0; ROWS * W], ROWS, &mut ws);
-    });
-}
-
 /// What every chunk of one call shares.
 struct Call<'a, P> {
     net: &'a Network,
@@ -476,7 +458,6 @@ impl Sampler {
         if samples == 0 {
             return Err(SpecError::Argument("the sample count must be at least 1".into()));
         }
-        warm_up_gemm();
         Ok(Sampler {
             samples,
             rng: Xoshiro256PlusPlus::seed_from_u64(seed),

@@ -56,6 +56,11 @@ fn main() -> ExitCode {
             return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
         }
     };
+    // An unusable VIGIL_KERNEL stops every command before it starts, rather than being ignored.
+    if let Err(e) = vigil_nn::KernelLevel::active() {
+        output::print_error(&e.to_string());
+        return ExitCode::from(2);
+    }
     let result = match cli.command {
         Command::Check(args) => check::run(args),
         Command::Estimate(args) => estimate::run(args),

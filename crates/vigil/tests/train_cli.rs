@@ -108,8 +108,9 @@ fn bad_input_is_one_clear_line_and_writes_nothing() {
     }
 }
 
-/// The README's main job checks `examples/nav-policy.*`: training is deterministic, so the
-/// command the README gives regenerates both files bit for bit (on the same machine).
+/// The README's main job checks `examples/nav-policy.*`: training is a function of config,
+/// seed and vigil version, so the command the README gives regenerates both files bit for bit
+/// on any CPU (`kernel_levels.rs` tests the kernels' part of that on one machine).
 #[test]
 fn the_shipped_policy_is_what_its_training_command_produces() {
     let out_dir = temp_path("example", "run");

@@ -121,7 +121,10 @@ impl ObservationEncoder {
     pub fn goal(&self, pose: Pose, goal: [f64; 2]) -> [f32; 2] {
         let (gx, gy) = (goal[0] - pose.x, goal[1] - pose.y);
         let d = (gx * gx + gy * gy).sqrt();
-        [(d / self.goal_scale).min(1.0) as f32, (wrap_angle(gy.atan2(gx) - pose.theta) / PI) as f32]
+        [
+            (d / self.goal_scale).min(1.0) as f32,
+            (wrap_angle(libm::atan2(gy, gx) - pose.theta) / PI) as f32,
+        ]
     }
 
     /// Writes the observation of `ranges` (metres, one per ray in [`Self::ray_angles`] order),

@@ -50,7 +50,7 @@ fn half_diagonal(cell: [f64; 2]) -> f64 {
     if cell[0] == cell[1] {
         cell[0] * std::f64::consts::FRAC_1_SQRT_2
     } else {
-        0.5 * cell[0].hypot(cell[1])
+        0.5 * libm::hypot(cell[0], cell[1])
     }
 }
 

@@ -81,10 +81,10 @@ pub fn arc(x: f64, y: f64, theta: f64, v: f64, w: f64, dt: f64) -> (f64, f64, f6
         // Taylor series: the error is below 1e-25 here.
         1.0 - half * half / 6.0
     } else {
-        half.sin() / half
+        libm::sin(half) / half
     };
     let chord = v * dt * sinc;
-    let (s, c) = (theta + half).sin_cos();
+    let (s, c) = libm::sincos(theta + half);
     (x + chord * c, y + chord * s, wrap_angle(theta + w * dt))
 }
 

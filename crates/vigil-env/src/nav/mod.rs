@@ -167,8 +167,8 @@ impl NavEnv {
             hw,
             hh,
             max_range: cfg.lidar.max_range,
-            ray_cos: ray_angles.iter().map(|a| a.cos()).collect(),
-            ray_sin: ray_angles.iter().map(|a| a.sin()).collect(),
+            ray_cos: ray_angles.iter().map(|a| libm::cos(*a)).collect(),
+            ray_sin: ray_angles.iter().map(|a| libm::sin(*a)).collect(),
             encoder,
             actions,
             continuous,
@@ -414,7 +414,7 @@ impl NavEnv {
     /// Casts every ray and writes the observation.
     fn observe(&mut self) {
         let Pose { x: px, y: py, theta } = self.pose;
-        let (s, c) = theta.sin_cos();
+        let (s, c) = libm::sincos(theta);
         let n = self.ray_cos.len();
         let (rc, rs) = (&self.ray_cos[..n], &self.ray_sin[..n]);
         for k in 0..n {
