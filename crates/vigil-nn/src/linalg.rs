@@ -108,9 +108,13 @@ impl KernelLevel {
     }
 }
 
+/// The highest level this CPU supports.
+fn highest() -> KernelLevel {
+    KernelLevel::supported().pop().unwrap_or(KernelLevel::Portable)
+}
+
 fn choose_level() -> Result<KernelLevel, String> {
-    let highest = KernelLevel::supported().pop().unwrap_or(KernelLevel::Portable);
-    let Some(value) = std::env::var_os(KERNEL_ENV) else { return Ok(highest) };
+    let Some(value) = std::env::var_os(KERNEL_ENV) else { return Ok(highest()) };
     let names = KernelLevel::ALL.map(KernelLevel::name).join(", ");
     let value = value.to_string_lossy();
     let Some(level) = KernelLevel::ALL.into_iter().find(|l| l.name() == value.trim()) else {
@@ -132,9 +136,7 @@ fn choose_level() -> Result<KernelLevel, String> {
 
 fn level() -> KernelLevel {
     static LEVEL: OnceLock<KernelLevel> = OnceLock::new();
-    *LEVEL.get_or_init(|| {
-        choose_level().unwrap_or(KernelLevel::supported().pop().unwrap_or(KernelLevel::Portable))
-    })
+    *LEVEL.get_or_init(|| choose_level().unwrap_or_else(|_| highest()))
 }
 
 /// `dst (m × n, row-major) = a (m × k) · b (k × n)`, or `dst += a · b` when `accumulate`, in

@@ -19,18 +19,6 @@ fn vigil_at(level: &str, args: &[&str]) -> Output {
         .unwrap()
 }
 
-/// progress.csv without its wall-clock columns (`Time/…`).
-fn progress(dir: &Path) -> String {
-    let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap();
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-    let keep: Vec<usize> = (0..header.len()).filter(|&i| !header[i].starts_with("Time/")).collect();
-    let row = |line: &str| {
-        let cells: Vec<&str> = line.split(',').collect();
-        keep.iter().map(|&i| cells[i]).collect::<Vec<_>>().join(",")
-    };
-    text.lines().map(row).collect::<Vec<_>>().join("\n")
-}
-
 /// Named file contents.
 type Files = Vec<(String, Vec<u8>)>;
 
@@ -40,7 +28,7 @@ fn results(dir: &Path) -> Files {
         .iter()
         .map(|f| (f.to_string(), std::fs::read(dir.join(f)).unwrap()))
         .collect();
-    files.push(("progress.csv".into(), progress(dir).into_bytes()));
+    files.push(("progress.csv".into(), common::progress_without_time(dir).join("\n").into_bytes()));
     files
 }
 

@@ -5,7 +5,6 @@
 mod common;
 
 use common::temp_path;
-use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -20,18 +19,6 @@ fn spawn(args: &[&str]) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap()
-}
-
-/// progress.csv without its wall-clock columns (`Time/…`).
-fn progress(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap();
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-    let keep: Vec<usize> = (0..header.len()).filter(|&i| !header[i].starts_with("Time/")).collect();
-    let row = |line: &str| {
-        let cells: Vec<&str> = line.split(',').collect();
-        keep.iter().map(|&i| cells[i]).collect::<Vec<_>>().join(",")
-    };
-    text.lines().map(row).collect()
 }
 
 /// Of two finished writers, exactly one succeeded; the other was refused cleanly with one of
@@ -88,7 +75,11 @@ fn two_resumes_after_a_kill_leave_the_run_of_one_writer() {
     let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
     let refusal = one_refused(a, b, &["another vigil process (PID "]);
     assert!(refusal.contains(&run_arg), "names the directory: {refusal}");
-    assert_eq!(progress(&run), progress(&reference), "progress.csv is a single writer's");
+    assert_eq!(
+        common::progress_without_time(&run),
+        common::progress_without_time(&reference),
+        "progress.csv is a single writer's"
+    );
     for file in ["final.safetensors", "eval.json"] {
         let same =
             std::fs::read(run.join(file)).unwrap() == std::fs::read(reference.join(file)).unwrap();
@@ -112,7 +103,7 @@ fn two_new_runs_into_one_directory_leave_one_run() {
     let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
     // The loser either found the lock held or, when it came late, the run already claimed.
     one_refused(a, b, &["another vigil process (PID ", "already holds a run"]);
-    let rows = progress(&run);
+    let rows = common::progress_without_time(&run);
     let epochs: Vec<&str> = rows[1..].iter().map(|r| r.split(',').next().unwrap()).collect();
     let mut unique = epochs.clone();
     unique.dedup();

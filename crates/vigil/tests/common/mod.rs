@@ -47,3 +47,15 @@ pub fn temp_path(tag: &str, name: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }
+
+/// A run's progress.csv, one string per line, without its wall-clock columns (`Time/…`).
+pub fn progress_without_time(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let keep: Vec<usize> = (0..header.len()).filter(|&i| !header[i].starts_with("Time/")).collect();
+    let row = |line: &str| {
+        let cells: Vec<&str> = line.split(',').collect();
+        keep.iter().map(|&i| cells[i]).collect::<Vec<_>>().join(",")
+    };
+    text.lines().map(row).collect()
+}
