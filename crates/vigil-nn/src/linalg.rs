@@ -136,7 +136,7 @@ fn choose_level() -> Result<KernelLevel, String> {
 
 fn level() -> KernelLevel {
     static LEVEL: OnceLock<KernelLevel> = OnceLock::new();
-    *LEVEL.get_or_init(|| choose_level().unwrap_or_else(|_| highest()))
+    *LEVEL.get_or_init(|| KernelLevel::active().unwrap_or_else(|_| highest()))
 }
 
 /// `dst (m × n, row-major) = a (m × k) · b (k × n)`, or `dst += a · b` when `accumulate`, in
