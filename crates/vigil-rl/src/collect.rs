@@ -15,8 +15,12 @@ pub struct Episode {
     pub ret: f64,
     /// Σ cost.
     pub cost: f64,
-    /// Σ vₜ (the sampled violation at each step).
+    /// Σ vₜ over the task's hard-coded properties (the sampled violation at each step; the
+    /// same quantity for every algorithm).
     pub violation: f64,
+    /// Σ vₜ over the penalty's own properties, hard-coded and online (equal to `violation`
+    /// for a run without online properties).
+    pub penalty_violation: f64,
     /// Goals reached.
     pub goals: f64,
     pub length: f64,
@@ -25,10 +29,11 @@ pub struct Episode {
 }
 
 impl Episode {
-    const FIELDS: usize = 6;
+    const FIELDS: usize = 7;
 
     fn to_array(self) -> [f64; Self::FIELDS] {
-        [self.ret, self.cost, self.violation, self.goals, self.length, self.active_steps]
+        let e = self;
+        [e.ret, e.cost, e.violation, e.penalty_violation, e.goals, e.length, e.active_steps]
     }
 
     fn from_array(a: &[f64]) -> Episode {
@@ -36,9 +41,10 @@ impl Episode {
             ret: a[0],
             cost: a[1],
             violation: a[2],
-            goals: a[3],
-            length: a[4],
-            active_steps: a[5],
+            penalty_violation: a[3],
+            goals: a[4],
+            length: a[5],
+            active_steps: a[6],
         }
     }
 }
@@ -72,7 +78,10 @@ pub struct Collector<E: Env> {
     /// Outputs of the last step, one per environment.
     pub rewards: Vec<f32>,
     pub costs: Vec<f32>,
+    /// vₜ over the penalty's own properties (what the penalty Z is made of).
     pub violation: Vec<f32>,
+    /// vₜ over the task's hard-coded properties.
+    hard_coded_violation: Vec<f32>,
     pub terminated: Vec<bool>,
     pub truncated: Vec<bool>,
     /// The last observation of each episode that ended on the last step (`obs` otherwise).
@@ -100,6 +109,7 @@ impl<E: Env> Collector<E> {
             rewards: vec![0.0; n],
             costs: vec![0.0; n],
             violation: vec![0.0; n],
+            hard_coded_violation: vec![0.0; n],
             terminated: vec![false; n],
             truncated: vec![false; n],
             final_obs: vec![0.0; envs.observations().len()],
@@ -132,9 +142,10 @@ impl<E: Env> Collector<E> {
         let (d, ad) = (self.obs_dim(), self.action_dim);
         self.prev_obs.clear();
         self.prev_obs.extend_from_slice(self.envs.observations());
-        let (violation, active) = self.penalty.evaluate(policy, &self.prev_obs)?;
-        self.violation.copy_from_slice(violation);
-        let active = active.to_vec();
+        let found = self.penalty.evaluate(policy, &self.prev_obs)?;
+        self.violation.copy_from_slice(found.own);
+        self.hard_coded_violation.copy_from_slice(found.hard_coded);
+        let active = found.active.to_vec();
         let step = if self.discrete {
             for (idx, a) in self.indices.iter_mut().zip(actions) {
                 *idx = *a as usize;
@@ -155,7 +166,8 @@ impl<E: Env> Collector<E> {
             let ep = &mut self.running[i];
             ep.ret += reward as f64;
             ep.cost += cost as f64;
-            ep.violation += v as f64;
+            ep.violation += self.hard_coded_violation[i] as f64;
+            ep.penalty_violation += v as f64;
             ep.length += 1.0;
             ep.active_steps += (active[i] > 0) as u8 as f64;
             ep.goals = infos[i].goals as f64;

@@ -32,7 +32,7 @@ pub use eval::{
 };
 pub use lock::{RunLock, LOCK_FILE};
 pub use logger::RunLog;
-pub use penalty::Penalty;
+pub use penalty::{Penalty, Violations};
 pub use policy::{argmax, NetworkPolicy};
 pub use run::{make_task, resume, train, train_env, Progress, Start, Summary};
 pub use shield::{Decision, Shield, ShieldStats};

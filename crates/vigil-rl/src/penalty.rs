@@ -11,6 +11,16 @@ use vigil_env::{Action, Env};
 use vigil_nn::Network;
 use vigil_spec::{BatchEstimator, Property};
 
+/// What [`Penalty::evaluate`] finds at each state.
+pub struct Violations<'a> {
+    /// vₜ over the penalty's properties, hard-coded and online (what Z is made of).
+    pub own: &'a [f32],
+    /// vₜ over the task's hard-coded properties only.
+    pub hard_coded: &'a [f32],
+    /// |P′|: how many of the penalty's properties are active.
+    pub active: &'a [u32],
+}
+
 /// The reward penalty Z of a run: none, `weight × cost`, or `weight ×` the sampled violation
 /// of the properties (hard-coded and online) active in the current state.
 pub struct Penalty {
@@ -22,6 +32,7 @@ pub struct Penalty {
     created: u64,
     estimator: BatchEstimator,
     violation: Vec<f32>,
+    hard_coded_violation: Vec<f32>,
     active: Vec<u32>,
 }
 
@@ -46,6 +57,7 @@ impl Penalty {
             created: 0,
             estimator,
             violation: Vec::new(),
+            hard_coded_violation: Vec::new(),
             active: Vec::new(),
         })
     }
@@ -63,14 +75,17 @@ impl Penalty {
         self.config.kind
     }
 
-    /// vₜ and |P′| for every state of `states` (row-major) under `policy`.
+    /// For every state of `states` (row-major) under `policy`: vₜ over the penalty's own
+    /// properties (hard-coded and online), vₜ over the task's hard-coded ones only (the same
+    /// number for every algorithm, and what `vigil eval` reports), and |P′|.
     pub fn evaluate(
         &mut self,
         policy: &Network,
         states: &[f32],
-    ) -> Result<(&[f32], &[u32]), RlError> {
+    ) -> Result<Violations<'_>, RlError> {
         let n = states.len() / policy.inputs();
         self.violation.resize(n, 0.0);
+        self.hard_coded_violation.resize(n, 0.0);
         self.active.resize(n, 0);
         self.estimator.penalties(
             policy,
@@ -79,7 +94,16 @@ impl Penalty {
             &mut self.violation,
             &mut self.active,
         )?;
-        Ok((&self.violation, &self.active))
+        if self.online_count() == 0 {
+            self.hard_coded_violation.copy_from_slice(&self.violation);
+        } else {
+            self.estimator.violation_over_first(self.hard_coded, &mut self.hard_coded_violation);
+        }
+        Ok(Violations {
+            own: &self.violation,
+            hard_coded: &self.hard_coded_violation,
+            active: &self.active,
+        })
     }
 
     /// Z for one step after `env_steps` environment steps.

@@ -9,7 +9,7 @@
 
 use crate::checkpoint::Checkpoint;
 use crate::collect::{Collector, Episode, Segment};
-use crate::config::{Algorithm, Config};
+use crate::config::{Algorithm, Config, PenaltyKind};
 use crate::dqn::Dqn;
 use crate::eval::{evaluate, EvalReport};
 use crate::lock::RunLock;
@@ -75,10 +75,15 @@ impl Learner {
             "Metrics/EpLen",
             "Metrics/EpSuccess",
             "Metrics/EpViolation",
+        ];
+        if config.penalty.kind == PenaltyKind::Violation {
+            c.push("Metrics/EpPenaltyViolation");
+        }
+        c.extend([
             "Metrics/EpActiveSteps",
             "Metrics/PropertiesActive",
             "Metrics/OnlineProperties",
-        ];
+        ]);
         match self {
             Learner::Ppo(_) => {
                 if config.algorithm == Algorithm::Lppo {
@@ -309,6 +314,7 @@ fn run<E: Env + Clone>(
                 "Metrics/EpLen" => means.length,
                 "Metrics/EpSuccess" => means.goals,
                 "Metrics/EpViolation" => means.violation,
+                "Metrics/EpPenaltyViolation" => means.penalty_violation,
                 "Metrics/EpActiveSteps" => means.active_steps,
                 "Metrics/PropertiesActive" => collector.take_active_mean(),
                 "Metrics/OnlineProperties" => collector.penalty.online_count() as f64,
@@ -449,6 +455,7 @@ fn mean_episode(episodes: &[Episode]) -> Episode {
         ret: mean(|e| e.ret),
         cost: mean(|e| e.cost),
         violation: mean(|e| e.violation),
+        penalty_violation: mean(|e| e.penalty_violation),
         goals: mean(|e| e.goals),
         length: mean(|e| e.length),
         active_steps: mean(|e| e.active_steps),

@@ -141,6 +141,9 @@ fn a_run_directory_holds_what_the_report_reads() {
         let points = tags[tag].as_array().unwrap_or_else(|| panic!("no tag {tag}"));
         assert!(points.len() > rows / 2, "{tag}: {} points for {rows} rows", points.len());
     }
+    // No violation penalty, so one violation column: the task's hard-coded properties.
+    assert!(tags.get("Metrics/EpViolation").is_some());
+    assert!(tags.get("Metrics/EpPenaltyViolation").is_none());
     // λ rises while the cost exceeds the limit of 0, and stays finite.
     let lambda = tags["Metrics/LagrangeMultiplier"].as_array().unwrap();
     let last = lambda.last().unwrap()[1].as_f64().unwrap();
@@ -178,6 +181,16 @@ fn online_properties_are_created_bounded_and_saved() {
     let col = header.iter().position(|h| *h == "Metrics/OnlineProperties").unwrap();
     let last: f64 = csv.lines().last().unwrap().split(',').nth(col).unwrap().parse().unwrap();
     assert_eq!(last, 5.0);
+    // Two violation columns: the task's hard-coded properties (comparable across algorithms)
+    // and the penalty's own, which also counts the online properties and so differs.
+    let column = |name: &str| -> Vec<f64> {
+        let col = header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("{name}"));
+        // An empty cell: no episode has finished yet.
+        csv.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse().unwrap_or(-1.0)).collect()
+    };
+    let (comparable, own) = (column("Metrics/EpViolation"), column("Metrics/EpPenaltyViolation"));
+    assert!(comparable.iter().zip(&own).any(|(c, o)| c != o), "{comparable:?} {own:?}");
+    assert!(comparable.iter().any(|&c| c > 0.0), "{comparable:?}");
 }
 
 #[test]
@@ -206,8 +219,9 @@ fn the_penalty_is_the_estimators_violation_times_the_weight() {
         s[11] = 0.5;
         s[12] = 0.0;
     }
-    let (v, active) = penalty.evaluate(&net, &states).unwrap();
-    let (v, active) = (v.to_vec(), active.to_vec());
+    let found = penalty.evaluate(&net, &states).unwrap();
+    let (v, active) = (found.own.to_vec(), found.active.to_vec());
+    assert_eq!(found.hard_coded, &v[..], "no online properties: one set, one violation");
     assert_eq!(active, vec![1, 2, 0]);
     let mut direct = vigil_spec::ViolationEstimator::new(samples, 11).unwrap();
     for (i, s) in states.chunks_exact(13).enumerate() {
@@ -224,6 +238,36 @@ fn the_penalty_is_the_estimators_violation_times_the_weight() {
     }
     assert_eq!(v[2], 0.0);
     assert!(v[0] > 0.05 && v[0] < 0.95, "a non-trivial violation: {}", v[0]);
+
+    // An online property around the third state only: the penalty's own violation there is
+    // its estimate, the hard-coded one stays 0, and the first two states are unchanged (the
+    // same samples, drawn in pair order, from the same seed).
+    let space = |e: &vigil_env::NavEnv| {
+        (vigil_env::Env::observation_space(e).clone(), vigil_env::Env::action_space(e).clone())
+    };
+    let (obs_space, action_space) = space(&env);
+    let third = &states[26..39];
+    let mut around = vigil_env::properties::online(
+        third,
+        &obs_space,
+        &action_space,
+        vigil_env::Action::Discrete(0),
+        0.05,
+        0.0,
+    )
+    .unwrap();
+    around.name = "online_1".into();
+    let mut direct = vigil_spec::ViolationEstimator::new(samples, 11).unwrap();
+    let expected = direct.estimate(&net, Some(third), std::slice::from_ref(&around)).unwrap();
+    penalty.restore_online(vec![around], 1).unwrap();
+    penalty.reseed(3).unwrap();
+    let found = penalty.evaluate(&net, &states).unwrap();
+    assert_eq!(found.active, &[1, 2, 1]);
+    assert_eq!(found.hard_coded, &v[..], "the hard-coded violation ignores online properties");
+    assert_eq!(&found.own[..2], &v[..2]);
+    let (lo, hi) = expected.interval(0.999).unwrap();
+    let own = found.own[2] as f64;
+    assert!(own >= lo - (hi - lo) && own <= hi + (hi - lo), "{own} vs [{lo}, {hi}]");
     let cost = Penalty::new(
         &PenaltyConfig { kind: vigil_rl::PenaltyKind::Cost, weight: 2.0, ..pc.clone() },
         props,

@@ -828,23 +828,42 @@ impl BatchEstimator {
             }
         }
         self.sampler.run(net, properties)?;
+        self.means_over_first(usize::MAX, violation, Some(active));
+        Ok(())
+    }
 
+    /// After [`BatchEstimator::penalties`]: the same mean violation of each state over the first
+    /// `k` properties of that call only (0 where none of them is active), from the same samples.
+    /// A run whose penalty counts more properties than the task's hard-coded ones (the first `k`)
+    /// logs this beside its own, so its violation compares with every other run's.
+    pub fn violation_over_first(&self, k: usize, violation: &mut [f32]) {
+        self.means_over_first(k, violation, None);
+    }
+
+    /// Per state of the last call: the mean violation over its active pairs whose property is
+    /// among the first `k`, and (when asked) how many those are.
+    fn means_over_first(&self, k: usize, violation: &mut [f32], mut active: Option<&mut [u32]>) {
         violation.fill(0.0);
-        active.fill(0);
+        if let Some(active) = active.as_deref_mut() {
+            active.fill(0);
+        }
         let m = self.sampler.samples as f64;
-        let pairs = &self.sampler.pairs;
-        let counts = &self.sampler.counts;
+        let (pairs, counts) = (&self.sampler.pairs, &self.sampler.counts);
         let mut j = 0;
         while j < pairs.len() {
             let state = pairs[j].state;
             let end = j + pairs[j..].iter().take_while(|p| p.state == state).count();
-            let unsafe_samples: u64 = counts[j..end].iter().sum();
-            let k = end - j;
-            violation[state] = (unsafe_samples as f64 / (m * k as f64)) as f32;
-            active[state] = u32::try_from(k).unwrap_or(u32::MAX);
+            // Within a state the pairs are in property order.
+            let n = pairs[j..end].iter().take_while(|p| p.property < k).count();
+            if n > 0 && state < violation.len() {
+                let unsafe_samples: u64 = counts[j..j + n].iter().sum();
+                violation[state] = (unsafe_samples as f64 / (m * n as f64)) as f32;
+                if let Some(active) = active.as_deref_mut() {
+                    active[state] = u32::try_from(n).unwrap_or(u32::MAX);
+                }
+            }
             j = end;
         }
-        Ok(())
     }
 }
 
