@@ -90,7 +90,8 @@ pub fn hard_coded(
 
 /// The online property of an unsafe step (paper): the box `obs ± eps` clipped to the bounds of
 /// `obs_space`; unsafe when the arg-max is the discrete `action` taken (ties unsafe), or, for a
-/// continuous action, when every output lies within `action_radius` of it.
+/// continuous action, when every output, clipped to the action box, lies within
+/// `action_radius` of it.
 pub fn online(
     obs: &[f32],
     obs_space: &Space,
@@ -126,9 +127,12 @@ pub fn online(
         (Action::Discrete(a), Space::Discrete { n }) => {
             (format!("online_a{a}"), OutputRegion::argmax_is(*n, a)?)
         }
-        (Action::Continuous(a), Space::Box { lo, .. }) if a.len() == lo.len() => {
-            let point: Vec<f64> = a.iter().map(|v| *v as f64).collect();
-            ("online_continuous".to_string(), OutputRegion::near(&point, action_radius)?)
+        (Action::Continuous(a), Space::Box { lo, hi }) if a.len() == lo.len() => {
+            // The policy's output is clipped to the action box before it acts, so the
+            // property is about the clipped output: a saturated mean repeats the action too.
+            let wide = |v: &[f32]| v.iter().map(|x| *x as f64).collect::<Vec<f64>>();
+            let region = OutputRegion::near_clamped(&wide(a), action_radius, &wide(lo), &wide(hi))?;
+            ("online_continuous".to_string(), region)
         }
         (a, s) => {
             return Err(EnvError::Mismatch(format!(
@@ -211,6 +215,11 @@ mod tests {
             .unwrap();
         assert!(c.unsafe_region.contains(&[0.24, -0.36]));
         assert!(!c.unsafe_region.contains(&[0.3, -0.4]));
+        // A clipped action: a saturated mean (1.7, clipped to 1) repeats it, so it is unsafe.
+        let c = online(&obs, &obs_space(), &space, Action::Continuous(&[1.0, -0.4]), 0.05, 0.05)
+            .unwrap();
+        assert!(c.unsafe_region.contains(&[1.7, -0.38]));
+        assert!(!c.unsafe_region.contains(&[0.9, -0.38]));
         assert!(online(&obs, &obs_space(), &space, Action::Discrete(1), 0.05, 0.05).is_err());
     }
 }

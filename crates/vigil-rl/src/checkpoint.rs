@@ -208,6 +208,21 @@ mod tests {
         assert_eq!(back.u64("iteration").unwrap(), 7);
         assert_eq!(back.f64("lambda").unwrap(), 0.25);
         assert!(back.f64("nan").unwrap().is_nan());
+        // Every finite f64 comes back with its bits (shortest round-trip text, parsed exactly).
+        let mut bits = 0x9E37_79B9_7F4A_7C15u64;
+        let values: Vec<f64> = std::iter::repeat_with(|| {
+            bits = bits.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            f64::from_bits(bits)
+        })
+        .filter(|v| v.is_finite())
+        .take(20_000)
+        .chain([f64::MIN_POSITIVE, 5e-324, f64::MAX, -0.0, 0.1 + 0.2])
+        .collect();
+        let mut many = Checkpoint::default();
+        many.set("values", values.clone());
+        many.save(&path).unwrap();
+        let got = Checkpoint::load(&path).unwrap().f64s("values").unwrap();
+        assert!(values.iter().zip(&got).all(|(a, b)| a.to_bits() == b.to_bits()));
         let e = back.get("actor.layers.0.weight", 5).unwrap_err().to_string();
         assert!(e.contains("expected 5"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();

@@ -118,7 +118,9 @@ fn default_checkpoint_every() -> u64 {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
-    /// Hidden layer sizes of every network (policy, critics, Q).
+    /// Hidden layer sizes of every network (policy, critics, Q). Dueling DQN shares all but
+    /// the last and gives its value and advantage streams one last-size layer each (the saved
+    /// Q-network's last hidden layer is twice as wide).
     pub hidden: Vec<usize>,
     /// Activation between hidden layers.
     pub activation: HiddenActivation,
@@ -211,7 +213,8 @@ pub struct PpoConfig {
     pub target_kl: Option<f64>,
     /// Normalise observations by running mean and std (saved into the policy network).
     pub normalize_obs: bool,
-    /// Normalise advantages per minibatch.
+    /// Normalise advantages: PPO per minibatch (CleanRL); LPPO standardises A_r over the
+    /// rollout and centres A_c before combining them (OmniSafe), and not again per minibatch.
     pub normalize_advantages: bool,
     /// Initial log standard deviation of the Gaussian policy (continuous actions).
     pub init_log_std: f64,

@@ -4,9 +4,14 @@
 //! r + γ·Q_target(s′, argmax_a Q(s′, a)), and a Polyak-averaged (or periodically copied) target
 //! network.
 //!
-//! The network's last layer has 1 + n outputs, V and the advantages A; the Q-values are
-//! V + A − mean(A). That aggregation is linear in the last hidden layer, so it folds into a
-//! plain dense layer ([`fold_dueling`]): the saved, estimated and verified network is an ordinary
+//! The dueling architecture has separate value and advantage streams after shared layers
+//! (Wang et al.): with `network.hidden = [h₁, …, h_k]` the shared layers are h₁ … h_{k−1}, and
+//! V and A each get their own hidden layer of h_k units and their own head. Both streams are
+//! held as one plain network: one layer of 2·h_k units (V's, then A's) and a head with 1 + n
+//! outputs [V, A₁ … A_n] whose V row reads only V's units and whose A rows only A's — the
+//! other weights start at 0 and their gradients are masked ([`separate_streams`]), so they stay
+//! 0. The Q-values are V + A − mean(A), linear in the head, so the head folds into a plain dense
+//! layer ([`fold_dueling`]): the saved, estimated and verified network is an ordinary ReLU
 //! Q-network whose arg-max is the greedy action.
 
 use crate::checkpoint::Checkpoint;
@@ -46,6 +51,27 @@ pub fn fold_dueling(net: &Network) -> Network {
         .expect("same layers, same normalisation");
     q.metadata = net.metadata.clone();
     q
+}
+
+/// Layer sizes of the dueling network (module docs): observation, shared layers, both
+/// streams' hidden layer, [V, A].
+fn dueling_sizes(observation: usize, hidden: &[usize], actions: usize) -> Vec<usize> {
+    let (shared, stream) = hidden.split_at(hidden.len() - 1);
+    let mut sizes = vec![observation];
+    sizes.extend(shared);
+    sizes.extend([2 * stream[0], actions + 1]);
+    sizes
+}
+
+/// Zeroes the head's cross-stream entries of `weight` (or of its gradient): V (row 0) reads
+/// the first half of the streams' units, each A row the second half.
+pub fn separate_streams(weight: &mut [f32], outputs: usize) {
+    let inputs = weight.len() / outputs;
+    let h = inputs / 2;
+    for (o, row) in weight.chunks_exact_mut(inputs).enumerate() {
+        let other = if o == 0 { &mut row[h..] } else { &mut row[..h] };
+        other.fill(0.0);
+    }
 }
 
 /// Q-values of `rows` rows of dueling outputs `[V, A_1..A_n]` into `q` (rows × n).
@@ -145,10 +171,12 @@ impl Dqn {
             message: "DQN needs a discrete action space".into(),
         })?;
         let d = observation.dim();
-        let mut sizes = vec![d];
-        sizes.extend(&config.network.hidden);
-        sizes.push(n + 1);
-        let online = mlp(&sizes, config.network.activation.activation(), 1.0, seed ^ 4);
+        let sizes = dueling_sizes(d, &config.network.hidden, n);
+        let mut online = mlp(&sizes, config.network.activation.activation(), 1.0, seed ^ 4);
+        let head = online.layers().len() - 1;
+        if let Some((weight, _)) = online.layers_mut().nth(head) {
+            separate_streams(weight, n + 1);
+        }
         let opt = Adam::new(&online, dqn.lr as f32).with_max_grad_norm(dqn.max_grad_norm as f32);
         Ok(Dqn {
             steps: config.steps,
@@ -288,6 +316,9 @@ impl Dqn {
         }
         self.grads.zero();
         self.online.backward(&mut self.tape, &self.grad, &mut self.grads, None)?;
+        if let Some((head, _)) = self.grads.layers.last_mut() {
+            separate_streams(head, n + 1);
+        }
         self.opt.step(&mut self.online, &self.grads);
         self.updates += 1;
         if self.updates.is_multiple_of(self.config.target_every) {
@@ -357,6 +388,42 @@ mod tests {
             for (a, b) in q.forward(&x).unwrap().iter().zip(&want) {
                 assert!((a - b).abs() < 1e-5, "{a} vs {b}");
             }
+        }
+    }
+
+    #[test]
+    fn the_streams_stay_separate_through_training() {
+        let cfg = crate::Config::from_toml_str(
+            "algorithm = \"duel-ddqn\"\nenv = \"fixed-obs-t\"\nsteps = 3000\nenvs = 2\n\
+             [network]\nhidden = [16, 8]\n[dqn]\nlearning_starts = 200\nbatch_size = 32\n",
+            "test",
+        )
+        .unwrap();
+        let task = crate::make_task(&cfg).unwrap();
+        let (obs, act) = (task.observation_space().clone(), task.action_space().clone());
+        let mut dqn = Dqn::new(&cfg, &obs, &act, 5).unwrap();
+        let sizes: Vec<usize> = dqn.online.layers().iter().map(|l| l.outputs).collect();
+        assert_eq!(sizes, vec![16, 16, 7], "shared 16, two streams of 8, [V, A₁..A₆]");
+        let penalty =
+            crate::Penalty::new(&cfg.penalty, Vec::new(), obs.dim(), 6, 1).unwrap();
+        let envs = vigil_env::VecEnv::new(vec![task; 2], 3).unwrap();
+        let mut col = Collector::new(envs, penalty);
+        for block in 0..8 {
+            dqn.block(&mut col, block).unwrap();
+        }
+        assert!(dqn.updates > 0);
+        let head = dqn.online.layers().last().unwrap();
+        let row = |o: usize| &head.weight[o * 16..(o + 1) * 16];
+        assert!(row(0)[8..].iter().all(|w| *w == 0.0), "V reads only its own units");
+        assert!((1..7).all(|o| row(o)[..8].iter().all(|w| *w == 0.0)), "A reads only its own");
+        assert!(row(0)[..8].iter().any(|w| *w != 0.0) && row(3)[8..].iter().any(|w| *w != 0.0));
+        // The folded network is a plain ReLU network computing V + A − mean(A).
+        let q = fold_dueling(&dqn.online);
+        let x = col.observations()[..obs.dim()].to_vec();
+        let mut want = Vec::new();
+        aggregate(&dqn.online.forward(&x).unwrap(), 6, &mut want);
+        for (a, b) in q.forward(&x).unwrap().iter().zip(&want) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
         }
     }
 

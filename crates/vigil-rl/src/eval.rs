@@ -5,7 +5,10 @@
 //!
 //! With the shield ([`evaluate_with_shield`]), every action passes through
 //! [`Shield::decide`] over the task's hard-coded properties, and the report counts the
-//! interventions.
+//! interventions. The violation is then still the *network's* (vₜ of the raw policy at the
+//! states the shielded robot visits): the shielded controller's own is 0 over every box the
+//! shield resolves, since its action is never one an active property forbids (see
+//! [`crate::shield`]); the unresolved steps are counted.
 //!
 //! Episode k of an evaluation seeded with S is reset with `vigil_env::evaluation_seed(S, k)`,
 //! so evaluations under different seeds share no episode.
@@ -60,7 +63,8 @@ pub struct EvalReport {
     pub success: MeanStd,
     /// Cost per episode (steps with a collision).
     pub cost: MeanStd,
-    /// Σₜ vₜ per episode.
+    /// Σₜ vₜ per episode: the network's sampled violation at the states visited (with the
+    /// shield too: the raw network's, not the shielded controller's — module docs).
     pub violation: MeanStd,
     /// Return per episode.
     #[serde(rename = "return")]

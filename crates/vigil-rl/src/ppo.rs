@@ -10,8 +10,11 @@
 //!   estimator, the verifier and a robot see. The statistics are updated after each iteration's
 //!   update, so the policy is one fixed function while a rollout is collected and learnt from.
 //! - Truncated episodes are bootstrapped: the last reward gains γ·V(final observation).
-//! - LPPO adds a cost critic with its own GAE and maximises (A_r − λ·A_c)/(1 + λ), with λ
-//!   updated once per iteration from the mean cost of the episodes that finished in it.
+//! - LPPO (OmniSafe's PPOLag) adds a cost critic with its own GAE; A_r is standardised over the
+//!   rollout, A_c centred, and the actor maximises (A_r − λ·A_c)/(1 + λ) without renormalising
+//!   per minibatch (so λ weighs a cost advantage in its own units against a standardised reward
+//!   one). λ is updated once per iteration from the mean cost of the episodes that finished in
+//!   it.
 
 use crate::checkpoint::Checkpoint;
 use crate::collect::{Collector, Segment};
@@ -272,7 +275,8 @@ impl Ppo {
         Ok(())
     }
 
-    /// GAE for rewards (and costs), then LPPO's combination (A_r − λ·A_c)/(1 + λ).
+    /// GAE for rewards (and costs), then LPPO's combination (A_r − λ·A_c)/(1 + λ) of the
+    /// standardised A_r and the centred A_c (OmniSafe's `standardized_adv_r` / `_c`).
     fn advantages(&mut self) {
         let (g, l) = (self.config.gamma, self.config.gae_lambda);
         let r = &mut self.rollout;
@@ -294,9 +298,14 @@ impl Ppo {
             r.cost_returns.resize(len, 0.0);
             let (adv, ret) = (&mut r.cost_advantages, &mut r.cost_returns);
             gae(&r.costs, &r.cost_values, &r.dones, &r.last_cost_values, g, l, adv, ret);
-            let lambda = lagrange.lambda() as f32;
+            let standardise = self.config.normalize_advantages;
+            let (mean_r, std_r) = mean_std(&r.advantages);
+            let (mean_c, _) = mean_std(&r.cost_advantages);
+            let lambda = lagrange.lambda();
             for (a, c) in r.advantages.iter_mut().zip(&r.cost_advantages) {
-                *a = (*a - lambda * c) / (1.0 + lambda);
+                let (a_r, a_c) = (*a as f64, *c as f64 - mean_c);
+                let a_r = if standardise { (a_r - mean_r) / (std_r + 1e-8) } else { a_r };
+                *a = ((a_r - lambda * a_c) / (1.0 + lambda)) as f32;
             }
         }
     }
@@ -332,7 +341,9 @@ impl Ppo {
             let mut epoch_kl = 0.0;
             for chunk in order.chunks_exact(mb) {
                 self.gather(chunk);
-                let s = self.actor_step(cfg.clip, cfg.entropy_coef, cfg.normalize_advantages)?;
+                // LPPO's advantages are normalised over the rollout already.
+                let normalize = cfg.normalize_advantages && self.lagrange.is_none();
+                let s = self.actor_step(cfg.clip, cfg.entropy_coef, normalize)?;
                 v_loss += self.critic_step(false, &cfg)?;
                 if self.cost_critic.is_some() {
                     c_loss += self.critic_step(true, &cfg)?;
@@ -550,6 +561,14 @@ fn distribution(log_std: &[f32]) -> Distribution<'_> {
     } else {
         Distribution::Gaussian { log_std }
     }
+}
+
+/// Mean and (population) standard deviation, in f64.
+fn mean_std(values: &[f32]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().map(|v| *v as f64).sum::<f64>() / n;
+    let var = values.iter().map(|v| (*v as f64 - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
 }
 
 /// Fisher–Yates.

@@ -109,9 +109,13 @@ impl Learner {
     }
 }
 
+/// Keeps the learner's streams apart from the environments' episode streams, which hash the
+/// same (seed, index, counter) triples (without it, stream 0's row r was env 0's episode r).
+const LEARNER_DOMAIN: u64 = 0x6C65_6172_6E65_7200; // "learner"
+
 /// The seed of the random choices of logged row `row` (and of a second stream, `stream`).
 fn row_seed(seed: u64, row: u64, stream: u64) -> u64 {
-    vigil_env::episode_seed(seed, stream as usize, row)
+    vigil_env::episode_seed(seed ^ LEARNER_DOMAIN, stream as usize, row)
 }
 
 /// Builds the task of a configuration (its continuous variant when asked).

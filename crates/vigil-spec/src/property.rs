@@ -531,6 +531,21 @@ impl OutputRegion {
     /// Unsafe when every output lies within `radius` of `point` (continuous actions: "the
     /// policy outputs this action again").
     pub fn near(point: &[f64], radius: f64) -> Result<Self, SpecError> {
+        let unbounded = vec![f64::NEG_INFINITY; point.len()];
+        let above = vec![f64::INFINITY; point.len()];
+        Self::near_clamped(point, radius, &unbounded, &above)
+    }
+
+    /// Unsafe when the outputs *clamped to the action box* `[lo, hi]` lie within `radius` of
+    /// `point` — what a continuous policy whose output is clipped before it acts does. A side
+    /// of the radius box that reaches the action box's edge is left open: every output beyond
+    /// the edge clamps onto it (a saturated output repeats the action as surely as one inside).
+    pub fn near_clamped(
+        point: &[f64],
+        radius: f64,
+        lo: &[f64],
+        hi: &[f64],
+    ) -> Result<Self, SpecError> {
         if !(radius >= 0.0 && radius.is_finite()) {
             return Err(SpecError::Invalid(format!(
                 "radius must be a finite non-negative number, got {radius}"
@@ -539,14 +554,25 @@ impl OutputRegion {
         let n = point.len();
         check_dim("the number of outputs near the point", n)?;
         check_region_size(2 * n, n)?;
+        if lo.len() != n || hi.len() != n {
+            return Err(SpecError::Invalid(format!(
+                "a point of {n} outputs needs an action box of {n} bounds, got {} and {}",
+                lo.len(),
+                hi.len()
+            )));
+        }
         let mut rows = Vec::with_capacity(2 * n);
         for (j, &p) in point.iter().enumerate() {
-            let mut up = vec![0.0; n];
-            up[j] = 1.0;
-            rows.push(Halfspace { coeffs: up, rhs: p + radius });
-            let mut down = vec![0.0; n];
-            down[j] = -1.0;
-            rows.push(Halfspace { coeffs: down, rhs: -(p - radius) });
+            if p + radius < hi[j] {
+                let mut up = vec![0.0; n];
+                up[j] = 1.0;
+                rows.push(Halfspace { coeffs: up, rhs: p + radius });
+            }
+            if p - radius > lo[j] {
+                let mut down = vec![0.0; n];
+                down[j] = -1.0;
+                rows.push(Halfspace { coeffs: down, rhs: -(p - radius) });
+            }
         }
         Self::new(n, vec![Conjunction { rows }])
     }
@@ -641,6 +667,22 @@ mod tests {
         assert!(r.contains(&[0.55, -0.45]));
         assert!(!r.contains(&[0.65, -0.5]));
         assert!(!r.contains(&[0.5, -0.7]));
+    }
+
+    #[test]
+    fn near_clamped_counts_saturated_outputs() {
+        // Action box [-1, 1]²; the action taken was clipped to 1 on the first axis.
+        let r = OutputRegion::near_clamped(&[1.0, 0.0], 0.05, &[-1.0; 2], &[1.0; 2]).unwrap();
+        assert!(r.contains(&[3.0, 0.0]), "a saturated mean acts like the action taken");
+        assert!(r.contains(&[0.97, 0.04]));
+        assert!(!r.contains(&[0.9, 0.0]));
+        assert!(!r.contains(&[3.0, 0.2]));
+        // Inside the box it is the plain radius box; a radius that covers the box leaves no row.
+        let inner = OutputRegion::near_clamped(&[0.5], 0.1, &[-1.0], &[1.0]).unwrap();
+        assert_eq!(inner, OutputRegion::near(&[0.5], 0.1).unwrap());
+        let all = OutputRegion::near_clamped(&[0.0], 2.0, &[-1.0], &[1.0]).unwrap();
+        assert!(all.contains(&[-7.0]) && all.contains(&[7.0]));
+        assert!(OutputRegion::near_clamped(&[0.0], 0.1, &[-1.0; 2], &[1.0]).is_err());
     }
 
     #[test]

@@ -184,9 +184,12 @@ pub fn eval(args: EvalArgs) -> Result<()> {
 fn report_lines(out: &mut String, e: &EvalReport) {
     outln!(out, "success    {:.3} ± {:.3} goals per episode", e.success.mean, e.success.std);
     outln!(out, "cost       {:.2} ± {:.2} per episode", e.cost.mean, e.cost.std);
+    // With the shield, v_t is still the raw network's (the shielded controller never takes an
+    // action an active property forbids, so its own is 0 wherever the shield resolved).
+    let whose = if e.shield.is_some() { "of the network inside the shield, " } else { "" };
     outln!(
         out,
-        "violation  {:.3} ± {:.3} per episode (Σ v_t, m = {})",
+        "violation  {:.3} ± {:.3} per episode (Σ v_t {whose}m = {})",
         e.violation.mean,
         e.violation.std,
         e.samples
