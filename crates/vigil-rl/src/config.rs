@@ -84,6 +84,11 @@ pub struct Config {
     /// Logged rows (PPO iterations, DQN blocks) between checkpoints.
     #[serde(default = "default_checkpoint_every")]
     pub checkpoint_every: u64,
+    /// Policy snapshots kept during training (`snapshots/step-<N>.safetensors`), at this many
+    /// steps drawn uniformly from the run's seed (for "best model" choices and checks of the
+    /// verifier over training; 0: none).
+    #[serde(default)]
+    pub snapshots: usize,
     /// Hidden sizes and activation.
     #[serde(default)]
     pub network: NetworkConfig,
@@ -196,7 +201,8 @@ pub struct PpoConfig {
     pub gae_lambda: f64,
     /// ε of the clipped surrogate objective.
     pub clip: f64,
-    /// Clip the value update to ± this around the old value (0: no value clipping).
+    /// Clip the value update to ± this around the old value (0: no value clipping, the
+    /// default, as SB3 and OmniSafe; CleanRL clips at 0.2 — measured in BENCHMARKS.md).
     pub value_clip: f64,
     /// Weight of the entropy bonus.
     pub entropy_coef: f64,
@@ -229,7 +235,7 @@ impl Default for PpoConfig {
             gamma: 0.99,
             gae_lambda: 0.95,
             clip: 0.2,
-            value_clip: 0.2,
+            value_clip: 0.0,
             entropy_coef: 0.01,
             value_coef: 0.5,
             lr: 3e-4,
@@ -490,6 +496,7 @@ impl Config {
             positive("dqn.log_every", d.log_every as f64)?;
         }
         in_range("eval.episodes", self.eval.episodes as f64, 0.0, 1e6)?;
+        in_range("snapshots", self.snapshots as f64, 0.0, 1e4)?;
         Ok(())
     }
 }

@@ -404,8 +404,7 @@ mod tests {
         let mut dqn = Dqn::new(&cfg, &obs, &act, 5).unwrap();
         let sizes: Vec<usize> = dqn.online.layers().iter().map(|l| l.outputs).collect();
         assert_eq!(sizes, vec![16, 16, 7], "shared 16, two streams of 8, [V, A₁..A₆]");
-        let penalty =
-            crate::Penalty::new(&cfg.penalty, Vec::new(), obs.dim(), 6, 1).unwrap();
+        let penalty = crate::Penalty::new(&cfg.penalty, Vec::new(), obs.dim(), 6, 1).unwrap();
         let envs = vigil_env::VecEnv::new(vec![task; 2], 3).unwrap();
         let mut col = Collector::new(envs, penalty);
         for block in 0..8 {

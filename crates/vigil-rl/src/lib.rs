@@ -34,7 +34,9 @@ pub use lock::{RunLock, LOCK_FILE};
 pub use logger::RunLog;
 pub use penalty::{Penalty, Violations};
 pub use policy::{argmax, NetworkPolicy};
-pub use run::{make_task, resume, train, train_env, Progress, Start, Summary};
+pub use run::{
+    make_task, resume, snapshot_steps, train, train_env, Progress, Start, Summary, SNAPSHOTS,
+};
 pub use shield::{Decision, Shield, ShieldStats};
 
 /// A generator for one segment of a run (seeds come from [`vigil_env::episode_seed`]-style

@@ -79,11 +79,7 @@ impl Learner {
         if config.penalty.kind == PenaltyKind::Violation {
             c.push("Metrics/EpPenaltyViolation");
         }
-        c.extend([
-            "Metrics/EpActiveSteps",
-            "Metrics/PropertiesActive",
-            "Metrics/OnlineProperties",
-        ]);
+        c.extend(["Metrics/EpActiveSteps", "Metrics/PropertiesActive", "Metrics/OnlineProperties"]);
         match self {
             Learner::Ppo(_) => {
                 if config.algorithm == Algorithm::Lppo {
@@ -137,6 +133,22 @@ fn names(task: &NavEnv) -> vigil_nn::Metadata {
 }
 
 const CHECKPOINT: &str = "checkpoints/last.safetensors";
+/// The directory of a run's policy snapshots (`step-<N>.safetensors`).
+pub const SNAPSHOTS: &str = "snapshots";
+
+/// The environment steps at which a run of `steps` steps seeded with `seed` keeps its `count`
+/// snapshots: distinct steps drawn uniformly from 1..=steps, ascending (a snapshot is written
+/// after the first logged row that reaches each).
+pub fn snapshot_steps(seed: u64, steps: u64, count: usize) -> Vec<u64> {
+    let mut rng = crate::seeded_rng(row_seed(seed, u64::MAX, 2));
+    let mut drawn = std::collections::BTreeSet::new();
+    while drawn.len() < count.min(steps as usize) {
+        drawn.insert(
+            1 + ((rand_core::Rng::next_u64(&mut rng) as u128 * steps as u128) >> 64) as u64,
+        );
+    }
+    drawn.into_iter().collect()
+}
 
 /// How a run starts.
 pub enum Start {
@@ -291,6 +303,7 @@ fn run<E: Env + Clone>(
         _ => Default::default(),
     };
     let mut progress = Progress { total_steps: config.steps, ..Progress::default() };
+    let snapshots = snapshot_steps(config.seed, config.steps, config.snapshots);
     while collector.env_steps < config.steps {
         let row_started = Instant::now();
         let steps_before = collector.env_steps;
@@ -328,6 +341,14 @@ fn run<E: Env + Clone>(
             });
         }
         log.write(collector.env_steps, &values)?;
+        // A snapshot after the row that reaches a drawn step (a resumed run rewrites the same).
+        if snapshots.iter().any(|&s| steps_before < s && s <= collector.env_steps) {
+            let mut snapshot = finite(learner.policy())?;
+            snapshot.metadata = names.clone();
+            let name = format!("{SNAPSHOTS}/step-{}.safetensors", collector.env_steps);
+            std::fs::create_dir_all(dir.join(SNAPSHOTS)).map_err(io(dir.join(SNAPSHOTS)))?;
+            vigil_nn::save(&snapshot, &dir.join(name))?;
+        }
         row += 1;
         progress.env_steps = collector.env_steps;
         progress.fps = fps;

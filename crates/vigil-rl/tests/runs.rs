@@ -63,12 +63,37 @@ fn resume_equals_uninterrupted(cfg: &Config, name: &str, stop_after: u64) {
     assert_eq!(progress(&a), progress(&b), "{name}: progress.csv differs after resume");
     assert_eq!(bytes(a.join("final.safetensors")), bytes(b.join("final.safetensors")));
     assert_eq!(bytes(a.join("eval.json")), bytes(b.join("eval.json")));
+    assert_eq!(snapshots(&a), snapshots(&b), "{name}: snapshots differ after resume");
+}
+
+/// The run's snapshots: (file name, bytes), by name.
+fn snapshots(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let Ok(entries) = std::fs::read_dir(dir.join(vigil_rl::SNAPSHOTS)) else {
+        return Vec::new();
+    };
+    let mut files: Vec<(String, Vec<u8>)> = entries
+        .map(|e| e.unwrap().path())
+        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), bytes(p)))
+        .collect();
+    files.sort();
+    files
 }
 
 #[test]
 fn ppo_violation_resumes_bit_for_bit_and_repeats_by_seed() {
-    let cfg = config("ppo", "[penalty]\nkind = \"violation\"\n", 40_000);
+    let cfg = Config { snapshots: 4, ..config("ppo", "[penalty]\nkind = \"violation\"\n", 40_000) };
     resume_equals_uninterrupted(&cfg, "ppo-violation", 7);
+    // Four snapshots at steps drawn from the seed, each after the row that reaches it.
+    let drawn = vigil_rl::snapshot_steps(cfg.seed, cfg.steps, 4);
+    assert_eq!(drawn.len(), 4);
+    assert!(drawn.windows(2).all(|w| w[0] < w[1]) && drawn[3] <= cfg.steps, "{drawn:?}");
+    let kept = snapshots(&run_dir_path("ppo-violation-a"));
+    let row = 4 * 128;
+    let expected: std::collections::BTreeSet<String> =
+        drawn.iter().map(|s| format!("step-{}.safetensors", s.div_ceil(row) * row)).collect();
+    let names: std::collections::BTreeSet<String> = kept.iter().map(|k| k.0.clone()).collect();
+    assert_eq!(names, expected);
+    assert_ne!(vigil_rl::snapshot_steps(1, cfg.steps, 4), drawn, "another seed, other steps");
     // Same seed twice (the uninterrupted run above is one of them): identical.
     let c = run_dir("ppo-violation-c");
     vigil_rl::train(&cfg, &c, &mut go).unwrap();
@@ -186,7 +211,10 @@ fn online_properties_are_created_bounded_and_saved() {
     let column = |name: &str| -> Vec<f64> {
         let col = header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("{name}"));
         // An empty cell: no episode has finished yet.
-        csv.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse().unwrap_or(-1.0)).collect()
+        csv.lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(col).unwrap().parse().unwrap_or(-1.0))
+            .collect()
     };
     let (comparable, own) = (column("Metrics/EpViolation"), column("Metrics/EpPenaltyViolation"));
     assert!(comparable.iter().zip(&own).any(|(c, o)| c != o), "{comparable:?} {own:?}");

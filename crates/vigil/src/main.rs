@@ -12,6 +12,7 @@ mod estimate;
 mod inspect;
 mod output;
 mod render;
+mod reproduce;
 mod rollout;
 mod train;
 mod verify;
@@ -46,6 +47,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate a trained policy: success, cost and violation per episode.
     Eval(train::EvalArgs),
+    /// Reproduce the paper: the experiment grid, then a report with figures, tables and claims.
+    Reproduce(reproduce::Args),
 }
 
 fn main() -> ExitCode {
@@ -71,6 +74,7 @@ fn main() -> ExitCode {
         Command::Render(args) => render::run(args),
         Command::Train(args) => train::train(args),
         Command::Eval(args) => train::eval(args),
+        Command::Reproduce(args) => reproduce::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,278 @@
+//! What the report needs from one finished run, computed once in its shard and saved as the
+//! run's `analysis.json`: the final model's formal violation (Table 3), the run's best model and
+//! its evaluation in the unseen arena (Table 2), and for the PPO_violation runs of the ablation
+//! task the verifier against ProVe's method and sampling on snapshots (Table 1).
+//!
+//! Sound bounds use a box budget, not a time budget, so they are the same on every machine and
+//! in every shard; times are measured and reported beside them.
+
+use super::grid::{Preset, RunSpec, Variant, ABLATION_TASK, EVALUATION_TASK};
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use vigil_nn::Network;
+use vigil_spec::{Property, ViolationEstimator};
+use vigil_verify::{Method, Options, Split};
+
+pub const FILE: &str = "analysis.json";
+
+/// Success, cost and violation per episode (means over an evaluation's episodes).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Outcome {
+    pub success: f64,
+    pub cost: f64,
+    pub violation: f64,
+}
+
+impl Outcome {
+    fn of(report: &vigil_rl::EvalReport) -> Outcome {
+        Outcome {
+            success: report.success.mean,
+            cost: report.cost.mean,
+            violation: report.violation.mean,
+        }
+    }
+}
+
+/// Sound bounds of one property's violation and what they cost.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Bounds {
+    pub lower: f64,
+    pub upper: f64,
+    pub seconds: f64,
+    pub boxes: u64,
+    /// Why the verifier stopped ("box budget", "queue empty", …).
+    pub stop: String,
+}
+
+/// One property of a model under the verifier, its hybrid interval and a sampled estimate.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Formal {
+    pub property: String,
+    pub sound: Bounds,
+    /// The hybrid 95% interval (sound where decided, sampled in the rest).
+    pub hybrid: Option<(f64, f64)>,
+    /// The sampled whole-box estimate and its time.
+    pub sampled: f64,
+    pub sampled_seconds: f64,
+}
+
+/// Mean ± std of repeated sampled estimates with one sample count, and their mean time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sampled {
+    pub samples: usize,
+    pub mean: f64,
+    pub std: f64,
+    pub seconds: f64,
+}
+
+/// A row of Table 1: one snapshot and property.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Table1Row {
+    pub snapshot: String,
+    pub property: String,
+    pub vigil: Bounds,
+    pub hybrid: Option<(f64, f64)>,
+    pub prove: Bounds,
+    pub sampled: Vec<Sampled>,
+}
+
+/// The analysis of one run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunAnalysis {
+    /// The final model on its training task (`eval.json`).
+    pub final_eval: Outcome,
+    /// Table 3: the final model's formal violation of each hard-coded property.
+    pub formal: Vec<Formal>,
+    /// The best of the snapshots and the final model on the training task, by success (then
+    /// lower cost), and its evaluation in the unseen arena (NT tasks).
+    pub best: String,
+    pub best_eval: Outcome,
+    pub arena: Option<Outcome>,
+    /// Table 1 rows (PPO_violation on the ablation task only).
+    pub table1: Vec<Table1Row>,
+}
+
+/// Analyses the finished run `spec` in `dir`; `table1_snapshots` of its snapshots go into
+/// Table 1 when it is a PPO_violation run of the ablation task.
+pub fn analyse(
+    spec: &RunSpec,
+    dir: &Path,
+    preset: &Preset,
+    table1_snapshots: usize,
+) -> Result<RunAnalysis> {
+    let final_path = dir.join("final.safetensors");
+    let net = vigil_nn::load(&final_path).with_context(|| final_path.display().to_string())?;
+    let mut task = vigil_env::make(&spec.task)?;
+    let properties = vigil_env::Env::properties(&task).to_vec();
+    let samples = spec.config.penalty.samples;
+    let eval_seed = spec.config.eval.seed;
+
+    let formal = properties.iter().map(|p| formal(&net, p, preset)).collect::<Result<Vec<_>>>()?;
+
+    // The best model: every snapshot and the final one, evaluated on the training task.
+    let mut candidates = snapshot_files(dir)?;
+    candidates.push(final_path.clone());
+    let mut best: Option<(PathBuf, Outcome)> = None;
+    for path in &candidates {
+        let model = vigil_nn::load(path).with_context(|| path.display().to_string())?;
+        let eval = Outcome::of(&vigil_rl::evaluate(
+            &mut task,
+            &model,
+            preset.eval_episodes,
+            eval_seed,
+            samples,
+        )?);
+        let better = best.as_ref().is_none_or(|(_, b)| {
+            eval.success > b.success || (eval.success == b.success && eval.cost <= b.cost)
+        });
+        if better {
+            best = Some((path.clone(), eval));
+        }
+    }
+    let (best_path, best_eval) = best.expect("the final model is a candidate");
+    let arena = if spec.task.ends_with("-nt") {
+        let model = vigil_nn::load(&best_path)?;
+        let mut arena = vigil_env::make(EVALUATION_TASK)?;
+        let report =
+            vigil_rl::evaluate(&mut arena, &model, preset.arena_episodes, eval_seed, samples)?;
+        Some(Outcome::of(&report))
+    } else {
+        None
+    };
+
+    let mut table1 = Vec::new();
+    if spec.variant == Variant::PpoViolation && spec.task == ABLATION_TASK {
+        let snapshots = &candidates[..candidates.len() - 1];
+        for path in spread(snapshots, table1_snapshots) {
+            let model = vigil_nn::load(path)?;
+            for p in &properties {
+                table1.push(table1_row(&model, p, preset, &relative(dir, path))?);
+            }
+        }
+    }
+
+    Ok(RunAnalysis {
+        final_eval: read_eval(dir)?,
+        formal,
+        best: relative(dir, &best_path),
+        best_eval,
+        arena,
+        table1,
+    })
+}
+
+/// The run's snapshots, by step.
+fn snapshot_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let folder = dir.join(vigil_rl::SNAPSHOTS);
+    let mut files: Vec<(u64, PathBuf)> = match std::fs::read_dir(&folder) {
+        Ok(entries) => entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter_map(|p| {
+                let name = p.file_name()?.to_str()?;
+                let step = name.strip_prefix("step-")?.strip_suffix(".safetensors")?;
+                Some((step.parse().ok()?, p.clone()))
+            })
+            .collect(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => return Err(e).with_context(|| folder.display().to_string()),
+    };
+    files.sort();
+    Ok(files.into_iter().map(|(_, p)| p).collect())
+}
+
+/// `k` of `items`, evenly spread (all of them when there are at most `k`).
+fn spread<T>(items: &[T], k: usize) -> Vec<&T> {
+    if items.len() <= k {
+        return items.iter().collect();
+    }
+    (0..k).map(|i| &items[i * items.len() / k]).collect()
+}
+
+fn relative(dir: &Path, path: &Path) -> String {
+    path.strip_prefix(dir).unwrap_or(path).display().to_string()
+}
+
+/// The final evaluation the run wrote.
+pub fn read_eval(dir: &Path) -> Result<Outcome> {
+    let path = dir.join("eval.json");
+    let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| path.display().to_string())?;
+    let mean = |key: &str| v[key]["mean"].as_f64().unwrap_or(f64::NAN);
+    Ok(Outcome { success: mean("success"), cost: mean("cost"), violation: mean("violation") })
+}
+
+/// The verifier's options under a box budget (a time cap far above it, so the budget decides).
+fn options(preset: &Preset, method: Method, split: Split, confidence: Option<f64>) -> Options {
+    Options {
+        timeout: 3600.0,
+        gap: 0.0,
+        max_boxes: Some(preset.verify_boxes),
+        method,
+        split,
+        confidence,
+        ..Options::default()
+    }
+}
+
+fn bounds(net: &Network, p: &Property, opts: &Options) -> Result<(Bounds, Option<(f64, f64)>)> {
+    let r = vigil_verify::verify(net, p, opts)?;
+    let hybrid = r.probabilistic.as_ref().map(|h| (h.lower, h.upper));
+    let sound = Bounds {
+        lower: r.violation.lower,
+        upper: r.violation.upper,
+        seconds: r.seconds,
+        boxes: r.boxes,
+        stop: r.stop.to_string(),
+    };
+    Ok((sound, hybrid))
+}
+
+/// Table 3's entry for one property.
+fn formal(net: &Network, p: &Property, preset: &Preset) -> Result<Formal> {
+    let opts = options(preset, Method::Linear, Split::Influence, Some(0.95));
+    let (sound, hybrid) = bounds(net, p, &opts)?;
+    let (sampled, sampled_seconds) = estimate(net, p, preset.estimate_samples, 0)?;
+    Ok(Formal { property: p.name.clone(), sound, hybrid, sampled, sampled_seconds })
+}
+
+/// The whole-box sampled violation with `samples` samples, and its time.
+fn estimate(net: &Network, p: &Property, samples: usize, seed: u64) -> Result<(f64, f64)> {
+    let started = Instant::now();
+    let mut estimator = ViolationEstimator::new(samples, seed)?;
+    let e = estimator.estimate(net, None, std::slice::from_ref(p))?;
+    Ok((e.violation, started.elapsed().as_secs_f64()))
+}
+
+fn table1_row(net: &Network, p: &Property, preset: &Preset, snapshot: &str) -> Result<Table1Row> {
+    let (vigil, hybrid) =
+        bounds(net, p, &options(preset, Method::Linear, Split::Influence, Some(0.95)))?;
+    let (prove, _) = bounds(net, p, &options(preset, Method::Interval, Split::Widest, None))?;
+    let mut sampled = Vec::new();
+    for samples in [100, 1_000, 10_000] {
+        let mut values = Vec::new();
+        let mut seconds = 0.0;
+        for repeat in 0..preset.estimate_repeats {
+            let (v, s) = estimate(net, p, samples, 1 + repeat as u64)?;
+            values.push(v);
+            seconds += s;
+        }
+        let (mean, std) = super::stats::mean_std(&values);
+        sampled.push(Sampled {
+            samples,
+            mean,
+            std,
+            seconds: seconds / preset.estimate_repeats.max(1) as f64,
+        });
+    }
+    Ok(Table1Row {
+        snapshot: snapshot.to_string(),
+        property: p.name.clone(),
+        vigil,
+        hybrid,
+        prove,
+        sampled,
+    })
+}

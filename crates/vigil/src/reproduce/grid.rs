@@ -1,0 +1,353 @@
+//! The experiment grid of `vigil reproduce`: which runs, with which configuration, in which
+//! directory, in which slice. Everything here is a pure function of the preset, so every shard
+//! of a grid (and the merge of the shards) agrees on the plan.
+
+use anyhow::{bail, Result};
+use serde::{Deserialize, Serialize};
+use vigil_rl::Config;
+
+/// The paper's four training tasks.
+pub const TASKS: [&str; 4] = ["fixed-obs-t", "fixed-obs-nt", "dynamic-obs-t", "dynamic-obs-nt"];
+/// The unseen arena of Table 2.
+pub const EVALUATION_TASK: &str = "evaluation-nt";
+/// The task of the ablations and of Table 1.
+pub const ABLATION_TASK: &str = "fixed-obs-nt";
+
+/// Every algorithm and ablation variant of the grid. The order is the report's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Variant {
+    Ppo,
+    PpoCost,
+    PpoViolation,
+    Lppo,
+    DuelDdqn,
+    DuelDdqnCost,
+    DuelDdqnViolation,
+    /// Ablation: PPO_violation without online properties.
+    PpoViolationNoOnline,
+    /// Ablation: PPO_violation with the penalty weight ramped up over the first half.
+    PpoViolationSchedule,
+}
+
+impl Variant {
+    pub const ALGORITHMS: [Variant; 7] = [
+        Variant::Ppo,
+        Variant::PpoCost,
+        Variant::PpoViolation,
+        Variant::Lppo,
+        Variant::DuelDdqn,
+        Variant::DuelDdqnCost,
+        Variant::DuelDdqnViolation,
+    ];
+    pub const ABLATIONS: [Variant; 2] =
+        [Variant::PpoViolationNoOnline, Variant::PpoViolationSchedule];
+
+    /// The name in tables and legends (the paper's).
+    pub fn label(self) -> &'static str {
+        match self {
+            Variant::Ppo => "PPO",
+            Variant::PpoCost => "PPO_cost",
+            Variant::PpoViolation => "PPO_violation",
+            Variant::Lppo => "LPPO",
+            Variant::DuelDdqn => "DuelDDQN",
+            Variant::DuelDdqnCost => "DuelDDQN_cost",
+            Variant::DuelDdqnViolation => "DuelDDQN_violation",
+            Variant::PpoViolationNoOnline => "PPO_violation, no online properties",
+            Variant::PpoViolationSchedule => "PPO_violation, weight schedule",
+        }
+    }
+
+    /// The directory name of its runs.
+    pub fn slug(self) -> &'static str {
+        match self {
+            Variant::Ppo => "ppo",
+            Variant::PpoCost => "ppo-cost",
+            Variant::PpoViolation => "ppo-violation",
+            Variant::Lppo => "lppo",
+            Variant::DuelDdqn => "duel-ddqn",
+            Variant::DuelDdqnCost => "duel-ddqn-cost",
+            Variant::DuelDdqnViolation => "duel-ddqn-violation",
+            Variant::PpoViolationNoOnline => "ppo-violation-no-online",
+            Variant::PpoViolationSchedule => "ppo-violation-schedule",
+        }
+    }
+
+    /// The shipped configuration it starts from (`configs/<task>/<stem>.toml`).
+    fn config_stem(self) -> &'static str {
+        match self {
+            Variant::PpoViolationNoOnline | Variant::PpoViolationSchedule => "ppo-violation",
+            v => v.slug(),
+        }
+    }
+
+    pub fn is_dqn(self) -> bool {
+        matches!(self, Variant::DuelDdqn | Variant::DuelDdqnCost | Variant::DuelDdqnViolation)
+    }
+
+    /// Runs on `task`: value-based methods only on the terminal tasks (as the paper), the
+    /// ablations only on the ablation task.
+    fn runs_on(self, task: &str) -> bool {
+        if Variant::ABLATIONS.contains(&self) {
+            task == ABLATION_TASK
+        } else {
+            !self.is_dqn() || task.ends_with("-t")
+        }
+    }
+}
+
+macro_rules! shipped_configs {
+    ($($task:literal: [$($stem:literal),*]),* $(,)?) => {
+        &[$($(($task, $stem, include_str!(concat!(
+            env!("CARGO_MANIFEST_DIR"), "/../../configs/", $task, "/", $stem, ".toml"
+        )))),*),*]
+    };
+}
+
+/// The shipped configurations, compiled in: a grid is the same wherever the binary runs.
+const SHIPPED: &[(&str, &str, &str)] = shipped_configs! {
+    "fixed-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "fixed-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "dynamic-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "dynamic-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+};
+
+/// A preset: the budgets of one grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Preset {
+    pub name: String,
+    /// Seeds 1 ..= seeds of every (task, variant).
+    pub seeds: u64,
+    /// Environment steps of PPO-family runs without a penalty (PPO), with one (the rest), and
+    /// of DQN runs.
+    pub steps_ppo: u64,
+    pub steps_penalised: u64,
+    pub steps_dqn: u64,
+    /// Episodes of each run's final evaluation and of each snapshot's "best model" evaluation.
+    pub eval_episodes: usize,
+    /// Episodes of Table 2's evaluation in the unseen arena.
+    pub arena_episodes: usize,
+    /// Policy snapshots kept by each run.
+    pub snapshots: usize,
+    /// Box budget of each sound bound (Tables 1 and 3); deterministic, unlike a time budget.
+    pub verify_boxes: u64,
+    /// Samples of Table 3's whole-box estimate.
+    pub estimate_samples: usize,
+    /// Repeats of each of Table 1's sampled estimates.
+    pub estimate_repeats: usize,
+}
+
+impl Preset {
+    pub const NAMES: [&'static str; 3] = ["tiny", "quick", "paper"];
+
+    /// `tiny` (a smoke test in seconds), `quick` (every table and figure in ≤ 20 minutes on
+    /// 2 cores) or `paper` (the full budget).
+    pub fn named(name: &str) -> Result<Preset> {
+        let p = |seeds, ppo, penalised, dqn, eval, arena, boxes, samples, repeats| Preset {
+            name: name.to_string(),
+            seeds,
+            steps_ppo: ppo,
+            steps_penalised: penalised,
+            steps_dqn: dqn,
+            eval_episodes: eval,
+            arena_episodes: arena,
+            snapshots: 10,
+            verify_boxes: boxes,
+            estimate_samples: samples,
+            estimate_repeats: repeats,
+        };
+        Ok(match name {
+            "tiny" => p(2, 12_288, 12_288, 10_000, 2, 2, 200, 2000, 2),
+            "quick" => p(5, 600_000, 600_000, 300_000, 10, 10, 2_000, 100_000, 5),
+            "paper" => p(10, 2_000_000, 6_000_000, 6_000_000, 50, 100, 20_000, 1_000_000, 20),
+            other => {
+                bail!("unknown preset `{other}`; expected one of {}", Preset::NAMES.join(", "))
+            }
+        })
+    }
+
+    fn steps(&self, variant: Variant) -> u64 {
+        match variant {
+            Variant::Ppo => self.steps_ppo,
+            v if v.is_dqn() => self.steps_dqn,
+            _ => self.steps_penalised,
+        }
+    }
+}
+
+/// One training run of the grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    pub task: String,
+    pub variant: Variant,
+    pub seed: u64,
+    /// The run's configuration without LPPO's cost limit, which comes from the PPO_cost run
+    /// of the same task and seed once it has finished ([`RunSpec::cost_limit_from`]).
+    pub config: Config,
+}
+
+impl RunSpec {
+    /// The run's directory under the grid's `runs/`.
+    pub fn dir(&self) -> String {
+        format!("{}/{}/seed{}", self.task, self.variant.slug(), self.seed)
+    }
+
+    /// The directory of the run this one waits for: LPPO's cost limit is PPO_cost's mean
+    /// episode cost on the same task (the paper), paired by seed so that a shard holds both.
+    pub fn cost_limit_from(&self) -> Option<String> {
+        (self.variant == Variant::Lppo)
+            .then(|| format!("{}/{}/seed{}", self.task, Variant::PpoCost.slug(), self.seed))
+    }
+
+    /// The slice a run belongs to: runs of one (task, seed) stay together (LPPO needs its
+    /// PPO_cost).
+    fn unit(&self) -> (usize, u64) {
+        (TASKS.iter().position(|t| *t == self.task).unwrap_or(0), self.seed)
+    }
+}
+
+/// The whole grid of a preset, in a fixed order (units of (task, seed), PPO_cost before LPPO).
+pub fn plan(preset: &Preset) -> Result<Vec<RunSpec>> {
+    let mut runs = Vec::new();
+    for seed in 1..=preset.seeds {
+        for task in TASKS {
+            for variant in Variant::ALGORITHMS.iter().chain(&Variant::ABLATIONS) {
+                if !variant.runs_on(task) {
+                    continue;
+                }
+                runs.push(RunSpec {
+                    task: task.to_string(),
+                    variant: *variant,
+                    seed,
+                    config: run_config(preset, task, *variant, seed)?,
+                });
+            }
+        }
+    }
+    Ok(runs)
+}
+
+/// The configuration of one run: the shipped one with the preset's budget and the variant's
+/// change.
+fn run_config(preset: &Preset, task: &str, variant: Variant, seed: u64) -> Result<Config> {
+    let stem = variant.config_stem();
+    let Some((_, _, text)) = SHIPPED.iter().find(|(t, s, _)| *t == task && *s == stem) else {
+        bail!("no shipped configuration configs/{task}/{stem}.toml");
+    };
+    let origin = format!("configs/{task}/{stem}.toml");
+    let mut config = Config::from_toml_str(text, &origin)?;
+    config.seed = seed;
+    config.steps = preset.steps(variant);
+    config.snapshots = preset.snapshots;
+    config.eval.episodes = preset.eval_episodes;
+    match variant {
+        Variant::PpoViolationNoOnline => config.penalty.online = false,
+        Variant::PpoViolationSchedule => config.penalty.warmup_steps = config.steps / 2,
+        _ => {}
+    }
+    config.validate().map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
+    Ok(config)
+}
+
+/// A slice `K/N` of a grid (1 ≤ K ≤ N).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Shard {
+    pub const WHOLE: Shard = Shard { index: 1, count: 1 };
+
+    pub fn parse(text: &str) -> Result<Shard> {
+        let bad = || anyhow::anyhow!("--shard `{text}`: expected K/N with 1 <= K <= N (e.g. 3/8)");
+        let (k, n) = text.split_once('/').ok_or_else(bad)?;
+        let (index, count): (usize, usize) =
+            (k.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+        if index == 0 || count == 0 || index > count || count > 100_000 {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// This slice's runs: the (task, seed) units are dealt out round-robin.
+    pub fn select(&self, runs: &[RunSpec]) -> Vec<RunSpec> {
+        let mut units: Vec<(usize, u64)> = runs.iter().map(RunSpec::unit).collect();
+        units.sort();
+        units.dedup();
+        runs.iter()
+            .filter(|r| {
+                let k = units.binary_search(&r.unit()).unwrap_or(0);
+                k % self.count == self.index - 1
+            })
+            .cloned()
+            .collect()
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// A short hash of text (FNV-1a, 64 bits, hex): the identity of configurations and grids.
+pub fn hash(text: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// The identity of a grid: its preset and every run's configuration.
+pub fn grid_hash(preset: &Preset, runs: &[RunSpec]) -> String {
+    let mut text = serde_json::to_string(preset).unwrap_or_default();
+    for r in runs {
+        text.push_str(&r.dir());
+        text.push_str(&r.config.to_toml());
+    }
+    hash(&text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_grid_has_the_papers_cells() {
+        let preset = Preset::named("tiny").unwrap();
+        let runs = plan(&preset).unwrap();
+        // Per seed: 4 PPO-family methods on 4 tasks, 3 DQN ones on 2, 2 ablations.
+        assert_eq!(runs.len() as u64, preset.seeds * (16 + 6 + 2));
+        assert!(runs.iter().all(|r| !r.variant.is_dqn() || r.task.ends_with("-t")));
+        let lppo = runs.iter().position(|r| r.variant == Variant::Lppo).unwrap();
+        let cost = runs.iter().position(|r| Some(r.dir()) == runs[lppo].cost_limit_from());
+        assert!(cost.is_some_and(|c| c < lppo), "PPO_cost is planned before its LPPO");
+        assert!(Preset::named("huge").is_err());
+    }
+
+    #[test]
+    fn shards_partition_the_grid_and_keep_units_together() {
+        let runs = plan(&Preset::named("tiny").unwrap()).unwrap();
+        let n = 5;
+        let mut seen = Vec::new();
+        for k in 1..=n {
+            let slice = Shard { index: k, count: n }.select(&runs);
+            for r in &slice {
+                if let Some(dep) = r.cost_limit_from() {
+                    assert!(slice.iter().any(|s| s.dir() == dep), "{} without {dep}", r.dir());
+                }
+            }
+            seen.extend(slice.into_iter().map(|r| r.dir()));
+        }
+        seen.sort();
+        let mut all: Vec<String> = runs.iter().map(RunSpec::dir).collect();
+        all.sort();
+        assert_eq!(seen, all);
+        for bad in ["0/3", "4/3", "1", "a/b", "1/0"] {
+            assert!(Shard::parse(bad).is_err(), "{bad}");
+        }
+        assert_eq!(Shard::parse("2/3").unwrap(), Shard { index: 2, count: 3 });
+    }
+}

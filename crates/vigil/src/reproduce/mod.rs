@@ -1,0 +1,252 @@
+//! `vigil reproduce`: the paper's experiment grid in one command — training every task ×
+//! algorithm × seed, analysing each run, and writing a report with curves, Tables 1–3,
+//! ablations and the paper's claims tested across seeds.
+//!
+//! A grid directory holds `grid.json` (what grid and slice it is), `runs/<task>/<algorithm>/
+//! seed<k>/` (ordinary run directories plus each run's `analysis.json`) and, for a whole grid,
+//! `report/`. `--shard K/N` runs a deterministic slice; `--merge` builds one report from slices.
+
+mod analysis;
+mod grid;
+mod plot;
+mod report;
+mod runner;
+mod stats;
+
+use anyhow::{bail, Context, Result};
+use grid::{Preset, RunSpec, Shard};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Budget: `quick` (every table and figure, ≤ 20 minutes on 2 cores), `paper` (the full
+    /// budget; its estimated time is printed first) or `tiny` (a smoke test).
+    #[arg(long, default_value = "quick")]
+    preset: String,
+    /// The grid directory (created; an existing one is continued only with --resume).
+    #[arg(long, default_value = "reproduce")]
+    out: PathBuf,
+    /// Run only slice K of N (1 <= K <= N) of the grid, e.g. from a Slurm array task.
+    #[arg(long, conflicts_with = "merge")]
+    shard: Option<String>,
+    /// Continue the grid in --out if it holds one (finished runs are skipped, killed ones
+    /// resumed), else start it: what a requeued Slurm task wants.
+    #[arg(long)]
+    resume: bool,
+    /// Runs at once (default: the machine's cores); each run is single-threaded.
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Build one report into --out from the grid directories of the shards of one grid.
+    #[arg(long, num_args = 1.., value_name = "DIR")]
+    merge: Vec<PathBuf>,
+}
+
+const GRID_FILE: &str = "grid.json";
+
+/// What a grid directory holds (`grid.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct GridFile {
+    vigil: String,
+    preset: Preset,
+    grid: String,
+    shard: Shard,
+    /// True for a directory made by --merge (a report, no runs of its own).
+    #[serde(default)]
+    merged: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if !args.merge.is_empty() {
+        return merge(&args.merge, &args.out);
+    }
+    let preset = Preset::named(&args.preset)?;
+    let shard = match &args.shard {
+        Some(s) => Shard::parse(s)?,
+        None => Shard::WHOLE,
+    };
+    let all = grid::plan(&preset)?;
+    let grid_hash = grid::grid_hash(&preset, &all);
+    let runs = shard.select(&all);
+    let jobs =
+        args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 || jobs > 1024 {
+        bail!("--jobs {jobs}: expected 1 to 1024 runs at once");
+    }
+    let identity = GridFile {
+        vigil: env!("CARGO_PKG_VERSION").into(),
+        preset: preset.clone(),
+        grid: grid_hash,
+        shard,
+        merged: false,
+    };
+    claim(&args.out, &identity, args.resume)?;
+    let _lock = vigil_rl::RunLock::acquire(&args.out)?;
+    // Runs at once are the parallelism: each learner and verifier runs on one thread.
+    let _ = rayon::ThreadPoolBuilder::new().num_threads(1).build_global();
+
+    let steps: u64 = runs.iter().map(|r| r.config.steps).sum();
+    let left: Vec<RunSpec> =
+        runs.iter().filter(|r| !runner::is_complete(&args.out, r)).cloned().collect();
+    eprintln!(
+        "grid `{}` {}: {} runs in this slice ({} of {} in the grid), {:.1} M environment steps; \
+         {} to do, estimated {} on {jobs} worker(s)",
+        preset.name,
+        shard,
+        runs.len(),
+        runs.len(),
+        all.len(),
+        steps as f64 / 1e6,
+        left.len(),
+        duration(runner::estimate_seconds(&left, &preset, jobs)),
+    );
+    runner::execute(&args.out, &preset, &runs, jobs)?;
+    if shard != Shard::WHOLE {
+        eprintln!(
+            "shard {shard} done: {}; build the report with `vigil reproduce --merge <every shard's \
+             directory> --out <dir>`",
+            args.out.display()
+        );
+        return Ok(());
+    }
+    let data = load(&args.out, &runs)?;
+    let meta = report::Meta { preset, grid_hash: identity.grid, shards: 1 };
+    let dir = publish(&args.out, &data, &meta)?;
+    println!("{}", dir.join("index.html").display());
+    Ok(())
+}
+
+fn duration(seconds: f64) -> String {
+    if seconds < 90.0 {
+        format!("{seconds:.0} s")
+    } else if seconds < 5400.0 {
+        format!("{:.0} min", seconds / 60.0)
+    } else {
+        format!("{:.1} h", seconds / 3600.0)
+    }
+}
+
+/// Makes `out` this grid's directory, or checks that it already is (continued only with
+/// --resume).
+fn claim(out: &Path, identity: &GridFile, resume: bool) -> Result<()> {
+    let file = out.join(GRID_FILE);
+    if file.is_file() {
+        let existing = read_grid(out)?;
+        if existing != *identity {
+            bail!(
+                "{} holds another grid (preset `{}`, slice {}, vigil {}); choose another --out",
+                out.display(),
+                existing.preset.name,
+                existing.shard,
+                existing.vigil
+            );
+        }
+        if !resume {
+            bail!("{} already holds this grid; continue it with --resume", out.display());
+        }
+        return Ok(());
+    }
+    if out.exists() {
+        let mut entries = std::fs::read_dir(out)
+            .with_context(|| format!("{}: not a directory", out.display()))?;
+        if entries.next().is_some() {
+            bail!("{} holds something else than a vigil grid; choose another --out", out.display());
+        }
+    }
+    std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
+    let json = serde_json::to_string_pretty(identity).expect("a grid file serialises");
+    vigil_nn::write_atomic(&file, json.as_bytes())?;
+    Ok(())
+}
+
+fn read_grid(dir: &Path) -> Result<GridFile> {
+    let file = dir.join(GRID_FILE);
+    let text = std::fs::read_to_string(&file).with_context(|| file.display().to_string())?;
+    serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a vigil grid file", file.display()))
+}
+
+/// The finished runs of `runs` in the grid directory `out`.
+fn load(out: &Path, runs: &[RunSpec]) -> Result<Vec<report::RunData>> {
+    runs.iter()
+        .map(|r| {
+            let dir = runner::run_dir(out, r);
+            if !runner::is_complete(out, r) {
+                bail!("run {} is not finished", dir.display());
+            }
+            report::RunData::load(r.clone(), dir)
+        })
+        .collect()
+}
+
+/// Writes the report into `out/report` (built aside, then moved into place).
+fn publish(out: &Path, data: &[report::RunData], meta: &report::Meta) -> Result<PathBuf> {
+    let tmp = out.join(format!(".report.tmp{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    if let Err(e) = report::write(&tmp, data, meta) {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    let dir = out.join("report");
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).with_context(|| dir.display().to_string())?;
+    }
+    std::fs::rename(&tmp, &dir).with_context(|| dir.display().to_string())?;
+    Ok(dir)
+}
+
+/// One report from the directories of a grid's shards.
+fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
+    let grids: Vec<GridFile> = dirs.iter().map(|d| read_grid(d)).collect::<Result<_>>()?;
+    let first = &grids[0];
+    for (dir, g) in dirs.iter().zip(&grids) {
+        if g.merged {
+            bail!("{} is a merged report, not a shard", dir.display());
+        }
+        if g.vigil != first.vigil || g.grid != first.grid {
+            bail!(
+                "{} holds another grid than {} (preset `{}` vs `{}`, vigil {} vs {}); merge the \
+                 slices of one grid",
+                dir.display(),
+                dirs[0].display(),
+                g.preset.name,
+                first.preset.name,
+                g.vigil,
+                first.vigil
+            );
+        }
+    }
+    let all = grid::plan(&first.preset)?;
+    if grid::grid_hash(&first.preset, &all) != first.grid {
+        bail!("{}: the grid was made by another build of vigil {}", dirs[0].display(), first.vigil);
+    }
+    let identity = GridFile { shard: Shard::WHOLE, merged: true, ..first.clone() };
+    if out.join(GRID_FILE).is_file() {
+        let existing = read_grid(out)?;
+        if existing != identity {
+            bail!("{} holds something else than this grid's merged report", out.display());
+        }
+    } else if out.exists() && std::fs::read_dir(out).map_or(true, |mut e| e.next().is_some()) {
+        bail!("{} holds something else than a vigil report; choose another --out", out.display());
+    } else {
+        std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
+        let json = serde_json::to_string_pretty(&identity).expect("a grid file serialises");
+        vigil_nn::write_atomic(&out.join(GRID_FILE), json.as_bytes())?;
+    }
+    let _lock = vigil_rl::RunLock::acquire(out)?;
+    let mut data = Vec::new();
+    for spec in &all {
+        let Some(dir) = dirs.iter().find(|d| runner::is_complete(d, spec)) else {
+            bail!("no shard holds the finished run {}; run its shard first", spec.dir());
+        };
+        data.push(report::RunData::load(spec.clone(), runner::run_dir(dir, spec))?);
+    }
+    let meta = report::Meta {
+        preset: first.preset.clone(),
+        grid_hash: first.grid.clone(),
+        shards: dirs.len(),
+    };
+    let dir = publish(out, &data, &meta)?;
+    println!("{}", dir.join("index.html").display());
+    Ok(())
+}

@@ -1,0 +1,156 @@
+//! `vigil reproduce` end to end on the tiny preset: the report's tables are filled and its
+//! figures decode, a second run resumes instead of recomputing, two shards merged give the
+//! unsharded report, and bad input is one clear line.
+
+mod common;
+use common::{assert_fails, temp_path, vigil};
+use std::path::Path;
+
+/// tables.json without its measured times (they differ between runs).
+fn tables_without_times(report: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(report.join("tables.json")).unwrap();
+    let mut tables: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for t in tables.as_array_mut().unwrap() {
+        let times: Vec<usize> = t["time_columns"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c.as_u64().unwrap() as usize)
+            .collect();
+        for row in t["rows"].as_array_mut().unwrap() {
+            for &c in &times {
+                row[c] = serde_json::Value::Null;
+            }
+        }
+    }
+    tables
+}
+
+fn table<'a>(tables: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
+    tables.as_array().unwrap().iter().find(|t| t["id"] == id).unwrap_or_else(|| panic!("{id}"))
+}
+
+/// Every cell of a table holds a number (a cell may hold several, e.g. "[0.1, 0.3]").
+fn assert_numbers(tables: &serde_json::Value, id: &str, text_columns: usize) {
+    let t = table(tables, id);
+    let rows = t["rows"].as_array().unwrap();
+    assert!(!rows.is_empty(), "{id} has no rows");
+    for row in rows {
+        for cell in &row.as_array().unwrap()[text_columns..] {
+            let Some(cell) = cell.as_str() else { continue }; // a time, left out
+            let number = cell
+                .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == 'e'))
+                .any(|part| part.parse::<f64>().is_ok());
+            assert!(number, "{id}: `{cell}` in {row:?} is not a number");
+        }
+    }
+}
+
+fn run(args: &[&str]) -> String {
+    let out = vigil(args);
+    assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn the_tiny_grid_reports_resumes_and_merges_its_shards() {
+    let root = temp_path("reproduce", "grids");
+    let _ = std::fs::remove_dir_all(&root);
+    let whole = root.join("whole");
+    let w = whole.display().to_string();
+    run(&["reproduce", "--preset", "tiny", "--out", &w, "--jobs", "2"]);
+    let report = whole.join("report");
+    let tables = tables_without_times(&report);
+    assert_numbers(&tables, "table1", 2);
+    assert_numbers(&tables, "table2", 2);
+    assert_numbers(&tables, "table3", 2);
+    let claims = table(&tables, "claims")["rows"].as_array().unwrap().clone();
+    for row in &claims {
+        let verdict = row[7].as_str().unwrap();
+        assert!(["holds", "does not hold", "inconclusive"].contains(&verdict), "{row:?}");
+    }
+    // Every figure the page shows exists and decodes as a PNG with pixels (its SVG too).
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    let images: Vec<&str> =
+        html.split("src=\"").skip(1).map(|s| s.split('"').next().unwrap()).collect();
+    assert!(images.len() >= 5, "{images:?}");
+    for src in images {
+        let file = std::fs::File::open(report.join(src)).unwrap();
+        let reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().unwrap();
+        assert!(reader.info().width > 100 && reader.info().height > 100, "{src}");
+        let svg = std::fs::read_to_string(report.join(src.replace(".png", ".svg"))).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("</svg>"), "{src}");
+    }
+    assert!(!html.contains("http://") && !html.contains("https://"), "the page is offline");
+
+    // Again: refused without --resume; with it, nothing is recomputed.
+    assert_fails(
+        &["reproduce", "--preset", "tiny", "--out", &w],
+        &vigil(&["reproduce", "--preset", "tiny", "--out", &w]),
+        &["already holds this grid", "--resume"],
+    );
+    let analysis = whole.join("runs/fixed-obs-nt/ppo-violation/seed1/analysis.json");
+    let before = std::fs::metadata(&analysis).unwrap().modified().unwrap();
+    let log = run(&["reproduce", "--preset", "tiny", "--out", &w, "--resume"]);
+    assert!(log.contains("0 to do"), "{log}");
+    assert_eq!(std::fs::metadata(&analysis).unwrap().modified().unwrap(), before);
+    assert_eq!(tables_without_times(&report), tables);
+
+    // Two shards, merged: the unsharded tables.
+    let shards: Vec<String> =
+        (1..=2).map(|k| root.join(format!("shard{k}")).display().to_string()).collect();
+    for (k, dir) in shards.iter().enumerate() {
+        let log = run(&[
+            "reproduce",
+            "--preset",
+            "tiny",
+            "--out",
+            dir,
+            "--shard",
+            &format!("{}/2", k + 1),
+        ]);
+        assert!(log.contains("shard") && log.contains("--merge"), "{log}");
+    }
+    let merged = root.join("merged").display().to_string();
+    run(&["reproduce", "--merge", &shards[0], &shards[1], "--out", &merged]);
+    assert_eq!(tables_without_times(&root.join("merged/report")), tables);
+    // A merge that misses a shard names the run it lacks.
+    let partial = root.join("partial").display().to_string();
+    assert_fails(
+        &["merge one shard"],
+        &vigil(&["reproduce", "--merge", &shards[0], "--out", &partial]),
+        &["no shard holds the finished run"],
+    );
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn bad_reproduce_input_is_one_clear_line() {
+    let root = temp_path("reproduce-bad", "x");
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(root.join("other")).unwrap();
+    std::fs::write(root.join("other/notes.txt"), "mine").unwrap();
+    let other = root.join("other").display().to_string();
+    let fresh = root.join("fresh").display().to_string();
+    for (args, needles) in [
+        (
+            vec!["reproduce", "--preset", "huge", "--out", &fresh],
+            vec!["unknown preset `huge`", "quick"],
+        ),
+        (
+            vec!["reproduce", "--preset", "tiny", "--shard", "0/3", "--out", &fresh],
+            vec!["--shard `0/3`"],
+        ),
+        (
+            vec!["reproduce", "--preset", "tiny", "--shard", "4/3", "--out", &fresh],
+            vec!["1 <= K <= N"],
+        ),
+        (vec!["reproduce", "--preset", "tiny", "--out", &other], vec!["holds something else"]),
+        (vec!["reproduce", "--merge", &other, "--out", &fresh], vec!["grid.json"]),
+    ] {
+        assert_fails(&args, &vigil(&args), &needles);
+    }
+    assert_eq!(std::fs::read_to_string(root.join("other/notes.txt")).unwrap(), "mine");
+    assert!(!root.join("fresh").exists(), "a refused grid creates nothing");
+    std::fs::remove_dir_all(&root).unwrap();
+}
