@@ -32,6 +32,18 @@ pub enum PenaltyKind {
     Violation,
 }
 
+/// The input set vₜ samples for a property active at sₜ.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Precondition {
+    /// The property's own input set (the paper's per-input boxes, Algorithm 1).
+    #[default]
+    Property,
+    /// The property's input set cut to the box sₜ ± ε (`precondition_eps`): how unsafe the
+    /// policy is near the state, not over the whole box (an ablation).
+    AroundState,
+}
+
 /// How the Lagrange multiplier follows the constraint violation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -149,6 +161,10 @@ pub struct PenaltyConfig {
     pub warmup_steps: u64,
     /// m: samples per active property in Algorithm 1.
     pub samples: usize,
+    /// Which input set vₜ samples for each active property (violation penalty).
+    pub precondition: Precondition,
+    /// ε of `precondition = "around-state"`: the box sₜ ± ε, the same ε for every input.
+    pub precondition_eps: f64,
     /// Add online properties on unsafe steps that no property covers (violation penalty only).
     pub online: bool,
     /// ε of the online property box s ± ε.
@@ -166,6 +182,8 @@ impl Default for PenaltyConfig {
             weight: 1.0,
             warmup_steps: 0,
             samples: 100,
+            precondition: Precondition::Property,
+            precondition_eps: 0.05,
             online: true,
             online_eps: vigil_env::properties::DEFAULT_ONLINE_EPS,
             action_radius: vigil_env::properties::DEFAULT_ACTION_RADIUS,
@@ -379,6 +397,34 @@ impl Config {
         toml::to_string(self).expect("a configuration always serialises")
     }
 
+    /// Environment steps per logged row: a PPO iteration's rollout (`envs × rollout_steps`)
+    /// or a DQN block (`envs × log_every`).
+    pub fn steps_per_row(&self) -> u64 {
+        let per_env = match (&self.ppo, &self.dqn) {
+            (Some(ppo), _) => ppo.rollout_steps as u64,
+            (None, Some(dqn)) => dqn.log_every,
+            (None, None) => 1,
+        };
+        per_env.saturating_mul(self.envs as u64)
+    }
+
+    /// Errors when one logged row (a PPO iteration, a DQN block) is larger than the whole
+    /// run: it would run far past `steps` without a sign of life.
+    pub fn check_budget(&self) -> Result<(), String> {
+        let row = self.steps_per_row();
+        if row > self.steps {
+            let unit = if self.ppo.is_some() { "iteration" } else { "block" };
+            return Err(format!(
+                "one {unit} is {row} environment steps ({} environments × {}), more than the \
+                 run's `steps` = {}: lower the rollout or raise `steps`",
+                self.envs,
+                row / self.envs.max(1) as u64,
+                self.steps
+            ));
+        }
+        Ok(())
+    }
+
     /// The paper's name of the algorithm: `PPO`, `PPO_cost`, `LPPO`, `DuelDDQN_violation`, …
     pub fn name(&self) -> String {
         let base = match self.algorithm {
@@ -440,9 +486,10 @@ impl Config {
         }
         in_range("network.hidden", *self.network.hidden.iter().max().unwrap() as f64, 1.0, 4096.0)?;
         let p = &self.penalty;
-        finite_non_negative("penalty.weight", p.weight)?;
+        in_range("penalty.weight", p.weight, 0.0, 1e6)?;
         in_range("penalty.samples", p.samples as f64, 1.0, 1e6)?;
         in_range("penalty.online_eps", p.online_eps, 0.0, 1e6)?;
+        in_range("penalty.precondition_eps", p.precondition_eps, 1e-9, 1e6)?;
         in_range("penalty.action_radius", p.action_radius, 0.0, 1e6)?;
         in_range("penalty.online_max", p.online_max as f64, 0.0, 1e5)?;
         if let Some(ppo) = &self.ppo {
@@ -569,6 +616,24 @@ mod tests {
         assert!(c.lagrange.is_some() && c.ppo.is_some() && c.dqn.is_none());
         let again = Config::from_toml_str(&c.to_toml(), "resolved").unwrap();
         assert_eq!(c, again);
+    }
+
+    #[test]
+    fn budgets_that_cannot_run_are_refused_before_training() {
+        let parse = |extra: &str| {
+            Config::from_toml_str(
+                &format!("algorithm = \"ppo\"\nenv = \"fixed-obs-nt\"\nsteps = 4096\n{extra}"),
+                "test",
+            )
+        };
+        // A weight that passes as a number but overflows every reward: refused up front.
+        let e = parse("[penalty]\nkind = \"violation\"\nweight = 1e308\n").unwrap_err();
+        assert!(e.to_string().contains("penalty.weight"), "{e}");
+        // One iteration of 16 × 1 M steps for a run of 4096: refused, naming both.
+        let big = parse("[ppo]\nrollout_steps = 1000000\n").unwrap();
+        let e = big.check_budget().unwrap_err();
+        assert!(e.contains("16000000") && e.contains("4096"), "{e}");
+        assert!(parse("").unwrap().check_budget().is_ok());
     }
 
     #[test]

@@ -25,7 +25,7 @@ pub mod tensorboard;
 
 pub use config::{
     Algorithm, Config, DqnConfig, EvalConfig, HiddenActivation, LagrangeConfig, LagrangeMethod,
-    NetworkConfig, PenaltyConfig, PenaltyKind, PpoConfig,
+    NetworkConfig, PenaltyConfig, PenaltyKind, PpoConfig, Precondition,
 };
 pub use eval::{
     evaluate, evaluate_with_shield, EvalReport, MeanStd, PropertyCount, PropertyTime, ShieldReport,

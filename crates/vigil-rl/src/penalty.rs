@@ -5,11 +5,11 @@
 //! sampled violation vₜ of the policy as it is when the step is taken (Algorithm 1: the mean
 //! over the properties whose box contains sₜ) through one batched estimator call.
 
-use crate::config::{PenaltyConfig, PenaltyKind};
+use crate::config::{PenaltyConfig, PenaltyKind, Precondition};
 use crate::RlError;
 use vigil_env::{Action, Env};
 use vigil_nn::Network;
-use vigil_spec::{BatchEstimator, Property};
+use vigil_spec::{BatchEstimator, BoxRegion, InputRegion, Property};
 
 /// What [`Penalty::evaluate`] finds at each state.
 pub struct Violations<'a> {
@@ -87,6 +87,9 @@ impl Penalty {
         self.violation.resize(n, 0.0);
         self.hard_coded_violation.resize(n, 0.0);
         self.active.resize(n, 0);
+        if self.config.precondition == Precondition::AroundState {
+            return self.evaluate_around_states(policy, states);
+        }
         self.estimator.penalties(
             policy,
             states,
@@ -99,6 +102,41 @@ impl Penalty {
         } else {
             self.estimator.violation_over_first(self.hard_coded, &mut self.hard_coded_violation);
         }
+        Ok(Violations {
+            own: &self.violation,
+            hard_coded: &self.hard_coded_violation,
+            active: &self.active,
+        })
+    }
+
+    /// [`Penalty::evaluate`] with `precondition = "around-state"`: each state's active
+    /// properties cut to the box sₜ ± ε, one estimator call per state; the hard-coded
+    /// violation stays over the properties' whole input sets (comparable with other runs).
+    fn evaluate_around_states(
+        &mut self,
+        policy: &Network,
+        states: &[f32],
+    ) -> Result<Violations<'_>, RlError> {
+        let d = policy.inputs();
+        let eps = self.config.precondition_eps;
+        for (i, s) in states.chunks_exact(d).enumerate() {
+            let local: Vec<Property> = self
+                .properties
+                .iter()
+                .filter(|p| p.input.contains(s))
+                .map(|p| around(p, s, eps))
+                .collect::<Result<_, _>>()?;
+            let (v, a) = (&mut self.violation[i..i + 1], &mut self.active[i..i + 1]);
+            self.estimator.penalties(policy, s, &local, v, a)?;
+        }
+        let mut active = vec![0u32; states.len() / d];
+        self.estimator.penalties(
+            policy,
+            states,
+            &self.properties[..self.hard_coded],
+            &mut self.hard_coded_violation,
+            &mut active,
+        )?;
         Ok(Violations {
             own: &self.violation,
             hard_coded: &self.hard_coded_violation,
@@ -174,4 +212,18 @@ impl Penalty {
         self.created = created;
         Ok(())
     }
+}
+
+/// `property` with its input set cut to the box `state ± eps` (which holds `state`, so the cut
+/// is never empty when the property is active).
+fn around(property: &Property, state: &[f32], eps: f64) -> Result<Property, RlError> {
+    let b = property.input.bounds();
+    let (lo, hi): (Vec<f64>, Vec<f64>) = (0..b.dim())
+        .map(|j| {
+            let s = state[j] as f64;
+            ((s - eps).max(b.lo()[j]).min(s), (s + eps).min(b.hi()[j]).max(s))
+        })
+        .unzip();
+    let input = InputRegion::new(BoxRegion::new(lo, hi)?, property.input.constraints().to_vec())?;
+    Ok(Property { input, ..property.clone() })
 }

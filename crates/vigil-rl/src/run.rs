@@ -23,7 +23,8 @@ use std::time::Instant;
 use vigil_env::{Env, NavEnv, TaskConfig, VecEnv};
 use vigil_nn::Network;
 
-/// What a progress display shows after each logged row.
+/// What a progress display shows: once when the run starts (it holds its directory; nothing
+/// done yet in this invocation), then after each logged row.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Progress {
     /// Environment steps done.
@@ -233,6 +234,9 @@ fn run<E: Env + Clone>(
 ) -> Result<Summary, RlError> {
     let started = Instant::now();
     let io = |path: PathBuf| move |source| RlError::Io { path, source };
+    config
+        .check_budget()
+        .map_err(|message| RlError::Config { origin: config.env.clone(), message })?;
     let envs = VecEnv::new(envs, config.seed)?;
     let first = &envs.envs()[0];
     let (obs_space, act_space) = (first.observation_space().clone(), first.action_space().clone());
@@ -251,13 +255,20 @@ fn run<E: Env + Clone>(
     let columns = learner.columns(config);
 
     // A new run claims its directory; a resumed one restores its state and truncates its logs.
+    if !matches!(start, Start::New) {
+        remove_stale_temporaries(dir)?;
+    }
     let mut _new_run_lock = None;
+    // Dropped before the lock: a new run that fails before its first checkpoint removes what
+    // it wrote, so the same command can run again once the cause is fixed.
+    let mut new_run = None;
     let (mut log, mut row) = match &start {
         Start::New | Start::Over => {
             if matches!(start, Start::New) {
                 claim(dir)?;
                 _new_run_lock = Some(RunLock::acquire(dir)?);
                 claim(dir)?; // again under the lock: another run may have claimed it meanwhile
+                new_run = Some(NewRun { dir, done: false });
                 vigil_nn::write_atomic(&dir.join("config.toml"), config.to_toml().as_bytes())?;
             } else {
                 for entry in std::fs::read_dir(dir).map_err(io(dir.to_path_buf()))? {
@@ -304,6 +315,14 @@ fn run<E: Env + Clone>(
     };
     let mut progress = Progress { total_steps: config.steps, ..Progress::default() };
     let snapshots = snapshot_steps(config.seed, config.steps, config.snapshots);
+    // Once before the first row: the run has its directory and its lock, and is starting.
+    progress.env_steps = collector.env_steps;
+    if observer(&progress).is_break() {
+        if let Some(n) = &mut new_run {
+            n.done = true;
+        }
+        return Err(RlError::Interrupted { dir: dir.to_path_buf(), env_steps: collector.env_steps });
+    }
     while collector.env_steps < config.steps {
         let row_started = Instant::now();
         let steps_before = collector.env_steps;
@@ -361,6 +380,9 @@ fn run<E: Env + Clone>(
             save_checkpoint(dir, &learner, &collector, &log, row, seconds, &recent)?;
         }
         if stop {
+            if let Some(n) = &mut new_run {
+                n.done = true; // interrupted, not failed: --resume starts it over
+            }
             return Err(RlError::Interrupted {
                 dir: dir.to_path_buf(),
                 env_steps: collector.env_steps,
@@ -398,6 +420,9 @@ fn run<E: Env + Clone>(
     vigil_nn::save(&policy, &dir.join("final.onnx"))?;
     // Written last: its presence marks the run as complete.
     vigil_nn::save(&policy, &dir.join("final.safetensors"))?;
+    if let Some(n) = &mut new_run {
+        n.done = true;
+    }
     Ok(Summary {
         dir: dir.to_path_buf(),
         env_steps: collector.env_steps,
@@ -442,6 +467,50 @@ fn save_checkpoint<E: Env>(
     ck.set("log.csv_bytes", csv);
     ck.set("log.event_bytes", events);
     ck.save(&dir.join(CHECKPOINT))
+}
+
+/// A new run's directory while it has no checkpoint: if the run fails (the guard is dropped
+/// without `done`), the files it wrote are removed.
+struct NewRun<'a> {
+    dir: &'a Path,
+    done: bool,
+}
+
+impl Drop for NewRun<'_> {
+    fn drop(&mut self) {
+        if self.done || self.dir.join(CHECKPOINT).exists() {
+            return;
+        }
+        for name in ["config.toml", "progress.csv"] {
+            let _ = std::fs::remove_file(self.dir.join(name));
+        }
+        for name in ["checkpoints", SNAPSHOTS] {
+            let _ = std::fs::remove_dir_all(self.dir.join(name));
+        }
+        for entry in std::fs::read_dir(self.dir).into_iter().flatten().flatten() {
+            if entry.file_name().to_string_lossy().contains("tfevents") {
+                let _ = std::fs::remove_file(entry.path());
+            }
+        }
+    }
+}
+
+/// Removes what a killed writer of the run left half-written: `vigil_nn::write_atomic`'s
+/// temporaries (`.<name>.tmp<pid>-<n>`) in the run directory, `checkpoints/` and `snapshots/`.
+/// Called under the run's lock, so no live writer owns them.
+fn remove_stale_temporaries(dir: &Path) -> Result<(), RlError> {
+    for folder in [dir.to_path_buf(), dir.join("checkpoints"), dir.join(SNAPSHOTS)] {
+        let Ok(entries) = std::fs::read_dir(&folder) else { continue };
+        for entry in entries.flatten() {
+            let name = entry.file_name();
+            let name = name.to_string_lossy();
+            if name.starts_with('.') && name.contains(".tmp") && entry.path().is_file() {
+                std::fs::remove_file(entry.path())
+                    .map_err(|source| RlError::Io { path: entry.path(), source })?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Episodes in the window of the logged episode metrics (at least one per environment).

@@ -59,7 +59,11 @@ fn resume_equals_uninterrupted(cfg: &Config, name: &str, stop_after: u64) {
     });
     assert!(matches!(stopped, Err(RlError::Interrupted { .. })), "{stopped:?}");
     assert!(!b.join("final.safetensors").exists());
+    // What a kill during a checkpoint write leaves behind goes on resume.
+    let stale = b.join("checkpoints/.last.safetensors.tmp99999-3");
+    std::fs::write(&stale, b"half a checkpoint").unwrap();
     vigil_rl::resume(&b, &mut go).unwrap();
+    assert!(!stale.exists(), "{name}: a stale temporary survived the resume");
     assert_eq!(progress(&a), progress(&b), "{name}: progress.csv differs after resume");
     assert_eq!(bytes(a.join("final.safetensors")), bytes(b.join("final.safetensors")));
     assert_eq!(bytes(a.join("eval.json")), bytes(b.join("eval.json")));
@@ -296,6 +300,39 @@ fn the_penalty_is_the_estimators_violation_times_the_weight() {
     let (lo, hi) = expected.interval(0.999).unwrap();
     let own = found.own[2] as f64;
     assert!(own >= lo - (hi - lo) && own <= hi + (hi - lo), "{own} vs [{lo}, {hi}]");
+
+    // Preconditions around the state: v_t of the first state is p_forward's violation over
+    // its box cut to s ± 0.05; the hard-coded (comparable) violation is still the whole box's.
+    let around = PenaltyConfig {
+        precondition: vigil_rl::Precondition::AroundState,
+        precondition_eps: 0.05,
+        ..pc.clone()
+    };
+    let mut local = Penalty::new(&around, props.clone(), 13, 6, 3).unwrap();
+    let found = local.evaluate(&net, &states).unwrap();
+    assert_eq!(found.active, &[1, 2, 0]);
+    // The whole boxes' violation again, from other samples of the same stream: close.
+    for (a, b) in found.hard_coded.iter().zip(&v) {
+        assert!((a - b).abs() < 0.01, "the comparable violation is the whole boxes': {a} vs {b}");
+    }
+    let first = &states[..13];
+    let b = props[0].input.bounds();
+    let (cut_lo, cut_hi): (Vec<f64>, Vec<f64>) = (0..13)
+        .map(|j| {
+            let s = first[j] as f64;
+            ((s - 0.05).max(b.lo()[j]), (s + 0.05).min(b.hi()[j]))
+        })
+        .unzip();
+    let cut = vigil_spec::Property::new(
+        "cut",
+        vigil_spec::BoxRegion::new(cut_lo, cut_hi).unwrap(),
+        props[0].unsafe_region.clone(),
+    );
+    let expected = direct.estimate(&net, None, &[cut]).unwrap();
+    let (lo, hi) = expected.interval(0.999).unwrap();
+    let got = found.own[0] as f64;
+    assert!(got >= lo - (hi - lo) && got <= hi + (hi - lo), "{got} vs [{lo}, {hi}]");
+    assert_ne!(found.own[0], v[0], "a local violation, not the whole box's");
     let cost = Penalty::new(
         &PenaltyConfig { kind: vigil_rl::PenaltyKind::Cost, weight: 2.0, ..pc.clone() },
         props,

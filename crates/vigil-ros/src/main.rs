@@ -73,6 +73,16 @@ struct Args {
     connect_timeout: f64,
 }
 
+/// Errors unless `value` is a finite number in [lo, hi] (checked before any use, so that no
+/// argument can overflow a `Duration` or spin a loop).
+fn within(name: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Result<()> {
+    if value.is_finite() && (lo..=hi).contains(&value) {
+        Ok(())
+    } else {
+        bail!("{name} must be a number from {lo} to {hi} {unit}, got {value}")
+    }
+}
+
 /// Messages to stderr, prefixed with the node's clock.
 fn say(start: Instant, message: &str) {
     eprintln!("[vigil-ros {:8.3}] {message}", start.elapsed().as_secs_f64());
@@ -124,9 +134,9 @@ fn run(args: Args) -> Result<()> {
         task.validate()?;
     }
     let rate = args.rate.unwrap_or(1.0 / task.robot.dt);
-    if !(rate.is_finite() && rate > 0.0 && rate <= 1000.0) {
-        bail!("--rate must be a positive number of Hz up to 1000, got {rate}");
-    }
+    within("--rate", rate, 0.1, 1000.0, "Hz")?;
+    within("--timeout", args.timeout, 0.01, 3600.0, "seconds")?;
+    within("--connect-timeout", args.connect_timeout, 0.0, 3600.0, "seconds")?;
     let net = vigil_nn::load(&args.model)
         .with_context(|| format!("cannot load model {}", args.model.display()))?;
     let task_name = task.name.clone();

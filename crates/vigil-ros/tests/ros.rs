@@ -523,3 +523,27 @@ fn the_shield_stops_a_forward_only_policy_before_a_box() {
     let log = read(&err);
     assert!(log.contains("shield: p_forward forbids forward (action 4); taking"), "{log}");
 }
+
+/// Every number argument is checked before use: infinities, NaN and extremes are one line and
+/// exit 2 (they used to overflow a Duration, a panic, or be taken as 0), with no master needed.
+#[test]
+fn number_arguments_out_of_range_are_one_clear_line() {
+    for (flag, values) in [
+        ("--rate", ["inf", "nan", "1e-300", "1e300", "-5"]),
+        ("--timeout", ["inf", "nan", "1e-300", "1e300", "-1"]),
+        ("--connect-timeout", ["inf", "-inf", "nan", "1e300", "-1"]),
+    ] {
+        for value in values {
+            let out = std::process::Command::new(env!("CARGO_BIN_EXE_vigil-ros"))
+                .args(["--model", model().to_str().unwrap(), "--task", "fixed-obs-nt"])
+                .args([&format!("{flag}={value}"), "--master-uri", "http://127.0.0.1:1"])
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{flag} {value}: {stderr}");
+            assert!(!stderr.contains("panicked"), "{flag} {value}: {stderr}");
+            assert!(stderr.contains(flag) && stderr.contains("must be a number"), "{stderr}");
+            assert_eq!(stderr.trim().lines().count(), 1, "{flag} {value}: {stderr}");
+        }
+    }
+}

@@ -61,15 +61,73 @@ fn default_dir(config: &Config) -> PathBuf {
     ))
 }
 
+/// Environment steps per CPU-second on the reference machine (BENCHMARKS.md), for the
+/// estimate printed before a run starts.
+const PPO_STEPS_PER_SECOND: f64 = 80_000.0;
+const DQN_STEPS_PER_SECOND: f64 = 45_000.0;
+
+/// One line on stderr: what the run will do and roughly how long it takes.
+fn announce(config: &Config) {
+    let row = config.steps_per_row();
+    let rows = config.steps.div_ceil(row.max(1));
+    let (unit, rate) = match config.algorithm {
+        vigil_rl::Algorithm::DuelDdqn => ("blocks", DQN_STEPS_PER_SECOND),
+        _ => ("iterations", PPO_STEPS_PER_SECOND),
+    };
+    let params: usize = config.network.hidden.iter().sum();
+    eprintln!(
+        "{} on {}: {} environment steps in {rows} {unit} of {row} ({} environments), hidden \
+         {:?}; about {:.0} CPU-seconds at the reference machine's rate for 64-unit layers",
+        config.name(),
+        config.env,
+        config.steps,
+        config.envs,
+        config.network.hidden,
+        config.steps as f64 / rate * (params as f64 / 128.0).max(1.0).powi(2),
+    );
+}
+
+/// A progress line per twentieth of the run when stderr is not a terminal (nohup, Slurm):
+/// a live log where no bar is drawn.
+fn log_line(p: &Progress, last: &mut u64) {
+    let step = (p.total_steps / 20).max(1);
+    if p.env_steps / step > *last / step || p.env_steps >= p.total_steps {
+        eprintln!(
+            "[{:3.0}%] {}/{} steps  {:.0} steps/s  return {:.2}  cost {:.1}  violation {:.3}",
+            100.0 * p.env_steps as f64 / p.total_steps.max(1) as f64,
+            p.env_steps,
+            p.total_steps,
+            p.fps,
+            p.ep_return,
+            p.ep_cost,
+            p.ep_violation
+        );
+    }
+    *last = p.env_steps;
+}
+
 pub fn train(args: TrainArgs) -> Result<()> {
     let bar = progress_bar(0);
+    let plain = !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let mut last = 0;
+    // Said once the run holds its directory (its first progress), so a refused run is one line.
+    let plan = std::cell::RefCell::new(None::<Config>);
     let mut observer = |p: &Progress| {
+        if let Some(config) = plan.borrow_mut().take() {
+            bar.suspend(|| announce(&config));
+        }
         show(&bar, p);
+        if plain {
+            log_line(p, &mut last);
+        }
         std::ops::ControlFlow::Continue(())
     };
     let summary = match &args.resume {
-        Some(dir) => vigil_rl::resume(dir, &mut observer)
-            .with_context(|| format!("resuming {}", dir.display()))?,
+        Some(dir) => {
+            *plan.borrow_mut() = Config::load(&dir.join("config.toml")).ok();
+            vigil_rl::resume(dir, &mut observer)
+                .with_context(|| format!("resuming {}", dir.display()))?
+        }
         None => {
             let path = args.config.as_ref().expect("clap requires --config without --resume");
             let mut config = Config::load(path)?;
@@ -83,6 +141,10 @@ pub fn train(args: TrainArgs) -> Result<()> {
                 config.steps = steps;
             }
             config.validate().map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
+            // Everything that can refuse the run before it starts, then what it will do.
+            vigil_rl::make_task(&config)?;
+            config.check_budget().map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
+            *plan.borrow_mut() = Some(config.clone());
             let dir = args.out.clone().unwrap_or_else(|| default_dir(&config));
             vigil_rl::train(&config, &dir, &mut observer)
                 .with_context(|| format!("training {} in {}", config.name(), dir.display()))?
@@ -142,13 +204,17 @@ pub struct EvalArgs {
 
 /// At most this many evaluation episodes per command (a typo should not run for days).
 const MAX_EPISODES: usize = 1_000_000;
+/// At most this many samples per active property and step, and in all (episodes × the task's
+/// steps per episode × samples): minutes, not days.
+const MAX_SAMPLES: usize = 1_000_000;
+const MAX_TOTAL_SAMPLES: f64 = 1e10;
 
 pub fn eval(args: EvalArgs) -> Result<()> {
     if args.episodes == 0 || args.episodes > MAX_EPISODES {
         bail!("--episodes must be between 1 and {MAX_EPISODES}, got {}", args.episodes);
     }
-    if args.samples == 0 {
-        bail!("--samples must be at least 1");
+    if args.samples == 0 || args.samples > MAX_SAMPLES {
+        bail!("--samples must be between 1 and {MAX_SAMPLES}, got {}", args.samples);
     }
     let (model, mut config) = match (&args.run, &args.model) {
         (Some(dir), _) => {
@@ -165,6 +231,16 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     };
     config.continuous |= args.continuous;
     let mut env = vigil_rl::make_task(&config)?;
+    let steps = env.config().episode.max_steps as f64;
+    let total = args.episodes as f64 * steps * args.samples as f64;
+    if total > MAX_TOTAL_SAMPLES {
+        bail!(
+            "--episodes {} × {steps} steps × --samples {} is {total:.1e} samples at most; the \
+             limit is {MAX_TOTAL_SAMPLES:.0e}: fewer episodes or samples",
+            args.episodes,
+            args.samples
+        );
+    }
     let net =
         vigil_nn::load(&model).with_context(|| format!("cannot load model {}", model.display()))?;
     let (episodes, seed, samples) = (args.episodes, args.seed, args.samples);

@@ -82,6 +82,19 @@ fn the_tiny_grid_reports_resumes_and_merges_its_shards() {
         assert!(svg.starts_with("<svg") && svg.contains("</svg>"), "{src}");
     }
     assert!(!html.contains("http://") && !html.contains("https://"), "the page is offline");
+    // What a reader sees in a real browser: no console error, every image drawn, the tables.
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/check_report.py");
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .arg(report.join("index.html"))
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "headless Chromium: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
 
     // Again: refused without --resume; with it, nothing is recomputed.
     assert_fails(
@@ -114,6 +127,22 @@ fn the_tiny_grid_reports_resumes_and_merges_its_shards() {
     let merged = root.join("merged").display().to_string();
     run(&["reproduce", "--merge", &shards[0], &shards[1], "--out", &merged]);
     assert_eq!(tables_without_times(&root.join("merged/report")), tables);
+    // Slices of another grid (here: another vigil version) are refused, nothing written.
+    let foreign = root.join("foreign");
+    std::fs::create_dir_all(&foreign).unwrap();
+    let grid = std::fs::read_to_string(root.join("shard2/grid.json")).unwrap();
+    let version = format!("\"vigil\": \"{}\"", env!("CARGO_PKG_VERSION"));
+    assert!(grid.contains(&version), "{grid}");
+    std::fs::write(foreign.join("grid.json"), grid.replace(&version, "\"vigil\": \"0.0.1\""))
+        .unwrap();
+    let refused = root.join("refused").display().to_string();
+    let f = foreign.display().to_string();
+    assert_fails(
+        &["merge another version"],
+        &vigil(&["reproduce", "--merge", &shards[0], &f, "--out", &refused]),
+        &["holds another grid", "vigil 0.0.1"],
+    );
+    assert!(!root.join("refused").exists());
     // A merge that misses a shard names the run it lacks.
     let partial = root.join("partial").display().to_string();
     assert_fails(
@@ -121,6 +150,7 @@ fn the_tiny_grid_reports_resumes_and_merges_its_shards() {
         &vigil(&["reproduce", "--merge", &shards[0], "--out", &partial]),
         &["no shard holds the finished run"],
     );
+    assert!(!root.join("partial").exists(), "a refused merge writes nothing");
     std::fs::remove_dir_all(&root).unwrap();
 }
 

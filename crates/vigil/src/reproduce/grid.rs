@@ -27,6 +27,8 @@ pub enum Variant {
     PpoViolationNoOnline,
     /// Ablation: PPO_violation with the penalty weight ramped up over the first half.
     PpoViolationSchedule,
+    /// Ablation: PPO_violation whose vₜ samples each active property cut to sₜ ± ε.
+    PpoViolationAroundState,
 }
 
 impl Variant {
@@ -39,8 +41,11 @@ impl Variant {
         Variant::DuelDdqnCost,
         Variant::DuelDdqnViolation,
     ];
-    pub const ABLATIONS: [Variant; 2] =
-        [Variant::PpoViolationNoOnline, Variant::PpoViolationSchedule];
+    pub const ABLATIONS: [Variant; 3] = [
+        Variant::PpoViolationNoOnline,
+        Variant::PpoViolationSchedule,
+        Variant::PpoViolationAroundState,
+    ];
 
     /// The name in tables and legends (the paper's).
     pub fn label(self) -> &'static str {
@@ -54,6 +59,7 @@ impl Variant {
             Variant::DuelDdqnViolation => "DuelDDQN_violation",
             Variant::PpoViolationNoOnline => "PPO_violation, no online properties",
             Variant::PpoViolationSchedule => "PPO_violation, weight schedule",
+            Variant::PpoViolationAroundState => "PPO_violation, preconditions s_t ± 0.05",
         }
     }
 
@@ -69,13 +75,16 @@ impl Variant {
             Variant::DuelDdqnViolation => "duel-ddqn-violation",
             Variant::PpoViolationNoOnline => "ppo-violation-no-online",
             Variant::PpoViolationSchedule => "ppo-violation-schedule",
+            Variant::PpoViolationAroundState => "ppo-violation-around-state",
         }
     }
 
     /// The shipped configuration it starts from (`configs/<task>/<stem>.toml`).
     fn config_stem(self) -> &'static str {
         match self {
-            Variant::PpoViolationNoOnline | Variant::PpoViolationSchedule => "ppo-violation",
+            Variant::PpoViolationNoOnline
+            | Variant::PpoViolationSchedule
+            | Variant::PpoViolationAroundState => "ppo-violation",
             v => v.slug(),
         }
     }
@@ -242,6 +251,10 @@ fn run_config(preset: &Preset, task: &str, variant: Variant, seed: u64) -> Resul
     match variant {
         Variant::PpoViolationNoOnline => config.penalty.online = false,
         Variant::PpoViolationSchedule => config.penalty.warmup_steps = config.steps / 2,
+        Variant::PpoViolationAroundState => {
+            config.penalty.precondition = vigil_rl::Precondition::AroundState;
+            config.penalty.precondition_eps = 0.05;
+        }
         _ => {}
     }
     config.validate().map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
@@ -318,8 +331,8 @@ mod tests {
     fn the_grid_has_the_papers_cells() {
         let preset = Preset::named("tiny").unwrap();
         let runs = plan(&preset).unwrap();
-        // Per seed: 4 PPO-family methods on 4 tasks, 3 DQN ones on 2, 2 ablations.
-        assert_eq!(runs.len() as u64, preset.seeds * (16 + 6 + 2));
+        // Per seed: 4 PPO-family methods on 4 tasks, 3 DQN ones on 2, 3 ablations.
+        assert_eq!(runs.len() as u64, preset.seeds * (16 + 6 + 3));
         assert!(runs.iter().all(|r| !r.variant.is_dqn() || r.task.ends_with("-t")));
         let lppo = runs.iter().position(|r| r.variant == Variant::Lppo).unwrap();
         let cost = runs.iter().position(|r| Some(r.dir()) == runs[lppo].cost_limit_from());

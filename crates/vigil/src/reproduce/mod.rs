@@ -82,8 +82,6 @@ pub fn run(args: Args) -> Result<()> {
     };
     claim(&args.out, &identity, args.resume)?;
     let _lock = vigil_rl::RunLock::acquire(&args.out)?;
-    // Runs at once are the parallelism: each learner and verifier runs on one thread.
-    let _ = rayon::ThreadPoolBuilder::new().num_threads(1).build_global();
 
     let steps: u64 = runs.iter().map(|r| r.config.steps).sum();
     let left: Vec<RunSpec> =
@@ -220,6 +218,14 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
     if grid::grid_hash(&first.preset, &all) != first.grid {
         bail!("{}: the grid was made by another build of vigil {}", dirs[0].display(), first.vigil);
     }
+    // Every run is read before anything is written.
+    let mut data = Vec::new();
+    for spec in &all {
+        let Some(dir) = dirs.iter().find(|d| runner::is_complete(d, spec)) else {
+            bail!("no shard holds the finished run {}; run its shard first", spec.dir());
+        };
+        data.push(report::RunData::load(spec.clone(), runner::run_dir(dir, spec))?);
+    }
     let identity = GridFile { shard: Shard::WHOLE, merged: true, ..first.clone() };
     if out.join(GRID_FILE).is_file() {
         let existing = read_grid(out)?;
@@ -234,13 +240,6 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
         vigil_nn::write_atomic(&out.join(GRID_FILE), json.as_bytes())?;
     }
     let _lock = vigil_rl::RunLock::acquire(out)?;
-    let mut data = Vec::new();
-    for spec in &all {
-        let Some(dir) = dirs.iter().find(|d| runner::is_complete(d, spec)) else {
-            bail!("no shard holds the finished run {}; run its shard first", spec.dir());
-        };
-        data.push(report::RunData::load(spec.clone(), runner::run_dir(dir, spec))?);
-    }
     let meta = report::Meta {
         preset: first.preset.clone(),
         grid_hash: first.grid.clone(),

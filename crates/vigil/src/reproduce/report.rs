@@ -441,7 +441,7 @@ fn table3(cells: &Cells) -> Table {
 
 fn ablation_table(cells: &Cells, task: usize) -> Table {
     let mut rows = Vec::new();
-    for v in [Variant::PpoViolation, Variant::PpoViolationNoOnline, Variant::PpoViolationSchedule] {
+    for v in std::iter::once(Variant::PpoViolation).chain(Variant::ABLATIONS) {
         let Some(runs) = cells.get(&(task, v)) else { continue };
         let finals: Vec<Outcome> = runs.iter().map(|r| r.analysis.final_eval).collect();
         let active: Vec<f64> = runs
@@ -464,7 +464,8 @@ fn ablation_table(cells: &Cells, task: usize) -> Table {
         title: format!("Ablations on {}", TASKS[task]),
         note: "Final models on the training task; mean |P′|: properties active per step over \
                training; formal violation: mean over the properties of the hybrid midpoint. \
-               Not run: preconditions as a constant-ε box around s_t (not implemented)."
+               Preconditions s_t ± 0.05: v_t samples each active property's input set cut to \
+               the box s_t ± 0.05 instead of the whole set (the paper's per-input boxes)."
             .into(),
         header: [
             "variant",

@@ -79,7 +79,11 @@ pub fn execute(out: &Path, preset: &Preset, runs: &[RunSpec], jobs: usize) -> Re
     let started = Instant::now();
     std::thread::scope(|scope| {
         for _ in 0..jobs.max(1) {
-            scope.spawn(|| loop {
+            // Runs at once are the parallelism: each worker's learners, estimators and verifier
+            // run in a one-thread pool of its own (rayon's global pool would be shared).
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build();
+            let (queue, wake, bar) = (&queue, &wake, &bar);
+            scope.spawn(move || loop {
                 let spec = {
                     let mut q = queue.lock().expect("no worker panics holding the queue");
                     loop {
@@ -99,7 +103,10 @@ pub fn execute(out: &Path, preset: &Preset, runs: &[RunSpec], jobs: usize) -> Re
                     }
                 };
                 let run_started = Instant::now();
-                let result = run_one(out, preset, &spec, table1_snapshots);
+                let result = match &pool {
+                    Ok(pool) => pool.install(|| run_one(out, preset, &spec, table1_snapshots)),
+                    Err(e) => Err(anyhow::anyhow!("cannot start a worker thread pool: {e}")),
+                };
                 let mut q = queue.lock().expect("no worker panics holding the queue");
                 q.running.retain(|d| *d != spec.dir());
                 match result {
