@@ -33,6 +33,7 @@
 
 mod backward;
 mod init;
+mod input;
 mod linalg;
 mod model;
 mod network;
@@ -45,6 +46,7 @@ pub mod text;
 
 pub use backward::{Gradients, Tape};
 pub use init::Init;
+pub use input::{read_limited, read_text_limited, CONFIG_LIMIT, MODEL_LIMIT};
 pub use linalg::{KernelLevel, KERNEL_ENV};
 pub use model::{load, save};
 pub use network::{Activation, Dense, Metadata, Network, Normalization, Workspace};

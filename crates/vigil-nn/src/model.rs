@@ -24,8 +24,8 @@ fn format_of(path: &Path) -> Result<Format, NnError> {
 /// Loads a network from a `.safetensors` or `.onnx` file.
 pub fn load(path: &Path) -> Result<Network, NnError> {
     let format = format_of(path)?;
-    let bytes =
-        std::fs::read(path).map_err(|source| NnError::Io { path: path.to_path_buf(), source })?;
+    let bytes = crate::read_limited(path, crate::MODEL_LIMIT)
+        .map_err(|source| NnError::Io { path: path.to_path_buf(), source })?;
     match format {
         Format::Safetensors => safetensors_io::from_bytes(&bytes, path),
         Format::Onnx => onnx::from_bytes(&bytes, path),

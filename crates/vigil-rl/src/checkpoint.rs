@@ -1,7 +1,9 @@
 //! Checkpoints: everything a learner needs to continue exactly where it stopped, in one
 //! safetensors file (tensors: network parameters, optimiser moments, replay buffers; metadata
 //! key `vigil-checkpoint`: a JSON object of counters, statistics and the online properties).
-//! Written atomically, so a killed run keeps the last complete checkpoint.
+//! Written atomically, so a killed run keeps the last complete checkpoint, and with a CRC-32C
+//! of everything in it (metadata key `vigil-checksum`): a flipped byte or an edited counter is
+//! refused on load, naming the file.
 
 use crate::RlError;
 use safetensors::{Dtype, SafeTensors};
@@ -11,6 +13,18 @@ use std::path::{Path, PathBuf};
 use vigil_nn::{Adam, Network};
 
 const METADATA_KEY: &str = "vigil-checkpoint";
+const CHECKSUM_KEY: &str = "vigil-checksum";
+
+/// CRC-32C of the metadata text and every tensor (name, then its little-endian bytes), in name
+/// order: what the checksum covers.
+fn checksum<'a>(json: &str, tensors: impl Iterator<Item = (&'a str, &'a [u8])>) -> String {
+    let mut crc = crc32c::crc32c(json.as_bytes());
+    for (name, data) in tensors {
+        crc = crc32c::crc32c_append(crc, name.as_bytes());
+        crc = crc32c::crc32c_append(crc, data);
+    }
+    format!("{crc:08x}")
+}
 
 /// Tensors by name and a JSON object of scalars.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -134,7 +148,9 @@ impl Checkpoint {
             (name.clone(), view)
         });
         let json = Value::Object(self.meta.clone()).to_string();
-        let info = HashMap::from([(METADATA_KEY.to_string(), json)]);
+        let sum = checksum(&json, bytes.iter().map(|(n, _, d)| (n.as_str(), d.as_slice())));
+        let info =
+            HashMap::from([(METADATA_KEY.to_string(), json), (CHECKSUM_KEY.to_string(), sum)]);
         let file = safetensors::serialize(views, Some(info)).map_err(|e| RlError::Format {
             path: path.to_path_buf(),
             message: format!("cannot serialise the checkpoint: {e}"),
@@ -144,7 +160,18 @@ impl Checkpoint {
     }
 
     pub fn load(path: &Path) -> Result<Checkpoint, RlError> {
-        let bytes = std::fs::read(path)
+        // A checkpoint is a regular file the run wrote; its own length is the limit.
+        let length = match std::fs::metadata(path) {
+            Ok(m) if m.is_file() => m.len(),
+            Ok(_) => {
+                return Err(RlError::Format {
+                    path: path.to_path_buf(),
+                    message: "is not a regular file".into(),
+                })
+            }
+            Err(source) => return Err(RlError::Io { path: path.to_path_buf(), source }),
+        };
+        let bytes = vigil_nn::read_limited(path, length)
             .map_err(|source| RlError::Io { path: path.to_path_buf(), source })?;
         let format = |message: String| RlError::Format { path: path.to_path_buf(), message };
         let file = SafeTensors::deserialize(&bytes)
@@ -154,6 +181,17 @@ impl Checkpoint {
         let json = raw.metadata().as_ref().and_then(|m| m.get(METADATA_KEY)).ok_or_else(|| {
             format(format!("no `{METADATA_KEY}` metadata: not a vigil checkpoint"))
         })?;
+        let stored = raw.metadata().as_ref().and_then(|m| m.get(CHECKSUM_KEY));
+        let mut named: Vec<(String, safetensors::tensor::TensorView<'_>)> = file.tensors();
+        named.sort_by(|a, b| a.0.cmp(&b.0));
+        let computed = checksum(json, named.iter().map(|(n, t)| (n.as_str(), t.data())));
+        if stored != Some(&computed) {
+            return Err(format(format!(
+                "its checksum does not match its contents (stored {}, computed {computed}): the \
+                 file was changed or damaged after it was written",
+                stored.map_or("none", String::as_str)
+            )));
+        }
         let meta = match serde_json::from_str(json) {
             Ok(Value::Object(map)) => map,
             _ => return Err(format(format!("metadata `{METADATA_KEY}` is not a JSON object"))),

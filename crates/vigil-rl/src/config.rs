@@ -387,7 +387,7 @@ impl Config {
 
     /// Reads a configuration file (TOML), with defaults filled and values checked.
     pub fn load(path: &std::path::Path) -> Result<Config, RlError> {
-        let text = std::fs::read_to_string(path)
+        let text = vigil_nn::read_text_limited(path, vigil_nn::CONFIG_LIMIT)
             .map_err(|source| RlError::Io { path: path.to_path_buf(), source })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }

@@ -99,7 +99,7 @@ impl RunLog {
         let header = header_line(columns)?;
 
         let csv_path = dir.join(CSV_NAME);
-        let csv = read_existing(&csv_path)?;
+        let csv = read_existing(&csv_path, csv_bytes)?;
         let kept = kept_prefix(&csv_path, &csv, csv_bytes)?;
         let found = csv.split_inclusive(|&b| b == b'\n').next().unwrap_or_default();
         if found != header.as_bytes() {
@@ -131,7 +131,7 @@ impl RunLog {
                 ))
             }
         };
-        let events = read_existing(&event_path)?;
+        let events = read_existing(&event_path, event_bytes)?;
         let kept = kept_prefix(&event_path, &events, event_bytes)?;
         match tensorboard::count_records(kept) {
             Ok(n) if n > 0 => {}
@@ -254,8 +254,13 @@ fn event_files(dir: &Path) -> Result<Vec<PathBuf>, RlError> {
     Ok(found)
 }
 
-fn read_existing(path: &Path) -> Result<Vec<u8>, RlError> {
-    fs::read(path).map_err(|e| match e.kind() {
+/// The first `recorded` bytes of a log (what the checkpoint kept; the rest is dropped anyway),
+/// never more, whatever the path names.
+fn read_existing(path: &Path, recorded: u64) -> Result<Vec<u8>, RlError> {
+    let mut bytes = Vec::new();
+    let read = fs::File::open(path)
+        .and_then(|f| io::Read::read_to_end(&mut io::Read::take(f, recorded), &mut bytes));
+    read.map(|_| bytes).map_err(|e| match e.kind() {
         io::ErrorKind::NotFound => format_error(path, "missing: cannot resume the run"),
         _ => RlError::Io { path: path.to_owned(), source: e },
     })

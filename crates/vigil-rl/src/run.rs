@@ -284,6 +284,14 @@ fn run<E: Env + Clone>(
             (RunLog::create(dir, &columns)?, 0u64)
         }
         Start::Resume(ck) => {
+            if ck.str("run.config")? != config_hash(config) {
+                return Err(RlError::Format {
+                    path: dir.join("config.toml"),
+                    message: "was edited after the last checkpoint: it no longer describes this \
+                              run; restore it, or start a new run with the new configuration"
+                        .into(),
+                });
+            }
             let row = ck.u64("run.row")?;
             match &mut learner {
                 Learner::Ppo(p) => p.restore(ck)?,
@@ -321,7 +329,10 @@ fn run<E: Env + Clone>(
         if let Some(n) = &mut new_run {
             n.done = true;
         }
-        return Err(RlError::Interrupted { dir: dir.to_path_buf(), env_steps: collector.env_steps });
+        return Err(RlError::Interrupted {
+            dir: dir.to_path_buf(),
+            env_steps: collector.env_steps,
+        });
     }
     while collector.env_steps < config.steps {
         let row_started = Instant::now();
@@ -377,7 +388,8 @@ fn run<E: Env + Clone>(
         let stop = observer(&progress).is_break();
         if row % config.checkpoint_every == 0 && collector.env_steps < config.steps {
             let seconds = elapsed_before + started.elapsed().as_secs_f64();
-            save_checkpoint(dir, &learner, &collector, &log, row, seconds, &recent)?;
+            let run = RunPosition { config, row, seconds };
+            save_checkpoint(dir, &run, &learner, &collector, &log, &recent)?;
         }
         if stop {
             if let Some(n) = &mut new_run {
@@ -441,21 +453,34 @@ fn finite(net: Network) -> Result<Network, RlError> {
     }
 }
 
+/// The identity of a configuration: CRC-32C of its resolved TOML (whitespace and comments in
+/// config.toml do not change it; any value does).
+fn config_hash(config: &Config) -> String {
+    format!("{:08x}", crc32c::crc32c(config.to_toml().as_bytes()))
+}
+
+/// Where a run stands at a checkpoint: its configuration, rows logged, seconds trained.
+struct RunPosition<'a> {
+    config: &'a Config,
+    row: u64,
+    seconds: f64,
+}
+
 fn save_checkpoint<E: Env>(
     dir: &Path,
+    run: &RunPosition<'_>,
     learner: &Learner,
     collector: &Collector<E>,
     log: &RunLog,
-    row: u64,
-    seconds: f64,
     recent: &std::collections::VecDeque<Episode>,
 ) -> Result<(), RlError> {
     finite(learner.policy())?;
     let mut ck = Checkpoint::default();
     let recent: Vec<Episode> = recent.iter().copied().collect();
     ck.set("run.recent", serde_json::to_value(recent).expect("episodes serialise"));
-    ck.set("run.row", row);
-    ck.set("run.seconds", seconds);
+    ck.set("run.row", run.row);
+    ck.set("run.config", config_hash(run.config));
+    ck.set("run.seconds", run.seconds);
     match learner {
         Learner::Ppo(p) => p.save(&mut ck),
         Learner::Dqn(d) => d.save(&mut ck),

@@ -366,3 +366,47 @@ fn every_shipped_configuration_is_valid() {
     }
     assert_eq!(count, 4 * 7, "the seven algorithms on the four training tasks");
 }
+
+#[test]
+fn resume_refuses_an_edited_config_and_a_damaged_checkpoint() {
+    let cfg = config("ppo", "[penalty]\nkind = \"violation\"\n", 20_000);
+    let dir = run_dir("integrity");
+    let mut rows = 0;
+    let stopped = vigil_rl::train(&cfg, &dir, &mut |_| {
+        rows += 1;
+        if rows == 8 {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    });
+    assert!(matches!(stopped, Err(RlError::Interrupted { .. })), "{stopped:?}");
+    let config_path = dir.join("config.toml");
+    let checkpoint = dir.join("checkpoints/last.safetensors");
+    let (config_text, checkpoint_bytes) = (bytes(config_path.clone()), bytes(checkpoint.clone()));
+    // An edited value (the seed) no longer describes the run: refused, nothing changed.
+    let edited = String::from_utf8(config_text.clone()).unwrap().replace("seed = 0", "seed = 7");
+    std::fs::write(&config_path, edited).unwrap();
+    let e = vigil_rl::resume(&dir, &mut go).unwrap_err().to_string();
+    assert!(e.contains("config.toml") && e.contains("was edited"), "{e}");
+    assert_eq!(bytes(checkpoint.clone()), checkpoint_bytes);
+    std::fs::write(&config_path, &config_text).unwrap();
+    // A flipped byte in a tensor, and an edited counter in the metadata: refused by checksum.
+    let mut flipped = checkpoint_bytes.clone();
+    let last = flipped.len() - 5;
+    flipped[last] ^= 0x40;
+    std::fs::write(&checkpoint, &flipped).unwrap();
+    let e = vigil_rl::resume(&dir, &mut go).unwrap_err().to_string();
+    assert!(e.contains("last.safetensors") && e.contains("checksum"), "{e}");
+    let key = b"\\\"run.row\\\":";
+    let row = checkpoint_bytes.windows(key.len()).position(|w| w == key);
+    let mut counter = checkpoint_bytes.clone();
+    let digit = row.expect("the row counter is in the metadata") + key.len();
+    counter[digit] = if counter[digit] == b'9' { b'1' } else { counter[digit] + 1 };
+    std::fs::write(&checkpoint, &counter).unwrap();
+    let e = vigil_rl::resume(&dir, &mut go).unwrap_err().to_string();
+    assert!(e.contains("checksum"), "{e}");
+    // Restored, it resumes.
+    std::fs::write(&checkpoint, &checkpoint_bytes).unwrap();
+    vigil_rl::resume(&dir, &mut go).unwrap();
+}

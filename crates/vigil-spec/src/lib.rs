@@ -99,6 +99,9 @@ pub fn load_properties_for(
     Ok(properties)
 }
 
+/// The largest property file read: 2²⁴ numbers (the readers' cap) at up to 32 bytes of text each.
+pub const PROPERTY_FILE_LIMIT: u64 = 1 << 29;
+
 fn read_properties(
     path: &Path,
     network: Option<(usize, usize)>,
@@ -113,7 +116,7 @@ fn read_properties(
             })
         }
     };
-    let text = std::fs::read_to_string(path)
+    let text = vigil_nn::read_text_limited(path, PROPERTY_FILE_LIMIT)
         .map_err(|source| SpecError::Io { path: path.to_path_buf(), source })?;
     parse(&text, path, network)
 }

@@ -337,3 +337,36 @@ fn vnncomp_results_go_into_special_files_without_replacing_them() {
         assert!(std::fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
     }
 }
+
+/// Every file vigil reads is read with a limit fixed before reading: a path that is a link to
+/// an endless device is refused after the limit of its kind (it used to be read until the
+/// kernel killed the process), for a configuration, a task, a model and a property.
+#[test]
+fn a_link_to_an_endless_device_is_refused_at_its_formats_limit() {
+    let link = |name: &str| {
+        let path = temp_path("endless", name);
+        let _ = std::fs::remove_file(&path);
+        std::os::unix::fs::symlink("/dev/zero", &path).unwrap();
+        path.display().to_string()
+    };
+    let (config, task, onnx, model, property) = (
+        link("config.toml"),
+        link("task.toml"),
+        link("model.onnx"),
+        link("model.safetensors"),
+        link("property.vnnlib"),
+    );
+    let nav = "examples/properties/nav.toml";
+    let policy = "examples/nav-policy.onnx";
+    for args in [
+        vec!["train", "--config", &config],
+        vec!["rollout", "--env", &task, "--episodes", "1"],
+        vec!["estimate", "--model", &onnx, "--property", nav],
+        vec!["estimate", "--model", &model, "--property", nav],
+        vec!["estimate", "--model", policy, "--property", &property],
+        vec!["verify", "--model", policy, "--property", &property, "--timeout", "1"],
+    ] {
+        let out = vigil(&args);
+        assert_fails(&args, &out, &["larger than", "bytes, the limit for this kind of file"]);
+    }
+}

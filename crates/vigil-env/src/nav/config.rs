@@ -571,7 +571,7 @@ impl TaskConfig {
 
     /// A task from a TOML file.
     pub fn from_path(path: &Path) -> Result<TaskConfig, EnvError> {
-        let text = std::fs::read_to_string(path)
+        let text = vigil_nn::read_text_limited(path, vigil_nn::CONFIG_LIMIT)
             .map_err(|source| EnvError::Io { path: path.to_path_buf(), source })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }

@@ -55,8 +55,8 @@ pub const PARAMETERS_BEYOND_FILE: usize = 1 << 20;
 
 /// Reads an ONNX model file.
 pub fn load(path: &Path) -> Result<Network, NnError> {
-    let bytes =
-        std::fs::read(path).map_err(|source| NnError::Io { path: path.to_path_buf(), source })?;
+    let bytes = crate::read_limited(path, crate::MODEL_LIMIT)
+        .map_err(|source| NnError::Io { path: path.to_path_buf(), source })?;
     from_bytes(&bytes, path)
 }
 

@@ -197,7 +197,8 @@ fn relative(dir: &Path, path: &Path) -> String {
 /// The final evaluation the run wrote.
 pub fn read_eval(dir: &Path) -> Result<Outcome> {
     let path = dir.join("eval.json");
-    let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
+    let text = vigil_nn::read_text_limited(&path, vigil_nn::CONFIG_LIMIT)
+        .with_context(|| path.display().to_string())?;
     let v: serde_json::Value =
         serde_json::from_str(&text).with_context(|| path.display().to_string())?;
     let mean = |key: &str| v[key]["mean"].as_f64().unwrap_or(f64::NAN);

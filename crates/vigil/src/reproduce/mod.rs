@@ -159,7 +159,8 @@ fn claim(out: &Path, identity: &GridFile, resume: bool) -> Result<()> {
 
 fn read_grid(dir: &Path) -> Result<GridFile> {
     let file = dir.join(GRID_FILE);
-    let text = std::fs::read_to_string(&file).with_context(|| file.display().to_string())?;
+    let text = vigil_nn::read_text_limited(&file, vigil_nn::CONFIG_LIMIT)
+        .with_context(|| file.display().to_string())?;
     serde_json::from_str(&text)
         .with_context(|| format!("{}: not a vigil grid file", file.display()))
 }

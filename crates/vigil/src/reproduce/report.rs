@@ -42,7 +42,9 @@ impl RunData {
 
 fn read_curve(dir: &Path) -> Result<Vec<CurveRow>> {
     let path = dir.join("progress.csv");
-    let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
+    // A run's log: a row per iteration, far below this for any budget vigil accepts.
+    let text =
+        vigil_nn::read_text_limited(&path, 1 << 30).with_context(|| path.display().to_string())?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
     let col = |name: &str| {

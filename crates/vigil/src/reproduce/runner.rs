@@ -164,6 +164,7 @@ fn run_one(out: &Path, preset: &Preset, spec: &RunSpec, table1_snapshots: usize)
 /// The analysis of a finished run.
 pub fn read_analysis(dir: &Path) -> Result<RunAnalysis> {
     let path = dir.join(analysis::FILE);
-    let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
+    let text =
+        vigil_nn::read_text_limited(&path, 1 << 26).with_context(|| path.display().to_string())?;
     serde_json::from_str(&text).with_context(|| path.display().to_string())
 }
