@@ -552,7 +552,18 @@ fn in_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), String> {
     if v.is_finite() && lo <= v && v <= hi {
         Ok(())
     } else {
+        let (v, lo, hi) = (number(v), number(lo), number(hi));
         Err(format!("`{field}` = {v} is out of range: expected a number in [{lo}, {hi}]"))
+    }
+}
+
+/// A number as a reader wants it in a message: plain when moderate, else in exponent form
+/// (1e308, not 309 digits).
+fn number(v: f64) -> String {
+    if v == 0.0 || (v.abs() >= 1e-4 && v.abs() < 1e9) || !v.is_finite() {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
     }
 }
 
@@ -628,7 +639,7 @@ mod tests {
         };
         // A weight that passes as a number but overflows every reward: refused up front.
         let e = parse("[penalty]\nkind = \"violation\"\nweight = 1e308\n").unwrap_err();
-        assert!(e.to_string().contains("penalty.weight"), "{e}");
+        assert!(e.to_string().contains("`penalty.weight` = 1e308 is out of range"), "{e}");
         // One iteration of 16 × 1 M steps for a run of 4096: refused, naming both.
         let big = parse("[ppo]\nrollout_steps = 1000000\n").unwrap();
         let e = big.check_budget().unwrap_err();

@@ -550,6 +550,12 @@ fn restore_recent(ck: &Checkpoint) -> Result<std::collections::VecDeque<Episode>
 /// before the lock is taken (so a refused run creates nothing) and again under it (so two new
 /// runs racing for one directory cannot both start).
 fn claim(dir: &Path) -> Result<(), RlError> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(RlError::Format {
+            path: dir.to_path_buf(),
+            message: "is a file, not a directory: choose another --out".into(),
+        });
+    }
     if dir.join("config.toml").exists() || dir.join("progress.csv").exists() {
         return Err(RlError::Format {
             path: dir.to_path_buf(),

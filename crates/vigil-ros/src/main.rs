@@ -73,6 +73,21 @@ struct Args {
     connect_timeout: f64,
 }
 
+/// The error and its causes joined by ": ", leaving out a cause the text already ends with
+/// (library errors print their source themselves), as the vigil command line does.
+fn describe(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain().map(|c| c.to_string()) {
+        if !text.ends_with(&cause) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&cause);
+        }
+    }
+    text
+}
+
 /// Errors unless `value` is a finite number in [lo, hi] (checked before any use, so that no
 /// argument can overflow a `Duration` or spin a loop).
 fn within(name: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Result<()> {
@@ -117,7 +132,7 @@ fn twist(linear: f64, angular: f64) -> geometry_msgs::Twist {
 fn main() {
     let args = Args::parse();
     if let Err(e) = run(args) {
-        eprintln!("vigil-ros: error: {e:#}");
+        eprintln!("vigil-ros: error: {}", describe(&e));
         std::process::exit(2);
     }
 }

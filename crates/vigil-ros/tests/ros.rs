@@ -546,4 +546,12 @@ fn number_arguments_out_of_range_are_one_clear_line() {
             assert_eq!(stderr.trim().lines().count(), 1, "{flag} {value}: {stderr}");
         }
     }
+    // A missing model: its OS message once.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_vigil-ros"))
+        .args(["--model", "/nonexistent/model.onnx", "--task", "fixed-obs-nt"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.matches("No such file or directory").count(), 1, "{stderr}");
 }

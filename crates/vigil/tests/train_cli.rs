@@ -48,6 +48,12 @@ fn train_then_eval_a_run_and_its_model() {
     // A run directory is never overwritten.
     let args = ["train", "--config", &config, "--out", &run];
     assert_fails(&args, &vigil(&args), &["already holds a run"]);
+    // --out naming a regular file says so (not "File exists"), and leaves it alone.
+    let file = format!("{run}/config.toml");
+    let before = std::fs::read(&file).unwrap();
+    let args = ["train", "--config", &config, "--out", &file];
+    assert_fails(&args, &vigil(&args), &["is a file, not a directory"]);
+    assert_eq!(std::fs::read(&file).unwrap(), before);
 }
 
 #[test]
