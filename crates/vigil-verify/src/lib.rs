@@ -476,7 +476,10 @@ pub fn verify_instance_with(
     opts.check()?;
     properties.iter().try_for_each(|p| Problem::check(network, p))?;
     let start = std::time::Instant::now();
-    let left = || opts.timeout - start.elapsed().as_secs_f64();
+    // The hybrid interval's sampling comes out of the same budget: the searches leave it its
+    // share, and it stops at the deadline.
+    let deadline = start + std::time::Duration::from_secs_f64(opts.timeout.min(1e9));
+    let left = || opts.timeout - hybrid_share(opts) - start.elapsed().as_secs_f64();
     let verdict_only = opts.stop_at_decision || opts.gap >= 1.0;
     let mut searches: Vec<Option<bab::Search<'static>>> =
         (0..properties.len()).map(|_| None).collect();
@@ -542,16 +545,26 @@ pub fn verify_instance_with(
                 search
             }
         };
-        reports.push(search.report(opts));
+        reports.push(search.report(opts, deadline));
     }
     Ok(reports)
 }
 
+/// The part of the time budget kept for the hybrid interval's sampling (a tenth, with
+/// `confidence`; none without).
+fn hybrid_share(opts: &Options) -> f64 {
+    if opts.confidence.is_some() {
+        0.1 * opts.timeout
+    } else {
+        0.0
+    }
+}
+
 impl bab::Search<'_> {
-    /// Ends the run and reports it.
-    pub(crate) fn report(self, opts: &Options) -> Report {
+    /// Ends the run and reports it; the hybrid interval's sampling stops at `deadline`.
+    pub(crate) fn report(self, opts: &Options, deadline: std::time::Instant) -> Report {
         let (run, problem) = self.finish();
-        problem.report_of(run, opts)
+        problem.report_of(run, opts, deadline)
     }
 }
 
@@ -603,15 +616,23 @@ impl Problem {
         on_verdict: &mut dyn FnMut(&VerdictNotice),
     ) -> Result<Report, VerifyError> {
         opts.check()?;
+        let deadline =
+            std::time::Instant::now() + std::time::Duration::from_secs_f64(opts.timeout.min(1e9));
         let mut search = bab::Search::new(Cow::Borrowed(self), opts);
-        search.run(bab::Goal::Gap, opts.timeout, &mut |verdict, seconds, cex| {
+        let budget = opts.timeout - hybrid_share(opts);
+        search.run(bab::Goal::Gap, budget, &mut |verdict, seconds, cex| {
             on_verdict(&VerdictNotice { index: 0, verdict, seconds, counterexample: cex })
         });
-        Ok(search.report(opts))
+        Ok(search.report(opts, deadline))
     }
 
     /// The report of a finished search.
-    fn report_of(&self, run: bab::RunResult, opts: &Options) -> Report {
+    fn report_of(
+        &self,
+        run: bab::RunResult,
+        opts: &Options,
+        deadline: std::time::Instant,
+    ) -> Report {
         let verdict = if run.cex.is_some() {
             Verdict::Sat
         } else if run.proven_safe {
@@ -621,10 +642,12 @@ impl Problem {
         };
         let (lower, upper) = (run.lower, run.upper);
         // The hybrid samples the open boxes whole, not their part in an input polytope.
+        let sampling = std::time::Instant::now();
         let probabilistic = opts
             .confidence
             .filter(|_| self.constraints.is_empty())
-            .map(|c| self.probabilistic(&run, c, opts));
+            .map(|c| self.probabilistic(&run, c, opts, deadline));
+        let sampling = sampling.elapsed().as_secs_f64();
         Report {
             property: self.property.name.clone(),
             verdict,
@@ -640,7 +663,7 @@ impl Problem {
             safe_boxes: run.safe_boxes,
             unsafe_boxes: run.unsafe_boxes,
             open_boxes: run.open.len() as u64,
-            seconds: run.seconds,
+            seconds: run.seconds + sampling, // the hybrid's sampling included
             verdict_seconds: run.verdict_seconds,
             stop: run.stop,
             checkpoints: run.checkpoints,
@@ -669,6 +692,7 @@ impl Problem {
         run: &bab::RunResult,
         confidence: f64,
         opts: &Options,
+        deadline: std::time::Instant,
     ) -> Probabilistic {
         use rayon::prelude::*;
         // fold from +0.0: an empty float `sum()` is -0.0, which would print as such.
@@ -713,8 +737,11 @@ impl Problem {
             let mut certs: std::collections::HashMap<usize, OpenCertificate> = Default::default();
             // Draw in batches; give up on a region too small to hit (at most 64× the samples).
             let max_draws = opts.prob_samples.saturating_mul(64);
-            while n < opts.prob_samples && drawn < max_draws {
-                let want = (opts.prob_samples - n).max(256).min(max_draws - drawn);
+            // Stopping at the deadline depends on time, not on what the samples showed, so the
+            // interval of the samples drawn keeps its coverage (it is only wider).
+            while n < opts.prob_samples && drawn < max_draws && std::time::Instant::now() < deadline
+            {
+                let want = (opts.prob_samples - n).clamp(256, 4096).min(max_draws - drawn);
                 let batch: Vec<(usize, Vec<f64>)> = (0..want)
                     .map(|_| {
                         let pick = uniform01(&mut rng) * acc;

@@ -370,3 +370,28 @@ fn a_link_to_an_endless_device_is_refused_at_its_formats_limit() {
         assert_fails(&args, &out, &["larger than", "bytes, the limit for this kind of file"]);
     }
 }
+
+/// `--timeout` is the whole run's budget with `--confidence` too: the hybrid interval's
+/// sampling comes out of it (it used to run after the budget, 14 s for --timeout 10). The
+/// verifier's own clock (`seconds`, sampling included) is checked, with a small allowance for
+/// the last batch of samples.
+#[test]
+fn the_hybrid_sampling_stays_within_the_timeout() {
+    let out = vigil(&[
+        "verify",
+        "--model",
+        "examples/nav-policy.safetensors",
+        "--property",
+        "data/nav/p_forward.vnnlib",
+        "--confidence",
+        "0.99",
+        "--timeout",
+        "2",
+        "--json",
+    ]);
+    let report = json(&out);
+    let seconds = report["seconds"].as_f64().unwrap();
+    assert!(seconds <= 2.0 * 1.1 + 0.25, "verify --timeout 2 --confidence 0.99: {seconds} s");
+    let hybrid = &report["probabilistic"];
+    assert!(hybrid["lower"].as_f64().unwrap() <= hybrid["upper"].as_f64().unwrap(), "{report}");
+}
