@@ -286,6 +286,14 @@ fn a_constant_input_comparison_keeps_or_drops_its_term() {
         (assert (>= X_0 0)) (assert (<= X_0 1)) (assert (>= X_1 0)) (assert (<= X_1 1))\n";
     let kept = vnnlib::parse(&format!("{head}(assert (<= (- X_0 X_0) 1))"), Path::new("k.vnnlib"));
     assert!(kept.unwrap()[0].input.is_box());
-    let (_, _, m) = vnn_err(&format!("{head}(assert (<= (+ X_0 (- X_0)) -1))"));
-    assert!(m.contains("contradictory"), "{m}");
+    // A constraint whose coefficients are all zero and that no input satisfies says what it
+    // reads, as the TOML reader does — not a box bound on a variable it never mentioned.
+    for zero in ["(+ X_0 (- X_0))", "(* 0 X_1)"] {
+        let text = format!("{head}(assert (<= {zero} -0.1))");
+        let e = vnnlib::parse(&text, Path::new("z.vnnlib")).unwrap_err().to_string();
+        assert!(e.contains("reads 0 <= -0.1") && !e.contains("X_0` must lie"), "{e}");
+    }
+    // A contradictory box prints a zero bound as 0, not -0.
+    let (_, _, m) = vnn_err(&format!("{head}(assert (<= X_0 -0.0)) (assert (>= X_0 0.5))"));
+    assert!(m.contains("contradictory") && !m.contains("-0"), "{m}");
 }

@@ -542,6 +542,7 @@ impl Parser<'_> {
         let mut groups: Vec<Group> = Vec::new();
         let mut index: HashMap<(usize, Vec<u64>), usize> = HashMap::new();
         let mut contradiction = None;
+        let mut never: Option<f64> = None; // the rhs of a constraint `0 <= rhs` with rhs < 0
         for term in dnf {
             let mut lo = vec![f64::NEG_INFINITY; n_in];
             let mut hi = vec![f64::INFINITY; n_in];
@@ -557,7 +558,10 @@ impl Parser<'_> {
                 continue;
             }
             // A constant input comparison: always true (dropped) or never (the term is).
-            if term.input_rows.iter().any(|(c, rhs)| c.is_empty() && *rhs < 0.0) {
+            if let Some((_, rhs)) =
+                term.input_rows.iter().find(|(c, rhs)| c.is_empty() && *rhs < 0.0)
+            {
+                never.get_or_insert(*rhs);
                 continue;
             }
             for i in 0..n_in {
@@ -613,11 +617,24 @@ impl Parser<'_> {
             }
         }
         if groups.is_empty() {
-            let (i, l, h) = contradiction.unwrap_or((0, 0.0, 0.0));
-            return Err(self.err(
-                decls.pos[&Var::X(i)],
-                format!("the input constraints are contradictory: `X_{i}` must lie in [{l}, {h}]"),
-            ));
+            if let Some((i, l, h)) = contradiction {
+                // + 0.0: a zero bound prints as 0, not -0.
+                let (l, h) = (l + 0.0, h + 0.0);
+                return Err(self.err(
+                    decls.pos[&Var::X(i)],
+                    format!(
+                        "the input constraints are contradictory: `X_{i}` must lie in [{l}, {h}]"
+                    ),
+                ));
+            }
+            let rhs = never.unwrap_or(-1.0) + 0.0;
+            return Err(SpecError::File {
+                path: self.path.to_path_buf(),
+                message: format!(
+                    "an input constraint reads 0 <= {rhs} (all its coefficients are zero), which \
+                     no input satisfies"
+                ),
+            });
         }
         let stem = self
             .path
