@@ -88,6 +88,24 @@ fn describe(e: &anyhow::Error) -> String {
     text
 }
 
+/// Errors unless `uri` reads `http://HOST:PORT` (a trailing `/` allowed): a typo is one line at
+/// once, not retried for the whole connect timeout.
+fn check_master_uri(uri: &str) -> Result<()> {
+    let bad = || {
+        anyhow::anyhow!(
+            "master URI `{uri}`: expected http://HOST:PORT, e.g. http://localhost:11311"
+        )
+    };
+    let rest = uri.strip_prefix("http://").ok_or_else(bad)?;
+    let rest = rest.strip_suffix('/').unwrap_or(rest);
+    let (host, port) = rest.rsplit_once(':').ok_or_else(bad)?;
+    let host_ok = !host.is_empty() && !host.contains(['/', ' ', '@', '?', '#']);
+    match port.parse::<u16>() {
+        Ok(p) if p > 0 && host_ok => Ok(()),
+        _ => Err(bad()),
+    }
+}
+
 /// Errors unless `value` is a finite number in [lo, hi] (checked before any use, so that no
 /// argument can overflow a `Duration` or spin a loop).
 fn within(name: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Result<()> {
@@ -184,6 +202,7 @@ fn run(args: Args) -> Result<()> {
         .clone()
         .or_else(|| std::env::var("ROS_MASTER_URI").ok())
         .unwrap_or_else(|| "http://localhost:11311".into());
+    check_master_uri(&master)?;
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     rt.block_on(node(args, master, controller, rate, start))
 }

@@ -546,6 +546,18 @@ fn number_arguments_out_of_range_are_one_clear_line() {
             assert_eq!(stderr.trim().lines().count(), 1, "{flag} {value}: {stderr}");
         }
     }
+    // An unparseable master URI: refused at once (it was retried for the connect timeout).
+    for uri in ["localhost:11311", "http://", "http://host:port", "http://h:0", "ftp://h:1"] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_vigil-ros"))
+            .args(["--model", model().to_str().unwrap(), "--task", "fixed-obs-nt"])
+            .args(["--master-uri", uri, "--connect-timeout", "60"])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{uri}: {stderr}");
+        // Retried, it would have ended "cannot reach the ROS master" after 60 s.
+        assert!(stderr.contains("expected http://HOST:PORT"), "{uri}: {stderr}");
+    }
     // A missing model: its OS message once.
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_vigil-ros"))
         .args(["--model", "/nonexistent/model.onnx", "--task", "fixed-obs-nt"])
