@@ -337,6 +337,13 @@ impl InputRegion {
                 .all(|c| c.coeffs.iter().zip(x).map(|(a, v)| a * v).sum::<f64>() <= c.rhs)
     }
 
+    /// Whether the constraints are proven to leave no point of the box (interval constraint
+    /// propagation over the box, as the sampling cover is built): a property over such a set
+    /// has no violation to estimate or bound, and every whole-box command refuses it.
+    pub fn is_proven_empty(&self) -> bool {
+        !self.constraints.is_empty() && self.cover().is_empty()
+    }
+
     /// The sampling cover of the region, built on the first call.
     pub(crate) fn cover(&self) -> &crate::cover::Cover {
         self.cover.get_or_init(|| crate::cover::Cover::build(&self.bounds, &self.constraints))

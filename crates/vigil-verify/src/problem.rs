@@ -93,6 +93,16 @@ impl Problem {
                 message: "the unsafe region has no disjuncts".into(),
             });
         }
+        // One meaning everywhere: the estimator refuses to sample an empty polytope, and a
+        // violation (a fraction of its volume) is not defined on it; so is the verifier.
+        if property.input.is_proven_empty() {
+            return Err(VerifyError::Property {
+                name: name(),
+                message: "no point of the input box satisfies the input constraints (the \
+                          polytope is empty): there is no violation to bound"
+                    .into(),
+            });
+        }
         let input = property.input.bounds();
         for i in 0..input.dim() {
             let (l, h) = (input.lo()[i], input.hi()[i]);

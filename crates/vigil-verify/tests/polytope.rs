@@ -71,12 +71,13 @@ fn an_unsafe_region_outside_the_polytope_is_unsat() {
 }
 
 #[test]
-fn an_empty_polytope_is_vacuously_unsat() {
+fn an_empty_polytope_is_refused_as_the_estimator_refuses_it() {
     let p = property(vec![row(&[1.0, 1.0], -0.5)], vec![row(&[-1.0, 0.0], -0.5)]);
-    let r = verify(&identity(), &p, &opts(100)).unwrap();
-    assert_eq!(r.verdict, Verdict::Unsat);
-    assert_eq!((r.violation.lower, r.violation.upper), (0.0, 0.0));
-    assert!(r.counterexample.is_none());
+    let e = verify(&identity(), &p, &opts(100)).unwrap_err().to_string();
+    assert!(e.contains("polytope is empty"), "{e}");
+    let mut estimator = vigil_spec::ViolationEstimator::new(100, 0).unwrap();
+    let e = estimator.estimate(&identity(), None, &[p]).unwrap_err().to_string();
+    assert!(e.contains("polytope"), "{e}");
 }
 
 #[test]

@@ -83,3 +83,21 @@ fn out_of_scope_vnnlib_fails_naming_line_and_column() {
     let args = ["estimate", "--model", MODEL, "--property", p];
     assert_fails(&args, &vigil(&args), &["nonlinear.vnnlib:15:14", "constant factors"]);
 }
+
+/// An empty polytope has one meaning everywhere: a property over nothing, refused by every
+/// whole-box command (verify used to call it unsat with bounds [0, 0]).
+#[test]
+fn an_empty_polytope_is_refused_by_estimate_verify_and_check() {
+    let text = std::fs::read_to_string(common::repo().join(TOML)).unwrap().replace(
+        "input.constraints = [{ coeffs = { 3 = 1.0, 7 = -1.0 }, rhs = -0.1 }]",
+        "input.constraints = [{ coeffs = { 3 = 1.0, 7 = -1.0 }, rhs = -1.5 }]",
+    );
+    assert!(text.contains("rhs = -1.5"));
+    let path = temp_path("polytope", "empty.toml");
+    std::fs::write(&path, text).unwrap();
+    let p = path.to_str().unwrap();
+    for command in ["estimate", "verify", "check"] {
+        let args = [command, "--model", MODEL, "--property", p];
+        assert_fails(&args, &vigil(&args), &["polytope is empty"]);
+    }
+}
