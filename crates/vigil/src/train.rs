@@ -66,15 +66,25 @@ fn default_dir(config: &Config) -> PathBuf {
 const PPO_STEPS_PER_SECOND: f64 = 80_000.0;
 const DQN_STEPS_PER_SECOND: f64 = 45_000.0;
 
+/// The CPU-seconds a run of `config` takes at the reference machine's rate, scaled by the
+/// hidden layers' size against the 64-unit ones measured (the grid's estimate uses it too).
+pub(crate) fn cpu_seconds(config: &Config) -> f64 {
+    let rate = match config.algorithm {
+        vigil_rl::Algorithm::DuelDdqn => DQN_STEPS_PER_SECOND,
+        _ => PPO_STEPS_PER_SECOND,
+    };
+    let units: usize = config.network.hidden.iter().sum();
+    config.steps as f64 / rate * (units as f64 / 128.0).max(1.0).powi(2)
+}
+
 /// One line on stderr: what the run will do and roughly how long it takes.
 fn announce(config: &Config) {
     let row = config.steps_per_row();
     let rows = config.steps.div_ceil(row.max(1));
-    let (unit, rate) = match config.algorithm {
-        vigil_rl::Algorithm::DuelDdqn => ("blocks", DQN_STEPS_PER_SECOND),
-        _ => ("iterations", PPO_STEPS_PER_SECOND),
+    let unit = match config.algorithm {
+        vigil_rl::Algorithm::DuelDdqn => "blocks",
+        _ => "iterations",
     };
-    let params: usize = config.network.hidden.iter().sum();
     eprintln!(
         "{} on {}: {} environment steps in {rows} {unit} of {row} ({} environments), hidden \
          {:?}; about {:.0} CPU-seconds at the reference machine's rate for 64-unit layers",
@@ -83,7 +93,7 @@ fn announce(config: &Config) {
         config.steps,
         config.envs,
         config.network.hidden,
-        config.steps as f64 / rate * (params as f64 / 128.0).max(1.0).powi(2),
+        cpu_seconds(config),
     );
 }
 

@@ -3,28 +3,7 @@
 //! unsharded report, and bad input is one clear line.
 
 mod common;
-use common::{assert_fails, temp_path, vigil};
-use std::path::Path;
-
-/// tables.json without its measured times (they differ between runs).
-fn tables_without_times(report: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(report.join("tables.json")).unwrap();
-    let mut tables: serde_json::Value = serde_json::from_str(&text).unwrap();
-    for t in tables.as_array_mut().unwrap() {
-        let times: Vec<usize> = t["time_columns"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|c| c.as_u64().unwrap() as usize)
-            .collect();
-        for row in t["rows"].as_array_mut().unwrap() {
-            for &c in &times {
-                row[c] = serde_json::Value::Null;
-            }
-        }
-    }
-    tables
-}
+use common::{assert_fails, report_tables_without_times, temp_path, vigil};
 
 fn table<'a>(tables: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
     tables.as_array().unwrap().iter().find(|t| t["id"] == id).unwrap_or_else(|| panic!("{id}"))
@@ -60,7 +39,7 @@ fn the_tiny_grid_reports_resumes_and_merges_its_shards() {
     let w = whole.display().to_string();
     run(&["reproduce", "--preset", "tiny", "--out", &w, "--jobs", "2"]);
     let report = whole.join("report");
-    let tables = tables_without_times(&report);
+    let tables = report_tables_without_times(&report);
     assert_numbers(&tables, "table1", 2);
     assert_numbers(&tables, "table2", 2);
     assert_numbers(&tables, "table3", 2);
@@ -107,7 +86,7 @@ fn the_tiny_grid_reports_resumes_and_merges_its_shards() {
     let log = run(&["reproduce", "--preset", "tiny", "--out", &w, "--resume"]);
     assert!(log.contains("0 to do"), "{log}");
     assert_eq!(std::fs::metadata(&analysis).unwrap().modified().unwrap(), before);
-    assert_eq!(tables_without_times(&report), tables);
+    assert_eq!(report_tables_without_times(&report), tables);
 
     // Two shards, merged: the unsharded tables.
     let shards: Vec<String> =
@@ -126,7 +105,7 @@ fn the_tiny_grid_reports_resumes_and_merges_its_shards() {
     }
     let merged = root.join("merged").display().to_string();
     run(&["reproduce", "--merge", &shards[0], &shards[1], "--out", &merged]);
-    assert_eq!(tables_without_times(&root.join("merged/report")), tables);
+    assert_eq!(report_tables_without_times(&root.join("merged/report")), tables);
     // Slices of another grid (here: another vigil version) are refused, nothing written.
     let foreign = root.join("foreign");
     std::fs::create_dir_all(&foreign).unwrap();

@@ -4,29 +4,9 @@
 //! daemons are started and stopped by PID in `tests/slurm/single-node.sh`.
 
 mod common;
-use common::{temp_path, vigil};
+use common::{report_tables_without_times, temp_path, vigil};
 use std::path::Path;
 use std::process::Command;
-
-/// tables.json without its measured times.
-fn tables(report: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(report.join("tables.json")).unwrap();
-    let mut tables: serde_json::Value = serde_json::from_str(&text).unwrap();
-    for t in tables.as_array_mut().unwrap() {
-        let times: Vec<usize> = t["time_columns"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|c| c.as_u64().unwrap() as usize)
-            .collect();
-        for row in t["rows"].as_array_mut().unwrap() {
-            for &c in &times {
-                row[c] = serde_json::Value::Null;
-            }
-        }
-    }
-    tables
-}
 
 fn installed(program: &str) -> bool {
     Command::new("sh")
@@ -72,6 +52,9 @@ fn a_slurm_job_array_runs_the_shards_and_their_merge_is_the_unsharded_report() {
     let whole = root.join("whole").display().to_string();
     let w = vigil(&["reproduce", "--preset", "tiny", "--out", &whole]);
     assert!(w.status.success(), "{}", String::from_utf8_lossy(&w.stderr));
-    assert_eq!(tables(&root.join("merged/report")), tables(&root.join("whole/report")));
+    assert_eq!(
+        report_tables_without_times(&root.join("merged/report")),
+        report_tables_without_times(&root.join("whole/report"))
+    );
     std::fs::remove_dir_all(&root).unwrap();
 }

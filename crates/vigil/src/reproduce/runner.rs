@@ -14,12 +14,8 @@ use std::path::{Path, PathBuf};
 use std::sync::{Condvar, Mutex};
 use std::time::Instant;
 
-/// Environment steps per CPU-second measured on the reference machine (BENCHMARKS.md), for
-/// the time estimate printed before a grid starts.
-const PPO_STEPS_PER_SECOND: f64 = 80_000.0;
-const DQN_STEPS_PER_SECOND: f64 = 45_000.0;
 /// Boxes per second of the verifier on one thread on trained navigation policies (measured
-/// on the reference machine: 1–2.5 k), likewise.
+/// on the reference machine: 1–2.5 k), for the time estimate printed before a grid starts.
 const BOXES_PER_SECOND: f64 = 1_500.0;
 
 /// The estimated wall-clock seconds of `runs` on `jobs` workers.
@@ -27,9 +23,8 @@ pub fn estimate_seconds(runs: &[RunSpec], preset: &Preset, jobs: usize) -> f64 {
     let cpu: f64 = runs
         .iter()
         .map(|r| {
-            let rate = if r.variant.is_dqn() { DQN_STEPS_PER_SECOND } else { PPO_STEPS_PER_SECOND };
             let bounds = 3.0 * preset.verify_boxes as f64 / BOXES_PER_SECOND;
-            r.config.steps as f64 / rate + bounds
+            crate::train::cpu_seconds(&r.config) + bounds
         })
         .sum();
     cpu / jobs.max(1) as f64

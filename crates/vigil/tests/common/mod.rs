@@ -59,3 +59,24 @@ pub fn progress_without_time(dir: &Path) -> Vec<String> {
     };
     text.lines().map(row).collect()
 }
+
+/// A `vigil reproduce` report's `tables.json` with its measured times (each table's
+/// `time_columns`) blanked: what must be equal between runs, slices and machines.
+pub fn report_tables_without_times(report: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(report.join("tables.json")).unwrap();
+    let mut tables: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for t in tables.as_array_mut().unwrap() {
+        let times: Vec<usize> = t["time_columns"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c.as_u64().unwrap() as usize)
+            .collect();
+        for row in t["rows"].as_array_mut().unwrap() {
+            for &c in &times {
+                row[c] = serde_json::Value::Null;
+            }
+        }
+    }
+    tables
+}
