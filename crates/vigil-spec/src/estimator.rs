@@ -315,31 +315,29 @@ const POLYTOPE_STREAM: u64 = 0x706F_6C79_746F_7065;
 
 /// Fills the rows of `x` with exact uniform samples of the polytope `input` (rejection from
 /// its cover, [`crate::cover`]): each row is drawn until it satisfies every constraint. Errors
-/// when the cover is empty (the constraints contradict each other within the box) or a row is
-/// rejected [`MAX_REJECTIONS`](crate::cover::MAX_REJECTIONS) times in a row.
+/// when the cover says the polytope cannot be sampled (empty, or too thin by its pilot) or a
+/// row is rejected [`MAX_REJECTIONS`](crate::cover::MAX_REJECTIONS) times in a row.
 fn draw_polytope(
     input: &InputRegion,
     rng: &mut Xoshiro256PlusPlus,
     x: &mut [f32],
 ) -> Result<(), String> {
     let cover = input.cover();
-    if cover.is_empty() {
-        return Err("no point of the input box satisfies the input constraints (the polytope \
-                    is empty)"
-            .into());
+    if let Some(obstacle) = cover.obstacle() {
+        return Err(obstacle);
     }
     for row in x.chunks_exact_mut(input.dim()) {
         let mut tries = 0u64;
         loop {
-            cover.draw(rng, row);
-            if input.constraints().iter().all(|c| c.value(row) <= c.rhs) {
+            let cell = cover.draw(rng, row);
+            if cover.holds(input.constraints(), cell, row) {
                 break;
             }
             tries += 1;
             if tries >= crate::cover::MAX_REJECTIONS {
                 return Err(format!(
-                    "{tries} draws in a row missed the input polytope (it is empty or too thin \
-                     to sample: {} cells, proven acceptance {:.3e})",
+                    "{tries} draws in a row missed the input polytope (it is too thin to \
+                     sample: {} cells, proven acceptance {:.3e})",
                     cover.cells(),
                     cover.acceptance()
                 ));

@@ -101,3 +101,48 @@ fn an_empty_polytope_is_refused_by_estimate_verify_and_check() {
         assert_fails(&args, &vigil(&args), &["polytope is empty"]);
     }
 }
+
+/// A polytope too thin to sample exactly — a slab 10⁻⁴ wide across the 11 ray inputs, cut by
+/// 5,000 constraints — is refused by its pilot, after at most 2¹⁶ draws, with the whole box and
+/// with a state inside it (each used to sample for a minute or more before giving up).
+#[test]
+fn a_thin_polytope_is_refused_after_a_bounded_number_of_draws() {
+    let rays = |sign: f64| {
+        (0..11).map(|i| format!("{i} = {sign:.1}")).collect::<Vec<_>>().join(", ")
+    };
+    let mut rows = vec![
+        format!("{{ coeffs = {{ {} }}, rhs = 5.5001 }}", rays(1.0)),
+        format!("{{ coeffs = {{ {} }}, rhs = -5.5 }}", rays(-1.0)),
+    ];
+    // Loose constraints on three inputs each, true over most of the box: what makes every
+    // draw and the cover's classification cost.
+    let mut seed = 1u64;
+    let mut next = || {
+        seed = vigil_nn::rng::split_mix64(seed);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    while rows.len() < 5000 {
+        let (i, j) = ((next() * 13.0) as usize % 13, (next() * 13.0) as usize % 13);
+        if i == j {
+            continue;
+        }
+        let (a, b) = (2.0 * next() - 1.0, 2.0 * next() - 1.0);
+        let rhs = 0.9 * (a.abs() + b.abs());
+        rows.push(format!("{{ coeffs = {{ {i} = {a:?}, {j} = {b:?} }}, rhs = {rhs:?} }}"));
+    }
+    let text = format!(
+        "[[property]]\nname = \"slab\"\ninputs = 13\noutputs = 6\ninput.default = [0.0, 1.0]\n\
+         input.bounds = {{ 11 = [-1.0, 1.0], 12 = [-1.0, 1.0] }}\ninput.constraints = [\n{}\n]\n\
+         unsafe.argmax = 4\n",
+        rows.join(",\n")
+    );
+    let path = temp_path("polytope", "thin.toml");
+    std::fs::write(&path, text).unwrap();
+    let p = path.to_str().unwrap();
+    let state = "0.5,0.5,0.5,0.5,0.5,0.5,0.5,0.5,0.5,0.5,0.5,0,0";
+    let whole = ["estimate", "--model", MODEL, "--property", p];
+    let at_state = ["estimate", "--model", MODEL, "--property", p, "--state", state];
+    for args in [&whole[..], &at_state[..]] {
+        assert_fails(args, &vigil(args), &["property `slab`", "too thin to sample", "of 65536"]);
+    }
+}
