@@ -28,11 +28,15 @@
 //! Evaluations over several episodes reset episode `k` of seed `S` with
 //! [`evaluation_seed`]`(S, k)`, so that different seeds never share episodes and any one
 //! episode can be drawn again alone.
+//!
+//! [`render`] draws a task's current state as an RGB buffer (Gymnasium's `rgb_array`) and
+//! whole episodes as SVG; the `encode` feature adds PNG and animated GIF encoders.
 
 mod env;
 mod nav;
 mod policy;
 pub mod properties;
+pub mod render;
 mod space;
 mod vec_env;
 
@@ -113,6 +117,10 @@ pub enum EnvError {
     /// A task property that does not make a valid property (from vigil-spec).
     #[error(transparent)]
     Spec(#[from] vigil_spec::SpecError),
+    /// An environment from outside vigil (a Gymnasium environment driven from Python) failed;
+    /// the message is its own.
+    #[error("{0}")]
+    External(String),
 }
 
 /// `:line:column`, or nothing when the position is unknown (0).

@@ -1,15 +1,11 @@
-//! `vigil render`: draw an episode of a task as PNG, SVG or animated GIF.
-
-mod draw;
-mod raster;
-mod svg;
+//! `vigil render`: draw an episode of a task as PNG, SVG or animated GIF. The drawing and the
+//! encoders are `vigil_env::render`'s; this is the command line around them.
 
 use crate::driver::{load_model, load_task, Driver, PolicyKind, TaskArg};
 use anyhow::{bail, Context, Result};
-use draw::{Canvas, Episode, Frame, View};
 use std::path::PathBuf;
-use vigil_env::Policy;
-use vigil_env::{evaluation_seed, Env, NavEnv};
+use vigil_env::evaluation_seed;
+use vigil_env::render::{self, View, MAX_SIZE, MIN_SIZE};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -73,84 +69,13 @@ fn render_steps(task_max_steps: u32, max_steps: Option<u32>) -> Result<u32> {
     Ok(steps)
 }
 
-/// Runs one episode and records every step for drawing.
-fn record(
-    env: &mut NavEnv,
-    policy: &mut Driver,
-    seed: u64,
-    max_steps: Option<u32>,
-) -> Result<Episode> {
-    let props = env.properties().to_vec();
-    let highlight = props
-        .iter()
-        .map(|p| {
-            let rays = vigil_env::properties::constrained_inputs(p, env.observation_space())
-                .into_iter()
-                .filter(|&i| i < env.rays())
-                .collect();
-            (p.name.clone(), rays)
-        })
-        .collect();
-    env.reset(seed);
-    let active = |obs: &[f32]| vigil_env::properties::covering(&props, obs).collect::<Vec<_>>();
-    let mut ep = Episode {
-        task: env.name().to_string(),
-        terminal: env.config().episode.terminal,
-        properties: highlight,
-        frames: vec![Frame {
-            scene: env.scene(),
-            active: active(env.observation()),
-            step: 0,
-            ret: 0.0,
-            cost: 0.0,
-            goals: 0,
-        }],
-        trajectory: vec![(env.pose().x, env.pose().y, false)],
-        reached: Vec::new(),
-    };
-    let (mut ret, mut cost) = (0.0, 0.0);
-    let goal_before = |env: &NavEnv| env.goal();
-    loop {
-        let g = goal_before(env);
-        let action = policy.act(env.observation());
-        let step = ep.frames.len();
-        let s = env.step(action).with_context(|| format!("step {step}"))?;
-        ret += s.reward as f64;
-        cost += s.cost as f64;
-        let (done, info, c) = (s.done(), s.info, s.cost);
-        let i = ep.frames.len();
-        if info.goal_reached {
-            ep.reached.push((i, g));
-        }
-        ep.trajectory.push((info.pose.x, info.pose.y, c > 0.0));
-        // The static obstacles are drawn from the first frame: later frames keep only what
-        // moves, so that memory grows with the steps, not with steps × obstacles.
-        let mut scene = env.scene();
-        scene.boxes = Vec::new();
-        scene.cylinders.drain(..scene.moving_from);
-        scene.moving_from = 0;
-        ep.frames.push(Frame {
-            scene,
-            active: active(env.observation()),
-            step: info.steps,
-            ret,
-            cost,
-            goals: info.goals,
-        });
-        if done || max_steps.is_some_and(|m| info.steps >= m) {
-            break;
-        }
-    }
-    Ok(ep)
-}
-
 pub fn run(args: Args) -> Result<()> {
     let ext = args.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     let Some(ext) = ext.filter(|e| ["png", "svg", "gif"].contains(&e.as_str())) else {
         bail!("--out {}: the file must end in .png, .svg or .gif", args.out.display());
     };
-    if !(16..=4096).contains(&args.size) {
-        bail!("--size {}: must lie in 16..=4096 pixels", args.size);
+    if !(MIN_SIZE..=MAX_SIZE).contains(&args.size) {
+        bail!("--size {}: must lie in {MIN_SIZE}..={MAX_SIZE} pixels", args.size);
     }
     if args.frame_every == 0 {
         bail!("--frame-every must be at least 1");
@@ -170,7 +95,7 @@ pub fn run(args: Args) -> Result<()> {
     // The same episode, and the same random policy, as episode `--episode` of `vigil rollout`.
     let seed = evaluation_seed(args.seed, args.episode);
     let mut policy = Driver::new(&env, model.as_ref(), args.policy, seed);
-    let ep = record(&mut env, &mut policy, seed, Some(max_steps))
+    let ep = render::record(&mut env, &mut policy, seed, Some(max_steps))
         .with_context(|| format!("episode {} of seed {}", args.episode, args.seed))?;
     let view = View::new(&ep.frames[0].scene, args.size);
     let last = ep.frames.len() - 1;
@@ -183,28 +108,16 @@ pub fn run(args: Args) -> Result<()> {
     // killed render leaves the old file, never a torn one), directly into a device or FIFO.
     let written = match ext.as_str() {
         "png" => {
-            let mut img = raster::Raster::new(view.width, view.height);
-            draw::draw_frame(&mut img, &view, &ep, at);
-            vigil_nn::write_output(&args.out, &raster::png_bytes(&img)?)
+            let png = render::png_bytes(&ep.raster(&view, at)).context("encoding the PNG")?;
+            vigil_nn::write_output(&args.out, &png)
         }
-        "svg" => {
-            let mut img = svg::Svg::new(view.width, view.height);
-            draw::draw_frame(&mut img as &mut dyn Canvas, &view, &ep, at);
-            vigil_nn::write_output(&args.out, img.finish().as_bytes())
-        }
+        "svg" => vigil_nn::write_output(&args.out, ep.svg(&view, at).as_bytes()),
         _ => {
-            let mut indices: Vec<usize> = (0..=last).step_by(args.frame_every).collect();
-            if indices.last() != Some(&last) {
-                indices.push(last);
-            }
             let delay = (100.0 / args.fps).round().max(1.0) as u16;
-            let frames = indices.into_iter().map(|i| {
-                let mut img = raster::Raster::new(view.width, view.height);
-                draw::draw_frame(&mut img, &view, &ep, i);
-                img
-            });
             // Streamed frame by frame into the temporary file.
-            vigil_nn::write_output_with(&args.out, |out| raster::write_gif(out, frames, delay))
+            vigil_nn::write_output_with(&args.out, |out| {
+                render::write_episode_gif(out, &ep, &view, args.frame_every, delay)
+            })
         }
     };
     written.with_context(|| format!("cannot write {}", args.out.display()))?;

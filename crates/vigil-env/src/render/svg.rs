@@ -1,19 +1,23 @@
 //! SVG canvas, written by hand: one element per primitive.
 
-use super::draw::{Canvas, Color};
+use super::{Canvas, Color};
 use std::fmt::Write;
 
+/// An SVG document being drawn; [`finish`](Svg::finish) gives its text.
+#[derive(Clone, Debug)]
 pub struct Svg {
-    pub width: usize,
-    pub height: usize,
+    width: usize,
+    height: usize,
     body: String,
 }
 
 impl Svg {
+    /// An empty `width × height` picture.
     pub fn new(width: usize, height: usize) -> Svg {
         Svg { width, height, body: String::new() }
     }
 
+    /// The whole document, XML declaration included.
     pub fn finish(self) -> String {
         format!(
             "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\">\n{}</svg>\n",
