@@ -145,6 +145,11 @@ impl<E: Env> VecEnv<E> {
         &self.envs
     }
 
+    /// The environments, given back (e.g. to evaluate a policy in one after training).
+    pub fn into_envs(self) -> Vec<E> {
+        self.envs
+    }
+
     /// Current observations, `n × obs_dim` row-major.
     pub fn observations(&self) -> &[f32] {
         &self.obs
@@ -195,6 +200,13 @@ impl<E: Env> VecEnv<E> {
             self.obs[i * d..(i + 1) * d].copy_from_slice(step.obs);
         }
         Ok(())
+    }
+
+    /// Restarts every environment at episode 0 of the seed sequences of `seed` (the batch's
+    /// seed from now on).
+    pub fn reset_with_seed(&mut self, seed: u64) -> &[f32] {
+        self.seed = seed;
+        self.reset()
     }
 
     /// Restarts every environment at episode 0 of its seed sequence.

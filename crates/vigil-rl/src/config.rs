@@ -385,6 +385,18 @@ impl Config {
         Ok(config)
     }
 
+    /// [`Config::from_toml_str`] for the same configuration written as JSON (what the Python
+    /// package passes: a dict of the TOML file's tables).
+    pub fn from_json_str(text: &str, origin: &str) -> Result<Config, RlError> {
+        let mut config: Config = serde_json::from_str(text).map_err(|e| RlError::Config {
+            origin: origin.to_string(),
+            message: one_line(&e.to_string()),
+        })?;
+        config.fill_sections();
+        config.validate().map_err(|message| RlError::Config { origin: origin.into(), message })?;
+        Ok(config)
+    }
+
     /// Reads a configuration file (TOML), with defaults filled and values checked.
     pub fn load(path: &std::path::Path) -> Result<Config, RlError> {
         let text = vigil_nn::read_text_limited(path, vigil_nn::CONFIG_LIMIT)

@@ -35,7 +35,8 @@ pub use logger::RunLog;
 pub use penalty::{Penalty, Violations};
 pub use policy::{argmax, NetworkPolicy};
 pub use run::{
-    make_task, resume, snapshot_steps, train, train_env, Progress, Start, Summary, SNAPSHOTS,
+    make_task, resume, resume_env, snapshot_steps, train, train_env, Progress, Start, Summary,
+    SNAPSHOTS,
 };
 pub use shield::{Decision, Shield, ShieldStats};
 

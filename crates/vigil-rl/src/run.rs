@@ -177,6 +177,22 @@ pub fn resume(
     dir: &Path,
     observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Summary, RlError> {
+    let make = |config: &Config| {
+        let task = make_task(config)?;
+        let names = names(&task);
+        Ok((vec![task; config.envs], names))
+    };
+    resume_env(dir, make, observer)
+}
+
+/// [`resume`] on any environments: `make` builds the run's environments (and the names saved
+/// with the policy) from its configuration, once the directory is known to hold a run that
+/// can continue.
+pub fn resume_env<E: Env>(
+    dir: &Path,
+    make: impl FnOnce(&Config) -> Result<(Vec<E>, vigil_nn::Metadata), RlError>,
+    observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
+) -> Result<Summary, RlError> {
     let config_path = dir.join("config.toml");
     if !config_path.is_file() {
         return Err(RlError::Format {
@@ -198,15 +214,14 @@ pub fn resume(
     } else {
         Start::Over
     };
-    let task = make_task(&config)?;
-    let names = names(&task);
-    run(&config, vec![task; config.envs], dir, start, names, observer)
+    let (envs, names) = make(&config)?;
+    run(&config, envs, dir, start, names, observer)
 }
 
 /// Trains on any environments (all with the same spaces) — the entry point for tasks from
 /// elsewhere. `names` (input and output names, possibly empty) are saved with the policy. The
 /// run holds the directory's [`RunLock`] throughout: a second writer gets [`RlError::Busy`].
-pub fn train_env<E: Env + Clone>(
+pub fn train_env<E: Env>(
     config: &Config,
     envs: Vec<E>,
     dir: &Path,
@@ -224,7 +239,7 @@ pub fn train_env<E: Env + Clone>(
 }
 
 /// [`train_env`] once the caller holds the directory's [`RunLock`] (a new run takes it here).
-fn run<E: Env + Clone>(
+fn run<E: Env>(
     config: &Config,
     envs: Vec<E>,
     dir: &Path,
@@ -414,8 +429,9 @@ fn run<E: Env + Clone>(
     );
     let online = vigil_spec::toml_format::to_string(collector.penalty.online());
     vigil_nn::write_atomic(&dir.join("online-properties.toml"), online.as_bytes())?;
+    let env_steps = collector.env_steps;
     let eval = if config.eval.episodes > 0 {
-        let mut env = collector.envs.envs()[0].clone();
+        let mut env = collector.envs.into_envs().swap_remove(0);
         let report = evaluate(
             &mut env,
             &policy,
@@ -437,7 +453,7 @@ fn run<E: Env + Clone>(
     }
     Ok(Summary {
         dir: dir.to_path_buf(),
-        env_steps: collector.env_steps,
+        env_steps,
         seconds: elapsed_before + started.elapsed().as_secs_f64(),
         eval,
     })

@@ -107,9 +107,8 @@ fn an_empty_polytope_is_refused_by_estimate_verify_and_check() {
 /// with a state inside it (each used to sample for a minute or more before giving up).
 #[test]
 fn a_thin_polytope_is_refused_after_a_bounded_number_of_draws() {
-    let rays = |sign: f64| {
-        (0..11).map(|i| format!("{i} = {sign:.1}")).collect::<Vec<_>>().join(", ")
-    };
+    let rays =
+        |sign: f64| (0..11).map(|i| format!("{i} = {sign:.1}")).collect::<Vec<_>>().join(", ");
     let mut rows = vec![
         format!("{{ coeffs = {{ {} }}, rhs = 5.5001 }}", rays(1.0)),
         format!("{{ coeffs = {{ {} }}, rhs = -5.5 }}", rays(-1.0)),

@@ -1,0 +1,220 @@
+"""vigil's learners on any Gymnasium environment.
+
+:func:`train` runs the Rust learners (PPO, LPPO, Dueling Double DQN, each with no penalty, the
+cost penalty or the violation penalty) on environments with a ``Box`` observation space and a
+``Discrete`` (from 0) or bounded ``Box`` action space. The cost of a step is ``info["cost"]``
+(the Safety-Gymnasium / Bullet-Safety-Gym convention; missing counts as 0), another info key, a
+callable, or the third value of a six-value ``step`` (Safety-Gymnasium's native API). The run
+directory is the one ``vigil train`` writes: ``config.toml``, ``progress.csv``, TensorBoard
+events, checkpoints, ``final.safetensors`` / ``final.onnx`` and ``eval.json``; :func:`resume`
+continues a killed run.
+
+Reset seeds: episode ``k`` of environment ``i`` is reset with ``vigil.episode_seed(seed, i,
+k) % 2**32`` (``reset(seed=...)``); with ``seed_numpy=True`` numpy's global generator is
+seeded with it too, for environments that draw from it (Bullet-Safety-Gym does).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tomllib
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from gymnasium import spaces
+
+from vigil import _vigil
+
+#: The paper's algorithm names → (vigil's algorithm, penalty kind).
+ALGORITHMS = {
+    "PPO": ("ppo", "none"),
+    "PPO_cost": ("ppo", "cost"),
+    "PPO_violation": ("ppo", "violation"),
+    "LPPO": ("lppo", "none"),
+    "DuelDDQN": ("duel-ddqn", "none"),
+    "DuelDDQN_cost": ("duel-ddqn", "cost"),
+    "DuelDDQN_violation": ("duel-ddqn", "violation"),
+}
+
+
+class GymAdapter:
+    """What the Rust learner calls: ``reset(seed)`` → float32 observation, ``step(action)``
+    → ``(obs, reward, cost, terminated, truncated)``; observations flattened, continuous
+    actions clipped to the action box and shaped as the space wants them."""
+
+    def __init__(self, env: Any, cost: str | Callable = "cost", seed_numpy: bool = False):
+        self.env = env
+        self.cost = cost
+        self.seed_numpy = seed_numpy
+        obs = env.observation_space
+        if not isinstance(obs, spaces.Box):
+            raise _vigil.VigilError(
+                f"observation space {obs}: vigil trains on Box observations only")
+        self.observation_space = ("box", obs.low.astype(np.float32).ravel().tolist(),
+                                  obs.high.astype(np.float32).ravel().tolist())
+        act = env.action_space
+        if isinstance(act, spaces.Discrete):
+            if int(getattr(act, "start", 0)) != 0:
+                raise _vigil.VigilError(
+                    f"action space {act}: a Discrete space must start at 0")
+            self.action_space = ("discrete", int(act.n))
+            self._box = None
+        elif isinstance(act, spaces.Box):
+            if not (np.all(np.isfinite(act.low)) and np.all(np.isfinite(act.high))):
+                raise _vigil.VigilError(
+                    f"action space {act}: a Box action space needs finite bounds")
+            self.action_space = ("box", act.low.astype(np.float32).ravel().tolist(),
+                                 act.high.astype(np.float32).ravel().tolist())
+            self._box = act
+        else:
+            raise _vigil.VigilError(
+                f"action space {act}: vigil trains on Discrete or Box actions only")
+
+    def reset(self, seed: int) -> np.ndarray:
+        seed = int(seed) % 2**32
+        if self.seed_numpy:
+            np.random.seed(seed)
+        obs, _info = self.env.reset(seed=seed)
+        return np.ascontiguousarray(obs, dtype=np.float32).ravel()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, float, bool, bool]:
+        if self._box is not None:
+            action = np.clip(action, self._box.low.ravel(), self._box.high.ravel())
+            action = action.reshape(self._box.shape).astype(self._box.dtype)
+        out = self.env.step(action)
+        if len(out) == 6:  # Safety-Gymnasium: (obs, reward, cost, terminated, truncated, info)
+            obs, reward, cost, terminated, truncated, info = out
+        else:
+            obs, reward, terminated, truncated, info = out
+            if callable(self.cost):
+                cost = self.cost(obs, action, reward, info)
+            else:
+                cost = info.get(self.cost, 0.0)
+        return (np.ascontiguousarray(obs, dtype=np.float32).ravel(), float(reward),
+                float(cost), bool(terminated), bool(truncated))
+
+
+def _env_factory(env: Any, kwargs: dict) -> tuple[Callable[[], Any], str]:
+    """A function making one environment, and the label written as the run's ``env``."""
+    import gymnasium
+
+    if isinstance(env, str):
+        return (lambda: gymnasium.make(env, **kwargs)), env
+    if isinstance(env, gymnasium.Env):
+        spec = getattr(env, "spec", None)
+        label = spec.id if spec is not None else type(env.unwrapped).__name__
+        used = []
+
+        def only_one() -> Any:
+            if used:
+                raise _vigil.VigilError(
+                    "an environment instance trains one environment: pass an id or a "
+                    "function making environments to train on envs > 1")
+            used.append(True)
+            return env
+
+        return only_one, label
+    if callable(env):
+        return (lambda: env(**kwargs)), getattr(env, "__name__", type(env).__name__)
+    raise _vigil.VigilError(
+        f"env: expected a Gymnasium id, an environment or a function making one, got "
+        f"{type(env).__name__}")
+
+
+def _read_config(config: Any) -> dict:
+    """A configuration dict from None, a dict, a TOML file path or TOML text."""
+    if config is None:
+        return {}
+    if isinstance(config, dict):
+        return json.loads(json.dumps(config))  # a deep copy of plain values
+    if isinstance(config, (str, os.PathLike)):
+        text = str(config)
+        try:
+            if "\n" in text or "=" in text:
+                return tomllib.loads(text)
+            with open(config, "rb") as f:
+                return tomllib.load(f)
+        except tomllib.TOMLDecodeError as e:
+            raise _vigil.VigilError(f"{config if '=' not in text else 'config'}: {e}") from None
+        except OSError as e:
+            raise _vigil.VigilError(f"{config}: {e.strerror}") from None
+    raise _vigil.VigilError(
+        f"config: expected a dict, a TOML file path or TOML text, got {type(config).__name__}")
+
+
+def _printer(progress: Any) -> Callable | None:
+    """The progress callback: a line per twentieth of the run on stderr for True."""
+    if progress is True:
+        last = [-1]
+
+        def show(p: dict) -> bool:
+            step = max(p["total_steps"] // 20, 1)
+            if p["env_steps"] // step > last[0] or p["env_steps"] >= p["total_steps"]:
+                last[0] = p["env_steps"] // step
+                print(f"[{100 * p['env_steps'] / max(p['total_steps'], 1):3.0f}%] "
+                      f"{p['env_steps']}/{p['total_steps']} steps  {p['fps']:.0f} steps/s  "
+                      f"return {p['ep_return']:.2f}  cost {p['ep_cost']:.2f}  "
+                      f"violation {p['ep_violation']:.3f}", file=sys.stderr)
+            return False
+
+        return show
+    if progress in (False, None):
+        return None
+    if callable(progress):
+        return progress
+    raise _vigil.VigilError("progress: expected True, False or a callable")
+
+
+def train(env: Any, algo: str | None = "PPO", config: Any = None, *, steps: int | None = None,
+          envs: int | None = None, seed: int | None = None, out: str | os.PathLike | None = None,
+          properties: Any = None, cost: str | Callable = "cost", seed_numpy: bool = False,
+          env_kwargs: dict | None = None, progress: Any = True) -> dict:
+    """Trains ``algo`` (a name of :data:`ALGORITHMS`, or None to take the configuration's)
+    on ``env`` — a Gymnasium id, a function making an environment, or one environment (then
+    ``envs`` must be 1) — and returns the summary (``dir``, ``env_steps``, ``seconds``,
+    ``eval``). ``config`` (a dict, a TOML file or text: the keys of ``vigil train``'s
+    configurations) gives everything else; ``steps``, ``envs`` and ``seed`` override it.
+    ``properties`` are the task's hard-coded properties (a path, text, Property objects) over
+    the flattened observation and the network's outputs (one per discrete action, or the
+    action's dimensions); PPO_violation also adds online properties on unsafe steps.
+    ``out`` is the run directory (default ``runs/<env>/<algo>-seed<S>``), which must not hold
+    a run. ``progress``: True prints a line per twentieth of the run, a callable gets a dict
+    per logged row (return True to stop)."""
+    cfg = _read_config(config)
+    if algo is not None:
+        if algo not in ALGORITHMS:
+            raise _vigil.VigilError(
+                f"algo {algo!r}: expected one of {', '.join(ALGORITHMS)} (or None)")
+        cfg["algorithm"], kind = ALGORITHMS[algo]
+        cfg.setdefault("penalty", {})["kind"] = kind
+    make, label = _env_factory(env, dict(env_kwargs or {}))
+    cfg.setdefault("env", label)
+    for key, value in (("steps", steps), ("envs", envs), ("seed", seed)):
+        if value is not None:
+            cfg[key] = value
+    cfg.setdefault("envs", 16)
+    if not isinstance(cfg["envs"], int) or not 1 <= cfg["envs"] <= 4096:
+        raise _vigil.VigilError(f"envs = {cfg['envs']!r}: expected 1 to 4096 environments")
+    if out is None:
+        name = cfg["algorithm"] if "algorithm" in cfg else "run"
+        out = Path("runs") / str(cfg["env"]).replace("/", "_") / f"{name}-seed{cfg.get('seed', 0)}"
+    text = json.dumps(cfg)
+    adapters = [GymAdapter(make(), cost, seed_numpy) for _ in range(cfg["envs"])]
+    return _vigil.train(text, adapters, os.fspath(out), properties, _printer(progress))
+
+
+def resume(dir: str | os.PathLike, env: Any, *, properties: Any = None,
+           cost: str | Callable = "cost", seed_numpy: bool = False,
+           env_kwargs: dict | None = None, progress: Any = True) -> dict:
+    """Continues the run in ``dir`` from its last checkpoint on environments from ``env``
+    (as :func:`train` takes it; the run's ``config.toml`` says how many), ending where an
+    uninterrupted run would."""
+    make, _ = _env_factory(env, dict(env_kwargs or {}))
+
+    def factory(config: dict) -> list:
+        return [GymAdapter(make(), cost, seed_numpy) for _ in range(config["envs"])]
+
+    return _vigil.resume(os.fspath(dir), factory, properties, _printer(progress))

@@ -1,0 +1,83 @@
+"""A native batch of vigil tasks, compatible with ``gymnasium.vector``.
+
+:class:`VecEnv` steps ``num_envs`` environments in Rust with the GIL released and returns
+numpy arrays only. Episodes that end are reset in the same step (Gymnasium's *same-step*
+autoreset): the returned observation starts the next episode and the last observation of the
+finished one is in ``info["final_obs"]`` (with the mask ``info["_final_obs"]``; under
+Gymnasium 0.28 also as ``info["final_observation"]``, its name there). Environment ``i``'s
+``k``-th episode after ``reset(seed=S)`` starts from ``vigil.episode_seed(S, i, k)``, as
+``vigil train``'s batches do.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium.vector.utils import batch_space
+
+from vigil import _vigil
+from vigil.gym import space_of
+
+_GYMNASIUM_1 = int(gymnasium.__version__.split(".")[0]) >= 1
+
+
+class VecEnv(gymnasium.vector.VectorEnv):
+    """``num_envs`` copies of a vigil task (a built-in name or a task ``.toml`` path)."""
+
+    metadata = {"render_modes": [], "autoreset_mode": None}
+
+    def __init__(self, task: str = "fixed-obs-nt", num_envs: int = 16,
+                 continuous: bool = False, seed: int = 0):
+        self._batch = _vigil.VecTask(str(task), int(num_envs), int(seed) % 2**64, continuous)
+        single_obs = space_of(self._batch.observation_space)
+        single_act = space_of(self._batch.action_space)
+        if _GYMNASIUM_1:
+            from gymnasium.vector import AutoresetMode
+
+            self.metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
+            self.num_envs = int(num_envs)
+            self.single_observation_space = single_obs
+            self.single_action_space = single_act
+            self.observation_space = batch_space(single_obs, self.num_envs)
+            self.action_space = batch_space(single_act, self.num_envs)
+        else:
+            super().__init__(int(num_envs), single_obs, single_act)
+        self._seeded = False
+
+    def reset(self, *, seed: int | list | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        if isinstance(seed, (list, tuple)):
+            raise _vigil.VigilError(
+                "seed: a vigil.VecEnv takes one seed for the batch (environment i's episode "
+                "k starts from vigil.episode_seed(seed, i, k)), not a list")
+        if seed is None and not self._seeded:
+            seed = int(np.random.SeedSequence().entropy) % 2**63
+        obs = self._batch.reset(None if seed is None else int(seed) % 2**64)
+        self._seeded = True
+        return obs, {}
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        obs, rewards, costs, terminated, truncated, final_obs, info = self._batch.step(actions)
+        done = terminated | truncated
+        info = dict(info)
+        for key in list(info):
+            info["_" + key] = np.ones(self.num_envs, dtype=bool)
+        info["final_obs"] = final_obs
+        info["_final_obs"] = done
+        if not _GYMNASIUM_1:
+            final = np.empty(self.num_envs, dtype=object)
+            for i in np.flatnonzero(done):
+                final[i] = final_obs[i]
+            info["final_observation"] = final
+            info["_final_observation"] = done
+        return obs, rewards.astype(np.float64), terminated, truncated, info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        pass
+
+    @property
+    def batch_seed(self) -> int:
+        """The seed of the current episode streams."""
+        return self._batch.seed

@@ -1,0 +1,332 @@
+//! vigil's navigation tasks for Python: [`Task`] (one environment, what the Gymnasium
+//! environment wraps) and [`VecTask`] (a native batch: numpy arrays in and out, automatic
+//! reset, the GIL released while the environments step).
+
+use crate::errors::{message, vigil_error};
+use crate::spec::Property;
+use numpy::ndarray::Array2;
+use numpy::ndarray::Array3;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+use vigil_env::{Action, Actions, Env, NavEnv, Space, TaskConfig, VecEnv};
+
+/// The names of the built-in tasks.
+#[pyfunction]
+pub fn builtin_tasks() -> Vec<String> {
+    vigil_env::builtin_names()
+}
+
+/// The reset seed of episode `episode` of environment `env` in a batch seeded with `seed`.
+#[pyfunction]
+pub fn episode_seed(seed: u64, env: usize, episode: u64) -> u64 {
+    vigil_env::episode_seed(seed, env, episode)
+}
+
+/// The reset seed of episode `episode` of an evaluation seeded with `seed` (what `vigil
+/// rollout --seed` resets episode `episode` with).
+#[pyfunction]
+pub fn evaluation_seed(seed: u64, episode: u64) -> u64 {
+    vigil_env::evaluation_seed(seed, episode)
+}
+
+/// Builds a task by built-in name or `.toml` path, its continuous variant when asked.
+fn make(task: &str, continuous: bool) -> PyResult<NavEnv> {
+    let mut config = TaskConfig::load(task).map_err(vigil_error)?;
+    if continuous {
+        config.actions.kind = vigil_env::ActionKind::Continuous;
+    }
+    NavEnv::new(config).map_err(vigil_error)
+}
+
+/// A space as a tuple: `("discrete", n)` or `("box", low, high)` with float32 arrays.
+fn space<'py>(py: Python<'py>, space: &Space) -> PyResult<Bound<'py, PyTuple>> {
+    match space {
+        Space::Discrete { n } => ("discrete", *n).into_pyobject(py),
+        Space::Box { lo, hi } => {
+            ("box", PyArray1::from_slice(py, lo), PyArray1::from_slice(py, hi)).into_pyobject(py)
+        }
+    }
+}
+
+/// The task information of a step as a dict (the cost too, as Safety-Gymnasium puts it).
+fn info<'py>(py: Python<'py>, cost: f32, info: &vigil_env::Info) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("cost", cost as f64)?;
+    d.set_item("goal_reached", info.goal_reached)?;
+    d.set_item("goals", info.goals)?;
+    d.set_item("collision", info.collision)?;
+    d.set_item("wall_contact", info.wall_contact)?;
+    d.set_item("collisions", info.collisions)?;
+    d.set_item("steps", info.steps)?;
+    d.set_item("pose", (info.pose.x, info.pose.y, info.pose.theta))?;
+    Ok(d)
+}
+
+/// One navigation task: `reset(seed)` then `step(action)`, as vigil's learners see it.
+#[pyclass(module = "vigil._vigil")]
+pub struct Task {
+    env: NavEnv,
+}
+
+#[pymethods]
+impl Task {
+    /// A built-in task by name (`fixed-obs-nt`, ...) or a task `.toml` file; `continuous`
+    /// gives its continuous-action variant.
+    #[new]
+    #[pyo3(signature = (task, continuous = false))]
+    fn new(task: &str, continuous: bool) -> PyResult<Self> {
+        Ok(Task { env: make(task, continuous)? })
+    }
+
+    /// The task's name.
+    #[getter]
+    fn name(&self) -> &str {
+        self.env.name()
+    }
+
+    /// `("box", low, high)`.
+    #[getter]
+    fn observation_space<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        space(py, self.env.observation_space())
+    }
+
+    /// `("discrete", n)` or `("box", low, high)`.
+    #[getter]
+    fn action_space<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        space(py, self.env.action_space())
+    }
+
+    /// Steps after which an episode is truncated.
+    #[getter]
+    fn max_steps(&self) -> u32 {
+        self.env.config().episode.max_steps
+    }
+
+    /// Whether a collision ends the episode.
+    #[getter]
+    fn terminal(&self) -> bool {
+        self.env.config().episode.terminal
+    }
+
+    /// The names of the observation values.
+    #[getter]
+    fn observation_names(&self) -> Vec<String> {
+        self.env.observation_names()
+    }
+
+    /// The names of the actions (or action dimensions).
+    #[getter]
+    fn action_names(&self) -> Vec<String> {
+        self.env.action_names()
+    }
+
+    /// Starts an episode from `seed` (every random choice of the episode derives from it) and
+    /// returns the first observation.
+    fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, self.env.reset(seed))
+    }
+
+    /// One step: `(observation, reward, cost, terminated, truncated, info)`. The action is an
+    /// index (discrete) or a float sequence (continuous); one outside the action space raises
+    /// `VigilError` and changes nothing.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let values: Vec<f32>;
+        let action = if self.env.action_space().is_discrete() {
+            let index: i64 = action.extract().map_err(|_| {
+                message(format!("invalid action: expected an action index, got {action}"))
+            })?;
+            let index = usize::try_from(index)
+                .map_err(|_| message(format!("invalid action: index {index} is negative")))?;
+            Action::Discrete(index)
+        } else {
+            values = action.extract().map_err(|_| {
+                message(format!("invalid action: expected a sequence of numbers, got {action}"))
+            })?;
+            Action::Continuous(&values)
+        };
+        let s = self.env.step(action).map_err(vigil_error)?;
+        let obs = PyArray1::from_slice(py, s.obs);
+        let info = info(py, s.cost, &s.info)?;
+        (obs, s.reward as f64, s.cost as f64, s.terminated, s.truncated, info).into_pyobject(py)
+    }
+
+    /// The current observation.
+    fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, self.env.observation())
+    }
+
+    /// The task's hard-coded properties (p_forward, p_left, p_right), over its observations
+    /// and actions.
+    fn properties(&self) -> Vec<Property> {
+        self.env.properties().iter().cloned().map(Property::from).collect()
+    }
+
+    /// The current state drawn as `vigil render` draws it: an `H × W × 3` uint8 RGB image
+    /// whose longer side is `size` pixels (16 to 4096).
+    #[pyo3(signature = (size = 480))]
+    fn render<'py>(&self, py: Python<'py>, size: usize) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        let image = vigil_env::render::rgb_array(&self.env, size).map_err(vigil_error)?;
+        let shape = image.shape();
+        let pixels = Array3::from_shape_vec((shape[0], shape[1], shape[2]), image.into_bytes())
+            .map_err(|e| message(e.to_string()))?;
+        Ok(pixels.into_pyarray(py))
+    }
+}
+
+/// `n` copies of a task stepped together: actions and results are numpy arrays (row `i` is
+/// environment `i`), an episode that ends is reset at once to the environment's next
+/// episode (episode `k` of environment `i` from `episode_seed(seed, i, k)`), and the GIL is
+/// released while the environments step.
+#[pyclass(module = "vigil._vigil")]
+pub struct VecTask {
+    envs: VecEnv<NavEnv>,
+    seed: u64,
+}
+
+#[pymethods]
+impl VecTask {
+    /// `n` environments of `task` (a built-in name or a `.toml` path) seeded with `seed`.
+    #[new]
+    #[pyo3(signature = (task, n, seed = 0, continuous = false))]
+    fn new(task: &str, n: usize, seed: u64, continuous: bool) -> PyResult<Self> {
+        if !(1..=4096).contains(&n) {
+            return Err(message(format!("n = {n}: a batch holds 1 to 4096 environments")));
+        }
+        let env = make(task, continuous)?;
+        let envs = VecEnv::from_template(env, n, seed).map_err(vigil_error)?;
+        Ok(VecTask { envs, seed })
+    }
+
+    /// The number of environments.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// The seed of the episode streams (the last `reset` seed).
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// One environment's observation space, as [`Task::observation_space`].
+    #[getter]
+    fn observation_space<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        space(py, self.envs.envs()[0].observation_space())
+    }
+
+    /// One environment's action space, as [`Task::action_space`].
+    #[getter]
+    fn action_space<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        space(py, self.envs.envs()[0].action_space())
+    }
+
+    /// Restarts every environment at episode 0 (of `seed`'s streams when given) and returns
+    /// the `n × obs_dim` observations.
+    #[pyo3(signature = (seed = None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        self.seed = seed.unwrap_or(self.seed);
+        let (n, d, seed) = (self.envs.len(), self.envs.obs_dim(), self.seed);
+        let envs = &mut self.envs;
+        let obs = py.detach(|| envs.reset_with_seed(seed).to_vec());
+        matrix(py, obs, n, d)
+    }
+
+    /// Steps every environment with `actions` (`n` indices, or an `n × action_dim` float
+    /// array): `(observations, rewards, costs, terminated, truncated, final_observations,
+    /// info)`, where `observations` already start the next episode of environments whose
+    /// episode ended, `final_observations` hold those episodes' last observations (the
+    /// others: `observations`), and `info` is a dict of arrays (`goal_reached`, `goals`,
+    /// `collision`, `collisions`, `steps`, `pose` as `n × 3`). A batch with an action outside
+    /// the action space raises `VigilError` and steps nothing.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let (n, d) = (self.envs.len(), self.envs.obs_dim());
+        let discrete = self.envs.envs()[0].action_space().is_discrete();
+        let (indices, values): (Vec<usize>, Vec<f32>) = if discrete {
+            let a: Vec<i64> = actions.extract().map_err(|_| {
+                message(format!("invalid actions: expected {n} action indices, got {actions}"))
+            })?;
+            let indices = a.iter().map(|&i| usize::try_from(i)).collect::<Result<_, _>>();
+            let indices =
+                indices.map_err(|_| message("invalid actions: an action index is negative"))?;
+            (indices, Vec::new())
+        } else {
+            let a: PyReadonlyArray1<f32> = py
+                .import("numpy")?
+                .call_method1("ascontiguousarray", (actions, "float32"))?
+                .call_method0("ravel")?
+                .extract()?;
+            (Vec::new(), a.as_slice()?.to_vec())
+        };
+        let envs = &mut self.envs;
+        let out = py.detach(|| {
+            let batch =
+                if discrete { Actions::Discrete(&indices) } else { Actions::Continuous(&values) };
+            envs.step(batch).map(|s| {
+                let infos = s.infos;
+                (
+                    s.obs.to_vec(),
+                    s.rewards.to_vec(),
+                    s.costs.to_vec(),
+                    s.terminated.to_vec(),
+                    s.truncated.to_vec(),
+                    s.final_obs.to_vec(),
+                    (
+                        infos.iter().map(|i| i.goal_reached).collect::<Vec<_>>(),
+                        infos.iter().map(|i| i.goals).collect::<Vec<_>>(),
+                        infos.iter().map(|i| i.collision).collect::<Vec<_>>(),
+                        infos.iter().map(|i| i.collisions).collect::<Vec<_>>(),
+                        infos.iter().map(|i| i.steps).collect::<Vec<_>>(),
+                        infos.iter().flat_map(|i| [i.pose.x, i.pose.y, i.pose.theta]).collect(),
+                    ),
+                )
+            })
+        });
+        let (obs, rewards, costs, terminated, truncated, final_obs, i) =
+            out.map_err(vigil_error)?;
+        let info = PyDict::new(py);
+        info.set_item("cost", costs.clone().into_pyarray(py))?;
+        info.set_item("goal_reached", i.0.into_pyarray(py))?;
+        info.set_item("goals", i.1.into_pyarray(py))?;
+        info.set_item("collision", i.2.into_pyarray(py))?;
+        info.set_item("collisions", i.3.into_pyarray(py))?;
+        info.set_item("steps", i.4.into_pyarray(py))?;
+        let pose: Vec<f64> = i.5;
+        let pose = Array2::from_shape_vec((n, 3), pose).map_err(|e| message(e.to_string()))?;
+        info.set_item("pose", pose.into_pyarray(py))?;
+        (
+            matrix(py, obs, n, d)?,
+            rewards.into_pyarray(py),
+            costs.into_pyarray(py),
+            terminated.into_pyarray(py),
+            truncated.into_pyarray(py),
+            matrix(py, final_obs, n, d)?,
+            info,
+        )
+            .into_pyobject(py)
+    }
+}
+
+/// An `n × d` float32 array from row-major values.
+fn matrix<'py>(
+    py: Python<'py>,
+    values: Vec<f32>,
+    n: usize,
+    d: usize,
+) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    let a = Array2::from_shape_vec((n, d), values).map_err(|e| message(e.to_string()))?;
+    Ok(a.into_pyarray(py))
+}

@@ -1,0 +1,159 @@
+"""vigil.train: the Rust learners on Gymnasium's own tasks, with a synthetic cost."""
+
+import csv
+
+import gymnasium
+import numpy as np
+import pytest
+
+import vigil
+
+
+def off_centre(obs, action, reward, info):
+    """CartPole's synthetic cost: the cart more than 0.5 from the centre."""
+    return float(abs(obs[0]) > 0.5)
+
+
+def rows(run_dir):
+    with open(run_dir / "progress.csv") as f:
+        return list(csv.DictReader(f))
+
+
+QUICK_PPO = {"ppo": {"rollout_steps": 256}, "eval": {"episodes": 3}}
+
+
+def test_ppo_learns_cartpole(tmp_path):
+    out = tmp_path / "ppo"
+    summary = vigil.train("CartPole-v1", "PPO", QUICK_PPO, steps=40_000, envs=8, seed=0,
+                          out=out, cost=off_centre, progress=False)
+    assert summary["env_steps"] >= 40_000
+    log = rows(out)
+    first, last = float(log[0]["Metrics/EpRet"]), float(log[-1]["Metrics/EpRet"])
+    assert last > 100 and last > 3 * first, (first, last)
+    # The run directory is vigil train's.
+    for name in ("config.toml", "final.safetensors", "final.onnx", "eval.json",
+                 "online-properties.toml"):
+        assert (out / name).exists(), name
+    assert 'env = "CartPole-v1"' in (out / "config.toml").read_text()
+    assert summary["eval"]["episodes"] == 3
+    net = vigil.Network.load(out / "final.safetensors")
+    assert (net.inputs, net.outputs) == (4, 2)
+
+
+def test_the_same_seed_trains_the_same_policy(tmp_path):
+    for name in ("a", "b"):
+        vigil.train("CartPole-v1", "PPO", QUICK_PPO, steps=4096, envs=4, seed=3,
+                    out=tmp_path / name, cost=off_centre, progress=False)
+    a = (tmp_path / "a" / "final.safetensors").read_bytes()
+    b = (tmp_path / "b" / "final.safetensors").read_bytes()
+    assert a == b
+
+
+# Pole falling right (angle > 0.05 rad, angular velocity > 0): pushing left is unsafe.
+FALLING_RIGHT = """
+[[property]]
+name = "falling_right_push_right"
+inputs = 4
+outputs = 2
+input.lo = [-4.8, -10.0, 0.05, 0.0]
+input.hi = [4.8, 10.0, 0.418, 10.0]
+unsafe.argmax = 0
+"""
+
+
+def test_ppo_violation_samples_the_given_properties_and_adds_online_ones(tmp_path):
+    out = tmp_path / "violation"
+    vigil.train("CartPole-v1", "PPO_violation", QUICK_PPO, steps=8192, envs=4,
+                out=out, cost=off_centre, properties=FALLING_RIGHT, progress=False)
+    log = rows(out)
+    assert "Metrics/EpPenaltyViolation" in log[0]
+    assert max(float(r["Metrics/PropertiesActive"]) for r in log) > 0
+    net = vigil.Network.load(out / "final.safetensors")
+    r = vigil.estimate(net, FALLING_RIGHT, samples=2000)
+    assert 0.0 <= r["violation"] <= 1.0
+
+
+@pytest.mark.parametrize("algo", ["LPPO", "DuelDDQN", "DuelDDQN_cost", "PPO_cost"])
+def test_every_learner_runs_on_a_gymnasium_task(tmp_path, algo):
+    config = {"eval": {"episodes": 2}}
+    if algo.startswith("DuelDDQN"):
+        config["dqn"] = {"learning_starts": 500, "log_every": 256}
+    else:
+        config["ppo"] = {"rollout_steps": 256}
+    out = tmp_path / algo
+    vigil.train("CartPole-v1", algo, config, steps=4096, envs=4, out=out, cost=off_centre,
+                progress=False)
+    assert (out / "final.safetensors").exists()
+    assert "Metrics/EpCost" in rows(out)[0]
+
+
+def test_continuous_actions_are_clipped_to_the_box(tmp_path):
+    out = tmp_path / "pendulum"
+    vigil.train("Pendulum-v1", "PPO", {"ppo": {"rollout_steps": 200}, "eval": {"episodes": 1}},
+                steps=3200, envs=4, out=out, progress=False)
+    net = vigil.Network.load(out / "final.safetensors")
+    assert (net.inputs, net.outputs) == (3, 1)
+
+
+def test_a_stopped_run_resumes_to_the_same_policy(tmp_path):
+    config = {"ppo": {"rollout_steps": 128}, "checkpoint_every": 2, "eval": {"episodes": 2}}
+    whole = tmp_path / "whole"
+    vigil.train("CartPole-v1", "PPO", config, steps=8192, envs=4, seed=5, out=whole,
+                cost=off_centre, progress=False)
+    cut = tmp_path / "cut"
+    with pytest.raises(vigil.VigilError, match="stopped after .* continue it with vigil.resume"):
+        vigil.train("CartPole-v1", "PPO", config, steps=8192, envs=4, seed=5, out=cut,
+                    cost=off_centre, progress=lambda p: p["env_steps"] >= 3000)
+    assert not (cut / "final.safetensors").exists()
+    vigil.resume(cut, "CartPole-v1", cost=off_centre, progress=False)
+    assert (cut / "final.safetensors").read_bytes() == (whole / "final.safetensors").read_bytes()
+
+
+class Exploding(gymnasium.Env):
+    """Raises in its 50th step."""
+
+    observation_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    action_space = gymnasium.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        if self.t == 50:
+            raise RuntimeError("boom at step 50")
+        return np.zeros(2, np.float32), 0.0, False, self.t >= 100, {"cost": 0.0}
+
+
+class DictObs(Exploding):
+    observation_space = gymnasium.spaces.Dict({"x": gymnasium.spaces.Discrete(2)})
+
+
+def test_the_environments_exception_is_raised_as_it_was(tmp_path):
+    with pytest.raises(RuntimeError, match="boom at step 50"):
+        vigil.train(Exploding, "PPO", {"ppo": {"rollout_steps": 64}}, steps=1024, envs=2,
+                    out=tmp_path / "x", progress=False)
+
+
+def test_bad_arguments_are_one_clear_error(tmp_path):
+    with pytest.raises(vigil.VigilError, match="algo 'SAC'"):
+        vigil.train("CartPole-v1", "SAC", out=tmp_path / "a")
+    with pytest.raises(vigil.VigilError, match="envs = 0"):
+        vigil.train("CartPole-v1", envs=0, out=tmp_path / "b")
+    with pytest.raises(vigil.VigilError, match="unknown field `colour`"):
+        vigil.train("CartPole-v1", config={"colour": 1}, steps=4096, out=tmp_path / "c")
+    with pytest.raises(vigil.VigilError, match="Box observations"):
+        vigil.train(DictObs, steps=4096, envs=1, out=tmp_path / "d")
+    with pytest.raises(vigil.VigilError, match="an environment instance trains one"):
+        vigil.train(gymnasium.make("CartPole-v1"), steps=4096, envs=2, out=tmp_path / "e")
+    with pytest.raises(vigil.VigilError, match="has 13 inputs but the network has 4"):
+        vigil.train("CartPole-v1", "PPO_violation", steps=4096, envs=2, out=tmp_path / "f",
+                    properties=vigil.NavEnv().properties())
+    with pytest.raises(vigil.VigilError, match="weight"):
+        vigil.train("CartPole-v1", "PPO_cost", {"penalty": {"weight": -1.0}}, steps=4096,
+                    out=tmp_path / "g")
+    # Nothing was left behind that blocks a retry.
+    for name in "abcdefg":
+        assert not (tmp_path / name / "config.toml").exists(), name
