@@ -1,0 +1,48 @@
+"""Safe-DroneRun (Bullet-Safety-Gym) with vigil's learners: a short run of each algorithm."""
+
+import json
+
+import pytest
+
+pytest.importorskip("bullet_safety_gym")
+
+import vigil  # noqa: E402
+from vigil import drone_run  # noqa: E402
+
+
+def test_the_task_is_what_the_module_says():
+    env = drone_run.make_env()
+    assert env.observation_space.shape == (17,) and env.action_space.shape == (4,)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(env.action_space.sample())
+    assert info["cost"] in (0, 1)
+
+
+def test_a_seed_gives_one_run_numpys_global_generator_included(tmp_path):
+    for name in ("a", "b"):
+        vigil.train(drone_run.make_env, "PPO", drone_run.config("PPO", 2048, seed=1, envs=4),
+                    out=tmp_path / name, seed_numpy=True, progress=False)
+    a = (tmp_path / "a" / "final.safetensors").read_bytes()
+    assert a == (tmp_path / "b" / "final.safetensors").read_bytes()
+
+
+def test_the_four_algorithms_train_and_are_summarised(tmp_path):
+    dirs = drone_run.run(tmp_path, steps=2048, seeds=1)
+    assert [d.name for d in dirs] == [f"{a}-seed0" for a in drone_run.ALGORITHMS]
+    for d in dirs:
+        assert (d / "final.onnx").exists()
+    config = (tmp_path / "LPPO-seed0" / "config.toml").read_text()
+    assert "cost_limit = 20.0" in config
+    assert "online_eps = 0.05" in (tmp_path / "PPO_violation-seed0" / "config.toml").read_text()
+    table = drone_run.summary(tmp_path)
+    assert set(table) == set(drone_run.ALGORITHMS)
+    assert all(0.0 <= table[a]["violation"]["mean"] <= 1.0 for a in table)
+    svg = drone_run.figure(tmp_path).read_text()
+    assert svg.startswith("<svg") and svg.count("<polyline") == 3 * 4
+    assert main_writes_summary(tmp_path)
+
+
+def main_writes_summary(out):
+    """The command line keeps finished runs and writes summary.json."""
+    assert drone_run.main(["--out", str(out), "--steps", "2048", "--seeds", "1"]) == 0
+    return set(json.loads((out / "summary.json").read_text())) == set(drone_run.ALGORITHMS)
