@@ -1,5 +1,6 @@
 """``python -m vigil ...`` (and the ``vigil`` script): vigil's command line, as the binary."""
 
+import os
 import signal
 import sys
 
@@ -11,6 +12,8 @@ def main() -> None:
     # Ctrl-C stops a command as it stops the binary (Python's handler would only set a flag
     # while the Rust command runs).
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+    # What `vigil reproduce` runs Python parts (Safe-DroneRun) with: this interpreter.
+    os.environ.setdefault("VIGIL_PYTHON", sys.executable)
     sys.exit(_vigil.main(["vigil", *sys.argv[1:]]))
 
 

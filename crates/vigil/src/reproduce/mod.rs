@@ -7,6 +7,7 @@
 //! `report/`. `--shard K/N` runs a deterministic slice; `--merge` builds one report from slices.
 
 mod analysis;
+mod drone;
 mod grid;
 mod plot;
 mod report;
@@ -99,6 +100,10 @@ pub fn run(args: Args) -> Result<()> {
         duration(runner::estimate_seconds(&left, &preset, jobs)),
     );
     runner::execute(&args.out, &preset, &runs, jobs)?;
+    // Safe-DroneRun is one more unit of work: the first slice runs it.
+    if shard.index == 1 {
+        drone::run(&args.out, &preset)?;
+    }
     if shard != Shard::WHOLE {
         eprintln!(
             "shard {shard} done: {}; build the report with `vigil reproduce --merge <every shard's \
@@ -108,7 +113,8 @@ pub fn run(args: Args) -> Result<()> {
         return Ok(());
     }
     let data = load(&args.out, &runs)?;
-    let meta = report::Meta { preset, grid_hash: identity.grid, shards: 1 };
+    let drone = drone::find(std::slice::from_ref(&args.out));
+    let meta = report::Meta { preset, grid_hash: identity.grid, shards: 1, drone };
     let dir = publish(&args.out, &data, &meta)?;
     println!("{}", dir.join("index.html").display());
     Ok(())
@@ -245,6 +251,7 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
         preset: first.preset.clone(),
         grid_hash: first.grid.clone(),
         shards: dirs.len(),
+        drone: drone::find(dirs),
     };
     let dir = publish(out, &data, &meta)?;
     println!("{}", dir.join("index.html").display());

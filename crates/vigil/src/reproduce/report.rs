@@ -92,6 +92,8 @@ pub struct Meta {
     pub preset: Preset,
     pub grid_hash: String,
     pub shards: usize,
+    /// The Safe-DroneRun results, when the grid has them.
+    pub drone: Option<PathBuf>,
 }
 
 fn f(v: f64, digits: usize) -> String {
@@ -140,6 +142,11 @@ pub fn write(dir: &Path, runs: &[RunData], meta: &Meta) -> Result<()> {
     figure_list
         .push(("Mean |P′| per step over training, online properties on and off".into(), stem));
 
+    if let Some(drone) = &meta.drone {
+        plot::figure(&figures, "drone-run", &super::drone::panels(drone)?)?;
+        figure_list.push(("Safe-DroneRun: reward, cost and violation".into(), "drone-run".into()));
+    }
+
     let tables = vec![
         convergence_table(&cells),
         table1(&cells),
@@ -147,6 +154,7 @@ pub fn write(dir: &Path, runs: &[RunData], meta: &Meta) -> Result<()> {
         table3(&cells),
         ablation_table(&cells, t),
         claims_table(&cells),
+        super::drone::table(meta.drone.as_deref())?,
         configs_table(&cells),
     ];
     let json = serde_json::to_string_pretty(&tables).expect("tables serialise");
