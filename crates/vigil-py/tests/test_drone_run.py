@@ -46,3 +46,17 @@ def main_writes_summary(out):
     """The command line keeps finished runs and writes summary.json."""
     assert drone_run.main(["--out", str(out), "--steps", "2048", "--seeds", "1"]) == 0
     return set(json.loads((out / "summary.json").read_text())) == set(drone_run.ALGORITHMS)
+
+
+def test_vigil_reproduce_includes_it_when_the_packages_import(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "grid"
+    subprocess.run([sys.executable, "-m", "vigil", "reproduce", "--preset", "tiny", "--out",
+                    str(out)], check=True, capture_output=True)
+    tables = json.loads((out / "report" / "tables.json").read_text())
+    (drone,) = [t for t in tables if t["id"] == "drone-run"]
+    assert [row[0] for row in drone["rows"]] == list(drone_run.ALGORITHMS)
+    assert (out / "report" / "figures" / "drone-run.png").exists()
+    assert (out / "drone-run" / "LPPO-seed0" / "final.safetensors").exists()
