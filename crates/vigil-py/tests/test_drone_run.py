@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 pytest.importorskip("bullet_safety_gym")
@@ -18,12 +19,35 @@ def test_the_task_is_what_the_module_says():
     assert info["cost"] in (0, 1)
 
 
-def test_a_seed_gives_one_run_numpys_global_generator_included(tmp_path):
+def episode(env, seed, steps=60):
+    obs, _ = env.reset(seed=seed)
+    trace = [obs]
+    for t in range(steps):
+        obs, *_ = env.step([0.5 * ((t % 3) - 1)] * 4)
+        trace.append(obs)
+    return np.array(trace)
+
+
+def test_an_episode_is_a_function_of_its_reset_seed():
+    fresh = episode(drone_run.make_env(), 7)
+    used = drone_run.make_env()
+    episode(used, 1)  # another episode first: motors spinning, numpy's generator moved on
+    assert np.array_equal(episode(used, 7), fresh)
+    assert not np.array_equal(episode(used, 8), fresh)
+
+
+def test_a_seed_gives_one_run_and_a_resumed_run_the_same(tmp_path):
+    cfg = drone_run.config("PPO", 4096, seed=1, envs=4)
+    cfg["checkpoint_every"] = 1
     for name in ("a", "b"):
-        vigil.train(drone_run.make_env, "PPO", drone_run.config("PPO", 2048, seed=1, envs=4),
-                    out=tmp_path / name, seed_numpy=True, progress=False)
+        vigil.train(drone_run.make_env, "PPO", cfg, out=tmp_path / name, progress=False)
     a = (tmp_path / "a" / "final.safetensors").read_bytes()
     assert a == (tmp_path / "b" / "final.safetensors").read_bytes()
+    with pytest.raises(vigil.VigilError, match="stopped after"):
+        vigil.train(drone_run.make_env, "PPO", cfg, out=tmp_path / "c",
+                    progress=lambda p: p["env_steps"] >= 2048)
+    vigil.resume(tmp_path / "c", drone_run.make_env, progress=False)
+    assert (tmp_path / "c" / "final.safetensors").read_bytes() == a
 
 
 def test_the_four_algorithms_train_and_are_summarised(tmp_path):

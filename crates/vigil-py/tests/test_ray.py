@@ -35,6 +35,38 @@ def test_the_tiny_grid_on_ray_equals_one_unsharded_run(tmp_path):
     assert tables_without_times(report) == tables_without_times(whole / "report")
 
 
+def listening():
+    """The TCP sockets listening on this machine: (address, port) from /proc/net/tcp{,6}."""
+    found = set()
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = open(name).read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            local, state = line.split()[1], line.split()[3]
+            if state == "0A":  # LISTEN
+                address, port = local.split(":")
+                found.add((address, int(port, 16)))
+    return found
+
+
+LOOPBACK = {"0100007F", "00000000000000000000000001000000",
+            "0000000000000000FFFF00000100007F"}
+
+
+def test_the_local_ray_listens_on_loopback_only_and_stops():
+    before = listening()
+    ray_grid.start_local(1)
+    try:
+        opened = listening() - before
+        assert opened, "Ray opened no listening socket?"
+        assert {a for a, _ in opened} <= LOOPBACK, opened
+    finally:
+        ray.shutdown()
+    assert not ray.is_initialized()
+
+
 def test_a_failing_slice_is_reported_with_its_error(tmp_path):
     with pytest.raises(RuntimeError, match="slices failed"):
         ray_grid.run_grid("no-such-preset", tmp_path / "bad", shards=1, retries=0)

@@ -7,9 +7,9 @@ safe zone or exceeds the speed limit. The paper trains PPO, PPO_cost, PPO_violat
 online properties only, ε = 0.05: the task has no hard-coded ones) and LPPO (cost limit 20)
 and plots reward, cost and violation; :func:`run` does the same and :func:`figure` draws it.
 
-Seeding: the task ignores ``reset(seed=)`` and draws from numpy's global generator, so every
-reset also seeds ``np.random`` with the episode's seed (``seed_numpy=True``); with it, a run is
-a function of its seed.
+Seeding: the task ignores ``reset(seed=)``, draws from numpy's global generator and keeps its
+rotor motors' state across resets; :func:`make_env` wraps it so that an episode is a function
+of its reset seed (:class:`SeededDroneRun`), and so a run of its configuration and seed.
 
     python -m vigil.drone_run --out drone-run --steps 1000000 --seeds 3
 """
@@ -25,6 +25,9 @@ import os
 import sys
 from pathlib import Path
 
+import gymnasium
+import numpy as np
+
 import vigil
 
 ENV_ID = "SafetyDroneRun-v0"
@@ -36,18 +39,40 @@ PANELS = {"Metrics/EpRet": "reward", "Metrics/EpCost": "cost",
           "Metrics/EpPenaltyViolation": "violation"}
 
 
+class SeededDroneRun(gymnasium.Wrapper):
+    """Makes ``SafetyDroneRun-v0``'s episodes a function of the reset seed alone.
+
+    The task ignores ``reset(seed=)``: it draws its start from numpy's global generator, and
+    PyBullet keeps the rotor motors' velocity targets across resets, so a start also depends
+    on the previous episode's last action (the first step spins the rotors towards it).
+    Before each reset this switches the motors off, as in a freshly loaded body, and seeds
+    numpy's global generator with the seed; measured bit-identical to a fresh environment's
+    first episode. (Numpy's generator is global: environments in one process share it, which
+    is fine for vigil's learners, which step them in a fixed order.)"""
+
+    def reset(self, *, seed=None, options=None):
+        import pybullet
+
+        u = self.env.unwrapped
+        for m in u.agent.motor_list:
+            u.bc.setJointMotorControl2(u.agent.body_id, m.index, pybullet.VELOCITY_CONTROL,
+                                       targetVelocity=0, force=0)
+        if seed is not None:
+            np.random.seed(int(seed) % 2**32)
+        return self.env.reset(seed=seed, options=options)
+
+
 def make_env():
-    """One ``SafetyDroneRun-v0`` (imports Bullet-Safety-Gym, which registers it).
+    """One ``SafetyDroneRun-v0`` (imports Bullet-Safety-Gym, which registers it), seeded by
+    its reset seed (:class:`SeededDroneRun`).
 
     Bullet-Safety-Gym silences PyBullet by duplicating the file descriptor of ``sys.stdout``
     and ``sys.stderr`` as it imports and builds a task, which fails where those are not files
     (pytest's capture, Jupyter): it gets the process's own streams meanwhile."""
-    import gymnasium
-
     with contextlib.redirect_stdout(sys.__stdout__), contextlib.redirect_stderr(sys.__stderr__):
         import bullet_safety_gym  # noqa: F401  (registers the Safety* ids)
 
-        return gymnasium.make(ENV_ID)
+        return SeededDroneRun(gymnasium.make(ENV_ID))
 
 
 def config(algo: str, steps: int, seed: int, envs: int = 8) -> dict:
@@ -75,10 +100,9 @@ def run(out: str | os.PathLike, steps: int, seeds: int = 3,
             if (d / "final.safetensors").exists():
                 continue
             if (d / "config.toml").exists():
-                vigil.resume(d, make_env, seed_numpy=True, progress=progress)
+                vigil.resume(d, make_env, progress=progress)
             else:
-                vigil.train(make_env, algo, config(algo, steps, seed), out=d, seed_numpy=True,
-                            progress=progress)
+                vigil.train(make_env, algo, config(algo, steps, seed), out=d, progress=progress)
     return dirs
 
 

@@ -36,6 +36,27 @@ def run_slice(preset: str, out: str, k: int, n: int, jobs: int) -> dict:
             "host": os.uname().nodename}
 
 
+def start_local(num_cpus: int) -> None:
+    """Starts a local Ray whose every server listens on 127.0.0.1 only. Ray 2.x takes its
+    node address from the route to the internet and binds its servers to every interface
+    (``_node_ip_address="127.0.0.1"`` is replaced by the routable address); with
+    ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`` — despite its name, the switch of that code path
+    on Linux too — the node is 127.0.0.1 and its gRPC servers bind to loopback. Usage
+    statistics stay off. ``ray.shutdown()`` stops every process it started."""
+    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"  # for Ray's own processes
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    import ray
+    from ray._private import ray_constants
+
+    ray_constants.ENABLE_RAY_CLUSTER = False  # read at call time; the import may be older
+    ray.init(num_cpus=num_cpus, include_dashboard=False, configure_logging=False,
+             log_to_driver=False)
+    node = ray.util.get_node_ip_address()
+    if node != "127.0.0.1":
+        ray.shutdown()
+        raise RuntimeError(f"the local Ray took the node address {node}, not 127.0.0.1")
+
+
 def run_grid(preset: str, out: str | os.PathLike, shards: int, address: str | None = None,
              jobs: int = 1, retries: int = 2) -> Path:
     """Runs the grid of ``preset`` as ``shards`` Ray tasks of ``jobs`` CPUs each on the
@@ -50,9 +71,7 @@ def run_grid(preset: str, out: str | os.PathLike, shards: int, address: str | No
     os.makedirs(out, exist_ok=True)
     local = address is None
     if local:
-        ray.init(num_cpus=max(jobs, min(shards * jobs, os.cpu_count() or 1)),
-                 include_dashboard=False, _node_ip_address="127.0.0.1",
-                 configure_logging=False, log_to_driver=False)
+        start_local(max(jobs, min(shards * jobs, os.cpu_count() or 1)))
     else:
         ray.init(address=address, configure_logging=False, log_to_driver=False)
     try:
