@@ -1,10 +1,10 @@
 //! # vigil-py
 //!
 //! The extension module `vigil._vigil` behind the Python package `vigil` (in `python/vigil`,
-//! which wraps it for Gymnasium): vigil's navigation tasks, one at a time ([`nav::Task`]) or
-//! batched with the GIL released while they step ([`nav::VecTask`]); networks and properties
-//! ([`spec`]) with the sampled estimator and the sound verifier; and vigil's learners driving
-//! any Gymnasium environment ([`train`]).
+//! which wraps it for Gymnasium): vigil's navigation tasks, one at a time (`Task`) or batched
+//! with the GIL released while they step (`VecTask`); networks and properties with the
+//! sampled estimator and the sound verifier (`spec`); vigil's learners driving any Gymnasium
+//! environment (`train`); and the command line (`main`).
 //!
 //! Every error vigil reports is a `vigil.VigilError` (a `ValueError`) carrying the message
 //! the command line prints; a panic becomes Python's `PanicException`, never a crash of the
