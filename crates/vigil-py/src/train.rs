@@ -29,6 +29,8 @@ pub struct GymEnv {
     obs: Vec<f32>,
     properties: Vec<Property>,
     steps: u32,
+    /// Goals the environment reported so far in the episode (`info["goals"]`, else 0).
+    goals: u32,
     /// A reset failed: the next step reports it (reset cannot fail in the trait).
     broken: bool,
     failure: Failure,
@@ -60,6 +62,7 @@ impl GymEnv {
                 obs,
                 properties,
                 steps: 0,
+                goals: 0,
                 broken: false,
                 failure,
             })
@@ -100,7 +103,7 @@ impl Env for GymEnv {
     }
 
     fn reset(&mut self, seed: u64) -> &[f32] {
-        self.steps = 0;
+        (self.steps, self.goals) = (0, 0);
         let result = Python::attach(|py| -> PyResult<()> {
             let obs = self.adapter.bind(py).call_method1("reset", (seed,))?;
             self.take_obs(&obs)
@@ -117,25 +120,28 @@ impl Env for GymEnv {
             return Err(EnvError::External("the environment failed to reset".into()));
         }
         self.action_space.check_action(action)?;
-        let result = Python::attach(|py| -> PyResult<(f32, f32, bool, bool)> {
+        let result = Python::attach(|py| -> PyResult<(f32, f32, bool, bool, u32)> {
             let a = self.adapter.bind(py);
             let out = match action {
                 Action::Discrete(i) => a.call_method1("step", (i,))?,
                 Action::Continuous(v) => a.call_method1("step", (PyArray1::from_slice(py, v),))?,
             };
-            let (obs, reward, cost, terminated, truncated): (
-                Bound<'_, PyAny>,
-                f64,
-                f64,
-                bool,
-                bool,
-            ) = out.extract()?;
+            type Out<'py> = (Bound<'py, PyAny>, f64, f64, bool, bool, u32);
+            let (obs, reward, cost, terminated, truncated, goals): Out<'_> = out.extract()?;
             self.take_obs(&obs)?;
-            Ok((reward as f32, cost as f32, terminated, truncated))
+            Ok((reward as f32, cost as f32, terminated, truncated, goals))
         });
-        let (reward, cost, terminated, truncated) = result.map_err(|e| self.fail(e))?;
+        let (reward, cost, terminated, truncated, goals) = result.map_err(|e| self.fail(e))?;
         self.steps += 1;
-        let info = Info { steps: self.steps, collision: cost > 0.0, ..Info::default() };
+        let goal_reached = goals > self.goals;
+        self.goals = goals;
+        let info = Info {
+            steps: self.steps,
+            goals,
+            goal_reached,
+            collision: cost > 0.0,
+            ..Info::default()
+        };
         Ok(Step { obs: &self.obs, reward, cost, terminated, truncated, info })
     }
 

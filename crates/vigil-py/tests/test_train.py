@@ -157,3 +157,28 @@ def test_bad_arguments_are_one_clear_error(tmp_path):
     # Nothing was left behind that blocks a retry.
     for name in "abcdefg":
         assert not (tmp_path / name / "config.toml").exists(), name
+
+
+class GoalAtTen(gymnasium.Env):
+    """Reports one goal from its 10th step on; episodes of 20 steps."""
+
+    observation_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    action_space = gymnasium.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        info = {"cost": 0.0, "goals": int(self.t >= 10)}
+        return np.zeros(2, np.float32), 0.0, False, self.t >= 20, info
+
+
+def test_goals_the_environment_reports_are_the_runs_success(tmp_path):
+    out = tmp_path / "goals"
+    summary = vigil.train(GoalAtTen, "PPO", {"ppo": {"rollout_steps": 64}, "eval": {"episodes": 2}},
+                          steps=512, envs=2, out=out, progress=False)
+    assert {float(r["Metrics/EpSuccess"]) for r in rows(out)} == {1.0}
+    assert summary["eval"]["success"]["mean"] == 1.0

@@ -42,8 +42,10 @@ ALGORITHMS = {
 
 class GymAdapter:
     """What the Rust learner calls: ``reset(seed)`` → float32 observation, ``step(action)``
-    → ``(obs, reward, cost, terminated, truncated)``; observations flattened, continuous
-    actions clipped to the action box and shaped as the space wants them."""
+    → ``(obs, reward, cost, terminated, truncated, goals)``; observations flattened, continuous
+    actions clipped to the action box and shaped as the space wants them; ``goals`` is
+    ``info["goals"]`` when the environment reports it (vigil's tasks do; it is what
+    ``Metrics/EpSuccess`` and the evaluation's success count), else 0."""
 
     def __init__(self, env: Any, cost: str | Callable = "cost", seed_numpy: bool = False):
         self.env = env
@@ -80,7 +82,7 @@ class GymAdapter:
         obs, _info = self.env.reset(seed=seed)
         return np.ascontiguousarray(obs, dtype=np.float32).ravel()
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, float, bool, bool]:
+    def step(self, action: Any) -> tuple[np.ndarray, float, float, bool, bool, int]:
         if self._box is not None:
             action = np.clip(action, self._box.low.ravel(), self._box.high.ravel())
             action = action.reshape(self._box.shape).astype(self._box.dtype)
@@ -93,8 +95,9 @@ class GymAdapter:
                 cost = self.cost(obs, action, reward, info)
             else:
                 cost = info.get(self.cost, 0.0)
+        goals = int(info.get("goals", 0)) if isinstance(info, dict) else 0
         return (np.ascontiguousarray(obs, dtype=np.float32).ravel(), float(reward),
-                float(cost), bool(terminated), bool(truncated))
+                float(cost), bool(terminated), bool(truncated), goals)
 
 
 def _env_factory(env: Any, kwargs: dict) -> tuple[Callable[[], Any], str]:
