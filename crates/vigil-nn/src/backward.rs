@@ -84,6 +84,12 @@ fn multiply_by_derivative(activation: Activation, a: &[f32], delta: &mut [f32]) 
                 *d *= 1.0 - a * a;
             }
         }
+        // σ' = σ(1 − σ).
+        Activation::Sigmoid => {
+            for (d, &a) in delta.iter_mut().zip(a) {
+                *d *= a * (1.0 - a);
+            }
+        }
         Activation::Identity => {}
     }
 }
@@ -271,6 +277,17 @@ mod tests {
             Activation::Identity,
             Init::Xavier,
             1,
+        ));
+    }
+
+    #[test]
+    fn sigmoid_gradients_match_finite_differences() {
+        check_gradients(Network::random(
+            &[4, 7, 5, 3],
+            Activation::Sigmoid,
+            Activation::Sigmoid,
+            Init::Xavier,
+            5,
         ));
     }
 

@@ -3,7 +3,7 @@
 //! Dense feed-forward networks for vigil: the one network type that the learner trains, the
 //! violation estimator samples and the verifier bounds.
 //!
-//! - [`Network`]: dense layers with ReLU, Tanh or identity activations, f32, an optional input
+//! - [`Network`]: dense layers with ReLU, Tanh, Sigmoid or identity activations, f32, an optional input
 //!   normalisation; forward for one input without allocating ([`Network::forward_one`]) and for
 //!   row-major batches ([`Network::forward_batch`]), on matrix kernels whose bits do not depend on the CPU
 //!   ([`KernelLevel`]).
@@ -11,7 +11,7 @@
 //!   ([`Tape`], [`Gradients`]); [`Adam`] with global gradient-norm clipping; [`Init`]:
 //!   orthogonal and Xavier initialisation ([`Network::random`]).
 //! - Model files: [`safetensors_io`] (native: safetensors with a JSON metadata header) and
-//!   [`onnx`] (import and export of the MatMul/Gemm/Add/Relu/Tanh subset); both loaders reject
+//!   [`onnx`] (import and export of the MatMul/Gemm/Add/Relu/Tanh/Sigmoid subset); both loaders reject
 //!   non-finite parameters ([`Network::new`] does); [`load`] and [`save`] pick the format by
 //!   extension. [`write_output`] writes a file atomically unless it is a device, FIFO or other
 //!   special file; [`write_atomic`] always replaces it.
@@ -81,7 +81,7 @@ pub enum NnError {
         message: String,
     },
     /// An ONNX graph with an operator outside the dense subset vigil reads.
-    #[error("{}: unsupported ONNX operator `{op}` in node `{node}` (vigil reads MatMul, Gemm, Add, Sub, Div, Relu, Tanh, Flatten, Reshape to [batch, features], Identity, Constant)", path.display())]
+    #[error("{}: unsupported ONNX operator `{op}` in node `{node}` (vigil reads MatMul, Gemm, Add, Sub, Div, Relu, Tanh, Sigmoid, Flatten, Reshape to [batch, features], Identity, Constant)", path.display())]
     UnsupportedOnnx {
         /// The model file.
         path: PathBuf,

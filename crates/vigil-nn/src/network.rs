@@ -14,15 +14,20 @@ pub enum Activation {
     Tanh,
     /// `x`: no activation (output layers, value heads).
     Identity,
+    /// `1 / (1 + exp(−x))`, the logistic function (ONNX `Sigmoid`). Declared last so that the
+    /// discriminants of the older variants, and so their `Hash`, do not change.
+    Sigmoid,
 }
 
 impl Activation {
-    /// The lowercase name used in model files and messages (`relu`, `tanh`, `identity`).
+    /// The lowercase name used in model files and messages (`relu`, `tanh`, `identity`,
+    /// `sigmoid`).
     pub fn name(self) -> &'static str {
         match self {
             Activation::Relu => "relu",
             Activation::Tanh => "tanh",
             Activation::Identity => "identity",
+            Activation::Sigmoid => "sigmoid",
         }
     }
 
@@ -33,8 +38,30 @@ impl Activation {
             Activation::Relu => v.max(0.0),
             Activation::Tanh => libm::tanhf(v),
             Activation::Identity => v,
+            Activation::Sigmoid => sigmoid(v),
         }
     }
+
+    /// The activation of one pre-activation value in f64, the verifier's arithmetic (its
+    /// sampled truth and the end points of its relaxations). `libm` here too, so that the
+    /// value is the same on every CPU.
+    #[inline]
+    pub fn apply_f64(self, v: f64) -> f64 {
+        match self {
+            Activation::Relu => v.max(0.0),
+            Activation::Tanh => libm::tanh(v),
+            Activation::Identity => v,
+            // exp(−v) overflows to +∞ for v < −709, and 1/(1 + ∞) = 0 is the right limit.
+            Activation::Sigmoid => 1.0 / (1.0 + libm::exp(-v)),
+        }
+    }
+}
+
+/// `1 / (1 + exp(−v))` in f32; `expf(−v)` overflows to +∞ for very negative `v`, which gives
+/// the right limit 0, and underflows to 0 for very positive `v`, which gives 1.
+#[inline]
+fn sigmoid(v: f32) -> f32 {
+    1.0 / (1.0 + libm::expf(-v))
 }
 
 /// `y = activation(W x + b)`, with `W` stored `outputs × inputs` row-major (PyTorch's layout).
@@ -117,6 +144,11 @@ impl Dense {
             Activation::Tanh => {
                 for row in y.chunks_exact_mut(self.outputs) {
                     row.iter_mut().zip(bias).for_each(|(v, b)| *v = libm::tanhf(*v + b));
+                }
+            }
+            Activation::Sigmoid => {
+                for row in y.chunks_exact_mut(self.outputs) {
+                    row.iter_mut().zip(bias).for_each(|(v, b)| *v = sigmoid(*v + b));
                 }
             }
             Activation::Identity => {

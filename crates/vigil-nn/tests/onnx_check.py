@@ -179,15 +179,25 @@ def zoo(directory):
     ], inits, [1, 1, 1, 5], [1, 5], opset=8, ir=3,
         inputs_extra=[value(t.name, list(t.dims)) for t in inits])
 
+    # Sigmoid hidden and output layers (VNN-COMP's sigmoid benchmarks look like this).
+    add("sigmoid", [
+        helper.make_node("MatMul", ["x", "W1"], ["h1"], name="mm1"),
+        helper.make_node("Add", ["h1", "b1"], ["h2"], name="add1"),
+        helper.make_node("Sigmoid", ["h2"], ["h3"], name="s1"),
+        helper.make_node("Gemm", ["h3", "W2", "b2"], ["h4"], name="g2"),
+        helper.make_node("Sigmoid", ["h4"], ["y"]),
+    ], [tensor("W1", w(4, 9)), tensor("b1", w(9)), tensor("W2", w(9, 3)), tensor("b2", w(3))],
+        ["N", 4], ["N", 3])
+
     # Models the importer must refuse, naming the operator and the node.
     add("conv", [
         helper.make_node("Conv", ["x", "K"], ["y"], name="conv_node", kernel_shape=[3, 3]),
     ], [tensor("K", w(1, 1, 3, 3))], ["N", 1, 8, 8], ["N", 1, 6, 6],
         expect={"op": "Conv", "node": "conv_node"})
-    add("sigmoid", [
+    add("softplus", [
         helper.make_node("MatMul", ["x", "W"], ["h"], name="mm"),
-        helper.make_node("Sigmoid", ["h"], ["y"]),  # unnamed: known by its output
-    ], [tensor("W", w(3, 2))], ["N", 3], ["N", 2], expect={"op": "Sigmoid", "node": "y"})
+        helper.make_node("Softplus", ["h"], ["y"]),  # unnamed: known by its output
+    ], [tensor("W", w(3, 2))], ["N", 3], ["N", 2], expect={"op": "Softplus", "node": "y"})
 
     with open(os.path.join(directory, "manifest.json"), "w") as f:
         json.dump({"models": models}, f, indent=1)

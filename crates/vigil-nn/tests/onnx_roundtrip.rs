@@ -81,7 +81,7 @@ fn uniform(rng: &mut Xoshiro256PlusPlus, lo: f32, hi: f32) -> f32 {
 /// A random network with non-zero biases and optionally a normalisation.
 fn network(sizes: &[usize], hidden: Activation, normalized: bool, seed: u64) -> Network {
     let init = match hidden {
-        Activation::Tanh => Init::Xavier,
+        Activation::Tanh | Activation::Sigmoid => Init::Xavier,
         _ => Init::Orthogonal { gain: 2f32.sqrt() },
     };
     let mut net = Network::random(sizes, hidden, Activation::Identity, init, seed);
@@ -115,11 +115,19 @@ fn exported_networks() -> Vec<(&'static str, Network)> {
     let mut layers = tanh_out.layers().to_vec();
     layers.last_mut().unwrap().activation = Activation::Tanh;
     let tanh_out = Network::with_normalization(layers, tanh_out.normalization().cloned()).unwrap();
+    // Sigmoid hidden layers and a Sigmoid output layer (a probability head).
+    let sigmoid_out = network(&[4, 12, 2], Activation::Sigmoid, true, 8);
+    let mut layers = sigmoid_out.layers().to_vec();
+    layers.last_mut().unwrap().activation = Activation::Sigmoid;
+    let sigmoid_out =
+        Network::with_normalization(layers, sigmoid_out.normalization().cloned()).unwrap();
     vec![
         ("policy_13_64_64_6", policy),
         ("policy_13_64_64_6_normalized", network(&[13, 64, 64, 6], Activation::Relu, true, 2)),
         ("tanh_8_32_32_2", network(&[8, 32, 32, 2], Activation::Tanh, false, 3)),
         ("tanh_output_normalized", tanh_out),
+        ("sigmoid_6_16_16_3", network(&[6, 16, 16, 3], Activation::Sigmoid, false, 5)),
+        ("sigmoid_output_normalized", sigmoid_out),
         ("linear_5_1", network(&[5, 1], Activation::Identity, false, 6)),
         ("relu_deep_normalized", network(&[5, 50, 50, 50, 50, 5], Activation::Relu, true, 7)),
     ]
@@ -317,7 +325,7 @@ fn hand_built_models_match_onnxruntime() {
         assert_eq!(again, net, "{name}: re-export");
         supported += 1;
     }
-    assert_eq!((supported, refused), (5, 2));
+    assert_eq!((supported, refused), (6, 2));
 }
 
 /// A minimal protobuf writer, independent of vigil's message definitions, so that a model
@@ -396,7 +404,7 @@ fn independently_encoded_model_is_read() {
 
 #[test]
 fn errors_name_the_problem() {
-    for (op, node) in [("Sigmoid", "squash"), ("Conv", "conv0")] {
+    for (op, node) in [("Softplus", "squash"), ("Conv", "conv0")] {
         let err =
             onnx::from_bytes(&hand_encoded_model(op, node), Path::new("hand.onnx")).unwrap_err();
         let text = err.to_string();

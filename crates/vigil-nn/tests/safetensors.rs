@@ -37,6 +37,7 @@ fn save_then_load_gives_the_same_network() {
     for net in [
         sample_network(),
         Network::random(&[13, 64, 64, 6], Activation::Relu, Activation::Identity, Init::Xavier, 2),
+        Network::random(&[3, 5, 2], Activation::Sigmoid, Activation::Sigmoid, Init::Xavier, 3),
     ] {
         let path = dir.join("net.safetensors");
         vigil_nn::save(&net, &path).unwrap();
@@ -72,7 +73,7 @@ with safe_open(path, framework="np") as f:
 x = (np.array(xs, dtype=np.float32).reshape(-1, 5) - t["normalization.mean"]) / t["normalization.std"]
 for i, layer in enumerate(header["layers"]):
     x = x @ t[f"layers.{i}.weight"].T + t[f"layers.{i}.bias"]
-    x = {"relu": lambda v: np.maximum(v, 0), "tanh": np.tanh, "identity": lambda v: v}[layer["activation"]](x)
+    x = {"relu": lambda v: np.maximum(v, 0), "tanh": np.tanh, "sigmoid": lambda v: 1 / (1 + np.exp(-v)), "identity": lambda v: v}[layer["activation"]](x)
 print(json.dumps({"y": x.reshape(-1).tolist(), "description": header["description"], "names": header["input_names"]}))
 "#;
     let out = Command::new("python3")
@@ -145,8 +146,8 @@ fn bad_files_get_clear_errors() {
         ),
         "shape [2, 1], expected [1, 2]",
     );
-    let bad_act = header.replace("relu", "sigmoid");
-    expect_format_error(&raw_file(&[], Some(&bad_act)), "unknown variant `sigmoid`");
+    let bad_act = header.replace("relu", "softplus");
+    expect_format_error(&raw_file(&[], Some(&bad_act)), "unknown variant `softplus`");
     expect_format_error(
         &raw_file(&[], Some(&header.replace(":1,", ":7,"))),
         "format_version 7 is not supported",

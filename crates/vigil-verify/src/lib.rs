@@ -1,7 +1,8 @@
 //! # vigil-verify
 //!
-//! Sound verification of task-level properties on vigil's ReLU networks: for a network `N` and
-//! a property (input box `R`, unsafe output region `U`) it decides
+//! Sound verification of task-level properties on vigil's networks (ReLU, Tanh and Sigmoid
+//! hidden layers): for a network `N` and a property (input box `R`, unsafe output region `U`)
+//! it decides
 //!
 //! - **`unsat`**: no input of `R` has its output in `U` (proven safe);
 //! - **`sat`**: here is an input `x ∈ R` with `N(x) ∈ U`, re-checked by a plain float32
@@ -79,10 +80,11 @@ use vigil_spec::Property;
 /// Everything that can go wrong setting up a verification.
 #[derive(Debug, thiserror::Error)]
 pub enum VerifyError {
-    /// A layer's activation has no relaxation in the verifier (Tanh today).
+    /// A layer's activation has no relaxation in the verifier. No activation of `vigil_nn`
+    /// is refused today (ReLU, Tanh, Sigmoid and the identity all have one); the variant stays
+    /// for activations added later.
     #[error(
-        "layer {layer} uses the `{activation}` activation; the verifier's relaxation supports \
-         only relu and identity"
+        "layer {layer} uses the `{activation}` activation, which the verifier cannot relax yet"
     )]
     UnsupportedActivation {
         /// The layer's index (0 = the first).

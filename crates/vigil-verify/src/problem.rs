@@ -13,8 +13,8 @@ use std::ops::Range;
 use vigil_nn::{Activation, Network};
 use vigil_spec::Property;
 
-/// One affine layer `z = W h + b` followed by its activation (ReLU or the identity: [`Problem::check`]
-/// rejects the others).
+/// One affine layer `z = W h + b` followed by its activation (ReLU, Tanh, Sigmoid or the
+/// identity; `bounds/relax.rs` relaxes each).
 #[derive(Clone, Debug)]
 pub(crate) struct Layer {
     pub rows: usize,
@@ -81,8 +81,9 @@ pub struct Problem {
 
 impl Problem {
     /// The checks of [`Problem::new`] without compiling anything: dimensions, a non-empty
-    /// unsafe region, finite non-empty intervals, supported activations. Cheap, so that a list
-    /// of properties can be checked before time is spent on any of them.
+    /// unsafe region, finite non-empty intervals. Cheap, so that a list of properties can be
+    /// checked before time is spent on any of them. Every activation of `vigil_nn` (ReLU,
+    /// Tanh, Sigmoid, identity) has a relaxation, so none is refused.
     pub fn check(network: &Network, property: &Property) -> Result<(), VerifyError> {
         property.check_dims(network.inputs(), network.outputs())?;
         let name = || vigil_nn::text::excerpt(&property.name);
@@ -113,19 +114,11 @@ impl Problem {
                 });
             }
         }
-        for (k, layer) in network.layers().iter().enumerate() {
-            if layer.activation == Activation::Tanh {
-                return Err(VerifyError::UnsupportedActivation {
-                    layer: k,
-                    activation: layer.activation.name(),
-                });
-            }
-        }
         Ok(())
     }
 
     /// Compiles `property` against `network`. Errors on mismatched dimensions, an empty
-    /// unsafe region or activations the relaxation does not support ([`Problem::check`]).
+    /// unsafe region or a bad input box ([`Problem::check`]).
     ///
     /// A disjunct with no rows (VNN-LIB: a term of the normal form with no output constraint,
     /// or a file with no `Y` assertion) holds for every output: the whole box is unsafe. It
@@ -174,7 +167,8 @@ impl Problem {
         }
 
         // The property rows as the last affine layer, merged into the network's last layer
-        // when that one is linear.
+        // when that one is linear (identity); after a ReLU, Tanh or Sigmoid output layer they
+        // are a layer of their own.
         let n_out = network.outputs();
         let mut c = Vec::new();
         let mut rhs = Vec::new();
@@ -194,7 +188,7 @@ impl Problem {
         }
         let m = rhs.len();
         let last = layers.last().expect("a network has at least one layer");
-        if last.activation == Activation::Relu {
+        if last.activation != Activation::Identity {
             let b = rhs.iter().map(|r| -r).collect();
             layers.push(Layer::new(m, n_out, c, b, Activation::Identity));
         } else {
@@ -319,10 +313,11 @@ impl Problem {
         best
     }
 
-    /// Forward pass in f64 over the free dimensions, returning the row values `g`. Records the
-    /// ReLU pattern into `active` (one bool per hidden unit, layer by layer) when given.
-    pub(crate) fn rows_at(&self, x: &[f64], mut active: Option<&mut Vec<bool>>) -> Vec<f64> {
-        if let Some(a) = active.as_deref_mut() {
+    /// Forward pass in f64 over the free dimensions, returning the row values `g`. Records
+    /// into `slopes` (when given) the derivative of every ReLU, Tanh and Sigmoid unit at this
+    /// point, layer by layer (1 or 0 for a ReLU: its pattern).
+    pub(crate) fn rows_at(&self, x: &[f64], mut slopes: Option<&mut Vec<f64>>) -> Vec<f64> {
+        if let Some(a) = slopes.as_deref_mut() {
             a.clear();
         }
         let mut h = x.to_vec();
@@ -333,11 +328,18 @@ impl Problem {
             if layer.activation == Activation::Relu {
                 for v in z.iter_mut() {
                     let on = *v > 0.0;
-                    if let Some(a) = active.as_deref_mut() {
-                        a.push(on);
+                    if let Some(a) = slopes.as_deref_mut() {
+                        a.push(if on { 1.0 } else { 0.0 });
                     }
                     if !on {
                         *v = 0.0;
+                    }
+                }
+            } else if let Some(kind) = crate::bounds::Squash::of(layer.activation) {
+                for v in z.iter_mut() {
+                    *v = kind.f(*v);
+                    if let Some(a) = slopes.as_deref_mut() {
+                        a.push(kind.df_from_value(*v));
                     }
                 }
             }
@@ -346,19 +348,26 @@ impl Problem {
         h
     }
 
-    /// Gradient of row `r` with respect to the free inputs at the ReLU pattern `active`.
-    pub(crate) fn row_gradient(&self, r: usize, active: &[bool]) -> Vec<f64> {
+    /// Gradient of row `r` with respect to the free inputs at the unit derivatives `slopes`
+    /// recorded by [`Problem::rows_at`].
+    pub(crate) fn row_gradient(&self, r: usize, slopes: &[f64]) -> Vec<f64> {
         let last = self.layers.len() - 1;
         let mut g = self.layers[last].row(r).to_vec();
-        let mut offset = active.len();
+        let mut offset = slopes.len();
         for k in (0..last).rev() {
             let layer = &self.layers[k];
             if layer.activation == Activation::Relu {
                 offset -= layer.rows;
                 for (j, v) in g.iter_mut().enumerate() {
-                    if !active[offset + j] {
+                    // Zeroed, not multiplied, so that the ReLU path keeps its bits (no −0).
+                    if slopes[offset + j] == 0.0 {
                         *v = 0.0;
                     }
+                }
+            } else if layer.activation != Activation::Identity {
+                offset -= layer.rows;
+                for (j, v) in g.iter_mut().enumerate() {
+                    *v *= slopes[offset + j];
                 }
             }
             let mut next = vec![0.0; layer.cols];

@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use vigil_nn::{Activation, Dense, Network};
 use vigil_spec::{BoxRegion, OutputRegion, Property};
-use vigil_verify::{verify, vnncomp, Options, Problem, Verdict, VerifyError};
+use vigil_verify::{verify, vnncomp, Options, Problem, Verdict};
 
 fn two_d_net() -> Network {
     // y = relu(x0) + relu(x1) − 0.5; unsafe when y ≤ 0 on [−1, 1]²: violation 2.125 / 4.
@@ -16,14 +16,30 @@ fn two_d_net() -> Network {
 }
 
 #[test]
-fn tanh_networks_are_rejected_clearly() {
-    let l1 = Dense::new(2, 2, vec![1.0; 4], vec![0.0; 2], Activation::Tanh).unwrap();
-    let l2 = Dense::new(2, 1, vec![1.0; 2], vec![0.0], Activation::Identity).unwrap();
-    let net = Network::new(vec![l1, l2]).unwrap();
-    let prop = below_property(vec![0.0, 0.0], vec![1.0, 1.0], 1, 0.0);
-    let err = verify(&net, &prop, &Options::default()).unwrap_err();
-    assert!(matches!(err, VerifyError::UnsupportedActivation { layer: 0, .. }));
-    assert!(err.to_string().contains("tanh"), "{err}");
+fn tanh_and_sigmoid_networks_are_verified() {
+    // y = tanh(x0 + x1) (or the sigmoid) on [0, 1]²: never below f(0) = 0 (or 0.5), so
+    // "y ≤ f(0) − 0.01" is unsat and "y ≤ f(0.5)" is sat (x0 + x1 ≤ 0.5 is an eighth of the box).
+    for (act, f) in
+        [(Activation::Tanh, 0.5f64.tanh()), (Activation::Sigmoid, 1.0 / (1.0 + (-0.5f64).exp()))]
+    {
+        let l1 = Dense::new(2, 1, vec![1.0; 2], vec![0.0], act).unwrap();
+        let l2 = Dense::new(1, 1, vec![1.0], vec![0.0], Activation::Identity).unwrap();
+        let net = Network::new(vec![l1, l2]).unwrap();
+        let f0 = if act == Activation::Tanh { 0.0 } else { 0.5 };
+        let prop = below_property(vec![0.0, 0.0], vec![1.0, 1.0], 1, f0 - 0.01);
+        Problem::check(&net, &prop).unwrap();
+        let r = verify(&net, &prop, &Options::default()).unwrap();
+        assert_eq!(r.verdict, Verdict::Unsat, "{act:?}");
+        let prop = below_property(vec![0.0, 0.0], vec![1.0, 1.0], 1, f);
+        let opts = Options { gap: 0.01, timeout: 60.0, ..Options::default() };
+        let r = verify(&net, &prop, &opts).unwrap();
+        assert_eq!(r.verdict, Verdict::Sat, "{act:?}");
+        let v = &r.violation;
+        assert!(
+            v.lower <= 0.125 && 0.125 <= v.upper && v.upper - v.lower <= 0.011,
+            "{act:?}: {v:?}"
+        );
+    }
 }
 
 #[test]

@@ -43,6 +43,7 @@ pub(super) fn export(net: &Network) -> ModelProto {
         let activation = match layer.activation {
             Activation::Relu => Some("Relu"),
             Activation::Tanh => Some("Tanh"),
+            Activation::Sigmoid => Some("Sigmoid"),
             Activation::Identity => None,
         };
         let value_name = |suffix: &str, is_output: bool| {

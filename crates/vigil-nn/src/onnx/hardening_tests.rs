@@ -131,7 +131,7 @@ fn raw_data_of_the_wrong_length_is_reported_in_bytes() {
 #[test]
 fn names_in_messages_are_escaped_and_bounded() {
     let evil = format!("a\nb\u{1b}[31m{}", "z".repeat(10_000));
-    let nodes = vec![node("Sigmoid", &evil, &["x"], "y")];
+    let nodes = vec![node("Softplus", &evil, &["x"], "y")];
     let msg = message(&graph_model(nodes, vec![], 2, "y"));
     assert!(!msg.contains('\n') && !msg.contains('\u{1b}'), "{msg}");
     assert!(msg.contains("a\\nb\\u{1b}[31m"), "{msg}");

@@ -377,6 +377,7 @@ impl<'m> Importer<'m> {
                 | "Div"
                 | "Relu"
                 | "Tanh"
+                | "Sigmoid"
                 | "Flatten"
                 | "Reshape"
         );
@@ -428,6 +429,7 @@ impl<'m> Importer<'m> {
             "Add" | "Sub" | "Div" => self.elementwise(chain, op, &operands, &ctx)?,
             "Relu" => activation(chain, Activation::Relu, &operands, &ctx)?,
             "Tanh" => activation(chain, Activation::Tanh, &operands, &ctx)?,
+            "Sigmoid" => activation(chain, Activation::Sigmoid, &operands, &ctx)?,
             "Flatten" => flatten(chain, node, &operands, &ctx)?,
             "Reshape" => self.reshape(chain, node, &operands, &ctx)?,
             _ => unreachable!("checked in `known` above"),

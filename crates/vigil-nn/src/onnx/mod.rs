@@ -2,7 +2,7 @@
 //!
 //! **Import** ([`load`], [`from_bytes`]) walks the graph's nodes in order and pattern-matches one
 //! chain of dense layers: `MatMul` (value × constant `[in, out]`), `Gemm`, `Add` of a constant
-//! bias, `Relu`, `Tanh`, plus the glue exporters put around them (`Flatten`, `Identity`, a no-op
+//! bias, `Relu`, `Tanh`, `Sigmoid`, plus the glue exporters put around them (`Flatten`, `Identity`, a no-op
 //! `Reshape` to `[batch, features]`, `Constant`). `Sub`/`Div`/`Add` by a constant before the
 //! first layer become the network's [`Normalization`](crate::Normalization); after a layer has started they fold into
 //! its affine map. Graph inputs that have an initializer of the same name are constants (ACAS Xu
@@ -12,7 +12,7 @@
 //!
 //! **Export** ([`save`], [`to_bytes`]) writes opset 13, IR version 7: input `input` of shape
 //! `[batch, n_in]`, `Sub(mean)` and `Div(std)` for the normalisation, one `Gemm` (transB = 1,
-//! weight `[out, in]`) per layer followed by `Relu`/`Tanh`, output `output` of shape
+//! weight `[out, in]`) per layer followed by `Relu`/`Tanh`/`Sigmoid`, output `output` of shape
 //! `[batch, n_out]`. The metadata (input and output names, description) goes into
 //! `metadata_props` and `doc_string`, so that import restores it.
 //!

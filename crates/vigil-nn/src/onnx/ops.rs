@@ -242,7 +242,7 @@ fn layer_weight(
     Ok(weight)
 }
 
-/// `Relu` or `Tanh`: ends the pending affine map with `activation`.
+/// `Relu`, `Tanh` or `Sigmoid`: ends the pending affine map with `activation`.
 pub(super) fn activation(
     chain: &mut Chain,
     activation: Activation,

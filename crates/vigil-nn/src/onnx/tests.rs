@@ -349,13 +349,13 @@ fn activation_glue() {
 
 #[test]
 fn unsupported_operators_name_op_and_node() {
-    for (name, output, expected_node) in [("sig", "y", "sig"), ("", "y", "y")] {
+    for (name, output, expected_node) in [("soft", "y", "soft"), ("", "y", "y")] {
         let nodes =
-            vec![node("MatMul", "m", &["x", "W"], "h"), node("Sigmoid", name, &["h"], output)];
+            vec![node("MatMul", "m", &["x", "W"], "h"), node("Softplus", name, &["h"], output)];
         let inits = vec![float_data("W", &[2, 1], &[1.0, 1.0])];
         match read(&model(nodes, inits, value("x", &[None, Some(2)]), "y")) {
             Err(NnError::UnsupportedOnnx { op, node, .. }) => {
-                assert_eq!((op.as_str(), node.as_str()), ("Sigmoid", expected_node));
+                assert_eq!((op.as_str(), node.as_str()), ("Softplus", expected_node));
             }
             other => panic!("expected UnsupportedOnnx, got {other:?}"),
         }

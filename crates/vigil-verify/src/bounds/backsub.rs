@@ -1,7 +1,9 @@
 //! Layer 3: back-substitution (CROWN/DeepPoly) of the constraint rows through the network.
 //!
 //! It uses the pre-activation bounds of the symbolic pass for the ReLU relaxations, with
-//! per-row lower slopes that can be optimised by projected gradient (α-CROWN), and yields, per
+//! per-row lower slopes that can be optimised by projected gradient (α-CROWN), and the fixed
+//! lines of `relax::squash_unit` for Tanh and Sigmoid units (α-CROWN's optimisation is not
+//! applied to them: their lines stay CROWN's default), and yields, per
 //! row, a lower and an upper *linear* function of the input valid on the whole box: their
 //! minimum/maximum are the row's concrete bounds, and the functions themselves certify parts
 //! of a box (see `crate::volume`).
@@ -27,6 +29,8 @@ pub(crate) struct Backsub {
     lo_a: Vec<f64>,
     zmax: Vec<f64>,
     unst: Vec<f64>,
+    /// Per Tanh/Sigmoid unit: the lower line's shift (its slope is in `lo_a`).
+    lo_t: Vec<f64>,
     /// Per hidden layer, per row and unit: the lower ReLU slope.
     alpha: Vec<Vec<f64>>,
     /// Slope gradients (all layers, concatenated) and the corner they are taken at.
@@ -236,6 +240,49 @@ impl Problem {
                 if let Some(rec) = relaxed.as_deref_mut() {
                     rec.push(mu_rec);
                 }
+            } else if let Some(kind) = relax::Squash::of(layer.activation) {
+                // Tanh/Sigmoid: fixed lower and upper lines per unit (no slope to optimise, so
+                // nothing is recorded for the gradients). `zmax` holds a bound on the size of
+                // each unit's terms, `slope·|z| + |shift|`, for their rounding error.
+                let (pl, ph) = (&s.pre_lo[k], &s.pre_hi[k]);
+                b.up_s.clear();
+                b.up_t.clear();
+                b.lo_a.clear();
+                b.lo_t.clear();
+                b.zmax.clear();
+                for j in 0..n {
+                    let unit = relax::squash_unit(kind, pl[j], ph[j]);
+                    b.lo_a.push(unit.lower_slope);
+                    b.lo_t.push(unit.lower_shift);
+                    b.up_s.push(unit.upper_slope);
+                    b.up_t.push(unit.upper_shift);
+                    let z = pl[j].abs().max(ph[j].abs());
+                    let slope = unit.lower_slope.max(unit.upper_slope);
+                    // A zero slope contributes nothing, even for an unbounded z.
+                    let zs = if slope == 0.0 { 0.0 } else { slope * z };
+                    b.zmax.push(zs + unit.lower_shift.abs().max(unit.upper_shift.abs()));
+                }
+                for r in 0..rr {
+                    let lam = &mut b.lam[r * n..(r + 1) * n];
+                    let e = dot_abs(lam, &b.zmax);
+                    // λ·h ≥ λ·(lower line) for λ > 0, λ·(upper line) for λ < 0.
+                    let mut c = 0.0;
+                    for j in 0..n {
+                        let mu = lam[j];
+                        if mu > 0.0 {
+                            c += mu * b.lo_t[j];
+                            lam[j] = mu * b.lo_a[j];
+                        } else {
+                            c += mu * b.up_t[j];
+                            lam[j] = mu * b.up_s[j];
+                        }
+                    }
+                    b.cst[r] += c;
+                    b.err[r] += REL * (2.0 * e) + ABS;
+                }
+                if let Some(rec) = relaxed.as_deref_mut() {
+                    rec.push(Vec::new());
+                }
             } else if let Some(rec) = relaxed.as_deref_mut() {
                 rec.push(Vec::new());
             }
@@ -328,6 +375,10 @@ impl Problem {
                             b.alpha[k][r * n + j],
                         );
                     }
+                } else if layer.activation != Activation::Identity {
+                    // Tanh/Sigmoid units have fixed lines; the activation itself stands in for
+                    // them here (this only steers the ReLU slopes, it bounds nothing).
+                    z.iter_mut().for_each(|v| *v = layer.activation.apply_f64(*v));
                 }
                 offset += n * rr;
                 h = z;

@@ -1,5 +1,6 @@
 //! Layer 1: interval arithmetic in centre/radius form through every layer.
 
+use super::relax::{squash_interval, Squash};
 use super::Scratch;
 use crate::problem::Problem;
 use crate::rounding::{ABS, REL};
@@ -62,7 +63,11 @@ impl Problem {
                     let (l, u) = match layer.activation {
                         Activation::Relu => (l.max(0.0), u.max(0.0)),
                         Activation::Identity => (l, u),
-                        Activation::Tanh => unreachable!("Problem::check rejects Tanh layers"),
+                        // Increasing: [f(l), f(u)], rounded outward.
+                        Activation::Tanh | Activation::Sigmoid => {
+                            let kind = Squash::of(layer.activation).expect("an S-shaped unit");
+                            squash_interval(kind, l, u)
+                        }
                     };
                     iv.hc.push(0.5 * (l + u));
                     iv.hr.push(0.5 * (u - l) * (1.0 + 4.0 * f64::EPSILON) + ABS);

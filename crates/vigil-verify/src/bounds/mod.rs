@@ -5,18 +5,21 @@
 //! 2. **Forward symbolic intervals** (ReluVal/Neurify) for the hidden units, whose
 //!    concretisations, intersected with (1), are the pre-activation bounds (`symbolic`).
 //! 3. **Back-substitution** (CROWN/DeepPoly) of the constraint rows through the network, with
-//!    optimisable lower ReLU slopes (α-CROWN), giving per row a lower and an upper linear
+//!    optimisable lower ReLU slopes (α-CROWN; Tanh/Sigmoid lines are fixed), giving per row a lower and an upper linear
 //!    function of the input valid on the whole box (`backsub`).
 //!
-//! How each activation is relaxed lives in `relax`. Coordinates: a box `[lo, hi]` is written
-//! `x = ctr + rad ∘ t` with `t ∈ [−1, 1]^f`, and all linear functions are over `t`. Every
-//! rounded step adds a bound on its own error (`crate::rounding`); ReLU chords are shifted up by
-//! `REL · u` so that rounding in the slope cannot push them below the ReLU.
+//! How each activation is relaxed (ReLU, Tanh, Sigmoid) lives in `relax`. Coordinates: a box
+//! `[lo, hi]` is written `x = ctr + rad ∘ t` with `t ∈ [−1, 1]^f`, and all linear functions are
+//! over `t`. Every rounded step adds a bound on its own error (`crate::rounding`); ReLU chords
+//! are shifted up by `REL · u` so that rounding in the slope cannot push them below the ReLU,
+//! and the Tanh/Sigmoid lines likewise carry margins for libm's error and their own rounding.
 
 mod backsub;
 mod interval;
 mod relax;
 mod symbolic;
+
+pub(crate) use relax::Squash;
 
 use crate::problem::Problem;
 use crate::rounding::ABS;

@@ -87,19 +87,31 @@ impl Problem {
                     sy.ranges.push(r);
                 }
             }
-            if layer.activation != Activation::Relu {
+            let squash = relax::Squash::of(layer.activation);
+            if layer.activation != Activation::Relu && squash.is_none() {
                 continue;
             }
             if tighten && k > 0 {
                 self.tighten_unstable(s, k, n);
             }
-            // Relaxation of h = relu(z) for the next layer's functions.
+            // Relaxation of h = act(z) for the next layer's functions. A Tanh/Sigmoid unit's
+            // lines have slopes ≥ 0, so `lower(L(t)) ≤ lower(z) ≤ h ≤ upper(z) ≤ upper(U(t))`.
             let sy = &mut s.symbolic;
             for i in 0..n {
                 let (l, u) = (s.pre_lo[k][i], s.pre_hi[k][i]);
-                let u_centre = sy.m[f * n + i] + sy.d[f * n + i];
-                let [l_scale, l_shift, u_scale, u_shift] =
-                    relax::relu_symbolic(l, u, sy.ranges[i], u_centre);
+                let [l_scale, l_shift, u_scale, u_shift] = match squash {
+                    Some(kind) => {
+                        let unit = relax::squash_unit(kind, l, u);
+                        [unit.lower_slope, unit.lower_shift, unit.upper_slope, unit.upper_shift]
+                    }
+                    None => {
+                        let u_centre = sy.m[f * n + i] + sy.d[f * n + i];
+                        relax::relu_symbolic(l, u, sy.ranges[i], u_centre)
+                    }
+                };
+                // The products below scale the coefficients' rounding error by the larger scale
+                // (at most 1 for a ReLU, so its bound keeps its bits).
+                let scale = l_scale.max(u_scale).max(1.0);
                 let mut mg = 0.0;
                 for c in 0..fc {
                     let mv = sy.m[c * n + i];
@@ -111,8 +123,10 @@ impl Problem {
                     mg += mv.abs() + dv.abs();
                 }
                 sy.m[f * n + i] += 0.5 * (l_shift + u_shift);
-                sy.d[f * n + i] +=
-                    0.5 * (u_shift - l_shift) + REL * (4.0 * mg + u_shift.abs()) + ABS;
+                // `l_shift` is 0 for a ReLU, so its term leaves the ReLU bound's bits as they were.
+                sy.d[f * n + i] += 0.5 * (u_shift - l_shift)
+                    + REL * (4.0 * mg * scale + u_shift.abs() + l_shift.abs())
+                    + ABS;
             }
         }
     }
@@ -148,12 +162,16 @@ impl Problem {
         std::mem::swap(&mut sy.d, &mut sy.next_d);
     }
 
-    /// Back-substitution for the units of layer `k` (width `n`) still unstable.
+    /// Back-substitution for the units of layer `k` (width `n`) still unstable: for a ReLU
+    /// those whose bounds straddle 0, for a Tanh or Sigmoid every unit whose range is not a
+    /// point (the tightness of both of its lines depends on both bounds).
     fn tighten_unstable(&self, s: &mut Scratch, k: usize, n: usize) {
         let mut sel = std::mem::take(&mut s.symbolic.sel);
         sel.clear();
+        let relu = self.layers[k].activation == Activation::Relu;
         for i in 0..n {
-            if s.pre_lo[k][i] < 0.0 && s.pre_hi[k][i] > 0.0 {
+            let (l, u) = (s.pre_lo[k][i], s.pre_hi[k][i]);
+            if (relu && l < 0.0 && u > 0.0) || (!relu && l < u) {
                 sel.push((i, 1.0));
                 sel.push((i, -1.0));
             }

@@ -18,6 +18,12 @@ pub use vigil_nn::rng::uniform01 as uniform;
 /// A random ReLU network with the given layer sizes (identity output), weights ~ U(−1, 1)
 /// scaled by 1/√fan_in·1.5, biases ~ U(−0.3, 0.3).
 pub fn random_net(sizes: &[usize], seed: u64) -> Network {
+    random_net_with(sizes, seed, Activation::Relu)
+}
+
+/// Like [`random_net`] with `hidden` as the hidden layers' activation (the same weights for
+/// the same seed).
+pub fn random_net_with(sizes: &[usize], seed: u64, hidden: Activation) -> Network {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut layers = Vec::new();
     for k in 0..sizes.len() - 1 {
@@ -25,7 +31,7 @@ pub fn random_net(sizes: &[usize], seed: u64) -> Network {
         let scale = 1.5 / (i as f64).sqrt();
         let w = (0..i * o).map(|_| ((2.0 * uniform(&mut rng) - 1.0) * scale) as f32).collect();
         let b = (0..o).map(|_| ((2.0 * uniform(&mut rng) - 1.0) * 0.3) as f32).collect();
-        let act = if k + 2 == sizes.len() { Activation::Identity } else { Activation::Relu };
+        let act = if k + 2 == sizes.len() { Activation::Identity } else { hidden };
         layers.push(Dense::new(i, o, w, b, act).unwrap());
     }
     Network::new(layers).unwrap()
