@@ -26,8 +26,11 @@ fn activation(name: &str) -> PyResult<Activation> {
     match name {
         "relu" => Ok(Activation::Relu),
         "tanh" => Ok(Activation::Tanh),
+        "sigmoid" => Ok(Activation::Sigmoid),
         "identity" | "linear" => Ok(Activation::Identity),
-        other => Err(message(format!("activation `{other}`: expected relu, tanh or identity"))),
+        other => Err(message(format!(
+            "activation `{other}`: expected relu, tanh, sigmoid or identity"
+        ))),
     }
 }
 
