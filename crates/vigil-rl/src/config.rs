@@ -58,9 +58,9 @@ pub enum LagrangeMethod {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum HiddenActivation {
-    /// ReLU: the activation the verifier bounds.
+    /// ReLU (the verifier's tightest relaxation: exact on stable units).
     Relu,
-    /// tanh (CleanRL's continuous-action default).
+    /// tanh (CleanRL's continuous-action default; the verifier bounds it too).
     Tanh,
 }
 
