@@ -51,7 +51,7 @@ pub use nav::{
 };
 pub use policy::{GreedyPolicy, Policy, RandomPolicy};
 pub use space::Space;
-pub use vec_env::{episode_seed, evaluation_seed, Actions, VecEnv, VecStep};
+pub use vec_env::{episode_seed, evaluation_seed, Actions, Autoreset, VecEnv, VecStep};
 
 use std::path::PathBuf;
 

@@ -69,11 +69,28 @@ pub struct VecStep<'a> {
     pub final_obs: &'a [f32],
 }
 
+/// When an environment whose episode ended starts its next one.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Autoreset {
+    /// In the step that ends the episode: that step's observation is the next episode's first
+    /// (the last one is in [`VecStep::final_obs`]). What vigil's learners use.
+    #[default]
+    SameStep,
+    /// In the step after: the ending step returns the episode's last observation, and the next
+    /// step ignores that environment's action and returns the new episode's first observation
+    /// with reward and cost 0 and neither flag set (Gymnasium 1.x's default, which its vector
+    /// wrappers expect).
+    NextStep,
+}
+
 /// N environments with automatic reset and per-environment episode seeds.
 pub struct VecEnv<E: Env> {
     envs: Vec<E>,
     seed: u64,
     episodes: Vec<u64>,
+    autoreset: Autoreset,
+    /// NextStep: environments whose episode ended in the last step.
+    pending: Vec<bool>,
     obs_dim: usize,
     action_dim: usize,
     obs: Vec<f32>,
@@ -105,6 +122,8 @@ impl<E: Env> VecEnv<E> {
             envs,
             seed,
             episodes: vec![0; n],
+            autoreset: Autoreset::SameStep,
+            pending: vec![false; n],
             obs_dim,
             action_dim: acts.dim(),
             obs: vec![0.0; n * obs_dim],
@@ -179,6 +198,7 @@ impl<E: Env> VecEnv<E> {
             )));
         };
         self.episodes[i] = episode;
+        self.pending[i] = false;
         let obs = env.reset(episode_seed(self.seed, i, episode));
         self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
         let steps = match actions {
@@ -209,8 +229,14 @@ impl<E: Env> VecEnv<E> {
         self.reset()
     }
 
+    /// Chooses when ended episodes restart ([`Autoreset`]); call [`VecEnv::reset`] next.
+    pub fn set_autoreset(&mut self, mode: Autoreset) {
+        self.autoreset = mode;
+    }
+
     /// Restarts every environment at episode 0 of its seed sequence.
     pub fn reset(&mut self) -> &[f32] {
+        self.pending.fill(false);
         let d = self.obs_dim;
         for (i, env) in self.envs.iter_mut().enumerate() {
             self.episodes[i] = 0;
@@ -254,6 +280,20 @@ impl<E: Env> VecEnv<E> {
             })?;
         }
         for (i, env) in self.envs.iter_mut().enumerate() {
+            if self.pending[i] {
+                // NextStep: the ended episode's successor starts now; the action is ignored.
+                self.pending[i] = false;
+                self.episodes[i] += 1;
+                let o = env.reset(episode_seed(self.seed, i, self.episodes[i]));
+                self.obs[i * d..(i + 1) * d].copy_from_slice(o);
+                self.final_obs[i * d..(i + 1) * d].copy_from_slice(o);
+                self.rewards[i] = 0.0;
+                self.costs[i] = 0.0;
+                self.terminated[i] = false;
+                self.truncated[i] = false;
+                self.infos[i] = Info::default();
+                continue;
+            }
             let s = env.step(action(i))?;
             let done = s.done();
             self.final_obs[i * d..(i + 1) * d].copy_from_slice(s.obs);
@@ -262,7 +302,10 @@ impl<E: Env> VecEnv<E> {
             self.terminated[i] = s.terminated;
             self.truncated[i] = s.truncated;
             self.infos[i] = s.info;
-            if done {
+            if done && self.autoreset == Autoreset::NextStep {
+                self.pending[i] = true;
+                self.obs[i * d..(i + 1) * d].copy_from_slice(&self.final_obs[i * d..(i + 1) * d]);
+            } else if done {
                 self.episodes[i] += 1;
                 let o = env.reset(episode_seed(self.seed, i, self.episodes[i]));
                 self.obs[i * d..(i + 1) * d].copy_from_slice(o);

@@ -302,6 +302,45 @@ fn vec_env_auto_resets_with_per_env_seeds() {
     assert!(venv.step(Actions::Continuous(&[0.0; 6])).is_err());
 }
 
+/// Next-step autoreset (Gymnasium 1.x's): the ending step returns the last observation, the
+/// next one ignores the action and returns the next episode's first (reward 0, no flags); the
+/// episodes themselves are the same-step batch's.
+#[test]
+fn next_step_autoreset_inserts_one_reset_step_between_the_same_episodes() {
+    let cfg = TaskConfig::from_toml_str(
+        "name = \"short\"\n[episode]\nmax_steps = 5\n[arena]\nwidth = 4.0\nheight = 4.0\n",
+        "test",
+    )
+    .unwrap();
+    let env = vigil_env::NavEnv::new(cfg).unwrap();
+    let mut same = VecEnv::from_template(env.clone(), 2, 7).unwrap();
+    let mut next = VecEnv::from_template(env, 2, 7).unwrap();
+    next.set_autoreset(vigil_env::Autoreset::NextStep);
+    assert_eq!(same.reset(), next.reset());
+    let actions = [4usize, 1];
+    for t in 0..12 {
+        let s = same.step(Actions::Discrete(&actions)).unwrap();
+        let (obs, final_obs, rewards, ended) =
+            (s.obs.to_vec(), s.final_obs.to_vec(), s.rewards.to_vec(), s.truncated.to_vec());
+        let n = next.step(Actions::Discrete(&actions)).unwrap();
+        assert_eq!(
+            (n.final_obs, n.rewards, n.truncated),
+            (&final_obs[..], &rewards[..], &ended[..])
+        );
+        if t % 5 == 4 {
+            assert_eq!(n.obs, &final_obs[..], "step {t}: the episode's last observation");
+            let r = next.step(Actions::Discrete(&[0, 0])).unwrap();
+            assert_eq!(r.obs, &obs[..], "the reset step starts the same next episode");
+            assert_eq!(
+                (r.rewards, r.truncated, r.terminated),
+                (&[0.0, 0.0][..], &[false; 2][..], &[false; 2][..])
+            );
+        } else {
+            assert_eq!(n.obs, &obs[..], "step {t}");
+        }
+    }
+}
+
 #[test]
 fn evaluation_seeds_never_share_episodes_across_seeds_and_replay_alone() {
     // S + k would give seed 1 the episodes 1.. of seed 0; the hash gives every (S, k) its own.

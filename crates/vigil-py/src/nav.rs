@@ -190,15 +190,21 @@ pub struct VecTask {
 
 #[pymethods]
 impl VecTask {
-    /// `n` environments of `task` (a built-in name or a `.toml` path) seeded with `seed`.
+    /// `n` environments of `task` (a built-in name or a `.toml` path) seeded with `seed`;
+    /// `next_step` restarts ended episodes in the following step (Gymnasium 1.x's default:
+    /// that step ignores the action and returns the new first observation, reward 0) instead
+    /// of in the same step.
     #[new]
-    #[pyo3(signature = (task, n, seed = 0, continuous = false))]
-    fn new(task: &str, n: usize, seed: u64, continuous: bool) -> PyResult<Self> {
+    #[pyo3(signature = (task, n, seed = 0, continuous = false, next_step = false))]
+    fn new(task: &str, n: usize, seed: u64, continuous: bool, next_step: bool) -> PyResult<Self> {
         if !(1..=4096).contains(&n) {
             return Err(message(format!("n = {n}: a batch holds 1 to 4096 environments")));
         }
         let env = make(task, continuous)?;
-        let envs = VecEnv::from_template(env, n, seed).map_err(vigil_error)?;
+        let mut envs = VecEnv::from_template(env, n, seed).map_err(vigil_error)?;
+        if next_step {
+            envs.set_autoreset(vigil_env::Autoreset::NextStep);
+        }
         Ok(VecTask { envs, seed })
     }
 

@@ -141,3 +141,24 @@ def test_the_tasks_properties_are_the_papers():
     names = [p.name for p in env.properties()]
     assert names == ["p_forward", "p_left", "p_right"]
     assert all(p.inputs == 13 and p.outputs == 6 for p in env.properties())
+
+
+@pytest.mark.skipif(int(gymnasium.__version__.split(".")[0]) < 1, reason="Gymnasium 1.x API")
+def test_next_step_autoreset_works_with_gymnasiums_vector_wrappers():
+    from gymnasium.wrappers.vector import NormalizeObservation, RecordEpisodeStatistics
+
+    batch = vigil.VecEnv("fixed-obs-t", 4, seed=2, autoreset_mode="next-step")
+    env = RecordEpisodeStatistics(NormalizeObservation(batch))
+    env.reset(seed=2)
+    episodes, ended = 0, np.zeros(4, dtype=bool)
+    rng = np.random.default_rng(0)
+    for _ in range(1500):
+        _, rewards, term, trunc, info = env.step(rng.integers(0, 6, size=4))
+        # The step after an episode ended is its successor's reset: reward 0, no flags.
+        assert np.all(rewards[ended] == 0.0) and not np.any((term | trunc)[ended])
+        ended = term | trunc
+        if "episode" in info:
+            episodes += int(info["_episode"].sum())
+    assert episodes > 0
+    with pytest.raises(vigil.VigilError, match="autoreset_mode"):
+        vigil.VecEnv(autoreset_mode="sometimes")

@@ -43,7 +43,9 @@ class Task:
 class VecTask:
     """``n`` copies of a task stepped together, numpy in and out, the GIL released."""
 
-    def __init__(self, task: str, n: int, seed: int = 0, continuous: bool = False) -> None: ...
+    def __init__(
+        self, task: str, n: int, seed: int = 0, continuous: bool = False, next_step: bool = False
+    ) -> None: ...
     @property
     def num_envs(self) -> int: ...
     @property
