@@ -40,6 +40,15 @@ def test_ppo_learns_cartpole(tmp_path):
     assert (net.inputs, net.outputs) == (4, 2)
 
 
+def test_a_configuration_file_trains_the_given_environment(tmp_path):
+    repo = __import__("pathlib").Path(__file__).resolve().parents[3]
+    out = tmp_path / "from-file"
+    vigil.train("CartPole-v1", None, repo / "configs" / "fixed-obs-nt" / "ppo.toml",
+                steps=2048, envs=2, out=out, progress=False)
+    config = (out / "config.toml").read_text()
+    assert 'env = "CartPole-v1"' in config and 'algorithm = "ppo"' in config
+
+
 def test_the_same_seed_trains_the_same_policy(tmp_path):
     for name in ("a", "b"):
         vigil.train("CartPole-v1", "PPO", QUICK_PPO, steps=4096, envs=4, seed=3,
@@ -154,8 +163,12 @@ def test_bad_arguments_are_one_clear_error(tmp_path):
     with pytest.raises(vigil.VigilError, match="weight"):
         vigil.train("CartPole-v1", "PPO_cost", {"penalty": {"weight": -1.0}}, steps=4096,
                     out=tmp_path / "g")
+    with pytest.raises(vigil.VigilError, match="/nonexistent.toml: No such file"):
+        vigil.train("CartPole-v1", config="/nonexistent.toml", out=tmp_path / "h")
+    with pytest.raises(vigil.VigilError, match="config: Invalid"):
+        vigil.train("CartPole-v1", config="steps = = 5", out=tmp_path / "i")
     # Nothing was left behind that blocks a retry.
-    for name in "abcdefg":
+    for name in "abcdefghi":
         assert not (tmp_path / name / "config.toml").exists(), name
 
 

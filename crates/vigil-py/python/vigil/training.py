@@ -135,13 +135,14 @@ def _read_config(config: Any) -> dict:
         return json.loads(json.dumps(config))  # a deep copy of plain values
     if isinstance(config, (str, os.PathLike)):
         text = str(config)
+        is_text = not os.path.exists(text) and ("\n" in text or "=" in text)
         try:
-            if "\n" in text or "=" in text:
+            if is_text:
                 return tomllib.loads(text)
             with open(config, "rb") as f:
                 return tomllib.load(f)
         except tomllib.TOMLDecodeError as e:
-            raise _vigil.VigilError(f"{config if '=' not in text else 'config'}: {e}") from None
+            raise _vigil.VigilError(f"{'config' if is_text else config}: {e}") from None
         except OSError as e:
             raise _vigil.VigilError(f"{config}: {e.strerror}") from None
     raise _vigil.VigilError(
@@ -194,7 +195,7 @@ def train(env: Any, algo: str | None = "PPO", config: Any = None, *, steps: int 
         cfg["algorithm"], kind = ALGORITHMS[algo]
         cfg.setdefault("penalty", {})["kind"] = kind
     make, label = _env_factory(env, dict(env_kwargs or {}))
-    cfg.setdefault("env", label)
+    cfg["env"] = label  # what is trained, whatever task a configuration file names
     for key, value in (("steps", steps), ("envs", envs), ("seed", seed)):
         if value is not None:
             cfg[key] = value
