@@ -28,9 +28,9 @@ fn activation(name: &str) -> PyResult<Activation> {
         "tanh" => Ok(Activation::Tanh),
         "sigmoid" => Ok(Activation::Sigmoid),
         "identity" | "linear" => Ok(Activation::Identity),
-        other => Err(message(format!(
-            "activation `{other}`: expected relu, tanh, sigmoid or identity"
-        ))),
+        other => {
+            Err(message(format!("activation `{other}`: expected relu, tanh, sigmoid or identity")))
+        }
     }
 }
 
