@@ -11,25 +11,9 @@ pyo3::create_exception!(
      that cannot go on. The message is the one the command line prints."
 );
 
-/// The error and its causes joined by ": ", leaving out a cause the text already ends with
-/// (vigil's errors print their source themselves), as the command line prints them.
-pub fn describe(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut source = e.source();
-    while let Some(cause) = source {
-        let cause_text = cause.to_string();
-        if !text.ends_with(&cause_text) {
-            text.push_str(": ");
-            text.push_str(&cause_text);
-        }
-        source = cause.source();
-    }
-    text
-}
-
 /// A `VigilError` from any of vigil's errors.
-pub fn vigil_error(e: impl std::error::Error) -> PyErr {
-    VigilError::new_err(describe(&e))
+pub fn vigil_error(e: impl std::error::Error + 'static) -> PyErr {
+    VigilError::new_err(vigil::describe(&e))
 }
 
 /// A `VigilError` with this message.

@@ -10,7 +10,17 @@ use std::path::{Path, PathBuf};
 use vigil_nn::{Activation, Dense};
 
 /// The most samples per property, as the command line allows.
-const MAX_SAMPLES: usize = 1_000_000_000;
+const MAX_SAMPLES: u64 = 1_000_000_000;
+
+/// Errors unless `samples` lies in 1..=[`MAX_SAMPLES`].
+fn check_samples(samples: u64) -> PyResult<()> {
+    if samples == 0 || samples > MAX_SAMPLES {
+        return Err(message(format!(
+            "samples = {samples}: the sample count must lie in 1..={MAX_SAMPLES}"
+        )));
+    }
+    Ok(())
+}
 
 /// One layer for Python: `(W, b, activation)`.
 type Layer<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, numpy::PyArray1<f32>>, String);
@@ -65,7 +75,7 @@ impl Network {
             let weight = w.as_array().iter().copied().collect();
             let bias = b.as_array().iter().copied().collect();
             let layer = Dense::new(inputs, outputs, weight, bias, act)
-                .map_err(|e| message(format!("layer {k}: {}", crate::errors::describe(&e))))?;
+                .map_err(|e| message(format!("layer {k}: {}", vigil::describe(&e))))?;
             dense.push(layer);
         }
         let normalization = normalization.map(|(mean, std)| vigil_nn::Normalization { mean, std });
@@ -215,7 +225,7 @@ pub fn properties_of(
         if let Some((inputs, outputs)) = network {
             for p in &props {
                 p.check_dims(inputs, outputs)
-                    .map_err(|e| message(format!("{origin}: {}", crate::errors::describe(&e))))?;
+                    .map_err(|e| message(format!("{origin}: {}", vigil::describe(&e))))?;
             }
         }
         Ok(props)
@@ -305,11 +315,7 @@ pub fn estimate<'py>(
     seed: u64,
     state: Option<Vec<f64>>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    if samples == 0 || samples > MAX_SAMPLES {
-        return Err(message(format!(
-            "samples = {samples}: the sample count must lie in 1..={MAX_SAMPLES}"
-        )));
-    }
+    check_samples(samples as u64)?;
     let net = network_of(model)?;
     if let Some(state) = &state {
         if state.len() != net.inputs() {
@@ -327,40 +333,12 @@ pub fn estimate<'py>(
         }
     }
     let (props, _) = properties_of(properties, Some((net.inputs(), net.outputs())))?;
-    let active: Vec<usize> = (0..props.len())
-        .filter(|&k| state.as_ref().is_none_or(|s| props[k].input.contains_f64(s)))
-        .collect();
-    let subset: Vec<vigil_spec::Property> = active.iter().map(|&k| props[k].clone()).collect();
-    let result = py.detach(|| -> Result<serde_json::Value, vigil_spec::SpecError> {
-        let mut estimator = vigil_spec::ViolationEstimator::new(samples, seed)?;
-        let e = estimator.estimate(&net, None, &subset)?;
-        let mut per_property = Vec::with_capacity(props.len());
-        for (i, p) in props.iter().enumerate() {
-            per_property.push(match active.iter().position(|&k| k == i) {
-                Some(j) => {
-                    let a = e.active.iter().find(|a| a.index == j).expect("every active one");
-                    serde_json::json!({
-                        "property": a.name, "active": true, "samples": a.samples,
-                        "violations": a.violations, "violation": a.violation,
-                        "ci95": a.interval(0.95)?,
-                    })
-                }
-                None => serde_json::json!({
-                    "property": p.name, "active": false, "samples": 0,
-                    "violations": 0, "violation": 0.0, "ci95": [0.0, 1.0],
-                }),
-            });
-        }
-        Ok(serde_json::json!({
-            "seed": seed,
-            "state": state,
-            "samples": e.samples,
-            "violations": e.violations,
-            "violation": e.violation,
-            "ci95": e.interval(0.95)?,
-            "active_properties": e.active.len(),
-            "properties": per_property,
-        }))
+    let result = py.detach(|| {
+        let e = vigil::estimate_at(&net, &props, state.as_deref(), samples, seed)?;
+        let mut out = vigil::estimate_json(&props, &e)?;
+        out["seed"] = serde_json::json!(seed);
+        out["state"] = serde_json::json!(state);
+        Ok::<_, vigil_spec::SpecError>(out)
     });
     to_python(py, &result.map_err(vigil_error)?)
 }
@@ -389,11 +367,7 @@ pub fn verify<'py>(
     if !(timeout > 0.0 && timeout.is_finite()) {
         return Err(message(format!("timeout = {timeout}: must be a positive number of seconds")));
     }
-    if samples == 0 || samples > MAX_SAMPLES as u64 {
-        return Err(message(format!(
-            "samples = {samples}: the sample count must lie in 1..={MAX_SAMPLES}"
-        )));
-    }
+    check_samples(samples)?;
     let method = match method {
         "linear" => vigil_verify::Method::Linear,
         "interval" => vigil_verify::Method::Interval,

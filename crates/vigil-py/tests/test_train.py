@@ -118,8 +118,8 @@ def test_a_stopped_run_resumes_to_the_same_policy(tmp_path):
     assert (cut / "final.safetensors").read_bytes() == (whole / "final.safetensors").read_bytes()
 
 
-class Exploding(gymnasium.Env):
-    """Raises in its 50th step."""
+class Counting(gymnasium.Env):
+    """Two constant observations, two actions; counts its steps (``t``)."""
 
     observation_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
     action_space = gymnasium.spaces.Discrete(2)
@@ -128,6 +128,10 @@ class Exploding(gymnasium.Env):
         super().reset(seed=seed)
         self.t = 0
         return np.zeros(2, np.float32), {}
+
+
+class Exploding(Counting):
+    """Raises in its 50th step."""
 
     def step(self, action):
         self.t += 1
@@ -172,16 +176,8 @@ def test_bad_arguments_are_one_clear_error(tmp_path):
         assert not (tmp_path / name / "config.toml").exists(), name
 
 
-class GoalAtTen(gymnasium.Env):
+class GoalAtTen(Counting):
     """Reports one goal from its 10th step on; episodes of 20 steps."""
-
-    observation_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
-    action_space = gymnasium.spaces.Discrete(2)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.t = 0
-        return np.zeros(2, np.float32), {}
 
     def step(self, action):
         self.t += 1

@@ -376,24 +376,21 @@ impl Config {
     /// Parses and validates a configuration; `origin` names the file in messages.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Config, RlError> {
         let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-        let mut config: Config = toml::from_str(text).map_err(|e| RlError::Config {
-            origin: origin.to_string(),
-            message: one_line(&e.to_string()),
-        })?;
-        config.fill_sections();
-        config.validate().map_err(|message| RlError::Config { origin: origin.into(), message })?;
-        Ok(config)
+        Self::resolved(toml::from_str(text).map_err(|e| e.to_string()), origin)
     }
 
     /// [`Config::from_toml_str`] for the same configuration written as JSON (what the Python
     /// package passes: a dict of the TOML file's tables).
     pub fn from_json_str(text: &str, origin: &str) -> Result<Config, RlError> {
-        let mut config: Config = serde_json::from_str(text).map_err(|e| RlError::Config {
-            origin: origin.to_string(),
-            message: one_line(&e.to_string()),
-        })?;
+        Self::resolved(serde_json::from_str(text).map_err(|e| e.to_string()), origin)
+    }
+
+    /// A parsed configuration with the algorithm's sections filled and every value checked.
+    fn resolved(parsed: Result<Config, String>, origin: &str) -> Result<Config, RlError> {
+        let error = |message| RlError::Config { origin: origin.to_string(), message };
+        let mut config = parsed.map_err(|e| error(one_line(&e)))?;
         config.fill_sections();
-        config.validate().map_err(|message| RlError::Config { origin: origin.into(), message })?;
+        config.validate().map_err(error)?;
         Ok(config)
     }
 

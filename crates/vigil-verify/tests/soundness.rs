@@ -9,27 +9,8 @@ use common::*;
 use proptest::prelude::*;
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
-use vigil_spec::{BoxRegion, Conjunction, Halfspace, OutputRegion, Property};
+use vigil_spec::{BoxRegion, Halfspace, Property};
 use vigil_verify::{Decision, Method, Options, Problem};
-
-/// A random unsafe region over `outputs`: one to three disjuncts of one to three random rows.
-fn random_region(outputs: usize, rng: &mut Xoshiro256PlusPlus) -> OutputRegion {
-    let nd = 1 + (uniform(rng) * 3.0) as usize;
-    let disjuncts = (0..nd)
-        .map(|_| {
-            let nr = 1 + (uniform(rng) * 3.0) as usize;
-            Conjunction {
-                rows: (0..nr)
-                    .map(|_| Halfspace {
-                        coeffs: (0..outputs).map(|_| 2.0 * uniform(rng) - 1.0).collect(),
-                        rhs: 0.6 * (2.0 * uniform(rng) - 1.0),
-                    })
-                    .collect(),
-            }
-        })
-        .collect();
-    OutputRegion::new(outputs, disjuncts).unwrap()
-}
 
 fn check_box(
     seed: u64,

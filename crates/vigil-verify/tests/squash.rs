@@ -17,26 +17,6 @@ use vigil_verify::{verify, Decision, Method, Options, Problem, Verdict};
 
 const SQUASHES: [Activation; 2] = [Activation::Tanh, Activation::Sigmoid];
 
-/// A random unsafe region over `outputs`: one to three disjuncts of one to three random rows
-/// (as in `soundness.rs`).
-fn random_region(outputs: usize, rng: &mut Xoshiro256PlusPlus) -> OutputRegion {
-    let nd = 1 + (uniform(rng) * 3.0) as usize;
-    let disjuncts = (0..nd)
-        .map(|_| {
-            let nr = 1 + (uniform(rng) * 3.0) as usize;
-            Conjunction {
-                rows: (0..nr)
-                    .map(|_| Halfspace {
-                        coeffs: (0..outputs).map(|_| 2.0 * uniform(rng) - 1.0).collect(),
-                        rhs: 0.6 * (2.0 * uniform(rng) - 1.0),
-                    })
-                    .collect(),
-            }
-        })
-        .collect();
-    OutputRegion::new(outputs, disjuncts).unwrap()
-}
-
 /// One disjunct `y_o ≤ 0` per output: the constraint rows are the outputs themselves, so
 /// their bounds are the verifier's bounds of each output.
 fn outputs_region(outputs: usize) -> OutputRegion {

@@ -76,3 +76,22 @@ pub fn grid_violation(problem: &vigil_verify::Problem, per_dim: usize) -> f64 {
     }
     bad as f64 / total as f64
 }
+
+/// A random unsafe region over `outputs`: one to three disjuncts of one to three random rows.
+pub fn random_region(outputs: usize, rng: &mut Xoshiro256PlusPlus) -> OutputRegion {
+    let nd = 1 + (uniform(rng) * 3.0) as usize;
+    let disjuncts = (0..nd)
+        .map(|_| {
+            let nr = 1 + (uniform(rng) * 3.0) as usize;
+            Conjunction {
+                rows: (0..nr)
+                    .map(|_| Halfspace {
+                        coeffs: (0..outputs).map(|_| 2.0 * uniform(rng) - 1.0).collect(),
+                        rhs: 0.6 * (2.0 * uniform(rng) - 1.0),
+                    })
+                    .collect(),
+            }
+        })
+        .collect();
+    OutputRegion::new(outputs, disjuncts).unwrap()
+}
