@@ -72,7 +72,7 @@ impl Tape {
 
 /// `delta *= act'(z)`, written from the post-activation value `a` without branches (a
 /// branchy ReLU mask cost most of the backward pass in earlier measurements).
-fn multiply_by_derivative(activation: Activation, a: &[f32], delta: &mut [f32]) {
+pub(crate) fn multiply_by_derivative(activation: Activation, a: &[f32], delta: &mut [f32]) {
     match activation {
         Activation::Relu => {
             for (d, &a) in delta.iter_mut().zip(a) {

@@ -34,6 +34,7 @@
 mod backward;
 mod init;
 mod input;
+mod interval;
 mod linalg;
 mod model;
 mod network;
@@ -47,6 +48,7 @@ pub mod text;
 pub use backward::{Gradients, Tape};
 pub use init::Init;
 pub use input::{read_limited, read_text_limited, CONFIG_LIMIT, MODEL_LIMIT};
+pub use interval::IntervalTape;
 pub use linalg::{KernelLevel, KERNEL_ENV};
 pub use model::{load, save};
 pub use network::{Activation, Dense, Metadata, Network, Normalization, Workspace};

@@ -107,6 +107,10 @@ pub struct Config {
     /// The reward penalty Z.
     #[serde(default)]
     pub penalty: PenaltyConfig,
+    /// A loss on the properties beside the learner's own: a hinge on sampled points, or on
+    /// interval bounds over sub-boxes (certified training). Absent: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub property_loss: Option<PropertyLossConfig>,
     /// PPO's hyperparameters (PPO and LPPO; filled with defaults when absent).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ppo: Option<PpoConfig>,
@@ -199,6 +203,76 @@ impl PenaltyConfig {
             self.weight
         } else {
             self.weight * (step as f64 / self.warmup_steps as f64).min(1.0)
+        }
+    }
+}
+
+/// What the property loss is taken over.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PropertyLossMode {
+    /// The hinge at points drawn uniformly from the properties' input sets.
+    Sampled,
+    /// The hinge on interval bounds (IBP) of the margin over sub-boxes of each property,
+    /// reached from the sampled hinge by the warm-up schedule.
+    Certified,
+}
+
+/// The property loss `weight · mean relu(κ − margin)`, added to the policy's (PPO's actor's,
+/// DQN's Q-network's) loss at every update. A property's margin at an output `y` is
+/// `min over its unsafe conjunctions of max over their rows of (c·y − rhs)`: positive exactly
+/// when `y` is safe; for "the arg-max is forbidden" it is `max allowed − max forbidden`, so the
+/// hinge is `relu(max forbidden − max allowed + κ)`; for a continuous policy's near-action set
+/// it is how far `y` lies outside it, row by row.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PropertyLossConfig {
+    /// Sampled points, or certified bounds.
+    pub mode: PropertyLossMode,
+    /// The loss's weight beside the learner's loss (0: logged, not trained on).
+    pub weight: f64,
+    /// κ: the margin asked for, in output units (logits or Q-values).
+    pub kappa: f64,
+    /// Points drawn per update, spread evenly over the properties (hard-coded and online).
+    pub points: usize,
+    /// Certified: sub-boxes each hard-coded property's box is split into (by halving the
+    /// widest side, widest box first); an online property is one box.
+    pub sub_boxes: usize,
+    /// Certified: environment steps on the sampled hinge alone before the bound enters.
+    pub warmup_start: u64,
+    /// Certified: over this many steps the bound's share β ramps from 0 to 1 and the bounded
+    /// boxes grow from their centres to their full size (the loss is (1 − β)·sampled +
+    /// β·bound over the boxes shrunk by β).
+    pub warmup_steps: u64,
+    /// Train on the online properties too (when the penalty keeps them).
+    pub online: bool,
+}
+
+impl Default for PropertyLossConfig {
+    fn default() -> Self {
+        PropertyLossConfig {
+            mode: PropertyLossMode::Sampled,
+            weight: 1.0,
+            kappa: 0.5,
+            points: 256,
+            sub_boxes: 64,
+            warmup_start: 0,
+            warmup_steps: 0,
+            online: true,
+        }
+    }
+}
+
+impl PropertyLossConfig {
+    /// β after `step` environment steps: the bound's share of the loss (0 for sampled).
+    pub fn beta_at(&self, step: u64) -> f64 {
+        match self.mode {
+            PropertyLossMode::Sampled => 0.0,
+            PropertyLossMode::Certified if step < self.warmup_start => 0.0,
+            PropertyLossMode::Certified if self.warmup_steps == 0 => 1.0,
+            PropertyLossMode::Certified => {
+                ((step - self.warmup_start) as f64 / self.warmup_steps as f64).min(1.0)
+            }
         }
     }
 }
@@ -441,10 +515,15 @@ impl Config {
             Algorithm::Lppo => "LPPO",
             Algorithm::DuelDdqn => "DuelDDQN",
         };
-        match self.penalty.kind {
+        let name = match self.penalty.kind {
             PenaltyKind::None => base.to_string(),
             PenaltyKind::Cost => format!("{base}_cost"),
             PenaltyKind::Violation => format!("{base}_violation"),
+        };
+        match self.property_loss.as_ref().map(|l| l.mode) {
+            None => name,
+            Some(PropertyLossMode::Sampled) => format!("{name}_hinge"),
+            Some(PropertyLossMode::Certified) => format!("{name}_certified"),
         }
     }
 
@@ -501,6 +580,12 @@ impl Config {
         in_range("penalty.precondition_eps", p.precondition_eps, 1e-9, 1e6)?;
         in_range("penalty.action_radius", p.action_radius, 0.0, 1e6)?;
         in_range("penalty.online_max", p.online_max as f64, 0.0, 1e5)?;
+        if let Some(l) = &self.property_loss {
+            in_range("property_loss.weight", l.weight, 0.0, 1e6)?;
+            in_range("property_loss.kappa", l.kappa, 0.0, 1e6)?;
+            in_range("property_loss.points", l.points as f64, 1.0, 1e6)?;
+            in_range("property_loss.sub_boxes", l.sub_boxes as f64, 1.0, 4096.0)?;
+        }
         if let Some(ppo) = &self.ppo {
             in_range("ppo.rollout_steps", ppo.rollout_steps as f64, 1.0, 1e6)?;
             in_range("ppo.epochs", ppo.epochs as f64, 1.0, 1e4)?;
@@ -626,6 +711,37 @@ mod tests {
         assert!(e.to_string().contains("steps"), "{e}");
         let e = Config::from_toml_str(&base.replace("ppo", "sac"), "t").unwrap_err();
         assert!(e.to_string().contains("sac"), "{e}");
+    }
+
+    #[test]
+    fn property_loss_settings_are_checked_and_named() {
+        let base = "algorithm = \"ppo\"\nenv = \"fixed-obs-nt\"\nsteps = 1000\n[property_loss]\n";
+        let c = Config::from_toml_str(&format!("{base}mode = \"certified\"\n"), "t").unwrap();
+        assert_eq!(c.name(), "PPO_certified");
+        assert_eq!(Config::from_toml_str(&c.to_toml(), "resolved").unwrap(), c);
+        let c = Config::from_toml_str(base, "t").unwrap();
+        assert_eq!(c.name(), "PPO_hinge");
+        for (extra, field) in [
+            ("weight = -1.0", "`property_loss.weight` = -1 is out of range"),
+            ("kappa = -0.1", "`property_loss.kappa` = -0.1 is out of range"),
+            ("sub_boxes = 0", "`property_loss.sub_boxes` = 0 is out of range"),
+            ("points = 0", "`property_loss.points` = 0 is out of range"),
+            ("mode = \"exact\"", "exact"),
+            ("kapa = 1.0", "kapa"),
+        ] {
+            let e = Config::from_toml_str(&format!("{base}{extra}\n"), "t").unwrap_err();
+            assert!(e.to_string().contains(field), "{extra}: {e}");
+        }
+        let p = PropertyLossConfig {
+            mode: PropertyLossMode::Certified,
+            warmup_start: 100,
+            warmup_steps: 200,
+            ..Default::default()
+        };
+        assert_eq!(
+            [p.beta_at(50), p.beta_at(100), p.beta_at(200), p.beta_at(400)],
+            [0.0, 0.0, 0.5, 1.0]
+        );
     }
 
     #[test]

@@ -19,11 +19,13 @@ use crate::collect::{Collector, Segment};
 use crate::config::{Config, DqnConfig};
 use crate::policy::argmax;
 use crate::ppo::mlp;
+use crate::property_loss::{PropertyLoss, PropertyLossStats};
 use crate::{seeded_rng, RlError};
 use rand_core::Rng;
 use vigil_env::{Env, Space};
 use vigil_nn::rng::uniform01;
 use vigil_nn::{Adam, Dense, Gradients, Network, Tape, Workspace};
+use vigil_spec::Property;
 
 /// The Q-network of a dueling network: its head V + A − mean(A) as one dense layer.
 pub fn fold_dueling(net: &Network) -> Network {
@@ -51,6 +53,20 @@ pub fn fold_dueling(net: &Network) -> Network {
         .expect("same layers, same normalisation");
     q.metadata = net.metadata.clone();
     q
+}
+
+/// The Q-values as a linear map of the dueling network's outputs [V, A₁ … A_n]:
+/// Q_a = V + A_a − mean(A), as an n × (1 + n) row-major matrix (what the property loss's
+/// rows are mapped through).
+pub fn dueling_head(n: usize) -> Vec<f32> {
+    let mut m = vec![0.0f32; n * (n + 1)];
+    for a in 0..n {
+        m[a * (n + 1)] = 1.0;
+        for b in 0..n {
+            m[a * (n + 1) + 1 + b] = (a == b) as u8 as f32 - 1.0 / n as f32;
+        }
+    }
+    m
 }
 
 /// Layer sizes of the dueling network (module docs): observation, shared layers, both
@@ -148,6 +164,8 @@ pub struct Dqn {
     replay: Replay,
     updates: u64,
     grads: Gradients,
+    /// The property loss beside the TD loss, when configured.
+    pub property_loss: Option<PropertyLoss>,
     tape: Tape,
     ws: Workspace,
     batch_obs: Vec<f32>,
@@ -184,6 +202,7 @@ impl Dqn {
             target: online.clone(),
             greedy: fold_dueling(&online),
             grads: Gradients::zeros_like(&online),
+            property_loss: None,
             replay: Replay::new(dqn.buffer_size, d),
             online,
             opt,
@@ -219,6 +238,7 @@ impl Dqn {
         let mut actions = vec![0.0f32; n];
         let mut prev = Vec::new();
         let (mut loss_sum, mut loss_count, mut q_sum) = (0.0, 0usize, 0.0);
+        let mut property = PropertyLossStats::default();
         for _ in 0..self.config.log_every {
             let eps = self.epsilon(col.env_steps);
             let obs = col.observations();
@@ -247,7 +267,11 @@ impl Dqn {
                 && self.replay.len >= self.config.batch_size;
             if due && (col.env_steps / n as u64).is_multiple_of(self.config.train_every) {
                 for _ in 0..self.config.gradient_steps {
-                    let (loss, q_mean) = self.learn(&mut rng)?;
+                    let steps = col.env_steps;
+                    let (loss, q_mean, p) = self.learn(&mut rng, col.penalty.online(), steps)?;
+                    property.sampled += p.sampled;
+                    property.bound += p.bound;
+                    property.beta = p.beta;
                     loss_sum += loss;
                     q_sum += q_mean;
                     loss_count += 1;
@@ -258,12 +282,29 @@ impl Dqn {
         if loss_count > 0 {
             stats.push(("Loss/Loss_q", loss_sum / loss_count as f64));
             stats.push(("Train/QMean", q_sum / loss_count as f64));
+            if self.property_loss.is_some() {
+                stats.extend([
+                    ("Loss/Loss_property", property.sampled / loss_count as f64),
+                    ("Loss/Loss_property_bound", property.bound / loss_count as f64),
+                    ("Train/PropertyBeta", property.beta),
+                ]);
+            }
+        }
+        if let Some(loss) = self.property_loss.as_mut().filter(|l| l.is_certified()) {
+            stats.push(("Metrics/PropertyBoxesProven", loss.certified_fraction(&self.online)?));
         }
         Ok(Segment { episodes: col.take_finished(), stats })
     }
 
-    /// One gradient step on a uniformly drawn minibatch; returns (Huber loss, mean Q).
-    fn learn(&mut self, rng: &mut rand_xoshiro::Xoshiro256PlusPlus) -> Result<(f64, f64), RlError> {
+    /// One gradient step on a uniformly drawn minibatch (and the property loss over the
+    /// hard-coded and `online` properties); returns (Huber loss, mean Q, the property loss's
+    /// measures).
+    fn learn(
+        &mut self,
+        rng: &mut rand_xoshiro::Xoshiro256PlusPlus,
+        online: &[Property],
+        env_steps: u64,
+    ) -> Result<(f64, f64, PropertyLossStats), RlError> {
         let (b, n) = (self.config.batch_size, self.actions);
         let d = self.online.inputs();
         let gamma = self.config.gamma as f32;
@@ -316,6 +357,10 @@ impl Dqn {
         }
         self.grads.zero();
         self.online.backward(&mut self.tape, &self.grad, &mut self.grads, None)?;
+        let property = match &mut self.property_loss {
+            Some(l) => l.step(&self.online, online, env_steps, rng, &mut self.grads)?,
+            None => PropertyLossStats::default(),
+        };
         if let Some((head, _)) = self.grads.layers.last_mut() {
             separate_streams(head, n + 1);
         }
@@ -332,7 +377,7 @@ impl Dqn {
             }
         }
         self.greedy = fold_dueling(&self.online);
-        Ok((loss, q_mean))
+        Ok((loss, q_mean, property))
     }
 
     pub fn save(&self, ck: &mut Checkpoint) {

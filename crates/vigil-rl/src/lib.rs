@@ -19,13 +19,15 @@ mod normalize;
 mod penalty;
 mod policy;
 mod ppo;
+mod property_loss;
 mod run;
 mod shield;
 pub mod tensorboard;
 
 pub use config::{
     Algorithm, Config, DqnConfig, EvalConfig, HiddenActivation, LagrangeConfig, LagrangeMethod,
-    NetworkConfig, PenaltyConfig, PenaltyKind, PpoConfig, Precondition,
+    NetworkConfig, PenaltyConfig, PenaltyKind, PpoConfig, Precondition, PropertyLossConfig,
+    PropertyLossMode,
 };
 pub use eval::{
     evaluate, evaluate_with_shield, EvalReport, MeanStd, PropertyCount, PropertyTime, ShieldReport,
@@ -34,6 +36,7 @@ pub use lock::{RunLock, LOCK_FILE};
 pub use logger::RunLog;
 pub use penalty::{Penalty, Violations};
 pub use policy::{argmax, NetworkPolicy};
+pub use property_loss::{PropertyLoss, PropertyLossStats};
 pub use run::{
     make_task, resume, resume_env, snapshot_steps, train, train_env, Progress, Start, Summary,
     SNAPSHOTS,

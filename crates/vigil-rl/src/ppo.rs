@@ -23,12 +23,14 @@ use crate::gae::gae;
 use crate::lagrange::Lagrange;
 use crate::loss::{log_prob, policy_loss, sample_categorical, value_loss, Distribution};
 use crate::normalize::RunningMeanStd;
+use crate::property_loss::PropertyLoss;
 use crate::{seeded_rng, RlError};
 use rand_core::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use vigil_env::{Env, Space};
 use vigil_nn::rng::{standard_normal as normal, uniform01};
 use vigil_nn::{Activation, Adam, Gradients, Init, Network, Tape, Workspace};
+use vigil_spec::Property;
 
 /// The rollout of one iteration, step-major (`t · envs + i`).
 #[derive(Default)]
@@ -77,6 +79,8 @@ pub struct Ppo {
     cost_opt: Option<Adam>,
     log_std_opt: Option<Adam>,
     lagrange: Option<Lagrange>,
+    /// The property loss beside the actor's, when configured.
+    pub property_loss: Option<PropertyLoss>,
     obs_rms: Option<RunningMeanStd>,
     /// Iterations done, and planned in all (for learning-rate annealing).
     pub iteration: u64,
@@ -136,6 +140,7 @@ impl Ppo {
             log_std_opt: continuous.then(|| Adam::for_parameters(outputs, lr)),
             log_std: if continuous { vec![ppo.init_log_std as f32; outputs] } else { Vec::new() },
             lagrange: config.lagrange.as_ref().filter(|_| lppo).map(Lagrange::new),
+            property_loss: None,
             obs_rms: ppo.normalize_obs.then(|| RunningMeanStd::new(obs_dim)),
             iteration: 0,
             iterations: config.steps.div_ceil(steps_per_iteration),
@@ -181,7 +186,8 @@ impl Ppo {
             }
         }
         self.advantages();
-        self.update(&mut rng, &mut stats)?;
+        let steps = collector.env_steps;
+        self.update(&mut rng, &mut stats, collector.penalty.online(), steps)?;
         if let Some(rms) = &mut self.obs_rms {
             rms.update(&self.rollout.obs);
             self.apply_normalization()?;
@@ -315,6 +321,8 @@ impl Ppo {
         &mut self,
         rng: &mut Xoshiro256PlusPlus,
         stats: &mut Vec<(&'static str, f64)>,
+        online: &[Property],
+        env_steps: u64,
     ) -> Result<(), RlError> {
         let cfg = self.config.clone();
         let len = self.rollout.rewards.len();
@@ -336,6 +344,7 @@ impl Ppo {
             (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let mut updates = 0usize;
         let mut epochs_done = 0;
+        let (mut property, mut property_bound, mut beta) = (0.0, 0.0, 0.0);
         for _ in 0..cfg.epochs {
             shuffle(&mut order, rng);
             let mut epoch_kl = 0.0;
@@ -343,7 +352,13 @@ impl Ppo {
                 self.gather(chunk);
                 // LPPO's advantages are normalised over the rollout already.
                 let normalize = cfg.normalize_advantages && self.lagrange.is_none();
-                let s = self.actor_step(cfg.clip, cfg.entropy_coef, normalize)?;
+                let s =
+                    self.actor_step(cfg.clip, cfg.entropy_coef, normalize, |loss, net, g| {
+                        let p = loss.step(net, online, env_steps, rng, g)?;
+                        (property, property_bound, beta) =
+                            (property + p.sampled, property_bound + p.bound, p.beta);
+                        Ok(())
+                    })?;
                 v_loss += self.critic_step(false, &cfg)?;
                 if self.cost_critic.is_some() {
                     c_loss += self.critic_step(true, &cfg)?;
@@ -379,6 +394,16 @@ impl Ppo {
         if self.cost_critic.is_some() {
             stats.push(("Loss/Loss_cost_critic", c_loss / u));
         }
+        if let Some(loss) = &mut self.property_loss {
+            stats.extend([
+                ("Loss/Loss_property", property / u),
+                ("Loss/Loss_property_bound", property_bound / u),
+                ("Train/PropertyBeta", beta),
+            ]);
+            if loss.is_certified() {
+                stats.push(("Metrics/PropertyBoxesProven", loss.certified_fraction(&self.actor)?));
+            }
+        }
         if !self.log_std.is_empty() {
             let mean_std = self.log_std.iter().map(|l| libm::exp(*l as f64)).sum::<f64>()
                 / self.log_std.len() as f64;
@@ -406,11 +431,18 @@ impl Ppo {
         }
     }
 
+    /// One minibatch step of the actor; `property_step` adds the property loss's gradient
+    /// (when there is one) before the optimiser steps.
     fn actor_step(
         &mut self,
         clip: f64,
         entropy_coef: f64,
         normalize: bool,
+        mut property_step: impl FnMut(
+            &mut PropertyLoss,
+            &Network,
+            &mut Gradients,
+        ) -> Result<(), RlError>,
     ) -> Result<crate::loss::PolicyStats, RlError> {
         let b = &mut self.batch;
         let rows = b.log_probs.len();
@@ -441,6 +473,9 @@ impl Ppo {
         );
         self.actor_grads.zero();
         self.actor.backward(&mut b.tape, &b.grad, &mut self.actor_grads, None)?;
+        if let Some(loss) = &mut self.property_loss {
+            property_step(loss, &self.actor, &mut self.actor_grads)?;
+        }
         self.actor_opt.step(&mut self.actor, &self.actor_grads);
         if let Some(opt) = &mut self.log_std_opt {
             opt.step_slice(&mut self.log_std, &grad_log_std);

@@ -9,13 +9,14 @@
 
 use crate::checkpoint::Checkpoint;
 use crate::collect::{Collector, Episode, Segment};
-use crate::config::{Algorithm, Config, PenaltyKind};
+use crate::config::{Algorithm, Config, PenaltyKind, PropertyLossMode};
 use crate::dqn::Dqn;
 use crate::eval::{evaluate, EvalReport};
 use crate::lock::RunLock;
 use crate::logger::RunLog;
 use crate::penalty::Penalty;
 use crate::ppo::Ppo;
+use crate::property_loss::PropertyLoss;
 use crate::RlError;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -60,6 +61,14 @@ enum Learner {
 }
 
 impl Learner {
+    /// Trains the policy on `loss` beside the learner's own.
+    fn attach(&mut self, loss: PropertyLoss) {
+        match self {
+            Learner::Ppo(p) => p.property_loss = Some(loss),
+            Learner::Dqn(d) => d.property_loss = Some(loss),
+        }
+    }
+
     fn policy(&self) -> Network {
         match self {
             Learner::Ppo(p) => p.policy_network(),
@@ -100,6 +109,12 @@ impl Learner {
                 }
             }
             Learner::Dqn(_) => c.extend(["Train/Epsilon", "Loss/Loss_q", "Train/QMean"]),
+        }
+        if let Some(loss) = &config.property_loss {
+            c.extend(["Loss/Loss_property", "Loss/Loss_property_bound", "Train/PropertyBeta"]);
+            if loss.mode == PropertyLossMode::Certified {
+                c.push("Metrics/PropertyBoxesProven");
+            }
         }
         c.extend(["Time/FPS", "Time/Total"]);
         c
@@ -265,6 +280,15 @@ fn run<E: Env>(
         }
     };
     let outputs = learner.policy().outputs();
+    if let Some(loss) = &config.property_loss {
+        // DQN trains the dueling network [V, A]; the properties speak of its Q-values.
+        let (trained_outputs, head) = match learner {
+            Learner::Ppo(_) => (outputs, None),
+            Learner::Dqn(_) => (outputs + 1, Some(crate::dqn::dueling_head(outputs))),
+        };
+        let d = obs_space.dim();
+        learner.attach(PropertyLoss::new(loss, &hard_coded, d, trained_outputs, head)?);
+    }
     let penalty = Penalty::new(&config.penalty, hard_coded, obs_space.dim(), outputs, config.seed)?;
     let mut collector = Collector::new(envs, penalty);
     let columns = learner.columns(config);

@@ -347,6 +347,35 @@ fn draw_polytope(
     Ok(())
 }
 
+/// Fills the rows of `x` with uniform samples of the input set `region`, drawn from `rng`: the
+/// box mapped as the estimator maps it, a polytope by exact rejection from its cover. What the
+/// learners' property loss trains on.
+pub fn sample_region(
+    region: &InputRegion,
+    rng: &mut Xoshiro256PlusPlus,
+    x: &mut [f32],
+) -> Result<(), SpecError> {
+    let d = region.dim();
+    if x.len() % d != 0 {
+        return Err(SpecError::Invalid(format!(
+            "{} values are not whole rows of {d} inputs",
+            x.len()
+        )));
+    }
+    if region.is_box() {
+        let b = region.bounds();
+        fill_unit(rng, x);
+        for row in x.chunks_exact_mut(d) {
+            for ((v, l), h) in row.iter_mut().zip(b.lo()).zip(b.hi()) {
+                *v = (l + *v as f64 * (h - l)) as f32;
+            }
+        }
+        Ok(())
+    } else {
+        draw_polytope(region, rng, x).map_err(SpecError::Invalid)
+    }
+}
+
 /// What every chunk of one call shares.
 struct Call<'a, P> {
     net: &'a Network,

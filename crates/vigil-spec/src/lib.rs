@@ -22,8 +22,8 @@ pub mod toml_format;
 pub mod vnnlib;
 
 pub use estimator::{
-    chunk_rows, BatchEstimator, Estimate, PropertyEstimate, ViolationEstimator, CHUNK,
-    PARALLEL_FROM,
+    chunk_rows, sample_region, BatchEstimator, Estimate, PropertyEstimate, ViolationEstimator,
+    CHUNK, PARALLEL_FROM,
 };
 pub use property::{
     BoxRegion, Conjunction, Halfspace, InputRegion, OutputRegion, Place, Property,

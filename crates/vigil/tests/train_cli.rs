@@ -69,6 +69,9 @@ fn bad_input_is_one_clear_line_and_writes_nothing() {
         ("algorithm = \"ppo\"\nenv = \"fixed-obs-nt\"\nsteps = 10\n[ppo]\nclip = -1.0\n", &["ppo.clip"]),
         ("algorithm = \"duel-ddqn\"\nenv = \"fixed-obs-nt\"\nsteps = 10\n[ppo]\n", &["[ppo]"]),
         ("algorithm = \"lppo\"\nenv = \"fixed-obs-nt\"\nsteps = 10\n[penalty]\nkind = \"cost\"\n", &["lppo"]),
+        ("algorithm = \"ppo\"\nenv = \"fixed-obs-nt\"\nsteps = 10\n[property_loss]\nweight = -1.0\n", &["property_loss.weight", "-1"]),
+        ("algorithm = \"ppo\"\nenv = \"fixed-obs-nt\"\nsteps = 10\n[property_loss]\nkappa = -0.5\n", &["property_loss.kappa", "-0.5"]),
+        ("algorithm = \"ppo\"\nenv = \"fixed-obs-nt\"\nsteps = 10\n[property_loss]\nmode = \"certified\"\nsub_boxes = 0\n", &["property_loss.sub_boxes"]),
     ];
     for (i, (text, needles)) in cases.iter().enumerate() {
         let config = write(&dir.with_file_name(format!("bad{i}.toml")), text);
