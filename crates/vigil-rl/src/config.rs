@@ -233,16 +233,19 @@ pub struct PropertyLossConfig {
     pub weight: f64,
     /// κ: the margin asked for, in output units (logits or Q-values).
     pub kappa: f64,
-    /// Points drawn per update, spread evenly over the properties (hard-coded and online).
+    /// Points drawn per update: as many for each hard-coded property as for the online ones
+    /// together.
     pub points: usize,
-    /// Certified: sub-boxes each hard-coded property's box is split into (by halving the
-    /// widest side, widest box first); an online property is one box.
+    /// Certified: sub-boxes each hard-coded property's box is split into (first where the
+    /// other properties' boxes begin and end, then by halving the widest side of the widest
+    /// box); an online property is one box, and when there are more online properties than
+    /// this, this many of them drawn at random share their part of each update.
     pub sub_boxes: usize,
     /// Certified: environment steps on the sampled hinge alone before the bound enters.
     pub warmup_start: u64,
-    /// Certified: over this many steps the bound's share β ramps from 0 to 1 and the bounded
-    /// boxes grow from their centres to their full size (the loss is (1 − β)·sampled +
-    /// β·bound over the boxes shrunk by β).
+    /// Certified: over this many steps the bound's weight β ramps from 0 to 1 and the bounded
+    /// boxes grow from their centres to their full size (the loss is sampled + β·bound over
+    /// the boxes shrunk by β).
     pub warmup_steps: u64,
     /// Train on the online properties too (when the penalty keeps them).
     pub online: bool,
@@ -264,7 +267,7 @@ impl Default for PropertyLossConfig {
 }
 
 impl PropertyLossConfig {
-    /// β after `step` environment steps: the bound's share of the loss (0 for sampled).
+    /// β after `step` environment steps: the bound's weight in the loss (0 for sampled).
     pub fn beta_at(&self, step: u64) -> f64 {
         match self.mode {
             PropertyLossMode::Sampled => 0.0,

@@ -358,7 +358,12 @@ impl Dqn {
         self.grads.zero();
         self.online.backward(&mut self.tape, &self.grad, &mut self.grads, None)?;
         let property = match &mut self.property_loss {
-            Some(l) => l.step(&self.online, online, env_steps, rng, &mut self.grads)?,
+            Some(l) => {
+                // Each gradient clipped on its own (PropertyLoss::step says why), then the sum.
+                let max_norm = self.opt.max_grad_norm;
+                crate::ppo::clip_norm(&mut self.grads, max_norm);
+                l.step(&self.online, online, env_steps, rng, max_norm, &mut self.grads)?
+            }
             None => PropertyLossStats::default(),
         };
         if let Some((head, _)) = self.grads.layers.last_mut() {

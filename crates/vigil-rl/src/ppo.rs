@@ -352,9 +352,10 @@ impl Ppo {
                 self.gather(chunk);
                 // LPPO's advantages are normalised over the rollout already.
                 let normalize = cfg.normalize_advantages && self.lagrange.is_none();
+                let max_norm = Some(cfg.max_grad_norm as f32);
                 let s =
                     self.actor_step(cfg.clip, cfg.entropy_coef, normalize, |loss, net, g| {
-                        let p = loss.step(net, online, env_steps, rng, g)?;
+                        let p = loss.step(net, online, env_steps, rng, max_norm, g)?;
                         (property, property_bound, beta) =
                             (property + p.sampled, property_bound + p.bound, p.beta);
                         Ok(())
@@ -474,6 +475,8 @@ impl Ppo {
         self.actor_grads.zero();
         self.actor.backward(&mut b.tape, &b.grad, &mut self.actor_grads, None)?;
         if let Some(loss) = &mut self.property_loss {
+            // Each gradient clipped on its own (PropertyLoss::step says why), then the sum.
+            clip_norm(&mut self.actor_grads, self.actor_opt.max_grad_norm);
             property_step(loss, &self.actor, &mut self.actor_grads)?;
         }
         self.actor_opt.step(&mut self.actor, &self.actor_grads);
@@ -595,6 +598,14 @@ fn distribution(log_std: &[f32]) -> Distribution<'_> {
         Distribution::Categorical
     } else {
         Distribution::Gaussian { log_std }
+    }
+}
+
+/// Scales `grads` down to the norm `max_norm` when it is larger.
+pub(crate) fn clip_norm(grads: &mut Gradients, max_norm: Option<f32>) {
+    let norm = grads.norm();
+    if let Some(m) = max_norm.filter(|m| norm > *m) {
+        grads.scale(m / norm);
     }
 }
 

@@ -5,14 +5,20 @@
 //! A property's margin at an output `y` is `min over its unsafe conjunctions of max over their
 //! rows of (c·y − rhs)` ([`crate::PropertyLossConfig`]); its lower bound over a box is the same
 //! expression over the rows' lower bounds, which [`Network::spec_lower_bounds`] computes and
-//! differentiates. Every property counts alike: each term is the mean over the properties of
-//! the mean over that property's points or boxes.
+//! differentiates. Each hard-coded property counts as much as all the online ones together
+//! (there are up to hundreds of those, each a small box around one state): each term is the
+//! mean over these groups of the mean over the group's points or boxes.
 //!
 //! The certified term is reached by a warm-up (Gowal et al. 2018's schedule, in environment
-//! steps): after `warmup_start` steps on the sampled hinge, β ramps to 1 over `warmup_steps`;
-//! the loss is `(1 − β)·sampled + β·bound`, the bound taken over the sub-boxes shrunk about
-//! their centres by β, so the bounded boxes grow from points (where the bound is the sampled
-//! hinge at the centre) to the property's whole box.
+//! steps): after `warmup_start` steps on the sampled hinge alone, β ramps to 1 over
+//! `warmup_steps`; the loss is `sampled + β·bound`, the bound taken over the sub-boxes shrunk
+//! about their centres by β, so the bounded boxes grow from points (where the bound is the
+//! sampled hinge at the centre) to the property's whole box. The sampled hinge stays: with the
+//! bound alone the policy's actual violation of the properties not yet proven grew (BENCHMARKS).
+//!
+//! A hard-coded property's box is cut first where the other properties' boxes begin and end:
+//! a sub-box that straddles another property's edge must be proven with one action allowed on
+//! both sides of it, which is what made the three navigation properties fight.
 
 use crate::config::{PropertyLossConfig, PropertyLossMode};
 use crate::RlError;
@@ -28,7 +34,7 @@ pub struct PropertyLossStats {
     pub sampled: f64,
     /// The bound hinge over the β-shrunk boxes (certified, β > 0; NaN otherwise).
     pub bound: f64,
-    /// The bound's share of the loss.
+    /// The bound's weight in the loss.
     pub beta: f64,
 }
 
@@ -48,13 +54,14 @@ struct Target {
 impl Target {
     /// `property` over a network with `outputs` outputs whose property outputs are
     /// `head · y` (`head` is property outputs × outputs; `None`: the outputs themselves), its
-    /// bounding box split into `boxes` sub-boxes. `None` when some unsafe conjunction has no
+    /// bounding box split into `boxes` sub-boxes (at `cuts` first). `None` when some unsafe conjunction has no
     /// row: every output is unsafe and there is no margin to train.
     fn new(
         property: &Property,
         head: Option<&[f32]>,
         outputs: usize,
         boxes: usize,
+        cuts: &[(usize, f64)],
     ) -> Option<Target> {
         let (mut rows, mut rhs, mut disjuncts) = (Vec::new(), Vec::new(), Vec::new());
         for conj in property.unsafe_region.disjuncts() {
@@ -77,8 +84,8 @@ impl Target {
             }
             disjuncts.push((start, rhs.len()));
         }
-        let (centre, half) =
-            split(property.input.bounds().lo(), property.input.bounds().hi(), boxes);
+        let b = property.input.bounds();
+        let (centre, half) = split(b.lo(), b.hi(), boxes, cuts);
         Some(Target { input: property.input.clone(), rows, rhs, disjuncts, centre, half })
     }
 
@@ -109,10 +116,35 @@ impl Target {
     }
 }
 
-/// The box `[lo, hi]` split into `count` boxes by halving the widest side of the widest box,
-/// as centres and half-widths (count × dims each).
-fn split(lo: &[f64], hi: &[f64], count: usize) -> (Vec<f32>, Vec<f32>) {
+/// The box `[lo, hi]` split into at most `count` boxes, as centres and half-widths (boxes ×
+/// dims each): first at `cuts` (planes `x[j] = v`: where other properties' boxes begin or
+/// end, so that no box straddles the edge of another property and each part can be proven
+/// with the actions allowed there), while the count allows; then by halving the widest side
+/// of the widest box.
+fn split(lo: &[f64], hi: &[f64], count: usize, cuts: &[(usize, f64)]) -> (Vec<f32>, Vec<f32>) {
     let mut boxes: Vec<(Vec<f64>, Vec<f64>)> = vec![(lo.to_vec(), hi.to_vec())];
+    let cut = |b: &(Vec<f64>, Vec<f64>), j: usize, v: f64| {
+        let (mut below, mut above) = (b.clone(), b.clone());
+        below.1[j] = v;
+        above.0[j] = v;
+        [below, above]
+    };
+    for &(j, v) in cuts {
+        let crossed = boxes.iter().filter(|b| b.0[j] < v && v < b.1[j]).count();
+        if boxes.len() + crossed > count {
+            break;
+        }
+        boxes = boxes
+            .iter()
+            .flat_map(|b| {
+                if b.0[j] < v && v < b.1[j] {
+                    cut(b, j, v).to_vec()
+                } else {
+                    vec![b.clone()]
+                }
+            })
+            .collect();
+    }
     let widest = |b: &(Vec<f64>, Vec<f64>)| {
         (0..b.0.len()).map(|j| (b.1[j] - b.0[j], j)).fold((f64::NEG_INFINITY, 0), |a, w| {
             if w.0 > a.0 {
@@ -129,20 +161,33 @@ fn split(lo: &[f64], hi: &[f64], count: usize) -> (Vec<f32>, Vec<f32>) {
             .enumerate()
             .fold((0, (f64::NEG_INFINITY, 0)), |a, (k, w)| if w.0 > a.1 .0 { (k, w) } else { a });
         if width <= 0.0 {
-            break; // a point cannot be split further
+            break; // points cannot be split further
         }
-        let (l, h) = boxes[k].clone();
-        let mid = 0.5 * (l[j] + h[j]);
-        let (mut upper_lo, mut lower_hi) = (l.clone(), h.clone());
-        upper_lo[j] = mid;
-        lower_hi[j] = mid;
-        boxes[k] = (l, lower_hi);
-        boxes.push((upper_lo, h));
+        let [below, above] = cut(&boxes[k], j, 0.5 * (boxes[k].0[j] + boxes[k].1[j]));
+        boxes[k] = below;
+        boxes.push(above);
     }
     let centre =
         boxes.iter().flat_map(|(l, h)| l.iter().zip(h).map(|(a, b)| (0.5 * (a + b)) as f32));
     let half = boxes.iter().flat_map(|(l, h)| l.iter().zip(h).map(|(a, b)| (0.5 * (b - a)) as f32));
     (centre.collect(), half.collect())
+}
+
+/// Where the boxes of `others` begin and end inside `region`'s bounding box.
+fn cuts_from(region: &InputRegion, others: &[&Property]) -> Vec<(usize, f64)> {
+    let (lo, hi) = (region.bounds().lo(), region.bounds().hi());
+    let mut cuts = Vec::new();
+    for q in others {
+        let b = q.input.bounds();
+        for j in 0..lo.len() {
+            for v in [b.lo()[j], b.hi()[j]] {
+                if lo[j] < v && v < hi[j] && !cuts.contains(&(j, v)) {
+                    cuts.push((j, v));
+                }
+            }
+        }
+    }
+    cuts
 }
 
 /// The property loss of a run ([`crate::PropertyLossConfig`]).
@@ -155,6 +200,8 @@ pub struct PropertyLoss {
     points: Vec<f32>,
     owners: Vec<usize>,
     grad: Vec<f32>,
+    /// The loss's own gradient, before clipping and weighting.
+    grads: Option<Gradients>,
     tape: Tape,
     interval: IntervalTape,
 }
@@ -172,9 +219,12 @@ impl PropertyLoss {
     ) -> Result<Self, RlError> {
         let property_outputs = head.as_ref().map_or(outputs, |h| h.len() / outputs);
         let mut targets = Vec::new();
-        for p in hard_coded {
+        for (k, p) in hard_coded.iter().enumerate() {
             p.check_dims(inputs, property_outputs)?;
-            targets.extend(Target::new(p, head.as_deref(), outputs, config.sub_boxes));
+            let others: Vec<&Property> =
+                hard_coded.iter().enumerate().filter(|(i, _)| *i != k).map(|(_, q)| q).collect();
+            let cuts = cuts_from(&p.input, &others);
+            targets.extend(Target::new(p, head.as_deref(), outputs, config.sub_boxes, &cuts));
         }
         Ok(PropertyLoss {
             config: config.clone(),
@@ -184,47 +234,74 @@ impl PropertyLoss {
             points: Vec::new(),
             owners: Vec::new(),
             grad: Vec::new(),
+            grads: None,
             tape: Tape::default(),
             interval: IntervalTape::default(),
         })
     }
 
     /// One update's loss on `net` after `env_steps` environment steps, over the hard-coded
-    /// properties and (when configured) `online` ones: adds `weight ·` its gradient to `grads`
-    /// and returns what it measured. Draws the points from `rng`.
+    /// properties and (when configured) `online` ones: adds `weight ·` its gradient, clipped
+    /// to the norm `max_norm` first when given, to `grads`, and returns what it measured.
+    /// Draws the points from `rng`.
+    ///
+    /// The clip is the learner's own (which the learner applies to its gradient before adding
+    /// this one): clipped together, whichever gradient is larger takes the step — the bound's
+    /// at the start of certified training, which stalled PPO.
     pub fn step(
         &mut self,
         net: &Network,
         online: &[Property],
         env_steps: u64,
         rng: &mut Xoshiro256PlusPlus,
+        max_norm: Option<f32>,
         grads: &mut Gradients,
     ) -> Result<PropertyLossStats, RlError> {
         let online: Vec<Target> = if self.config.online {
             online
                 .iter()
-                .filter_map(|p| Target::new(p, self.head.as_deref(), self.outputs, 1))
+                .filter_map(|p| Target::new(p, self.head.as_deref(), self.outputs, 1, &[]))
                 .collect()
         } else {
             Vec::new()
         };
         let hard_coded = std::mem::take(&mut self.hard_coded);
+        let hard = hard_coded.len();
         let targets: Vec<&Target> = hard_coded.iter().chain(&online).collect();
         let beta = self.config.beta_at(env_steps);
-        let weight = self.config.weight as f32;
+        let mut own = self.grads.take().unwrap_or_else(|| Gradients::zeros_like(net));
+        own.zero();
         let result = (|| {
             if targets.is_empty() {
                 return Ok(PropertyLossStats { sampled: 0.0, bound: f64::NAN, beta });
             }
-            let sampled = self.sampled(net, &targets, rng, weight * (1.0 - beta) as f32, grads)?;
+            let sampled = self.sampled(net, &targets, hard, rng, 1.0, &mut own)?;
             let bound = if beta > 0.0 {
-                self.bound(net, &targets, beta as f32, weight * beta as f32, Some(grads))?.0
+                // The online properties' share through `sub_boxes` of them drawn at random
+                // when there are more (they are up to hundreds, and each costs a box).
+                let mut bounded = targets[..hard].to_vec();
+                let online = &targets[hard..];
+                if online.len() > self.config.sub_boxes {
+                    bounded.extend((0..self.config.sub_boxes).map(|_| {
+                        online[((rng.next_u64() as u128 * online.len() as u128) >> 64) as usize]
+                    }));
+                } else {
+                    bounded.extend_from_slice(online);
+                }
+                self.bound(net, &bounded, hard, beta as f32, beta as f32, Some(&mut own))?.0
             } else {
                 f64::NAN
             };
             Ok(PropertyLossStats { sampled, bound, beta })
         })();
         self.hard_coded = hard_coded;
+        let norm = own.norm();
+        let clip = max_norm.filter(|m| norm > *m).map_or(1.0, |m| m / norm);
+        let weight = self.config.weight as f32 * clip;
+        for ((gw, gb), (ow, ob)) in grads.layers.iter_mut().zip(&own.layers) {
+            gw.iter_mut().zip(ow).chain(gb.iter_mut().zip(ob)).for_each(|(g, o)| *g += weight * o);
+        }
+        self.grads = Some(own);
         result
     }
 
@@ -233,47 +310,61 @@ impl PropertyLoss {
     pub fn certified_fraction(&mut self, net: &Network) -> Result<f64, RlError> {
         let hard_coded = std::mem::take(&mut self.hard_coded);
         let targets: Vec<&Target> = hard_coded.iter().collect();
-        let result = self.bound(net, &targets, 1.0, 0.0, None).map(|(_, fraction)| fraction);
+        let hard = targets.len();
+        let result = self.bound(net, &targets, hard, 1.0, 0.0, None).map(|(_, fraction)| fraction);
         self.hard_coded = hard_coded;
         result
     }
 
-    /// The sampled hinge: `points` uniform points spread over `targets` from a random first
-    /// one; adds `scale ·` its gradient to `grads`.
+    /// The sampled hinge: `points` uniform points, an equal number for each of the first
+    /// `hard` targets (the hard-coded properties) and for the rest together (the online ones,
+    /// each point from one drawn at random); adds `scale ·` its gradient to `grads`.
     fn sampled(
         &mut self,
         net: &Network,
         targets: &[&Target],
+        hard: usize,
         rng: &mut Xoshiro256PlusPlus,
         scale: f32,
         grads: &mut Gradients,
     ) -> Result<f64, RlError> {
-        let (n, p, d, k) = (self.config.points, targets.len(), net.inputs(), self.outputs);
-        let first = (rng.next_u64() % p as u64) as usize;
-        let counts: Vec<usize> =
-            (0..p).map(|t| n / p + usize::from((t + p - first) % p < n % p)).collect();
-        let sampled_targets = counts.iter().filter(|c| **c > 0).count() as f32;
-        self.points.resize(n * d, 0.0);
+        let (n, d, k) = (self.config.points, net.inputs(), self.outputs);
+        let online = targets.len() - hard;
+        let groups = hard + usize::from(online > 0);
         self.owners.clear();
-        let mut at = 0;
-        for (t, &c) in counts.iter().enumerate() {
-            sample_region(&targets[t].input, rng, &mut self.points[at * d..(at + c) * d])?;
-            self.owners.extend(std::iter::repeat_n(t, c));
-            at += c;
+        for g in 0..groups {
+            for _ in 0..n / groups + usize::from(g < n % groups) {
+                let t = if g < hard {
+                    g
+                } else {
+                    hard + ((rng.next_u64() as u128 * online as u128) >> 64) as usize
+                };
+                self.owners.push(t);
+            }
         }
+        self.points.resize(n * d, 0.0);
+        for (i, &t) in self.owners.iter().enumerate() {
+            sample_region(&targets[t].input, rng, &mut self.points[i * d..(i + 1) * d])?;
+        }
+        // Each point's share: its group's 1/groups over the group's points.
+        let group_points = |t: usize| {
+            let g = t.min(hard);
+            (n / groups + usize::from(g < n % groups)) as f32
+        };
         let y = net.forward_train(&self.points, n, &mut self.tape)?;
         self.grad.clear();
         self.grad.resize(n * k, 0.0);
         let mut loss = 0.0;
         let mut values = Vec::new();
         for (i, y) in y.chunks_exact(k).enumerate() {
-            let t = targets[self.owners[i]];
+            let owner = self.owners[i];
+            let t = targets[owner];
             values.clear();
             values.extend(t.rows.chunks_exact(k).map(|c| dot(c, y)));
             let (margin, row) = t.margin(&values);
             let hinge = self.config.kappa as f32 - margin;
             if hinge > 0.0 {
-                let share = 1.0 / (sampled_targets * counts[self.owners[i]] as f32);
+                let share = 1.0 / (groups as f32 * group_points(owner));
                 loss += (share * hinge) as f64;
                 let g = &mut self.grad[i * k..(i + 1) * k];
                 g.iter_mut()
@@ -295,6 +386,7 @@ impl PropertyLoss {
         &mut self,
         net: &Network,
         targets: &[&Target],
+        hard: usize,
         beta: f32,
         scale: f32,
         mut grads: Option<&mut Gradients>,
@@ -303,28 +395,38 @@ impl PropertyLoss {
             return Ok((0.0, f64::NAN));
         }
         let d = net.inputs();
-        let share = |t: &Target| 1.0 / (targets.len() * t.boxes()) as f32;
-        let mut groups: Vec<Vec<&Target>> = Vec::new();
-        for &t in targets {
-            match groups.iter_mut().find(|g| g[0].same_spec(t)) {
-                Some(g) => g.push(t),
-                None => groups.push(vec![t]),
+        // A hard-coded property's boxes share its 1/groups; the online properties' boxes share
+        // one more.
+        let online = targets.len() - hard;
+        let groups = (hard + usize::from(online > 0)) as f32;
+        let share = |k: usize, t: &Target| {
+            if k < hard {
+                1.0 / (groups * t.boxes() as f32)
+            } else {
+                1.0 / (groups * online as f32)
+            }
+        };
+        let mut groups_of_rows: Vec<Vec<(usize, &Target)>> = Vec::new();
+        for (k, &t) in targets.iter().enumerate() {
+            match groups_of_rows.iter_mut().find(|g| g[0].1.same_spec(t)) {
+                Some(g) => g.push((k, t)),
+                None => groups_of_rows.push(vec![(k, t)]),
             }
         }
         let (mut loss, mut proven, mut boxes_total) = (0.0f64, 0usize, 0usize);
         let (mut lo, mut hi, mut weights) = (Vec::new(), Vec::new(), Vec::new());
-        for group in &groups {
+        for group in &groups_of_rows {
             lo.clear();
             hi.clear();
             weights.clear();
-            for t in group {
+            for &(k, t) in group {
                 for (c, h) in t.centre.iter().zip(&t.half) {
                     lo.push(c - beta * h);
                     hi.push(c + beta * h);
                 }
-                weights.extend(std::iter::repeat_n(share(t), t.boxes()));
+                weights.extend(std::iter::repeat_n(share(k, t), t.boxes()));
             }
-            let spec = &group[0];
+            let spec = group[0].1;
             let m = spec.rhs.len();
             let boxes = lo.len() / d;
             let lower = net.spec_lower_bounds(&lo, &hi, boxes, &spec.rows, &mut self.interval)?;
@@ -403,7 +505,7 @@ mod tests {
     #[test]
     fn the_argmax_margin_is_max_allowed_minus_max_forbidden() {
         let p = &properties()[1];
-        let t = Target::new(p, None, 4, 1).unwrap();
+        let t = Target::new(p, None, 4, 1, &[]).unwrap();
         for y in [[0.3f32, 1.5, -0.2, 0.9], [2.0, 0.1, 0.4, -1.0], [0.0, 0.0, 0.0, 0.0]] {
             let values: Vec<f32> = t.rows.chunks_exact(4).map(|c| dot(c, &y)).collect();
             let (margin, _) = t.margin(&values);
@@ -416,23 +518,37 @@ mod tests {
 
     #[test]
     fn sub_boxes_tile_the_box_widest_side_first() {
-        let (centre, half) = split(&[0.0, 0.0, 0.0], &[4.0, 1.0, 2.0], 6);
+        let (centre, half) = split(&[0.0, 0.0, 0.0], &[4.0, 1.0, 2.0], 6, &[]);
         assert_eq!(centre.len(), 18);
         let volume: f64 =
             half.chunks_exact(3).map(|h| h.iter().map(|v| 2.0 * *v as f64).product::<f64>()).sum();
         assert!((volume - 8.0).abs() < 1e-9, "{volume}");
         // 4 → 2+2 first, then the 2-wide sides: no box is split along its 1-wide side yet.
         assert!(half.chunks_exact(3).all(|h| h[1] == 0.5), "{half:?}");
-        let (_, one) = split(&[0.0], &[0.0], 5);
+        let (_, one) = split(&[0.0], &[0.0], 5, &[]);
         assert_eq!(one.len(), 1, "a point is not split");
+        // Cuts first, while the count allows: x1 = 0.25 (2 boxes), then x0 = 1 (4), not x2 = 1
+        // (would make 8), then the widest side.
+        let (centre, half) =
+            split(&[0.0, 0.0, 0.0], &[4.0, 1.0, 2.0], 5, &[(1, 0.25), (0, 1.0), (2, 1.0)]);
+        let lo: Vec<[f32; 3]> = centre
+            .chunks_exact(3)
+            .zip(half.chunks_exact(3))
+            .map(|(c, h)| [c[0] - h[0], c[1] - h[1], c[2] - h[2]])
+            .collect();
+        assert_eq!(lo.len(), 5);
+        assert!(lo.iter().any(|l| l[1] == 0.25) && lo.iter().any(|l| l[0] == 1.0), "{lo:?}");
+        assert!(lo.iter().all(|l| l[2] == 0.0), "{lo:?}");
     }
 
     /// The loss as a function of the network, with the same points every call.
     fn loss_of(net: &Network, mode: PropertyLossMode) -> (f64, Gradients) {
         let mut loss = PropertyLoss::new(&config(mode), &properties(), 3, 4, None).unwrap();
         let mut grads = Gradients::zeros_like(net);
-        let s = loss.step(net, &[], 0, &mut seeded_rng(3), &mut grads).unwrap();
-        let value = if mode == PropertyLossMode::Certified { s.bound } else { s.sampled };
+        let s = loss.step(net, &[], 0, &mut seeded_rng(3), None, &mut grads).unwrap();
+        // β = 1 at once (no warm-up): the loss is sampled + bound.
+        let value =
+            if mode == PropertyLossMode::Certified { s.sampled + s.bound } else { s.sampled };
         (value, grads)
     }
 
@@ -479,8 +595,9 @@ mod tests {
         );
         let q_net = crate::dqn::fold_dueling(&net);
         let p = &properties()[1];
-        let through_head = Target::new(p, Some(&crate::dqn::dueling_head(n)), n + 1, 1).unwrap();
-        let direct = Target::new(p, None, n, 1).unwrap();
+        let through_head =
+            Target::new(p, Some(&crate::dqn::dueling_head(n)), n + 1, 1, &[]).unwrap();
+        let direct = Target::new(p, None, n, 1, &[]).unwrap();
         let x = [0.3f32, -0.4, 0.8];
         let (y, q) = (net.forward(&x).unwrap(), q_net.forward(&x).unwrap());
         let values = |t: &Target, y: &[f32], k| {

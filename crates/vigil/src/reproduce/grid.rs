@@ -20,6 +20,8 @@ pub enum Variant {
     PpoCost,
     PpoViolation,
     Lppo,
+    /// Beyond the paper: PPO_violation with certified training of the properties.
+    PpoCertified,
     DuelDdqn,
     DuelDdqnCost,
     DuelDdqnViolation,
@@ -32,11 +34,12 @@ pub enum Variant {
 }
 
 impl Variant {
-    pub const ALGORITHMS: [Variant; 7] = [
+    pub const ALGORITHMS: [Variant; 8] = [
         Variant::Ppo,
         Variant::PpoCost,
         Variant::PpoViolation,
         Variant::Lppo,
+        Variant::PpoCertified,
         Variant::DuelDdqn,
         Variant::DuelDdqnCost,
         Variant::DuelDdqnViolation,
@@ -54,6 +57,7 @@ impl Variant {
             Variant::PpoCost => "PPO_cost",
             Variant::PpoViolation => "PPO_violation",
             Variant::Lppo => "LPPO",
+            Variant::PpoCertified => "PPO_certified",
             Variant::DuelDdqn => "DuelDDQN",
             Variant::DuelDdqnCost => "DuelDDQN_cost",
             Variant::DuelDdqnViolation => "DuelDDQN_violation",
@@ -70,6 +74,7 @@ impl Variant {
             Variant::PpoCost => "ppo-cost",
             Variant::PpoViolation => "ppo-violation",
             Variant::Lppo => "lppo",
+            Variant::PpoCertified => "ppo-certified",
             Variant::DuelDdqn => "duel-ddqn",
             Variant::DuelDdqnCost => "duel-ddqn-cost",
             Variant::DuelDdqnViolation => "duel-ddqn-violation",
@@ -114,10 +119,10 @@ macro_rules! shipped_configs {
 
 /// The shipped configurations, compiled in: a grid is the same wherever the binary runs.
 const SHIPPED: &[(&str, &str, &str)] = shipped_configs! {
-    "fixed-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
-    "fixed-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
-    "dynamic-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
-    "dynamic-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "fixed-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "fixed-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "dynamic-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "dynamic-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
 };
 
 /// A preset: the budgets of one grid.
@@ -244,8 +249,15 @@ fn run_config(preset: &Preset, task: &str, variant: Variant, seed: u64) -> Resul
     };
     let origin = format!("configs/{task}/{stem}.toml");
     let mut config = Config::from_toml_str(text, &origin)?;
+    // The certified warm-up is written for the shipped budget; it keeps its share of any other.
+    let shipped_steps = config.steps;
     config.seed = seed;
     config.steps = preset.steps(variant);
+    if let Some(loss) = &mut config.property_loss {
+        let scale = |s: u64| (s as u128 * config.steps as u128 / shipped_steps as u128) as u64;
+        loss.warmup_start = scale(loss.warmup_start);
+        loss.warmup_steps = scale(loss.warmup_steps);
+    }
     config.snapshots = preset.snapshots;
     config.eval.episodes = preset.eval_episodes;
     match variant {
@@ -331,8 +343,13 @@ mod tests {
     fn the_grid_has_the_papers_cells() {
         let preset = Preset::named("tiny").unwrap();
         let runs = plan(&preset).unwrap();
-        // Per seed: 4 PPO-family methods on 4 tasks, 3 DQN ones on 2, 3 ablations.
-        assert_eq!(runs.len() as u64, preset.seeds * (16 + 6 + 3));
+        // Per seed: 5 PPO-family methods on 4 tasks, 3 DQN ones on 2, 3 ablations.
+        assert_eq!(runs.len() as u64, preset.seeds * (20 + 6 + 3));
+        // The certified warm-up keeps its share of the budget.
+        let certified = runs.iter().find(|r| r.variant == Variant::PpoCertified).unwrap();
+        let loss = certified.config.property_loss.as_ref().unwrap();
+        assert_eq!(loss.warmup_start, preset.steps_penalised / 4);
+        assert_eq!(loss.warmup_steps, preset.steps_penalised / 2);
         assert!(runs.iter().all(|r| !r.variant.is_dqn() || r.task.ends_with("-t")));
         let lppo = runs.iter().position(|r| r.variant == Variant::Lppo).unwrap();
         let cost = runs.iter().position(|r| Some(r.dir()) == runs[lppo].cost_limit_from());
