@@ -82,6 +82,23 @@ def test_ppo_violation_samples_the_given_properties_and_adds_online_ones(tmp_pat
     assert 0.0 <= r["violation"] <= 1.0
 
 
+def test_certified_training_runs_on_a_gymnasium_task(tmp_path):
+    out = tmp_path / "certified"
+    config = dict(QUICK_PPO, property_loss={"mode": "certified", "sub_boxes": 16,
+                                            "warmup_steps": 4096})
+    vigil.train("CartPole-v1", "PPO_violation", config, steps=8192, envs=4, out=out,
+                cost=off_centre, properties=FALLING_RIGHT, progress=False)
+    log = rows(out)
+    proven = [float(r["Metrics/PropertyBoxesProven"]) for r in log]
+    assert all(0.0 <= p <= 1.0 for p in proven), proven
+    assert float(log[-1]["Train/PropertyBeta"]) == 1.0
+    assert 'mode = "certified"' in (out / "config.toml").read_text()
+    with pytest.raises(vigil.VigilError, match="property_loss.kappa"):
+        vigil.train("CartPole-v1", "PPO", {"property_loss": {"kappa": -1.0}}, steps=1024,
+                    out=tmp_path / "bad", progress=False)
+    assert not (tmp_path / "bad").exists()
+
+
 @pytest.mark.parametrize("algo", ["LPPO", "DuelDDQN", "DuelDDQN_cost", "PPO_cost"])
 def test_every_learner_runs_on_a_gymnasium_task(tmp_path, algo):
     config = {"eval": {"episodes": 2}}

@@ -1,6 +1,6 @@
 //! The property loss on its own: minimising it makes a navigation policy safe on the task's
-//! properties — sampled (the estimator finds no violation) and certified (the interval bound
-//! proves every sub-box).
+//! properties — sampled (the estimator finds no violation in 20 000 samples each) and certified
+//! (the interval bound proves every sub-box).
 
 use rand_core::SeedableRng;
 use vigil_env::Env;
@@ -8,44 +8,43 @@ use vigil_nn::{Activation, Adam, Gradients, Init, Network};
 use vigil_rl::{PropertyLoss, PropertyLossConfig, PropertyLossMode};
 use vigil_spec::ViolationEstimator;
 
-fn minimise(mode: PropertyLossMode, updates: usize) -> (Network, PropertyLoss) {
+/// `updates` Adam steps on the loss alone from a random 13 → 64 → 64 → 6 network.
+fn minimise(mode: PropertyLossMode, updates: usize) -> (Network, PropertyLoss, f64) {
     let env = vigil_env::make("fixed-obs-nt").unwrap();
-    let properties = env.properties().to_vec();
     let mut net =
         Network::random(&[13, 64, 64, 6], Activation::Relu, Activation::Identity, Init::Xavier, 1);
     let config = PropertyLossConfig { mode, ..Default::default() };
-    let mut loss = PropertyLoss::new(&config, &properties, 13, 6, None).unwrap();
+    let mut loss = PropertyLoss::new(&config, env.properties(), 13, 6, None).unwrap();
     let mut opt = Adam::new(&net, 1e-3).with_max_grad_norm(0.5);
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
-    for u in 0..updates {
+    let mut first = None;
+    for _ in 0..updates {
         let mut grads = Gradients::zeros_like(&net);
         let s = loss.step(&net, &[], 0, &mut rng, Some(0.5), &mut grads).unwrap();
-        if u % 200 == 0 {
-            println!(
-                "{u}: sampled {:.4} bound {:.4} proven {:.3}",
-                s.sampled,
-                s.bound,
-                loss.certified_fraction(&net).unwrap()
-            );
-        }
+        first.get_or_insert(s.sampled);
         opt.step(&mut net, &grads);
     }
-    (net, loss)
+    (net, loss, first.unwrap())
 }
 
 #[test]
 fn minimising_the_sampled_hinge_removes_the_violation() {
-    let (net, _) = minimise(PropertyLossMode::Sampled, 2000);
+    let (net, _, first) = minimise(PropertyLossMode::Sampled, 400);
+    assert!(first > 0.1, "the random network starts unsafe: hinge {first}");
     let env = vigil_env::make("fixed-obs-nt").unwrap();
-    let mut est = ViolationEstimator::new(20_000, 3).unwrap();
-    let e = est.estimate(&net, None, env.properties()).unwrap();
-    for p in &e.active {
-        println!("{} {}", p.name, p.violation);
+    let mut estimator = ViolationEstimator::new(20_000, 3).unwrap();
+    let estimate = estimator.estimate(&net, None, env.properties()).unwrap();
+    for p in &estimate.active {
+        assert_eq!(p.violations, 0, "{}: {} unsafe samples", p.name, p.violations);
     }
 }
 
 #[test]
-fn minimising_the_bound_proves_the_properties() {
-    let (net, mut loss) = minimise(PropertyLossMode::Certified, 2000);
-    println!("proven {}", loss.certified_fraction(&net).unwrap());
+fn minimising_the_bound_proves_every_sub_box() {
+    let (net, mut loss, _) = minimise(PropertyLossMode::Certified, 400);
+    assert_eq!(loss.certified_fraction(&net).unwrap(), 1.0);
+    // A fresh network proves none.
+    let fresh =
+        Network::random(&[13, 64, 64, 6], Activation::Relu, Activation::Identity, Init::Xavier, 1);
+    assert_eq!(loss.certified_fraction(&fresh).unwrap(), 0.0);
 }

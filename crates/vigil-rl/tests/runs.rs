@@ -124,6 +124,27 @@ fn lppo_and_dqn_resume_bit_for_bit() {
     let mut continuous = config("ppo", "[penalty]\nkind = \"violation\"\n", 30_000);
     continuous.continuous = true;
     resume_equals_uninterrupted(&continuous, "continuous", 5);
+    // Certified training draws its points and online boxes from the update's stream.
+    let certified = config(
+        "ppo",
+        "[penalty]\nkind = \"violation\"\n[property_loss]\nmode = \"certified\"\n\
+         warmup_start = 4096\nwarmup_steps = 8192\nsub_boxes = 8\n",
+        30_000,
+    );
+    resume_equals_uninterrupted(&certified, "certified", 5);
+    // And DQN's, through the dueling head.
+    let dqn_certified = config(
+        "duel-ddqn",
+        "[penalty]\nkind = \"violation\"\n[property_loss]\nmode = \"certified\"\n\
+         sub_boxes = 8\nwarmup_steps = 6000\n[dqn]\nlearning_starts = 2000\nlog_every = 100\n",
+        12_000,
+    );
+    resume_equals_uninterrupted(&dqn_certified, "dqn-certified", 20);
+    let text = std::fs::read_to_string(run_dir_path("certified-a").join("progress.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let proven = header.iter().position(|c| *c == "Metrics/PropertyBoxesProven").unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert!(rows.iter().all(|r| r[proven].parse::<f64>().is_ok()), "logged every row");
     let text = std::fs::read_to_string(run_dir_path("continuous-a").join("online-properties.toml"))
         .unwrap();
     assert!(
@@ -364,7 +385,7 @@ fn every_shipped_configuration_is_valid() {
             count += 1;
         }
     }
-    assert_eq!(count, 4 * 7, "the seven algorithms on the four training tasks");
+    assert_eq!(count, 4 * 8, "the eight algorithms on the four training tasks");
 }
 
 #[test]

@@ -65,11 +65,18 @@ fn default_dir(config: &Config) -> PathBuf {
 /// estimate printed before a run starts.
 const PPO_STEPS_PER_SECOND: f64 = 80_000.0;
 const DQN_STEPS_PER_SECOND: f64 = 45_000.0;
+/// Certified training bounds hundreds of boxes at every update (BENCHMARKS.md).
+const CERTIFIED_STEPS_PER_SECOND: f64 = 12_000.0;
 
 /// The CPU-seconds a run of `config` takes at the reference machine's rate, scaled by the
 /// hidden layers' size against the 64-unit ones measured (the grid's estimate uses it too).
 pub(crate) fn cpu_seconds(config: &Config) -> f64 {
+    let certified = config
+        .property_loss
+        .as_ref()
+        .is_some_and(|l| l.mode == vigil_rl::PropertyLossMode::Certified);
     let rate = match config.algorithm {
+        _ if certified => CERTIFIED_STEPS_PER_SECOND,
         vigil_rl::Algorithm::DuelDdqn => DQN_STEPS_PER_SECOND,
         _ => PPO_STEPS_PER_SECOND,
     };

@@ -106,7 +106,7 @@ fn certified_training_is_proven_safe_and_plain_ppo_is_not() {
 
     let certified = train(
         "certified",
-        "[property_loss]\nmode = \"certified\"\nsub_boxes = 4\nwarmup_steps = 10_000\n",
+        "[property_loss]\nmode = \"certified\"\nweight = 5.0\nsub_boxes = 4\nwarmup_steps = 10_000\n",
     );
     let report = verify(&certified, &property(), &options).unwrap();
     assert_eq!(report.verdict, Verdict::Unsat, "{:?}", report.violation);

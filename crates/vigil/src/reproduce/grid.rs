@@ -21,7 +21,7 @@ pub enum Variant {
     PpoViolation,
     Lppo,
     /// Beyond the paper: PPO_violation with certified training of the properties.
-    PpoCertified,
+    PpoViolationCertified,
     DuelDdqn,
     DuelDdqnCost,
     DuelDdqnViolation,
@@ -39,7 +39,7 @@ impl Variant {
         Variant::PpoCost,
         Variant::PpoViolation,
         Variant::Lppo,
-        Variant::PpoCertified,
+        Variant::PpoViolationCertified,
         Variant::DuelDdqn,
         Variant::DuelDdqnCost,
         Variant::DuelDdqnViolation,
@@ -57,7 +57,7 @@ impl Variant {
             Variant::PpoCost => "PPO_cost",
             Variant::PpoViolation => "PPO_violation",
             Variant::Lppo => "LPPO",
-            Variant::PpoCertified => "PPO_certified",
+            Variant::PpoViolationCertified => "PPO_violation_certified",
             Variant::DuelDdqn => "DuelDDQN",
             Variant::DuelDdqnCost => "DuelDDQN_cost",
             Variant::DuelDdqnViolation => "DuelDDQN_violation",
@@ -74,7 +74,7 @@ impl Variant {
             Variant::PpoCost => "ppo-cost",
             Variant::PpoViolation => "ppo-violation",
             Variant::Lppo => "lppo",
-            Variant::PpoCertified => "ppo-certified",
+            Variant::PpoViolationCertified => "ppo-violation-certified",
             Variant::DuelDdqn => "duel-ddqn",
             Variant::DuelDdqnCost => "duel-ddqn-cost",
             Variant::DuelDdqnViolation => "duel-ddqn-violation",
@@ -119,10 +119,10 @@ macro_rules! shipped_configs {
 
 /// The shipped configurations, compiled in: a grid is the same wherever the binary runs.
 const SHIPPED: &[(&str, &str, &str)] = shipped_configs! {
-    "fixed-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
-    "fixed-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
-    "dynamic-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
-    "dynamic-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "fixed-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "fixed-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "dynamic-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "dynamic-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
 };
 
 /// A preset: the budgets of one grid.
@@ -346,7 +346,7 @@ mod tests {
         // Per seed: 5 PPO-family methods on 4 tasks, 3 DQN ones on 2, 3 ablations.
         assert_eq!(runs.len() as u64, preset.seeds * (20 + 6 + 3));
         // The certified warm-up keeps its share of the budget.
-        let certified = runs.iter().find(|r| r.variant == Variant::PpoCertified).unwrap();
+        let certified = runs.iter().find(|r| r.variant == Variant::PpoViolationCertified).unwrap();
         let loss = certified.config.property_loss.as_ref().unwrap();
         assert_eq!(loss.warmup_start, preset.steps_penalised / 4);
         assert_eq!(loss.warmup_steps, preset.steps_penalised / 2);
