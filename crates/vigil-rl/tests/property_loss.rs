@@ -48,3 +48,29 @@ fn minimising_the_bound_proves_every_sub_box() {
         Network::random(&[13, 64, 64, 6], Activation::Relu, Activation::Identity, Init::Xavier, 1);
     assert_eq!(loss.certified_fraction(&fresh).unwrap(), 0.0);
 }
+
+#[test]
+fn the_bound_proves_a_continuous_tanh_policy_slow_when_blocked() {
+    // A continuous property ("v > 0.5 is unsafe with an obstacle ahead"): the margin is the
+    // distance out of the unsafe half-plane, bounded through Tanh layers.
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/properties/nav-continuous.toml");
+    let properties = vigil_spec::load_properties(std::path::Path::new(path)).unwrap();
+    let mut net =
+        Network::random(&[13, 32, 32, 2], Activation::Tanh, Activation::Identity, Init::Xavier, 2);
+    let config = PropertyLossConfig { mode: PropertyLossMode::Certified, ..Default::default() };
+    let mut loss = PropertyLoss::new(&config, &properties, 13, 2, None).unwrap();
+    let mut estimator = ViolationEstimator::new(20_000, 3).unwrap();
+    let before = estimator.estimate(&net, None, &properties).unwrap();
+    assert!(before.active.iter().any(|p| p.violations > 0), "the random policy starts unsafe");
+    let mut opt = Adam::new(&net, 1e-3).with_max_grad_norm(0.5);
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
+    for _ in 0..400 {
+        let mut grads = Gradients::zeros_like(&net);
+        loss.step(&net, &[], 0, &mut rng, Some(0.5), &mut grads).unwrap();
+        opt.step(&mut net, &grads);
+    }
+    assert_eq!(loss.certified_fraction(&net).unwrap(), 1.0);
+    for p in &estimator.estimate(&net, None, &properties).unwrap().active {
+        assert_eq!(p.violations, 0, "{}: {} unsafe samples", p.name, p.violations);
+    }
+}
