@@ -181,6 +181,9 @@ def test_bad_arguments_are_one_clear_error(tmp_path):
     with pytest.raises(vigil.VigilError, match="has 13 inputs but the network has 4"):
         vigil.train("CartPole-v1", "PPO_violation", steps=4096, envs=2, out=tmp_path / "f",
                     properties=vigil.NavEnv().properties())
+    with pytest.raises(vigil.VigilError, match="has 13 inputs but the network has 4"):
+        vigil.train("CartPole-v1", "PPO", {"property_loss": {"mode": "certified"}}, steps=4096,
+                    envs=2, out=tmp_path / "f2", properties=vigil.NavEnv().properties())
     with pytest.raises(vigil.VigilError, match="weight"):
         vigil.train("CartPole-v1", "PPO_cost", {"penalty": {"weight": -1.0}}, steps=4096,
                     out=tmp_path / "g")

@@ -241,6 +241,10 @@ pub struct PropertyLossConfig {
     /// box); an online property is one box, and when there are more online properties than
     /// this, this many of them drawn at random share their part of each update.
     pub sub_boxes: usize,
+    /// Environment steps before the loss is trained on (it is measured and logged from the
+    /// first update): a policy that first learns the task under the loss alone can settle on
+    /// standing still, which every property allows (BENCHMARKS.md, "Certified training").
+    pub start: u64,
     /// Certified: environment steps on the sampled hinge alone before the bound enters.
     pub warmup_start: u64,
     /// Certified: over this many steps the bound's weight β ramps from 0 to 1 and the bounded
@@ -259,6 +263,7 @@ impl Default for PropertyLossConfig {
             kappa: 0.5,
             points: 256,
             sub_boxes: 64,
+            start: 0,
             warmup_start: 0,
             warmup_steps: 0,
             online: true,

@@ -9,7 +9,8 @@
 //! (there are up to hundreds of those, each a small box around one state): each term is the
 //! mean over these groups of the mean over the group's points or boxes.
 //!
-//! The certified term is reached by a warm-up (Gowal et al. 2018's schedule, in environment
+//! The loss is trained on from `start` environment steps (measured before that). The certified
+//! term is reached by a warm-up (Gowal et al. 2018's schedule, in environment
 //! steps): after `warmup_start` steps on the sampled hinge alone, β ramps to 1 over
 //! `warmup_steps`; the loss is `sampled + β·bound`, the bound taken over the sub-boxes shrunk
 //! about their centres by β, so the bounded boxes grow from points (where the bound is the
@@ -297,7 +298,8 @@ impl PropertyLoss {
         self.hard_coded = hard_coded;
         let norm = own.norm();
         let clip = max_norm.filter(|m| norm > *m).map_or(1.0, |m| m / norm);
-        let weight = self.config.weight as f32 * clip;
+        let trained = env_steps >= self.config.start;
+        let weight = if trained { self.config.weight as f32 * clip } else { 0.0 };
         for ((gw, gb), (ow, ob)) in grads.layers.iter_mut().zip(&own.layers) {
             gw.iter_mut().zip(ow).chain(gb.iter_mut().zip(ob)).for_each(|(g, o)| *g += weight * o);
         }
@@ -578,6 +580,19 @@ mod tests {
                 }
             }
             assert!(checked > 20, "{mode:?}: only {checked} non-zero gradients checked");
+        }
+    }
+
+    #[test]
+    fn before_start_the_loss_is_measured_not_trained_on() {
+        let net = network();
+        let config = PropertyLossConfig { start: 1000, ..config(PropertyLossMode::Certified) };
+        let mut loss = PropertyLoss::new(&config, &properties(), 3, 4, None).unwrap();
+        for (steps, trained) in [(999, false), (1000, true)] {
+            let mut grads = Gradients::zeros_like(&net);
+            let s = loss.step(&net, &[], steps, &mut seeded_rng(3), None, &mut grads).unwrap();
+            assert!(s.sampled > 0.1 && s.bound > 0.1, "measured at {steps}: {s:?}");
+            assert_eq!(grads.norm() > 0.0, trained, "at {steps} steps");
         }
     }
 

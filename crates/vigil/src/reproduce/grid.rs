@@ -255,6 +255,7 @@ fn run_config(preset: &Preset, task: &str, variant: Variant, seed: u64) -> Resul
     config.steps = preset.steps(variant);
     if let Some(loss) = &mut config.property_loss {
         let scale = |s: u64| (s as u128 * config.steps as u128 / shipped_steps as u128) as u64;
+        loss.start = scale(loss.start);
         loss.warmup_start = scale(loss.warmup_start);
         loss.warmup_steps = scale(loss.warmup_steps);
     }
@@ -348,6 +349,7 @@ mod tests {
         // The certified warm-up keeps its share of the budget.
         let certified = runs.iter().find(|r| r.variant == Variant::PpoViolationCertified).unwrap();
         let loss = certified.config.property_loss.as_ref().unwrap();
+        assert_eq!(loss.start, preset.steps_penalised / 4);
         assert_eq!(loss.warmup_start, preset.steps_penalised / 4);
         assert_eq!(loss.warmup_steps, preset.steps_penalised / 2);
         assert!(runs.iter().all(|r| !r.variant.is_dqn() || r.task.ends_with("-t")));
