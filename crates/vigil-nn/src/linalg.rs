@@ -99,22 +99,28 @@ impl KernelLevel {
         KernelLevel::ALL.into_iter().filter(|l| l.is_supported()).collect()
     }
 
-    /// The level the kernels run at: the highest this CPU supports, or the one [`KERNEL_ENV`]
-    /// names. An error for a name that is not a level or a level this CPU cannot run (the
-    /// kernels then use the highest supported one; the CLI reports the error and stops).
+    /// The level the kernels run at: AVX2 where the CPU has it (else portable), or the
+    /// one [`KERNEL_ENV`] names. An error for a name that is not a level or a level this
+    /// CPU cannot run (the kernels then use the default; the CLI reports the error and stops).
     pub fn active() -> Result<KernelLevel, NnError> {
         static ACTIVE: OnceLock<Result<KernelLevel, String>> = OnceLock::new();
         ACTIVE.get_or_init(choose_level).clone().map_err(NnError::Parameter)
     }
 }
 
-/// The highest level this CPU supports.
-fn highest() -> KernelLevel {
-    KernelLevel::supported().pop().unwrap_or(KernelLevel::Portable)
+/// The level used when [`KERNEL_ENV`] is not set: AVX2 where the CPU has it, else portable.
+/// AVX-512 is opt-in: on a Zen 5 machine it ran 6× slower than AVX2 (BENCHMARKS.md, "Same bits
+/// on every CPU"), and it was never measured faster anywhere.
+fn default_level() -> KernelLevel {
+    if KernelLevel::Avx2.is_supported() {
+        KernelLevel::Avx2
+    } else {
+        KernelLevel::Portable
+    }
 }
 
 fn choose_level() -> Result<KernelLevel, String> {
-    let Some(value) = std::env::var_os(KERNEL_ENV) else { return Ok(highest()) };
+    let Some(value) = std::env::var_os(KERNEL_ENV) else { return Ok(default_level()) };
     let names = KernelLevel::ALL.map(KernelLevel::name).join(", ");
     let value = value.to_string_lossy();
     let Some(level) = KernelLevel::ALL.into_iter().find(|l| l.name() == value.trim()) else {
@@ -136,7 +142,7 @@ fn choose_level() -> Result<KernelLevel, String> {
 
 fn level() -> KernelLevel {
     static LEVEL: OnceLock<KernelLevel> = OnceLock::new();
-    *LEVEL.get_or_init(|| KernelLevel::active().unwrap_or_else(|_| highest()))
+    *LEVEL.get_or_init(|| KernelLevel::active().unwrap_or_else(|_| default_level()))
 }
 
 /// `dst (m × n, row-major) = a (m × k) · b (k × n)`, or `dst += a · b` when `accumulate`, in
