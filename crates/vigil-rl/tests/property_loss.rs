@@ -53,7 +53,8 @@ fn minimising_the_bound_proves_every_sub_box() {
 fn the_bound_proves_a_continuous_tanh_policy_slow_when_blocked() {
     // A continuous property ("v > 0.5 is unsafe with an obstacle ahead"): the margin is the
     // distance out of the unsafe half-plane, bounded through Tanh layers.
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/properties/nav-continuous.toml");
+    let path =
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/properties/nav-continuous.toml");
     let properties = vigil_spec::load_properties(std::path::Path::new(path)).unwrap();
     let mut net =
         Network::random(&[13, 32, 32, 2], Activation::Tanh, Activation::Identity, Init::Xavier, 2);

@@ -65,8 +65,9 @@ fn default_dir(config: &Config) -> PathBuf {
 /// estimate printed before a run starts.
 const PPO_STEPS_PER_SECOND: f64 = 80_000.0;
 const DQN_STEPS_PER_SECOND: f64 = 45_000.0;
-/// Certified training bounds hundreds of boxes at every update (BENCHMARKS.md).
-const CERTIFIED_STEPS_PER_SECOND: f64 = 12_000.0;
+/// Certified training bounds hundreds of boxes at every update: 0.6× PPO_violation's rate
+/// (BENCHMARKS.md, "Certified training").
+const CERTIFIED_STEPS_PER_SECOND: f64 = 48_000.0;
 
 /// The CPU-seconds a run of `config` takes at the reference machine's rate, scaled by the
 /// hidden layers' size against the 64-unit ones measured (the grid's estimate uses it too).
