@@ -70,13 +70,15 @@ impl Network {
                 hi.len()
             )));
         }
-        if spec.is_empty() || spec.len() % k != 0 {
+        if spec.is_empty() || !spec.len().is_multiple_of(k) {
             return Err(NnError::Shape(format!(
                 "a specification has rows of {k} coefficients, got {} values",
                 spec.len()
             )));
         }
-        if let Some(i) = lo.iter().zip(hi).position(|(l, h)| !(l <= h)) {
+        if let Some(i) =
+            lo.iter().zip(hi).position(|(l, h)| l.partial_cmp(h).is_none_or(|o| o.is_gt()))
+        {
             return Err(NnError::Shape(format!(
                 "box {} input {}: lower end {} is not at most the upper end {}",
                 i / n_in,

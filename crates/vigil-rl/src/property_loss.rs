@@ -103,10 +103,9 @@ impl Target {
         let mut best = (f32::INFINITY, 0);
         for &(a, b) in &self.disjuncts {
             let mut worst = (f32::NEG_INFINITY, a);
-            for r in a..b {
-                let m = v[r] - self.rhs[r];
-                if m > worst.0 {
-                    worst = (m, r);
+            for (r, (value, rhs)) in v[a..b].iter().zip(&self.rhs[a..b]).enumerate() {
+                if value - rhs > worst.0 {
+                    worst = (value - rhs, a + r);
                 }
             }
             if worst.0 < best.0 {

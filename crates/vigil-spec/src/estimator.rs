@@ -356,7 +356,7 @@ pub fn sample_region(
     x: &mut [f32],
 ) -> Result<(), SpecError> {
     let d = region.dim();
-    if x.len() % d != 0 {
+    if !x.len().is_multiple_of(d) {
         return Err(SpecError::Invalid(format!(
             "{} values are not whole rows of {d} inputs",
             x.len()
