@@ -269,13 +269,16 @@ impl PropertyLoss {
         let hard = hard_coded.len();
         let targets: Vec<&Target> = hard_coded.iter().chain(&online).collect();
         let beta = self.config.beta_at(env_steps);
+        // Before `start` the loss is only measured: no backward passes.
+        let trained = env_steps >= self.config.start;
         let mut own = self.grads.take().unwrap_or_else(|| Gradients::zeros_like(net));
         own.zero();
         let result = (|| {
             if targets.is_empty() {
                 return Ok(PropertyLossStats { sampled: 0.0, bound: f64::NAN, beta });
             }
-            let sampled = self.sampled(net, &targets, hard, rng, 1.0, &mut own)?;
+            let scale = if trained { 1.0 } else { 0.0 };
+            let sampled = self.sampled(net, &targets, hard, rng, scale, &mut own)?;
             let bound = if beta > 0.0 {
                 // The online properties' share through `sub_boxes` of them drawn at random
                 // when there are more (they are up to hundreds, and each costs a box).
@@ -288,19 +291,24 @@ impl PropertyLoss {
                 } else {
                     bounded.extend_from_slice(online);
                 }
-                self.bound(net, &bounded, hard, beta as f32, beta as f32, Some(&mut own))?.0
+                let grads = trained.then_some(&mut own);
+                self.bound(net, &bounded, hard, beta as f32, beta as f32, grads)?.0
             } else {
                 f64::NAN
             };
             Ok(PropertyLossStats { sampled, bound, beta })
         })();
         self.hard_coded = hard_coded;
-        let norm = own.norm();
-        let clip = max_norm.filter(|m| norm > *m).map_or(1.0, |m| m / norm);
-        let trained = env_steps >= self.config.start;
-        let weight = if trained { self.config.weight as f32 * clip } else { 0.0 };
-        for ((gw, gb), (ow, ob)) in grads.layers.iter_mut().zip(&own.layers) {
-            gw.iter_mut().zip(ow).chain(gb.iter_mut().zip(ob)).for_each(|(g, o)| *g += weight * o);
+        if trained {
+            let norm = own.norm();
+            let clip = max_norm.filter(|m| norm > *m).map_or(1.0, |m| m / norm);
+            let weight = self.config.weight as f32 * clip;
+            for ((gw, gb), (ow, ob)) in grads.layers.iter_mut().zip(&own.layers) {
+                gw.iter_mut()
+                    .zip(ow)
+                    .chain(gb.iter_mut().zip(ob))
+                    .for_each(|(g, o)| *g += weight * o);
+            }
         }
         self.grads = Some(own);
         result

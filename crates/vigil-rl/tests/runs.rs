@@ -26,6 +26,15 @@ fn go(_: &vigil_rl::Progress) -> ControlFlow<()> {
     ControlFlow::Continue(())
 }
 
+/// One column of progress.csv, a cell per row.
+fn column(dir: &Path, name: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
+    lines.map(|l| l.split(',').nth(col).unwrap().to_string()).collect()
+}
+
 /// progress.csv without the wall-clock columns.
 fn progress(dir: &Path) -> Vec<Vec<String>> {
     let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap();
@@ -140,11 +149,8 @@ fn lppo_and_dqn_resume_bit_for_bit() {
         12_000,
     );
     resume_equals_uninterrupted(&dqn_certified, "dqn-certified", 20);
-    let text = std::fs::read_to_string(run_dir_path("certified-a").join("progress.csv")).unwrap();
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-    let proven = header.iter().position(|c| *c == "Metrics/PropertyBoxesProven").unwrap();
-    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
-    assert!(rows.iter().all(|r| r[proven].parse::<f64>().is_ok()), "logged every row");
+    let proven = column(&run_dir_path("certified-a"), "Metrics/PropertyBoxesProven");
+    assert!(proven.iter().all(|p| p.parse::<f64>().is_ok()), "logged every row: {proven:?}");
     let text = std::fs::read_to_string(run_dir_path("continuous-a").join("online-properties.toml"))
         .unwrap();
     assert!(
@@ -226,22 +232,15 @@ fn online_properties_are_created_bounded_and_saved() {
             (p.input.bounds().hi()[0] - p.input.bounds().lo()[0], p.input.bounds().lo()[0]);
         assert!(w <= 0.1 + 1e-9 && lo >= 0.0, "box s ± 0.05 clipped to the observation bounds");
     }
-    let csv = std::fs::read_to_string(dir.join("progress.csv")).unwrap();
-    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
-    let col = header.iter().position(|h| *h == "Metrics/OnlineProperties").unwrap();
-    let last: f64 = csv.lines().last().unwrap().split(',').nth(col).unwrap().parse().unwrap();
-    assert_eq!(last, 5.0);
+    let online = column(&dir, "Metrics/OnlineProperties");
+    assert_eq!(online.last().unwrap().parse::<f64>().unwrap(), 5.0);
     // Two violation columns: the task's hard-coded properties (comparable across algorithms)
     // and the penalty's own, which also counts the online properties and so differs.
-    let column = |name: &str| -> Vec<f64> {
-        let col = header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("{name}"));
-        // An empty cell: no episode has finished yet.
-        csv.lines()
-            .skip(1)
-            .map(|l| l.split(',').nth(col).unwrap().parse().unwrap_or(-1.0))
-            .collect()
+    // An empty cell: no episode has finished yet.
+    let numbers = |name: &str| -> Vec<f64> {
+        column(&dir, name).iter().map(|c| c.parse().unwrap_or(-1.0)).collect()
     };
-    let (comparable, own) = (column("Metrics/EpViolation"), column("Metrics/EpPenaltyViolation"));
+    let (comparable, own) = (numbers("Metrics/EpViolation"), numbers("Metrics/EpPenaltyViolation"));
     assert!(comparable.iter().zip(&own).any(|(c, o)| c != o), "{comparable:?} {own:?}");
     assert!(comparable.iter().any(|&c| c > 0.0), "{comparable:?}");
 }
