@@ -1,14 +1,22 @@
-//! Interval bound propagation (IBP, Gowal et al. 2018) with gradients: lower bounds of linear
-//! functions `C·y` of a network's outputs over input boxes, and the gradient of a loss of those
-//! bounds with respect to the parameters — what certified training minimises.
+//! Bounds of linear functions `C·y` of a network's outputs over input boxes, with gradients
+//! with respect to the parameters — what certified training minimises. Two methods
+//! ([`SpecBound`]):
 //!
-//! A box is carried as a centre `c` and a radius `r ≥ 0`. A dense layer maps them to
-//! `W·c + b` and `|W|·r`; a monotone activation `f` to the centre and radius of
-//! `[f(c − r), f(c + r)]`. The specification `C` (m × outputs) is folded into an identity last
-//! layer (`C·W`, `C·b`), so the bound of `C·y` is computed from the last hidden layer's box and
-//! is tighter than `C` applied to the output box (the "elision" of the last layer). Everything
-//! is in f32: these are training signals, not proofs — `vigil-verify` proves, with outward
-//! rounding, what the trained network does.
+//! - **Interval bound propagation** (IBP, Gowal et al. 2018). A box is carried as a centre `c`
+//!   and a radius `r ≥ 0`. A dense layer maps them to `W·c + b` and `|W|·r`; a monotone
+//!   activation `f` to the centre and radius of `[f(c − r), f(c + r)]`.
+//! - **CROWN-IBP** (Zhang et al. 2020): IBP's pre-activation bounds for the hidden layers, then
+//!   one linear (CROWN) back-substitution of `C·y` to the input: each ReLU is bounded by the
+//!   lines through its range (the chord above, slope 0 or 1 below), each Tanh or Sigmoid by its
+//!   interval (slope 0). The bound is the larger of this and IBP's, both sound, so it is never
+//!   looser than IBP; its gradient flows through the one that is larger, the linear one also
+//!   through the relaxation's dependence on the IBP ranges.
+//!
+//! The specification `C` (m × outputs) is folded into an identity last layer (`C·W`, `C·b`), so
+//! the bound of `C·y` is computed from the last hidden layer's box and is tighter than `C`
+//! applied to the output box (the "elision" of the last layer). Everything is in f32: these are
+//! training signals, not proofs — `vigil-verify` proves, with outward rounding, what the
+//! trained network does.
 
 use crate::backward::{multiply_by_derivative, Gradients};
 use crate::linalg::{matmul, View};
@@ -25,11 +33,35 @@ struct Step {
     abs_weight: Vec<f32>,
     bias: Vec<f32>,
     activation: Option<Activation>,
-    /// The layer's input box and, for an activation, its output's lower and upper ends.
+    /// The layer's input box and, for an activation, the ends of its pre-activation range
+    /// and of its output's.
     centre_in: Vec<f32>,
     radius_in: Vec<f32>,
+    lower_pre: Vec<f32>,
+    upper_pre: Vec<f32>,
     lower_out: Vec<f32>,
     upper_out: Vec<f32>,
+}
+
+/// How [`Network::spec_lower_bounds`] bounds the specification (`"ibp"`, `"crown-ibp"` in
+/// configuration files).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum SpecBound {
+    /// Interval bound propagation.
+    #[default]
+    #[serde(rename = "ibp")]
+    Interval,
+    /// The larger of CROWN-IBP's linear bound and IBP's.
+    #[serde(rename = "crown-ibp")]
+    CrownInterval,
+}
+
+/// CROWN-IBP's coefficients at one hidden step, boxes·m × the step's outputs: on its output
+/// (before the activation's relaxation) and on its pre-activation (after).
+#[derive(Clone, Debug, Default)]
+struct CrownStep {
+    on_output: Vec<f32>,
+    on_pre: Vec<f32>,
 }
 
 /// What [`Network::spec_lower_bounds`] records for [`Network::spec_lower_bounds_backward`];
@@ -43,6 +75,13 @@ pub struct IntervalTape {
     /// after it as a layer of its own.
     folded: bool,
     steps: Vec<Step>,
+    method: SpecBound,
+    /// CROWN-IBP: the hidden steps' coefficients, those on the (normalised) input, and the
+    /// two bounds whose larger one is `lower`.
+    crown: Vec<CrownStep>,
+    crown_input: Vec<f32>,
+    crown_lower: Vec<f32>,
+    interval_lower: Vec<f32>,
     lower: Vec<f32>,
     centre: Vec<f32>,
     radius: Vec<f32>,
@@ -52,7 +91,7 @@ pub struct IntervalTape {
 impl Network {
     /// Lower bounds of `spec · y(x)` over each of `boxes` input boxes `[lo, hi]` (boxes ×
     /// inputs each, raw inputs: the network's normalisation is applied), for the `m` rows of
-    /// `spec` (m × outputs). Returns boxes × m bounds and records what
+    /// `spec` (m × outputs), by `method`. Returns boxes × m bounds and records what
     /// [`Network::spec_lower_bounds_backward`] needs.
     pub fn spec_lower_bounds<'t>(
         &self,
@@ -60,6 +99,7 @@ impl Network {
         hi: &[f32],
         boxes: usize,
         spec: &[f32],
+        method: SpecBound,
         tape: &'t mut IntervalTape,
     ) -> Result<&'t [f32], NnError> {
         let (n_in, k) = (self.inputs(), self.outputs());
@@ -89,6 +129,7 @@ impl Network {
         }
         let m = spec.len() / k;
         tape.boxes = boxes;
+        tape.method = method;
         tape.spec.clear();
         tape.spec.extend_from_slice(spec);
         self.load_steps(m, tape);
@@ -138,9 +179,13 @@ impl Network {
                 row.iter_mut().zip(&step.bias).for_each(|(v, b)| *v += b);
             }
             if let Some(act) = step.activation {
+                step.lower_pre.clear();
+                step.upper_pre.clear();
                 step.lower_out.clear();
                 step.upper_out.clear();
                 for (c, r) in centre.iter_mut().zip(radius.iter_mut()) {
+                    step.lower_pre.push(*c - *r);
+                    step.upper_pre.push(*c + *r);
                     let (l, u) = (act.apply(*c - *r), act.apply(*c + *r));
                     step.lower_out.push(l);
                     step.upper_out.push(u);
@@ -149,8 +194,13 @@ impl Network {
                 }
             }
         }
-        tape.lower.clear();
-        tape.lower.extend(tape.centre.iter().zip(&tape.radius).map(|(c, r)| c - r));
+        tape.interval_lower.clear();
+        tape.interval_lower.extend(tape.centre.iter().zip(&tape.radius).map(|(c, r)| c - r));
+        tape.lower.clone_from(&tape.interval_lower);
+        if method == SpecBound::CrownInterval && tape.steps.len() > 1 {
+            crown_lower(tape);
+            tape.lower.iter_mut().zip(&tape.crown_lower).for_each(|(l, c)| *l = l.max(*c));
+        }
         Ok(&tape.lower)
     }
 
@@ -173,14 +223,31 @@ impl Network {
             return Err(NnError::Shape("gradients were made for another network".into()));
         }
         let boxes = tape.boxes;
+        // The gradient goes to whichever bound was the larger one (IBP's on a tie).
+        let mut grad_interval = grad_lower.to_vec();
+        let crown = if tape.method == SpecBound::CrownInterval && tape.steps.len() > 1 {
+            let mut grad_crown = vec![0.0; grad_lower.len()];
+            for ((gi, gc), (i, c)) in grad_interval
+                .iter_mut()
+                .zip(grad_crown.iter_mut())
+                .zip(tape.interval_lower.iter().zip(&tape.crown_lower))
+            {
+                if c > i {
+                    (*gi, *gc) = (0.0, *gi);
+                }
+            }
+            Some(crown_backward(tape, &grad_crown))
+        } else {
+            None
+        };
         let IntervalTape {
             steps, centre: d_centre, radius: d_radius, scratch, spec, folded, ..
         } = tape;
         // lower = c − r.
         d_centre.clear();
-        d_centre.extend_from_slice(grad_lower);
+        d_centre.extend_from_slice(&grad_interval);
         d_radius.clear();
-        d_radius.extend(grad_lower.iter().map(|g| -g));
+        d_radius.extend(grad_interval.iter().map(|g| -g));
         let last = self.layers().len() - 1;
         for (s, step) in steps.iter().enumerate().rev() {
             let (i, o) = (step.inputs, step.outputs);
@@ -197,6 +264,16 @@ impl Network {
                 {
                     *c = l + u;
                     *r = u - l;
+                }
+                // CROWN-IBP's relaxation depends on the pre-activation range c ∓ r.
+                if let Some(c) = &crown {
+                    let (d_l, d_u) = &c.pre[s];
+                    for ((dc, dr), (l, u)) in
+                        d_centre.iter_mut().zip(d_radius.iter_mut()).zip(d_l.iter().zip(d_u))
+                    {
+                        *dc += l + u;
+                        *dr += u - l;
+                    }
                 }
             }
             // The step's own parameter gradients: from the centre W·c + b and the radius |W|·r.
@@ -226,6 +303,11 @@ impl Network {
             let mut gb = vec![0.0f32; o];
             for row in d_centre.chunks_exact(o) {
                 gb.iter_mut().zip(row).for_each(|(g, d)| *g += d);
+            }
+            if let Some(c) = &crown {
+                let (cw, cb) = &c.params[s];
+                gw.iter_mut().zip(cw).for_each(|(g, d)| *g += d);
+                gb.iter_mut().zip(cb).for_each(|(g, d)| *g += d);
             }
             if s == last && *folded {
                 // The step is C·W and C·b: W's gradient is Cᵀ·(its gradient), b's Cᵀ·(its).
@@ -319,6 +401,191 @@ impl Network {
     }
 }
 
+/// A line `slope·z + intercept` bounding an activation over a pre-activation range `[l, u]`
+/// from below or above, with the derivatives of slope and intercept with respect to `l` and
+/// `u`.
+#[derive(Clone, Copy, Debug, Default)]
+struct Line {
+    slope: f32,
+    intercept: f32,
+    d_slope: [f32; 2],
+    d_intercept: [f32; 2],
+}
+
+/// CROWN-IBP's relaxation of `act` over `[l, u]`: the lower line when `lower`, else the upper.
+/// ReLU: the identity or 0 where the range is on one side of 0; across it the chord
+/// `u(z − l)/(u − l)` above and, below, the identity when `u ≥ −l` and 0 otherwise (the
+/// smaller area, as CROWN picks). Tanh and Sigmoid: the constant `f(l)` below, `f(u)` above.
+fn relax(act: Activation, l: f32, u: f32, lower: bool) -> Line {
+    match act {
+        Activation::Identity => Line { slope: 1.0, ..Line::default() },
+        Activation::Relu if u <= 0.0 => Line::default(),
+        Activation::Relu if l >= 0.0 => Line { slope: 1.0, ..Line::default() },
+        Activation::Relu if lower => Line { slope: (u >= -l) as u8 as f32, ..Line::default() },
+        Activation::Relu => {
+            let w = u - l;
+            let slope = u / w;
+            Line {
+                slope,
+                intercept: -slope * l,
+                d_slope: [u / (w * w), -l / (w * w)],
+                d_intercept: [-(u * u) / (w * w), (l * l) / (w * w)],
+            }
+        }
+        Activation::Tanh | Activation::Sigmoid => {
+            let value = act.apply(if lower { l } else { u });
+            let mut derivative = [1.0f32];
+            multiply_by_derivative(act, &[value], &mut derivative);
+            let mut line = Line { intercept: value, ..Line::default() };
+            line.d_intercept[usize::from(!lower)] = derivative[0];
+            line
+        }
+    }
+}
+
+/// CROWN-IBP's bound into `tape.crown_lower` after an IBP pass (which gave the hidden steps'
+/// pre-activation ranges): the specification's coefficients, replicated per box, are carried
+/// back step by step — through each activation's relaxation (the lower line where a
+/// coefficient is ≥ 0, the upper where it is < 0), then through the layer — to the input box,
+/// where the linear function's minimum is `Λ·c − |Λ|·r`.
+fn crown_lower(tape: &mut IntervalTape) {
+    let IntervalTape { boxes, steps, crown, crown_input, crown_lower, .. } = tape;
+    let boxes = *boxes;
+    let last = steps.len() - 1;
+    let m = steps[last].outputs;
+    let rows = boxes * m;
+    crown.resize_with(last, CrownStep::default);
+    // ν: the constant part, boxes × m.
+    crown_lower.clear();
+    (0..boxes).for_each(|_| crown_lower.extend_from_slice(&steps[last].bias));
+    let mut coef: Vec<f32> = Vec::with_capacity(rows * steps[last].inputs);
+    (0..boxes).for_each(|_| coef.extend_from_slice(&steps[last].weight));
+    for s in (0..last).rev() {
+        let (step, c) = (&steps[s], &mut crown[s]);
+        let (i, o) = (step.inputs, step.outputs);
+        c.on_output = coef;
+        c.on_pre.clone_from(&c.on_output);
+        if let Some(act) = step.activation {
+            for (r, (pre, nu)) in
+                c.on_pre.chunks_exact_mut(o).zip(crown_lower.iter_mut()).enumerate()
+            {
+                let b = r / m;
+                let (l, u) =
+                    (&step.lower_pre[b * o..(b + 1) * o], &step.upper_pre[b * o..(b + 1) * o]);
+                for k in 0..o {
+                    let lambda = pre[k];
+                    let line = relax(act, l[k], u[k], lambda >= 0.0);
+                    pre[k] = lambda * line.slope;
+                    *nu += lambda * line.intercept;
+                }
+            }
+        }
+        for (pre, nu) in c.on_pre.chunks_exact(o).zip(crown_lower.iter_mut()) {
+            *nu += pre.iter().zip(&step.bias).map(|(a, b)| a * b).sum::<f32>();
+        }
+        coef = vec![0.0; rows * i];
+        matmul(rows, i, o, &mut coef, false, View::rows(&c.on_pre, o), View::rows(&step.weight, i));
+    }
+    // At the input box c ± r: Λ·c − |Λ|·r.
+    let n = steps[0].inputs;
+    let (centre, radius) = (&steps[0].centre_in, &steps[0].radius_in);
+    for (r, (lambda, nu)) in coef.chunks_exact(n).zip(crown_lower.iter_mut()).enumerate() {
+        let b = r / m;
+        let (c, rad) = (&centre[b * n..(b + 1) * n], &radius[b * n..(b + 1) * n]);
+        *nu += lambda
+            .iter()
+            .zip(c.iter().zip(rad))
+            .map(|(l, (c, r))| l * c - l.abs() * r)
+            .sum::<f32>();
+    }
+    *crown_input = coef;
+}
+
+/// The gradients of CROWN-IBP's bound, given the loss's gradient `grad` with respect to it
+/// (boxes × m): each step's parameters' (weight, bias) and, per hidden step, the gradient with
+/// respect to its pre-activation range's lower and upper ends (which IBP computed).
+struct CrownGradients {
+    params: Vec<(Vec<f32>, Vec<f32>)>,
+    pre: Vec<(Vec<f32>, Vec<f32>)>,
+}
+
+fn crown_backward(tape: &IntervalTape, grad: &[f32]) -> CrownGradients {
+    let IntervalTape { boxes, steps, crown, crown_input, .. } = tape;
+    let last = steps.len() - 1;
+    let m = steps[last].outputs;
+    let rows = boxes * m;
+    let mut params: Vec<(Vec<f32>, Vec<f32>)> = Vec::with_capacity(steps.len());
+    let mut pre = Vec::with_capacity(last);
+    // Λ·c − |Λ|·r at the input.
+    let n = steps[0].inputs;
+    let (centre, radius) = (&steps[0].centre_in, &steps[0].radius_in);
+    let mut d_coef: Vec<f32> = Vec::with_capacity(rows * n);
+    for ((row, lambda), g) in crown_input.chunks_exact(n).enumerate().zip(grad) {
+        let b = row / m;
+        let (c, rad) = (&centre[b * n..(b + 1) * n], &radius[b * n..(b + 1) * n]);
+        d_coef
+            .extend(lambda.iter().zip(c.iter().zip(rad)).map(|(l, (c, r))| g * (c - sign(*l) * r)));
+    }
+    for (s, c) in crown.iter().enumerate() {
+        let step = &steps[s];
+        let (i, o) = (step.inputs, step.outputs);
+        // coef = on_pre · W.
+        let mut gw = vec![0.0f32; o * i];
+        matmul(o, i, rows, &mut gw, false, View::transposed(&c.on_pre, o), View::rows(&d_coef, i));
+        let mut d_pre = vec![0.0f32; rows * o];
+        matmul(
+            rows,
+            o,
+            i,
+            &mut d_pre,
+            false,
+            View::rows(&d_coef, i),
+            View::transposed(&step.weight, i),
+        );
+        // ν += on_pre · b.
+        let mut gb = vec![0.0f32; o];
+        for ((p, dp), g) in c.on_pre.chunks_exact(o).zip(d_pre.chunks_exact_mut(o)).zip(grad) {
+            for k in 0..o {
+                gb[k] += p[k] * g;
+                dp[k] += g * step.bias[k];
+            }
+        }
+        params.push((gw, gb));
+        let mut d_l = vec![0.0f32; boxes * o];
+        let mut d_u = vec![0.0f32; boxes * o];
+        if let Some(act) = step.activation {
+            // on_pre = Λ ⊙ slope, ν += Λ · intercept, the line chosen by the sign of Λ.
+            for (r, ((lambda, dp), g)) in
+                c.on_output.chunks_exact(o).zip(d_pre.chunks_exact_mut(o)).zip(grad).enumerate()
+            {
+                let b = r / m;
+                for k in 0..o {
+                    let (l, u) = (step.lower_pre[b * o + k], step.upper_pre[b * o + k]);
+                    let line = relax(act, l, u, lambda[k] >= 0.0);
+                    let (d_slope, d_intercept) = (dp[k] * lambda[k], g * lambda[k]);
+                    dp[k] = dp[k] * line.slope + g * line.intercept;
+                    d_l[b * o + k] += d_slope * line.d_slope[0] + d_intercept * line.d_intercept[0];
+                    d_u[b * o + k] += d_slope * line.d_slope[1] + d_intercept * line.d_intercept[1];
+                }
+            }
+        }
+        pre.push((d_l, d_u));
+        d_coef = d_pre;
+    }
+    // The specification step: its weight replicated per box, its bias in ν.
+    let (i, o) = (steps[last].inputs, m);
+    let mut gw = vec![0.0f32; o * i];
+    for box_coef in d_coef.chunks_exact(o * i) {
+        gw.iter_mut().zip(box_coef).for_each(|(g, d)| *g += d);
+    }
+    let mut gb = vec![0.0f32; o];
+    for box_grad in grad.chunks_exact(o) {
+        gb.iter_mut().zip(box_grad).for_each(|(g, d)| *g += d);
+    }
+    params.push((gw, gb));
+    CrownGradients { params, pre }
+}
+
 /// `Σ a·b`, accumulated in f64.
 fn dot_f32(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum::<f64>() as f32
@@ -366,13 +633,15 @@ mod tests {
         ]
     }
 
+    const METHODS: [SpecBound; 2] = [SpecBound::Interval, SpecBound::CrownInterval];
+
     #[test]
     fn bounds_hold_at_sampled_points_and_are_exact_on_a_point() {
-        for net in networks() {
+        for (net, method) in networks().into_iter().flat_map(|n| METHODS.map(|m| (n.clone(), m))) {
             let (lo, hi) = boxes(4, 6, 0.2);
             let c = spec(5, 3);
             let mut tape = IntervalTape::default();
-            let lower = net.spec_lower_bounds(&lo, &hi, 6, &c, &mut tape).unwrap().to_vec();
+            let lower = net.spec_lower_bounds(&lo, &hi, 6, &c, method, &mut tape).unwrap().to_vec();
             let mut ws = Workspace::default();
             let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(7);
             for b in 0..6 {
@@ -388,7 +657,7 @@ mod tests {
                         let v = dot_f32(&c[r * 3..(r + 1) * 3], &y);
                         assert!(
                             lower[b * 5 + r] <= v + 1e-5,
-                            "box {b} row {r}: {} > {v}",
+                            "{method:?} box {b} row {r}: {} > {v}",
                             lower[b * 5 + r]
                         );
                     }
@@ -396,7 +665,7 @@ mod tests {
             }
             // A box of zero width: the bound is the value.
             let x = &lo[..4];
-            let point = net.spec_lower_bounds(x, x, 1, &c, &mut tape).unwrap().to_vec();
+            let point = net.spec_lower_bounds(x, x, 1, &c, method, &mut tape).unwrap().to_vec();
             let y = net.forward_one(x, &mut ws).unwrap().to_vec();
             for r in 0..5 {
                 let v = dot_f32(&c[r * 3..(r + 1) * 3], &y);
@@ -406,18 +675,46 @@ mod tests {
     }
 
     #[test]
-    fn gradients_match_finite_differences() {
+    fn crown_ibp_is_never_looser_than_ibp_and_tighter_on_wide_boxes() {
+        let (mut tighter, mut total) = (0, 0);
         for net in networks() {
-            let (lo, hi) = boxes(4, 5, 0.05);
+            let (lo, hi) = boxes(4, 6, 0.3);
+            let c = spec(5, 3);
+            let mut tape = IntervalTape::default();
+            let ibp = net.spec_lower_bounds(&lo, &hi, 6, &c, SpecBound::Interval, &mut tape);
+            let ibp = ibp.unwrap().to_vec();
+            let crown = net.spec_lower_bounds(&lo, &hi, 6, &c, SpecBound::CrownInterval, &mut tape);
+            for (a, b) in ibp.iter().zip(crown.unwrap()) {
+                assert!(b >= a, "{b} < {a}");
+                tighter += usize::from(*b > a + 1e-3);
+                total += 1;
+            }
+        }
+        // Most of the ReLU network's bounds, at least (the Tanh ones gain less).
+        assert!(tighter * 4 > total, "tighter in only {tighter} of {total}");
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let cases = networks().into_iter().flat_map(|n| METHODS.map(|m| (n.clone(), m)));
+        for ((net, method), width) in cases.flat_map(|c| [0.05, 0.2].map(|w| (c.clone(), w))) {
+            let (lo, hi) = boxes(4, 5, width);
             let c = spec(4, 3);
             let weights: Vec<f32> = (0..5 * 4).map(|i| ((i * 7 % 9) as f32 - 4.0) / 4.0).collect();
             let loss = |n: &Network| -> f64 {
                 let mut t = IntervalTape::default();
-                let l = n.spec_lower_bounds(&lo, &hi, 5, &c, &mut t).unwrap();
+                let l = n.spec_lower_bounds(&lo, &hi, 5, &c, method, &mut t).unwrap();
                 l.iter().zip(&weights).map(|(a, b)| *a as f64 * *b as f64).sum()
             };
             let mut tape = IntervalTape::default();
-            net.spec_lower_bounds(&lo, &hi, 5, &c, &mut tape).unwrap();
+            net.spec_lower_bounds(&lo, &hi, 5, &c, method, &mut tape).unwrap();
+            // The linear bound's own gradient is checked, through units whose range crosses 0.
+            let won =
+                tape.crown_lower.iter().zip(&tape.interval_lower).filter(|(c, i)| c > i).count();
+            assert!(method == SpecBound::Interval || won > 0, "IBP's bound won everywhere");
+            let crossing =
+                |s: &Step| s.lower_pre.iter().zip(&s.upper_pre).any(|(l, u)| *l < 0.0 && *u > 0.0);
+            assert!(tape.steps.iter().any(crossing));
             let mut grads = Gradients::zeros_like(&net);
             net.spec_lower_bounds_backward(&mut tape, &weights, &mut grads).unwrap();
             // Small steps: ReLU bounds have kinks wherever an end of a unit's range crosses 0.
@@ -433,7 +730,7 @@ mod tests {
                     let analytic = grads.layers[layer].0[idx] as f64;
                     assert!(
                         (numeric - analytic).abs() < 1e-2 * (1.0 + numeric.abs()),
-                        "layer {layer} w[{idx}]: {numeric} vs {analytic}"
+                        "{method:?} layer {layer} w[{idx}]: {numeric} vs {analytic}"
                     );
                 }
                 for idx in 0..net.layers()[layer].bias.len() {
@@ -445,7 +742,7 @@ mod tests {
                     let analytic = grads.layers[layer].1[idx] as f64;
                     assert!(
                         (numeric - analytic).abs() < 1e-2 * (1.0 + numeric.abs()),
-                        "layer {layer} b[{idx}]: {numeric} vs {analytic}"
+                        "{method:?} layer {layer} b[{idx}]: {numeric} vs {analytic}"
                     );
                 }
             }
@@ -456,9 +753,15 @@ mod tests {
     fn bad_shapes_are_errors() {
         let net = &networks()[0];
         let mut tape = IntervalTape::default();
-        assert!(net.spec_lower_bounds(&[0.0; 4], &[0.0; 3], 1, &[1.0; 3], &mut tape).is_err());
-        assert!(net.spec_lower_bounds(&[0.0; 4], &[1.0; 4], 1, &[1.0; 2], &mut tape).is_err());
-        let e = net.spec_lower_bounds(&[1.0; 4], &[0.0; 4], 1, &[1.0; 3], &mut tape).unwrap_err();
+        assert!(net
+            .spec_lower_bounds(&[0.0; 4], &[0.0; 3], 1, &[1.0; 3], SpecBound::Interval, &mut tape)
+            .is_err());
+        assert!(net
+            .spec_lower_bounds(&[0.0; 4], &[1.0; 4], 1, &[1.0; 2], SpecBound::Interval, &mut tape)
+            .is_err());
+        let e = net
+            .spec_lower_bounds(&[1.0; 4], &[0.0; 4], 1, &[1.0; 3], SpecBound::Interval, &mut tape)
+            .unwrap_err();
         assert!(e.to_string().contains("not at most"), "{e}");
     }
 }

@@ -48,7 +48,7 @@ pub mod text;
 pub use backward::{Gradients, Tape};
 pub use init::Init;
 pub use input::{read_limited, read_text_limited, CONFIG_LIMIT, MODEL_LIMIT};
-pub use interval::IntervalTape;
+pub use interval::{IntervalTape, SpecBound};
 pub use linalg::{KernelLevel, KERNEL_ENV};
 pub use model::{load, save};
 pub use network::{Activation, Dense, Metadata, Network, Normalization, Workspace};

@@ -7,6 +7,7 @@
 
 use crate::RlError;
 use serde::{Deserialize, Serialize};
+use vigil_nn::SpecBound;
 
 /// The learner.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -241,6 +242,10 @@ pub struct PropertyLossConfig {
     /// box); an online property is one box, and when there are more online properties than
     /// this, this many of them drawn at random share their part of each update.
     pub sub_boxes: usize,
+    /// Certified: how the margin is bounded over a sub-box — `"ibp"` (interval bounds) or
+    /// `"crown-ibp"` (the larger of those and a linear back-substitution through them: tighter,
+    /// several times the cost).
+    pub bound: SpecBound,
     /// Environment steps before the loss is trained on (it is measured and logged from the
     /// first update): a policy that first learns the task under the loss alone can settle on
     /// standing still, which every property allows (BENCHMARKS.md, "Certified training").
@@ -263,6 +268,7 @@ impl Default for PropertyLossConfig {
             kappa: 0.5,
             points: 256,
             sub_boxes: 64,
+            bound: SpecBound::Interval,
             start: 0,
             warmup_start: 0,
             warmup_steps: 0,
@@ -727,6 +733,10 @@ mod tests {
         let c = Config::from_toml_str(&format!("{base}mode = \"certified\"\n"), "t").unwrap();
         assert_eq!(c.name(), "PPO_certified");
         assert_eq!(Config::from_toml_str(&c.to_toml(), "resolved").unwrap(), c);
+        let text = format!("{base}mode = \"certified\"\nbound = \"crown-ibp\"\n");
+        let c = Config::from_toml_str(&text, "t").unwrap();
+        assert_eq!(c.property_loss.as_ref().unwrap().bound, SpecBound::CrownInterval);
+        assert_eq!(Config::from_toml_str(&c.to_toml(), "resolved").unwrap(), c);
         let c = Config::from_toml_str(base, "t").unwrap();
         assert_eq!(c.name(), "PPO_hinge");
         for (extra, field) in [
@@ -735,6 +745,7 @@ mod tests {
             ("sub_boxes = 0", "`property_loss.sub_boxes` = 0 is out of range"),
             ("points = 0", "`property_loss.points` = 0 is out of range"),
             ("mode = \"exact\"", "exact"),
+            ("bound = \"crown\"", "expected `ibp` or `crown-ibp`"),
             ("kapa = 1.0", "kapa"),
         ] {
             let e = Config::from_toml_str(&format!("{base}{extra}\n"), "t").unwrap_err();

@@ -14,7 +14,8 @@
 //! steps): after `warmup_start` steps on the sampled hinge alone, β ramps to 1 over
 //! `warmup_steps`; the loss is `sampled + β·bound`, the bound taken over the sub-boxes shrunk
 //! about their centres by β, so the bounded boxes grow from points (where the bound is the
-//! sampled hinge at the centre) to the property's whole box. The sampled hinge stays: with the
+//! sampled hinge at the centre) to the property's whole box. The bound is IBP's or CROWN-IBP's
+//! (`bound`, [`vigil_nn::SpecBound`]). The sampled hinge stays: with the
 //! bound alone the policy's actual violation of the properties not yet proven grew (BENCHMARKS).
 //!
 //! A hard-coded property's box is cut first where the other properties' boxes begin and end:
@@ -438,7 +439,14 @@ impl PropertyLoss {
             let spec = group[0].1;
             let m = spec.rhs.len();
             let boxes = lo.len() / d;
-            let lower = net.spec_lower_bounds(&lo, &hi, boxes, &spec.rows, &mut self.interval)?;
+            let lower = net.spec_lower_bounds(
+                &lo,
+                &hi,
+                boxes,
+                &spec.rows,
+                self.config.bound,
+                &mut self.interval,
+            )?;
             self.grad.clear();
             self.grad.resize(boxes * m, 0.0);
             for (b, l) in lower.chunks_exact(m).enumerate() {
@@ -473,7 +481,7 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 mod tests {
     use super::*;
     use crate::seeded_rng;
-    use vigil_nn::{Activation, Init};
+    use vigil_nn::{Activation, Init, SpecBound};
     use vigil_spec::{BoxRegion, OutputRegion};
 
     fn properties() -> Vec<Property> {
@@ -551,8 +559,9 @@ mod tests {
     }
 
     /// The loss as a function of the network, with the same points every call.
-    fn loss_of(net: &Network, mode: PropertyLossMode) -> (f64, Gradients) {
-        let mut loss = PropertyLoss::new(&config(mode), &properties(), 3, 4, None).unwrap();
+    fn loss_of(net: &Network, mode: PropertyLossMode, bound: SpecBound) -> (f64, Gradients) {
+        let config = PropertyLossConfig { bound, ..config(mode) };
+        let mut loss = PropertyLoss::new(&config, &properties(), 3, 4, None).unwrap();
         let mut grads = Gradients::zeros_like(net);
         let s = loss.step(net, &[], 0, &mut seeded_rng(3), None, &mut grads).unwrap();
         // β = 1 at once (no warm-up): the loss is sampled + bound.
@@ -564,8 +573,12 @@ mod tests {
     #[test]
     fn hinge_and_bound_gradients_match_finite_differences() {
         let net = network();
-        for mode in [PropertyLossMode::Sampled, PropertyLossMode::Certified] {
-            let (value, grads) = loss_of(&net, mode);
+        for (mode, bound) in [
+            (PropertyLossMode::Sampled, SpecBound::Interval),
+            (PropertyLossMode::Certified, SpecBound::Interval),
+            (PropertyLossMode::Certified, SpecBound::CrownInterval),
+        ] {
+            let (value, grads) = loss_of(&net, mode, bound);
             assert!(value > 0.1, "{mode:?}: the hinge is active ({value})");
             let h = 1e-3f32;
             let mut checked = 0;
@@ -576,12 +589,12 @@ mod tests {
                     let mut minus = net.clone();
                     plus.layers_mut().nth(layer).unwrap().0[idx] += h;
                     minus.layers_mut().nth(layer).unwrap().0[idx] -= h;
-                    let numeric =
-                        (loss_of(&plus, mode).0 - loss_of(&minus, mode).0) / (2.0 * h as f64);
+                    let numeric = (loss_of(&plus, mode, bound).0 - loss_of(&minus, mode, bound).0)
+                        / (2.0 * h as f64);
                     let analytic = grads.layers[layer].0[idx] as f64;
                     assert!(
                         (numeric - analytic).abs() < 2e-2 * (1.0 + numeric.abs()),
-                        "{mode:?} layer {layer} w[{idx}]: {numeric} vs {analytic}"
+                        "{mode:?} {bound:?} layer {layer} w[{idx}]: {numeric} vs {analytic}"
                     );
                     checked += (analytic != 0.0) as usize;
                 }

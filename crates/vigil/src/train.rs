@@ -68,6 +68,8 @@ const DQN_STEPS_PER_SECOND: f64 = 45_000.0;
 /// Certified training bounds hundreds of boxes at every update: 0.6× PPO_violation's rate
 /// (BENCHMARKS.md, "Certified training").
 const CERTIFIED_STEPS_PER_SECOND: f64 = 48_000.0;
+/// With CROWN-IBP's linear bounds: 0.22× PPO_violation's rate.
+const CROWN_CERTIFIED_STEPS_PER_SECOND: f64 = 18_000.0;
 
 /// The CPU-seconds a run of `config` takes at the reference machine's rate, scaled by the
 /// hidden layers' size against the 64-unit ones measured (the grid's estimate uses it too).
@@ -75,9 +77,13 @@ pub(crate) fn cpu_seconds(config: &Config) -> f64 {
     let certified = config
         .property_loss
         .as_ref()
-        .is_some_and(|l| l.mode == vigil_rl::PropertyLossMode::Certified);
+        .filter(|l| l.mode == vigil_rl::PropertyLossMode::Certified)
+        .map(|l| l.bound);
     let rate = match config.algorithm {
-        _ if certified => CERTIFIED_STEPS_PER_SECOND,
+        _ if certified == Some(vigil_nn::SpecBound::CrownInterval) => {
+            CROWN_CERTIFIED_STEPS_PER_SECOND
+        }
+        _ if certified.is_some() => CERTIFIED_STEPS_PER_SECOND,
         vigil_rl::Algorithm::DuelDdqn => DQN_STEPS_PER_SECOND,
         _ => PPO_STEPS_PER_SECOND,
     };

@@ -104,15 +104,20 @@ fn certified_training_is_proven_safe_and_plain_ppo_is_not() {
     assert!(v.lower <= sampled + 0.01 && sampled - 0.01 <= v.upper, "{v:?} vs {sampled}");
     assert!(v.upper > 0.5, "{v:?}");
 
-    let certified = train(
-        "certified",
-        "[property_loss]\nmode = \"certified\"\nweight = 5.0\nsub_boxes = 4\nwarmup_steps = 10_000\n",
-    );
-    let report = verify(&certified, &property(), &options).unwrap();
-    assert_eq!(report.verdict, Verdict::Unsat, "{:?}", report.violation);
-    assert_eq!(report.violation.upper, 0.0);
-    assert_eq!(sampled_violation(&certified), 0.0);
-    // And it still takes the paying action outside the box.
-    let outside = certified.forward(&[0.9, 0.5]).unwrap();
-    assert!(outside[1] > outside[0], "{outside:?}");
+    for bound in ["ibp", "crown-ibp"] {
+        let certified = train(
+            &format!("certified-{bound}"),
+            &format!(
+                "[property_loss]\nmode = \"certified\"\nbound = \"{bound}\"\nweight = 5.0\n\
+                 sub_boxes = 4\nwarmup_steps = 10_000\n"
+            ),
+        );
+        let report = verify(&certified, &property(), &options).unwrap();
+        assert_eq!(report.verdict, Verdict::Unsat, "{bound}: {:?}", report.violation);
+        assert_eq!(report.violation.upper, 0.0);
+        assert_eq!(sampled_violation(&certified), 0.0);
+        // And it still takes the paying action outside the box.
+        let outside = certified.forward(&[0.9, 0.5]).unwrap();
+        assert!(outside[1] > outside[0], "{bound}: {outside:?}");
+    }
 }
