@@ -57,7 +57,7 @@ pub enum KernelLevel {
     Portable,
     /// x86-64 with AVX2 and FMA (Haswell, Zen and later).
     Avx2,
-    /// x86-64 with AVX-512F.
+    /// x86-64 with AVX-512F (and AVX2 + FMA, which its narrow products use).
     Avx512,
 }
 
@@ -88,7 +88,9 @@ impl KernelLevel {
                     && std::arch::is_x86_feature_detected!("fma")
             }
             #[cfg(target_arch = "x86_64")]
-            KernelLevel::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            KernelLevel::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx512f") && KernelLevel::Avx2.is_supported()
+            }
             #[cfg(not(target_arch = "x86_64"))]
             _ => false,
         }
@@ -99,8 +101,8 @@ impl KernelLevel {
         KernelLevel::ALL.into_iter().filter(|l| l.is_supported()).collect()
     }
 
-    /// The level the kernels run at: AVX2 where the CPU has it (else portable), or the
-    /// one [`KERNEL_ENV`] names. An error for a name that is not a level or a level this
+    /// The level the kernels run at: the highest this CPU runs, or the one [`KERNEL_ENV`]
+    /// names. An error for a name that is not a level or a level this
     /// CPU cannot run (the kernels then use the default; the CLI reports the error and stops).
     pub fn active() -> Result<KernelLevel, NnError> {
         static ACTIVE: OnceLock<Result<KernelLevel, String>> = OnceLock::new();
@@ -108,15 +110,10 @@ impl KernelLevel {
     }
 }
 
-/// The level used when [`KERNEL_ENV`] is not set: AVX2 where the CPU has it, else portable.
-/// AVX-512 is opt-in: on a Zen 5 machine it ran 6× slower than AVX2 (BENCHMARKS.md, "Same bits
-/// on every CPU"), and it was never measured faster anywhere.
+/// The level used when [`KERNEL_ENV`] is not set: the highest this CPU runs (the levels differ
+/// only in speed).
 fn default_level() -> KernelLevel {
-    if KernelLevel::Avx2.is_supported() {
-        KernelLevel::Avx2
-    } else {
-        KernelLevel::Portable
-    }
+    KernelLevel::supported().pop().unwrap_or(KernelLevel::Portable)
 }
 
 fn choose_level() -> Result<KernelLevel, String> {
@@ -211,7 +208,7 @@ fn portable(p: &Product, dst: &mut [f32], packs: &mut Packs) {
     if p.is_dots() {
         dots(p, dst)
     } else {
-        tiled::<4, 4>(p, dst, packs)
+        tiled::<4, 4>(p, dst, packs, fma_tile)
     }
 }
 
@@ -221,23 +218,24 @@ fn avx2(p: &Product, dst: &mut [f32], packs: &mut Packs) {
     if p.is_dots() {
         dots(p, dst)
     } else if p.n <= 8 {
-        tiled::<12, 8>(p, dst, packs)
+        tiled::<12, 8>(p, dst, packs, fma_tile)
     } else {
-        tiled::<6, 16>(p, dst, packs)
+        tiled::<6, 16>(p, dst, packs, fma_tile)
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 fn avx512(p: &Product, dst: &mut [f32], packs: &mut Packs) {
-    if p.is_dots() {
-        dots(p, dst)
-    } else if p.n <= 8 {
-        tiled::<12, 8>(p, dst, packs)
+    if p.is_dots() || p.n <= 8 {
+        // Narrow products gain nothing from 16 lanes, and compiled here the same loops ran
+        // 10× slower (see `fma_tile_avx512`).
+        avx2(p, dst, packs)
     } else if p.n <= 16 {
-        tiled::<12, 16>(p, dst, packs)
+        // SAFETY (both): this function runs only where the CPU has AVX-512F.
+        tiled::<12, 16>(p, dst, packs, |a, b, acc| unsafe { fma_tile_avx512(a, b, acc) })
     } else {
-        tiled::<6, 32>(p, dst, packs)
+        tiled::<6, 32>(p, dst, packs, |a, b, acc| unsafe { fma_tile_avx512(a, b, acc) })
     }
 }
 
@@ -276,7 +274,12 @@ fn dots(p: &Product, dst: &mut [f32]) {
 /// The product by `MR × NR` tiles. Inlined into each level's function so that the same code is
 /// compiled with that level's instructions.
 #[inline(always)]
-fn tiled<const MR: usize, const NR: usize>(p: &Product, dst: &mut [f32], packs: &mut Packs) {
+fn tiled<const MR: usize, const NR: usize>(
+    p: &Product,
+    dst: &mut [f32],
+    packs: &mut Packs,
+    tile: impl Fn(&[f32], &[f32], &mut [[f32; NR]; MR]),
+) {
     let Product { m, n, k, accumulate, a, b } = *p;
     let panels = n.div_ceil(NR);
     pack_b::<NR>(b, k, n, &mut packs.b);
@@ -296,14 +299,7 @@ fn tiled<const MR: usize, const NR: usize>(p: &Product, dst: &mut [f32], packs: 
                     copy_prefix::<NR>(acc_row, &dst[(i0 + r) * n + j0..], cols);
                 }
             }
-            let packed_b = &packs.b[panel * k * NR..(panel + 1) * k * NR];
-            for (group, b_row) in packed_a.chunks_exact(MR).zip(packed_b.chunks_exact(NR)) {
-                for (acc_row, &av) in acc.iter_mut().zip(group) {
-                    for (c, &bv) in acc_row.iter_mut().zip(b_row) {
-                        *c = av.mul_add(bv, *c);
-                    }
-                }
-            }
+            tile(packed_a, &packs.b[panel * k * NR..(panel + 1) * k * NR], &mut acc);
             for (r, acc_row) in acc.iter().enumerate().take(rows) {
                 copy_prefix::<NR>(&mut dst[(i0 + r) * n + j0..], acc_row, cols);
             }
@@ -313,6 +309,61 @@ fn tiled<const MR: usize, const NR: usize>(p: &Product, dst: &mut [f32], packs: 
 
 /// `b` as panels of `NR` columns, `p`-major inside a panel (row `p` of a panel is `NR`
 /// contiguous values), zero-padded past column `n`. Reads along whichever axis is contiguous.
+/// `acc[r][c] = fma(a_p[r], b_p[c], acc[r][c])` for each `p` in turn, over `MR`-value groups of
+/// the packed `a` and `NR`-value rows of the packed `b`.
+#[inline(always)]
+fn fma_tile<const MR: usize, const NR: usize>(a: &[f32], b: &[f32], acc: &mut [[f32; NR]; MR]) {
+    for (group, b_row) in a.chunks_exact(MR).zip(b.chunks_exact(NR)) {
+        for (acc_row, &av) in acc.iter_mut().zip(group) {
+            for (c, &bv) in acc_row.iter_mut().zip(b_row) {
+                *c = av.mul_add(bv, *c);
+            }
+        }
+    }
+}
+
+/// [`fma_tile`] for `NR` = 16 or 32 in AVX-512 registers, written out: left to the compiler
+/// with AVX-512 enabled, the same loop kept the tile in memory and updated it column by column
+/// with gathers and scatters, 8–14× slower than AVX2. Each lane's fused multiply-adds are the
+/// same, in the same order, so the bits are too.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn fma_tile_avx512<const MR: usize, const NR: usize>(
+    a: &[f32],
+    b: &[f32],
+    acc: &mut [[f32; NR]; MR],
+) {
+    use std::arch::x86_64::{__m512, _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_set1_ps};
+    use std::arch::x86_64::{_mm512_setzero_ps, _mm512_storeu_ps};
+    const { assert!(NR == 16 || NR == 32) };
+    let vectors = NR / 16;
+    let mut regs: [[__m512; 2]; MR] = [[_mm512_setzero_ps(); 2]; MR];
+    for (reg, row) in regs.iter_mut().zip(acc.iter()) {
+        for (v, r) in reg.iter_mut().enumerate().take(vectors) {
+            // SAFETY: row has NR ≥ 16(v + 1) values.
+            *r = unsafe { _mm512_loadu_ps(row.as_ptr().add(16 * v)) };
+        }
+    }
+    for (group, b_row) in a.chunks_exact(MR).zip(b.chunks_exact(NR)) {
+        // SAFETY: b_row has NR values.
+        let b0 = unsafe { _mm512_loadu_ps(b_row.as_ptr()) };
+        let b1 = if vectors == 2 { unsafe { _mm512_loadu_ps(b_row.as_ptr().add(16)) } } else { b0 };
+        for (reg, &av) in regs.iter_mut().zip(group) {
+            let a = _mm512_set1_ps(av);
+            reg[0] = _mm512_fmadd_ps(a, b0, reg[0]);
+            if vectors == 2 {
+                reg[1] = _mm512_fmadd_ps(a, b1, reg[1]);
+            }
+        }
+    }
+    for (reg, row) in regs.iter().zip(acc.iter_mut()) {
+        for (v, r) in reg.iter().enumerate().take(vectors) {
+            // SAFETY: as above.
+            unsafe { _mm512_storeu_ps(row.as_mut_ptr().add(16 * v), *r) };
+        }
+    }
+}
+
 #[inline(always)]
 fn pack_b<const NR: usize>(b: View, k: usize, n: usize, out: &mut Vec<f32>) {
     let panels = n.div_ceil(NR);
