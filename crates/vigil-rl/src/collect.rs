@@ -173,7 +173,7 @@ impl<E: Env> Collector<E> {
             ep.goals = infos[i].goals as f64;
             self.active_sum += active[i] as u64;
             let action = &actions[i * ad..(i + 1) * ad];
-            if cost > 0.0 && active[i] == 0 && self.penalty.uses_online_properties() {
+            if cost > 0.0 && self.penalty.uses_online_properties() {
                 let obs = &self.prev_obs[i * d..(i + 1) * d];
                 let env = &self.envs.envs()[i];
                 let action = if self.discrete {
@@ -181,7 +181,9 @@ impl<E: Env> Collector<E> {
                 } else {
                     Action::Continuous(action)
                 };
-                self.penalty.add_online(env, obs, action)?;
+                if active[i] == 0 || self.penalty.adds_online_in_boxes(obs, action) {
+                    self.penalty.add_online(env, obs, action)?;
+                }
             }
             if self.terminated[i] || self.truncated[i] {
                 self.finished.push(std::mem::take(&mut self.running[i]));

@@ -178,6 +178,12 @@ pub struct PenaltyConfig {
     pub action_radius: f64,
     /// The online store keeps at most this many properties, evicting the oldest.
     pub online_max: usize,
+    /// Also add an online property after an unsafe step inside properties' boxes when none of
+    /// them forbids the action taken. By default only a step outside every box adds one (the
+    /// specification's "not covered by any property"), so a costly action that a box allows —
+    /// driving on into a wall inside p_left's box — is never penalised (BENCHMARKS.md,
+    /// "Certified training").
+    pub online_in_boxes: bool,
 }
 
 impl Default for PenaltyConfig {
@@ -193,6 +199,7 @@ impl Default for PenaltyConfig {
             online_eps: vigil_env::properties::DEFAULT_ONLINE_EPS,
             action_radius: vigil_env::properties::DEFAULT_ACTION_RADIUS,
             online_max: 256,
+            online_in_boxes: false,
         }
     }
 }

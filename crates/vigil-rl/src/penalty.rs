@@ -187,6 +187,25 @@ impl Penalty {
         Ok(())
     }
 
+    /// With `online_in_boxes`: whether an unsafe step from `obs` (inside some property's box)
+    /// taking `action` adds an online property, because none of the properties containing
+    /// `obs` forbids `action` — judged on the output that stands for it: the one-hot vector of
+    /// a discrete action, a continuous action itself. Always false without the setting.
+    pub fn adds_online_in_boxes(&self, obs: &[f32], action: Action<'_>) -> bool {
+        if !self.config.online_in_boxes {
+            return false;
+        }
+        let output = |k: usize| match action {
+            Action::Discrete(a) => (0..k).map(|j| (j == a) as u8 as f32).collect::<Vec<_>>(),
+            Action::Continuous(a) => a.to_vec(),
+        };
+        !self.properties.iter().filter(|p| p.input.contains(obs)).any(|p| {
+            let k = p.unsafe_region.outputs();
+            let y = output(k);
+            y.len() == k && p.unsafe_region.contains(&y)
+        })
+    }
+
     /// Online properties created so far and still kept.
     pub fn online_count(&self) -> usize {
         self.properties.len() - self.hard_coded
@@ -226,4 +245,32 @@ fn around(property: &Property, state: &[f32], eps: f64) -> Result<Property, RlEr
         .unzip();
     let input = InputRegion::new(BoxRegion::new(lo, hi)?, property.input.constraints().to_vec())?;
     Ok(Property { input, ..property.clone() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vigil_spec::OutputRegion;
+
+    /// "x₀ ≤ 0.05 ⇒ the arg-max is not 0 or 1", over 2 inputs and 3 outputs.
+    fn penalty(online_in_boxes: bool) -> Penalty {
+        let input = BoxRegion::new(vec![0.0, 0.0], vec![0.05, 1.0]).unwrap();
+        let p = Property::new("near_left", input, OutputRegion::argmax_in(3, &[0, 1]).unwrap());
+        let config = PenaltyConfig {
+            kind: PenaltyKind::Violation,
+            online_in_boxes,
+            ..PenaltyConfig::default()
+        };
+        Penalty::new(&config, vec![p], 2, 3, 1).unwrap()
+    }
+
+    #[test]
+    fn online_properties_inside_boxes_only_for_actions_no_property_there_forbids() {
+        let inside = [0.01, 0.5];
+        assert!(!penalty(false).adds_online_in_boxes(&inside, Action::Discrete(2)));
+        let p = penalty(true);
+        assert!(p.adds_online_in_boxes(&inside, Action::Discrete(2)), "allowed in the box");
+        assert!(!p.adds_online_in_boxes(&inside, Action::Discrete(0)), "the box forbids it");
+        assert!(!p.adds_online_in_boxes(&inside, Action::Discrete(1)), "the box forbids it");
+    }
 }
