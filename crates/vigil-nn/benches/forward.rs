@@ -6,7 +6,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use std::hint::black_box;
-use vigil_nn::{Activation, Gradients, Init, Network, Tape, Workspace};
+use vigil_nn::{Activation, Gradients, Init, IntervalTape, Network, SpecBound, Tape, Workspace};
 
 fn policy() -> Network {
     Network::random(
@@ -181,6 +181,36 @@ fn training_step(c: &mut Criterion) {
     group.finish();
 }
 
+/// Certified training's bound of a 10-row specification (p_left's: two forbidden actions ×
+/// five comparisons) over 64 sub-boxes of a 13-input box, forward and backward, by IBP and by
+/// CROWN-IBP — one property's share of an update.
+fn spec_bounds(c: &mut Criterion) {
+    let net = policy();
+    let boxes = 64;
+    let lo: Vec<f32> = (0..boxes * 13).map(|i| (i % 13) as f32 * 0.05).collect();
+    let hi: Vec<f32> = lo.iter().map(|l| l + 0.1).collect();
+    let mut spec = vec![0.0f32; 10 * 6];
+    for (r, row) in spec.chunks_exact_mut(6).enumerate() {
+        let (forbidden, other) = (r / 5, [1, 2, 3, 4, 5, 0][r % 5]);
+        row[forbidden] -= 1.0;
+        row[if other == forbidden { 5 } else { other }] += 1.0;
+    }
+    let grad = vec![0.01f32; boxes * 10];
+    let mut group = c.benchmark_group("spec bounds 64 boxes x 10 rows");
+    for method in [SpecBound::Interval, SpecBound::CrownInterval] {
+        let mut tape = IntervalTape::default();
+        let mut grads = Gradients::zeros_like(&net);
+        group.bench_function(format!("{method:?}"), |b| {
+            b.iter(|| {
+                net.spec_lower_bounds(&lo, &hi, boxes, &spec, method, &mut tape).unwrap();
+                net.spec_lower_bounds_backward(&mut tape, &grad, &mut grads).unwrap();
+                black_box(grads.layers[0].0[0])
+            })
+        });
+    }
+    group.finish();
+}
+
 /// The machine's single-core sgemm rate on a large square product: the ceiling our small
 /// products are compared against.
 fn sgemm_peak(c: &mut Criterion) {
@@ -222,5 +252,5 @@ fn sgemm_peak(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, forward, training_step, sgemm_peak);
+criterion_group!(benches, forward, training_step, spec_bounds, sgemm_peak);
 criterion_main!(benches);

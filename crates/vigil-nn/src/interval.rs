@@ -57,11 +57,13 @@ pub enum SpecBound {
 }
 
 /// CROWN-IBP's coefficients at one hidden step, boxes·m × the step's outputs: on its output
-/// (before the activation's relaxation) and on its pre-activation (after).
+/// (before the activation's relaxation) and on its pre-activation (after); and the
+/// relaxation's lower and upper line of each unit in each box (boxes × outputs).
 #[derive(Clone, Debug, Default)]
 struct CrownStep {
     on_output: Vec<f32>,
     on_pre: Vec<f32>,
+    lines: Vec<[Line; 2]>,
 }
 
 /// What [`Network::spec_lower_bounds`] records for [`Network::spec_lower_bounds_backward`];
@@ -466,17 +468,22 @@ fn crown_lower(tape: &mut IntervalTape) {
         c.on_output = coef;
         c.on_pre.clone_from(&c.on_output);
         if let Some(act) = step.activation {
+            // Each unit's two lines once per box; the row's sign picks one.
+            c.lines.clear();
+            c.lines.extend(
+                step.lower_pre
+                    .iter()
+                    .zip(&step.upper_pre)
+                    .map(|(&l, &u)| [relax(act, l, u, true), relax(act, l, u, false)]),
+            );
             for (r, (pre, nu)) in
                 c.on_pre.chunks_exact_mut(o).zip(crown_lower.iter_mut()).enumerate()
             {
-                let b = r / m;
-                let (l, u) =
-                    (&step.lower_pre[b * o..(b + 1) * o], &step.upper_pre[b * o..(b + 1) * o]);
-                for k in 0..o {
-                    let lambda = pre[k];
-                    let line = relax(act, l[k], u[k], lambda >= 0.0);
-                    pre[k] = lambda * line.slope;
-                    *nu += lambda * line.intercept;
+                let lines = &c.lines[(r / m) * o..(r / m + 1) * o];
+                for (lambda, pair) in pre.iter_mut().zip(lines) {
+                    let line = &pair[usize::from(*lambda < 0.0)];
+                    *nu += *lambda * line.intercept;
+                    *lambda *= line.slope;
                 }
             }
         }
@@ -553,19 +560,20 @@ fn crown_backward(tape: &IntervalTape, grad: &[f32]) -> CrownGradients {
         params.push((gw, gb));
         let mut d_l = vec![0.0f32; boxes * o];
         let mut d_u = vec![0.0f32; boxes * o];
-        if let Some(act) = step.activation {
+        if step.activation.is_some() {
             // on_pre = Λ ⊙ slope, ν += Λ · intercept, the line chosen by the sign of Λ.
             for (r, ((lambda, dp), g)) in
                 c.on_output.chunks_exact(o).zip(d_pre.chunks_exact_mut(o)).zip(grad).enumerate()
             {
                 let b = r / m;
+                let lines = &c.lines[b * o..(b + 1) * o];
+                let (d_l, d_u) = (&mut d_l[b * o..(b + 1) * o], &mut d_u[b * o..(b + 1) * o]);
                 for k in 0..o {
-                    let (l, u) = (step.lower_pre[b * o + k], step.upper_pre[b * o + k]);
-                    let line = relax(act, l, u, lambda[k] >= 0.0);
+                    let line = &lines[k][usize::from(lambda[k] < 0.0)];
                     let (d_slope, d_intercept) = (dp[k] * lambda[k], g * lambda[k]);
                     dp[k] = dp[k] * line.slope + g * line.intercept;
-                    d_l[b * o + k] += d_slope * line.d_slope[0] + d_intercept * line.d_intercept[0];
-                    d_u[b * o + k] += d_slope * line.d_slope[1] + d_intercept * line.d_intercept[1];
+                    d_l[k] += d_slope * line.d_slope[0] + d_intercept * line.d_intercept[0];
+                    d_u[k] += d_slope * line.d_slope[1] + d_intercept * line.d_intercept[1];
                 }
             }
         }
