@@ -480,11 +480,14 @@ fn crown_lower(tape: &mut IntervalTape) {
                 c.on_pre.chunks_exact_mut(o).zip(crown_lower.iter_mut()).enumerate()
             {
                 let lines = &c.lines[(r / m) * o..(r / m + 1) * o];
+                // ν's running sum in a register (the same additions in the same order).
+                let mut sum = *nu;
                 for (lambda, pair) in pre.iter_mut().zip(lines) {
                     let line = &pair[usize::from(*lambda < 0.0)];
-                    *nu += *lambda * line.intercept;
+                    sum += *lambda * line.intercept;
                     *lambda *= line.slope;
                 }
+                *nu = sum;
             }
         }
         for (pre, nu) in c.on_pre.chunks_exact(o).zip(crown_lower.iter_mut()) {
