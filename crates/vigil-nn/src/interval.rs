@@ -22,6 +22,7 @@ use crate::backward::{multiply_by_derivative, Gradients};
 use crate::linalg::{matmul, View};
 use crate::network::{Activation, Network};
 use crate::NnError;
+use std::borrow::Cow;
 
 /// One layer of the propagated network: a real layer, or the last one with the
 /// specification folded in.
@@ -199,7 +200,7 @@ impl Network {
         tape.interval_lower.clear();
         tape.interval_lower.extend(tape.centre.iter().zip(&tape.radius).map(|(c, r)| c - r));
         tape.lower.clone_from(&tape.interval_lower);
-        if method == SpecBound::CrownInterval && tape.steps.len() > 1 {
+        if tape.has_crown() {
             crown_lower(tape);
             tape.lower.iter_mut().zip(&tape.crown_lower).for_each(|(l, c)| *l = l.max(*c));
         }
@@ -226,8 +227,9 @@ impl Network {
         }
         let boxes = tape.boxes;
         // The gradient goes to whichever bound was the larger one (IBP's on a tie).
-        let mut grad_interval = grad_lower.to_vec();
-        let crown = if tape.method == SpecBound::CrownInterval && tape.steps.len() > 1 {
+        let mut grad_interval = Cow::Borrowed(grad_lower);
+        let crown = if tape.has_crown() {
+            let grad_interval = grad_interval.to_mut();
             let mut grad_crown = vec![0.0; grad_lower.len()];
             for ((gi, gc), (i, c)) in grad_interval
                 .iter_mut()
@@ -400,6 +402,13 @@ impl Network {
             step.abs_weight.clear();
             step.abs_weight.extend(step.weight.iter().map(|w| w.abs()));
         }
+    }
+}
+
+impl IntervalTape {
+    /// Whether the last pass bounded by CROWN-IBP too (it needs a hidden layer to relax).
+    fn has_crown(&self) -> bool {
+        self.method == SpecBound::CrownInterval && self.steps.len() > 1
     }
 }
 
