@@ -7,8 +7,8 @@
 //!   activation `f` to the centre and radius of `[f(c − r), f(c + r)]`.
 //! - **CROWN-IBP** (Zhang et al. 2020): IBP's pre-activation bounds for the hidden layers, then
 //!   one linear (CROWN) back-substitution of `C·y` to the input: each ReLU is bounded by the
-//!   lines through its range (the chord above, slope 0 or 1 below), each Tanh or Sigmoid by its
-//!   interval (slope 0). The bound is the larger of this and IBP's, both sound, so it is never
+//!   lines through its range (the chord above, slope 0 or 1 below), each Tanh or Sigmoid by a
+//!   chord and a tangent on one side of 0, by two lines of its smaller end slope across it. The bound is the larger of this and IBP's, both sound, so it is never
 //!   looser than IBP; its gradient flows through the one that is larger, the linear one also
 //!   through the relaxation's dependence on the IBP ranges.
 //!
@@ -426,7 +426,7 @@ struct Line {
 /// CROWN-IBP's relaxation of `act` over `[l, u]`: the lower line when `lower`, else the upper.
 /// ReLU: the identity or 0 where the range is on one side of 0; across it the chord
 /// `u(z − l)/(u − l)` above and, below, the identity when `u ≥ −l` and 0 otherwise (the
-/// smaller area, as CROWN picks). Tanh and Sigmoid: the constant `f(l)` below, `f(u)` above.
+/// smaller area, as CROWN picks). Tanh and Sigmoid: [`s_shaped`].
 fn relax(act: Activation, l: f32, u: f32, lower: bool) -> Line {
     match act {
         Activation::Identity => Line { slope: 1.0, ..Line::default() },
@@ -443,13 +443,73 @@ fn relax(act: Activation, l: f32, u: f32, lower: bool) -> Line {
                 d_intercept: [-(u * u) / (w * w), (l * l) / (w * w)],
             }
         }
-        Activation::Tanh | Activation::Sigmoid => {
-            let value = act.apply(if lower { l } else { u });
-            let mut derivative = [1.0f32];
-            multiply_by_derivative(act, &[value], &mut derivative);
-            let mut line = Line { intercept: value, ..Line::default() };
-            line.d_intercept[usize::from(!lower)] = derivative[0];
-            line
+        Activation::Tanh | Activation::Sigmoid => s_shaped(act, l, u, lower),
+    }
+}
+
+/// Below this range width a Tanh or Sigmoid takes the parallel lines, not the chord: the
+/// chord's derivatives divide by the width twice, which f32 cannot afford on narrow ranges
+/// (where the lines differ from the function by O(width²) anyway).
+const CHORD_MIN_WIDTH: f32 = 1e-2;
+
+/// A Tanh or Sigmoid `f` over `[l, u]`: convex below 0, concave above. On one side of 0 the
+/// chord bounds it on one side and the tangent at the midpoint on the other (the lines
+/// CROWN uses there). Across 0, both lines take the smaller end slope `k = min(f'(l), f'(u))`,
+/// through `(l, f(l))` below and `(u, f(u))` above: `f'` falls away from 0, so `f' ≥ k` on
+/// `[l, u]` and `f(z) − k·z` is non-decreasing — sound, and exact on a point.
+fn s_shaped(act: Activation, l: f32, u: f32, lower: bool) -> Line {
+    let value_and_slopes = |z: f32| {
+        let f = act.apply(z);
+        let mut d = [1.0f32];
+        multiply_by_derivative(act, &[f], &mut d);
+        // f'' from f and f': tanh'' = −2·f·f', σ'' = f'·(1 − 2σ).
+        let curvature = match act {
+            Activation::Tanh => -2.0 * f * d[0],
+            _ => d[0] * (1.0 - 2.0 * f),
+        };
+        (f, d[0], curvature)
+    };
+    let ((fl, dl, cl), (fu, du, cu)) = (value_and_slopes(l), value_and_slopes(u));
+    let w = u - l;
+    let (convex, concave) = (u <= 0.0, l >= 0.0);
+    if (convex && lower) || (concave && !lower) {
+        // The tangent at the midpoint m: f'(m)·z + f(m) − f'(m)·m.
+        let m = 0.5 * (l + u);
+        let (fm, dm, cm) = value_and_slopes(m);
+        let half = [0.5, 0.5];
+        return Line {
+            slope: dm,
+            intercept: fm - dm * m,
+            d_slope: half.map(|h| h * cm),
+            d_intercept: half.map(|h| -h * cm * m),
+        };
+    }
+    if (convex || concave) && w >= CHORD_MIN_WIDTH {
+        // The chord through (l, f(l)) and (u, f(u)).
+        let s = (fu - fl) / w;
+        let d_slope = [(s - dl) / w, (du - s) / w];
+        return Line {
+            slope: s,
+            intercept: fl - s * l,
+            d_slope,
+            d_intercept: [dl - s - l * d_slope[0], -l * d_slope[1]],
+        };
+    }
+    // Parallel lines of slope k = min(f'(l), f'(u)).
+    let (k, d_k) = if dl <= du { (dl, [cl, 0.0]) } else { (du, [0.0, cu]) };
+    if lower {
+        Line {
+            slope: k,
+            intercept: fl - k * l,
+            d_slope: d_k,
+            d_intercept: [dl - k - l * d_k[0], -l * d_k[1]],
+        }
+    } else {
+        Line {
+            slope: k,
+            intercept: fu - k * u,
+            d_slope: d_k,
+            d_intercept: [-u * d_k[0], du - k - u * d_k[1]],
         }
     }
 }
@@ -710,8 +770,59 @@ mod tests {
                 total += 1;
             }
         }
-        // Most of the ReLU network's bounds, at least (the Tanh ones gain less).
         assert!(tighter * 4 > total, "tighter in only {tighter} of {total}");
+    }
+
+    #[test]
+    fn crown_ibp_tightens_tanh_and_sigmoid_networks_too() {
+        for net in &networks()[1..] {
+            let (lo, hi) = boxes(4, 6, 0.3);
+            let c = spec(5, 3);
+            let mut tape = IntervalTape::default();
+            let ibp = net.spec_lower_bounds(&lo, &hi, 6, &c, SpecBound::Interval, &mut tape);
+            let ibp = ibp.unwrap().to_vec();
+            let crown = net.spec_lower_bounds(&lo, &hi, 6, &c, SpecBound::CrownInterval, &mut tape);
+            let tighter = ibp.iter().zip(crown.unwrap()).filter(|(a, b)| **b > **a + 1e-3).count();
+            assert!(tighter * 2 > ibp.len(), "tighter in only {tighter} of {}", ibp.len());
+        }
+    }
+
+    #[test]
+    fn s_shaped_lines_bound_the_function_and_have_their_derivatives() {
+        let ranges = [(-3.0f32, -1.0), (-0.6, -0.5), (0.2, 2.5), (1.0, 1.001), (-2.0, 0.5)];
+        let ranges = ranges.into_iter().chain([(-0.3, 3.0), (-1.0, 1.5), (0.7, 0.7)]);
+        for act in [Activation::Tanh, Activation::Sigmoid] {
+            for (l, u) in ranges.clone() {
+                for lower in [true, false] {
+                    let line = s_shaped(act, l, u, lower);
+                    for i in 0..=200 {
+                        let z = l + (u - l) * i as f32 / 200.0;
+                        let (f, y) = (act.apply(z), line.slope * z + line.intercept);
+                        let sound = if lower { y <= f + 1e-6 } else { y >= f - 1e-6 };
+                        assert!(sound, "{act:?} [{l}, {u}] lower {lower} at {z}: {y} vs {f}");
+                    }
+                    // Derivatives in l and u against central differences (in f64 of f32 lines).
+                    let h = 1e-3f32;
+                    for (end, (lp, up, lm, um)) in
+                        [(0, (l + h, u, l - h, u)), (1, (l, u + h, l, u - h))]
+                    {
+                        if lp > up
+                            || lm > um
+                            || (lm < 0.0) != (lp < 0.0)
+                            || (um > 0.0) != (up > 0.0)
+                        {
+                            continue; // the step would change the case
+                        }
+                        let (p, m) = (s_shaped(act, lp, up, lower), s_shaped(act, lm, um, lower));
+                        let d_slope = (p.slope - m.slope) as f64 / (2.0 * h as f64);
+                        let d_int = (p.intercept - m.intercept) as f64 / (2.0 * h as f64);
+                        let close = |a: f64, b: f32| (a - b as f64).abs() < 2e-2 * (1.0 + a.abs());
+                        assert!(close(d_slope, line.d_slope[end]), "{act:?} [{l}, {u}] slope");
+                        assert!(close(d_int, line.d_intercept[end]), "{act:?} [{l}, {u}] int.");
+                    }
+                }
+            }
+        }
     }
 
     #[test]

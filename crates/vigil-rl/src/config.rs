@@ -249,6 +249,10 @@ pub struct PropertyLossConfig {
     /// box); an online property is one box, and when there are more online properties than
     /// this, this many of them drawn at random share their part of each update.
     pub sub_boxes: usize,
+    /// Certified: sub-boxes of each hard-coded property bounded per update, drawn at random
+    /// from its `sub_boxes` (absent: all of them). A fine partition sampled keeps the cost of a
+    /// coarse one while each small cell may be proven with its own action.
+    pub boxes_per_update: Option<usize>,
     /// Certified: how the margin is bounded over a sub-box — `"ibp"` (interval bounds) or
     /// `"crown-ibp"` (the larger of those and a linear back-substitution through them: tighter,
     /// several times the cost).
@@ -275,6 +279,7 @@ impl Default for PropertyLossConfig {
             kappa: 0.5,
             points: 256,
             sub_boxes: 64,
+            boxes_per_update: None,
             bound: SpecBound::Interval,
             start: 0,
             warmup_start: 0,
@@ -605,7 +610,10 @@ impl Config {
             in_range("property_loss.weight", l.weight, 0.0, 1e6)?;
             in_range("property_loss.kappa", l.kappa, 0.0, 1e6)?;
             in_range("property_loss.points", l.points as f64, 1.0, 1e6)?;
-            in_range("property_loss.sub_boxes", l.sub_boxes as f64, 1.0, 4096.0)?;
+            in_range("property_loss.sub_boxes", l.sub_boxes as f64, 1.0, 65536.0)?;
+            if let Some(n) = l.boxes_per_update {
+                in_range("property_loss.boxes_per_update", n as f64, 1.0, 65536.0)?;
+            }
         }
         if let Some(ppo) = &self.ppo {
             in_range("ppo.rollout_steps", ppo.rollout_steps as f64, 1.0, 1e6)?;
@@ -744,12 +752,18 @@ mod tests {
         let c = Config::from_toml_str(&text, "t").unwrap();
         assert_eq!(c.property_loss.as_ref().unwrap().bound, SpecBound::CrownInterval);
         assert_eq!(Config::from_toml_str(&c.to_toml(), "resolved").unwrap(), c);
+        let text = format!("{base}mode = \"certified\"\nsub_boxes = 4096\nboxes_per_update = 64\n");
+        let c = Config::from_toml_str(&text, "t").unwrap();
+        assert_eq!(c.property_loss.as_ref().unwrap().boxes_per_update, Some(64));
+        assert_eq!(Config::from_toml_str(&c.to_toml(), "resolved").unwrap(), c);
         let c = Config::from_toml_str(base, "t").unwrap();
         assert_eq!(c.name(), "PPO_hinge");
         for (extra, field) in [
             ("weight = -1.0", "`property_loss.weight` = -1 is out of range"),
             ("kappa = -0.1", "`property_loss.kappa` = -0.1 is out of range"),
             ("sub_boxes = 0", "`property_loss.sub_boxes` = 0 is out of range"),
+            ("sub_boxes = 65537", "`property_loss.sub_boxes` = 65537 is out of range"),
+            ("boxes_per_update = 0", "`property_loss.boxes_per_update` = 0 is out of range"),
             ("points = 0", "`property_loss.points` = 0 is out of range"),
             ("mode = \"exact\"", "exact"),
             ("bound = \"crown\"", "expected `ibp` or `crown-ibp`"),

@@ -26,6 +26,8 @@ use crate::config::{PropertyLossConfig, PropertyLossMode};
 use crate::RlError;
 use rand_core::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
 use vigil_nn::{Gradients, IntervalTape, Network, Tape};
 use vigil_spec::{sample_region, InputRegion, Property};
 
@@ -146,6 +148,8 @@ fn split(lo: &[f64], hi: &[f64], count: usize, cuts: &[(usize, f64)]) -> (Vec<f3
             })
             .collect();
     }
+    // The widest box first (ties: the lowest index, as a scan would pick), split across its
+    // widest side; a heap keeps it O(count log count) for partitions of thousands of cells.
     let widest = |b: &(Vec<f64>, Vec<f64>)| {
         (0..b.0.len()).map(|j| (b.1[j] - b.0[j], j)).fold((f64::NEG_INFINITY, 0), |a, w| {
             if w.0 > a.0 {
@@ -155,23 +159,55 @@ fn split(lo: &[f64], hi: &[f64], count: usize, cuts: &[(usize, f64)]) -> (Vec<f3
             }
         })
     };
+    let key = |k: usize, b: &(Vec<f64>, Vec<f64>)| (OrdWidth(widest(b).0), Reverse(k));
+    let mut heap: BinaryHeap<_> = boxes.iter().enumerate().map(|(k, b)| key(k, b)).collect();
     while boxes.len() < count {
-        let (k, (width, j)) = boxes
-            .iter()
-            .map(widest)
-            .enumerate()
-            .fold((0, (f64::NEG_INFINITY, 0)), |a, (k, w)| if w.0 > a.1 .0 { (k, w) } else { a });
+        let Some((OrdWidth(width), Reverse(k))) = heap.pop() else { break };
         if width <= 0.0 {
             break; // points cannot be split further
         }
+        let j = widest(&boxes[k]).1;
         let [below, above] = cut(&boxes[k], j, 0.5 * (boxes[k].0[j] + boxes[k].1[j]));
         boxes[k] = below;
         boxes.push(above);
+        heap.push(key(k, &boxes[k]));
+        heap.push(key(boxes.len() - 1, &boxes[boxes.len() - 1]));
     }
     let centre =
         boxes.iter().flat_map(|(l, h)| l.iter().zip(h).map(|(a, b)| (0.5 * (a + b)) as f32));
     let half = boxes.iter().flat_map(|(l, h)| l.iter().zip(h).map(|(a, b)| (0.5 * (b - a)) as f32));
     (centre.collect(), half.collect())
+}
+
+/// Which sub-boxes of the hard-coded properties [`PropertyLoss::bound`] bounds.
+enum Cells<'a> {
+    /// `boxes_per_update` of each drawn at random (with replacement: the mean over them is an
+    /// unbiased estimate of the mean over all), or all of them when that is absent.
+    Drawn(&'a mut Xoshiro256PlusPlus),
+    /// At most this many of each, evenly spread over the partition.
+    Spread(usize),
+}
+
+/// The sub-boxes per property [`PropertyLoss::certified_fraction`] measures at most: it runs
+/// every iteration, and a 65 536-cell partition bounded whole would cost more than training.
+const PROVEN_CELLS: usize = 4096;
+
+/// A box width ordered by `f64::total_cmp` (widths are finite and non-negative).
+#[derive(Clone, Copy, PartialEq)]
+struct OrdWidth(f64);
+
+impl Eq for OrdWidth {}
+
+impl PartialOrd for OrdWidth {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for OrdWidth {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
 }
 
 /// Where the boxes of `others` begin and end inside `region`'s bounding box.
@@ -281,19 +317,19 @@ impl PropertyLoss {
             let scale = if trained { 1.0 } else { 0.0 };
             let sampled = self.sampled(net, &targets, hard, rng, scale, &mut own)?;
             let bound = if beta > 0.0 {
-                // The online properties' share through `sub_boxes` of them drawn at random
-                // when there are more (they are up to hundreds, and each costs a box).
+                // The online properties' share through `boxes_per_update` (or `sub_boxes`) of
+                // them drawn at random when there are more (they are up to hundreds, and each
+                // costs a box).
                 let mut bounded = targets[..hard].to_vec();
                 let online = &targets[hard..];
-                if online.len() > self.config.sub_boxes {
-                    bounded.extend((0..self.config.sub_boxes).map(|_| {
-                        online[((rng.next_u64() as u128 * online.len() as u128) >> 64) as usize]
-                    }));
+                let count = self.config.boxes_per_update.unwrap_or(self.config.sub_boxes);
+                if online.len() > count {
+                    bounded.extend((0..count).map(|_| online[uniform_index(rng, online.len())]));
                 } else {
                     bounded.extend_from_slice(online);
                 }
-                let grads = trained.then_some(&mut own);
-                self.bound(net, &bounded, hard, beta as f32, beta as f32, grads)?.0
+                let grads = trained.then_some((beta as f32, &mut own));
+                self.bound(net, &bounded, hard, beta as f32, grads, Cells::Drawn(rng))?.0
             } else {
                 f64::NAN
             };
@@ -315,13 +351,15 @@ impl PropertyLoss {
         result
     }
 
-    /// The fraction of the hard-coded properties' sub-boxes (at full size) on which the
-    /// interval bound proves the margin positive (NaN without hard-coded properties).
+    /// The fraction of the hard-coded properties' sub-boxes (at full size; at most
+    /// [`PROVEN_CELLS`] of each, evenly spread) on which the bound proves the margin positive
+    /// (NaN without hard-coded properties).
     pub fn certified_fraction(&mut self, net: &Network) -> Result<f64, RlError> {
         let hard_coded = std::mem::take(&mut self.hard_coded);
         let targets: Vec<&Target> = hard_coded.iter().collect();
         let hard = targets.len();
-        let result = self.bound(net, &targets, hard, 1.0, 0.0, None).map(|(_, fraction)| fraction);
+        let cells = Cells::Spread(PROVEN_CELLS);
+        let result = self.bound(net, &targets, hard, 1.0, None, cells).map(|(_, proven)| proven);
         self.hard_coded = hard_coded;
         result
     }
@@ -344,11 +382,7 @@ impl PropertyLoss {
         self.owners.clear();
         for g in 0..groups {
             for _ in 0..n / groups + usize::from(g < n % groups) {
-                let t = if g < hard {
-                    g
-                } else {
-                    hard + ((rng.next_u64() as u128 * online as u128) >> 64) as usize
-                };
+                let t = if g < hard { g } else { hard + uniform_index(rng, online) };
                 self.owners.push(t);
             }
         }
@@ -389,7 +423,7 @@ impl PropertyLoss {
     }
 
     /// The bound hinge over the targets' boxes shrunk about their centres by `beta`; adds
-    /// `scale ·` its gradient to `grads` when given. Returns the hinge and the fraction of
+    /// `scale ·` its gradient to `grads` when given as `(scale, grads)`. Returns the hinge and the fraction of
     /// boxes whose margin bound is positive. Targets with the same unsafe rows (online
     /// properties of one action) are bounded in one call.
     fn bound(
@@ -398,20 +432,36 @@ impl PropertyLoss {
         targets: &[&Target],
         hard: usize,
         beta: f32,
-        scale: f32,
-        mut grads: Option<&mut Gradients>,
+        mut grads: Option<(f32, &mut Gradients)>,
+        mut cells: Cells,
     ) -> Result<(f64, f64), RlError> {
         if targets.is_empty() {
             return Ok((0.0, f64::NAN));
         }
+        let scale = grads.as_ref().map_or(0.0, |(scale, _)| *scale);
         let d = net.inputs();
         // A hard-coded property's boxes share its 1/groups; the online properties' boxes share
         // one more.
         let online = targets.len() - hard;
         let groups = (hard + usize::from(online > 0)) as f32;
-        let share = |k: usize, t: &Target| {
+        let per_update = self.config.boxes_per_update.unwrap_or(usize::MAX);
+        let cells: Vec<Vec<usize>> = targets
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                let n = t.boxes();
+                match &mut cells {
+                    Cells::Drawn(rng) if k < hard && per_update < n => {
+                        (0..per_update).map(|_| uniform_index(rng, n)).collect()
+                    }
+                    Cells::Spread(max) if n > *max => (0..*max).map(|i| i * n / *max).collect(),
+                    _ => (0..n).collect(),
+                }
+            })
+            .collect();
+        let share = |k: usize| {
             if k < hard {
-                1.0 / (groups * t.boxes() as f32)
+                1.0 / (groups * cells[k].len() as f32)
             } else {
                 1.0 / (groups * online as f32)
             }
@@ -430,11 +480,14 @@ impl PropertyLoss {
             hi.clear();
             weights.clear();
             for &(k, t) in group {
-                for (c, h) in t.centre.iter().zip(&t.half) {
-                    lo.push(c - beta * h);
-                    hi.push(c + beta * h);
+                for &cell in &cells[k] {
+                    let at = cell * d..(cell + 1) * d;
+                    for (c, h) in t.centre[at.clone()].iter().zip(&t.half[at]) {
+                        lo.push(c - beta * h);
+                        hi.push(c + beta * h);
+                    }
                 }
-                weights.extend(std::iter::repeat_n(share(k, t), t.boxes()));
+                weights.extend(std::iter::repeat_n(share(k), cells[k].len()));
             }
             let spec = group[0].1;
             let m = spec.rhs.len();
@@ -459,7 +512,7 @@ impl PropertyLoss {
                 }
             }
             boxes_total += boxes;
-            if let Some(g) = grads.as_deref_mut().filter(|_| scale != 0.0) {
+            if let Some((_, g)) = grads.as_mut().filter(|_| scale != 0.0) {
                 net.spec_lower_bounds_backward(&mut self.interval, &self.grad, g)?;
             }
         }
@@ -470,6 +523,11 @@ impl PropertyLoss {
     pub fn is_certified(&self) -> bool {
         self.config.mode == PropertyLossMode::Certified
     }
+}
+
+/// An index in `0..n`, uniform (Lemire's multiply-shift; the bias is below 2⁻³²).
+fn uniform_index(rng: &mut Xoshiro256PlusPlus, n: usize) -> usize {
+    ((rng.next_u64() as u128 * n as u128) >> 64) as usize
 }
 
 /// `Σ a·b` in f32 (the loss is a training signal; the estimator and verifier judge the result).
@@ -556,6 +614,69 @@ mod tests {
         assert_eq!(lo.len(), 5);
         assert!(lo.iter().any(|l| l[1] == 0.25) && lo.iter().any(|l| l[0] == 1.0), "{lo:?}");
         assert!(lo.iter().all(|l| l[2] == 0.0), "{lo:?}");
+    }
+
+    #[test]
+    fn a_fine_partition_tiles_the_box_as_a_scan_would() {
+        // The reference: split the first widest box across its first widest side, by scan.
+        fn by_scan(lo: &[f64], hi: &[f64], count: usize) -> Vec<(Vec<f64>, Vec<f64>)> {
+            let mut boxes = vec![(lo.to_vec(), hi.to_vec())];
+            while boxes.len() < count {
+                let (mut k, mut j, mut width) = (0, 0, f64::NEG_INFINITY);
+                for (i, (l, h)) in boxes.iter().enumerate() {
+                    for d in 0..l.len() {
+                        if h[d] - l[d] > width {
+                            (k, j, width) = (i, d, h[d] - l[d]);
+                        }
+                    }
+                }
+                let mid = 0.5 * (boxes[k].0[j] + boxes[k].1[j]);
+                let mut above = boxes[k].clone();
+                above.0[j] = mid;
+                boxes[k].1[j] = mid;
+                boxes.push(above);
+            }
+            boxes
+        }
+        let lo = vec![0.0; 13];
+        let mut hi = vec![1.0; 13];
+        hi[5] = 0.05;
+        hi[11] = 0.3;
+        for count in [5, 64, 300, 4096] {
+            let (centre, half) = split(&lo, &hi, count, &[]);
+            let expected = by_scan(&lo, &hi, count);
+            let c: Vec<f32> = expected
+                .iter()
+                .flat_map(|(l, h)| l.iter().zip(h).map(|(a, b)| (0.5 * (a + b)) as f32))
+                .collect();
+            let r: Vec<f32> = expected
+                .iter()
+                .flat_map(|(l, h)| l.iter().zip(h).map(|(a, b)| (0.5 * (b - a)) as f32))
+                .collect();
+            assert_eq!((centre, half), (c, r), "{count} cells");
+        }
+    }
+
+    #[test]
+    fn drawn_sub_boxes_estimate_the_bound_over_all_of_them() {
+        let net = network();
+        let all = PropertyLossConfig { sub_boxes: 64, ..config(PropertyLossMode::Certified) };
+        let bound = |config: &PropertyLossConfig, seed: u64| {
+            let mut loss = PropertyLoss::new(config, &properties(), 3, 4, None).unwrap();
+            let mut grads = Gradients::zeros_like(&net);
+            loss.step(&net, &[], 0, &mut seeded_rng(seed), None, &mut grads).unwrap().bound
+        };
+        let exact = bound(&all, 0);
+        // As many drawn as there are: the bound over all of them, to the bit.
+        let every = PropertyLossConfig { boxes_per_update: Some(64), ..all.clone() };
+        assert_eq!(bound(&every, 0), exact);
+        // 8 of 64 drawn: each draw differs, their mean is the whole partition's (unbiased).
+        let eight = PropertyLossConfig { boxes_per_update: Some(8), ..all };
+        let draws: Vec<f64> = (0..400).map(|seed| bound(&eight, seed)).collect();
+        let mean = draws.iter().sum::<f64>() / draws.len() as f64;
+        let sd = (draws.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / 399.0).sqrt();
+        assert!(sd > 0.0, "the draws differ");
+        assert!((mean - exact).abs() < 4.0 * sd / 20.0, "{mean} vs {exact} (sd {sd})");
     }
 
     /// The loss as a function of the network, with the same points every call.
