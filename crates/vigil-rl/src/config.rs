@@ -247,7 +247,8 @@ pub struct PropertyLossConfig {
     /// Certified: sub-boxes each hard-coded property's box is split into (first where the
     /// other properties' boxes begin and end, then by halving the widest side of the widest
     /// box); an online property is one box, and when there are more online properties than
-    /// this, this many of them drawn at random share their part of each update.
+    /// this (or than `boxes_per_update`, when given), this many of them drawn at random share
+    /// their part of each update.
     pub sub_boxes: usize,
     /// Certified: sub-boxes of each hard-coded property bounded per update, drawn at random
     /// from its `sub_boxes` (absent: all of them). A fine partition sampled keeps the cost of a

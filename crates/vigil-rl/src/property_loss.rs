@@ -422,9 +422,10 @@ impl PropertyLoss {
         Ok(loss)
     }
 
-    /// The bound hinge over the targets' boxes shrunk about their centres by `beta`; adds
-    /// `scale ·` its gradient to `grads` when given as `(scale, grads)`. Returns the hinge and the fraction of
-    /// boxes whose margin bound is positive. Targets with the same unsafe rows (online
+    /// The bound hinge over the targets' boxes (the `cells` of the hard-coded ones) shrunk
+    /// about their centres by `beta`; adds `scale ·` its gradient to `grads` when given as
+    /// `(scale, grads)`. Returns the hinge and the fraction of boxes whose margin bound is
+    /// positive. Targets with the same unsafe rows (online
     /// properties of one action) are bounded in one call.
     fn bound(
         &mut self,
