@@ -254,6 +254,10 @@ pub struct PropertyLossConfig {
     /// from its `sub_boxes` (absent: all of them). A fine partition sampled keeps the cost of a
     /// coarse one while each small cell may be proven with its own action.
     pub boxes_per_update: Option<usize>,
+    /// Certified: each bounded sub-box is replaced, at every update, by a box this fraction of
+    /// its size at a uniformly random place inside it (SABR-style, Müller et al. 2023: small
+    /// boxes regularise less than the whole); 1, the default: the sub-box itself.
+    pub box_scale: f64,
     /// Certified: how the margin is bounded over a sub-box — `"ibp"` (interval bounds) or
     /// `"crown-ibp"` (the larger of those and a linear back-substitution through them: tighter,
     /// several times the cost).
@@ -281,6 +285,7 @@ impl Default for PropertyLossConfig {
             points: 256,
             sub_boxes: 64,
             boxes_per_update: None,
+            box_scale: 1.0,
             bound: SpecBound::Interval,
             start: 0,
             warmup_start: 0,
@@ -612,6 +617,7 @@ impl Config {
             in_range("property_loss.kappa", l.kappa, 0.0, 1e6)?;
             in_range("property_loss.points", l.points as f64, 1.0, 1e6)?;
             in_range("property_loss.sub_boxes", l.sub_boxes as f64, 1.0, 65536.0)?;
+            in_range("property_loss.box_scale", l.box_scale, 1e-6, 1.0)?;
             if let Some(n) = l.boxes_per_update {
                 in_range("property_loss.boxes_per_update", n as f64, 1.0, 65536.0)?;
             }
@@ -765,6 +771,8 @@ mod tests {
             ("sub_boxes = 0", "`property_loss.sub_boxes` = 0 is out of range"),
             ("sub_boxes = 65537", "`property_loss.sub_boxes` = 65537 is out of range"),
             ("boxes_per_update = 0", "`property_loss.boxes_per_update` = 0 is out of range"),
+            ("box_scale = 0.0", "`property_loss.box_scale` = 0 is out of range"),
+            ("box_scale = 1.5", "`property_loss.box_scale` = 1.5 is out of range"),
             ("points = 0", "`property_loss.points` = 0 is out of range"),
             ("mode = \"exact\"", "exact"),
             ("bound = \"crown\"", "expected `ibp` or `crown-ibp`"),

@@ -28,6 +28,7 @@ use rand_core::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
+use vigil_nn::rng::uniform01;
 use vigil_nn::{Gradients, IntervalTape, Network, Tape};
 use vigil_spec::{sample_region, InputRegion, Property};
 
@@ -182,7 +183,8 @@ fn split(lo: &[f64], hi: &[f64], count: usize, cuts: &[(usize, f64)]) -> (Vec<f3
 /// Which sub-boxes of the hard-coded properties [`PropertyLoss::bound`] bounds.
 enum Cells<'a> {
     /// `boxes_per_update` of each drawn at random (with replacement: the mean over them is an
-    /// unbiased estimate of the mean over all), or all of them when that is absent.
+    /// unbiased estimate of the mean over all), or all of them when that is absent; each
+    /// replaced by a box `box_scale` of its size at a uniformly random place inside it.
     Drawn(&'a mut Xoshiro256PlusPlus),
     /// At most this many of each, evenly spread over the partition.
     Spread(usize),
@@ -434,7 +436,7 @@ impl PropertyLoss {
         hard: usize,
         beta: f32,
         mut grads: Option<(f32, &mut Gradients)>,
-        mut cells: Cells,
+        mut which: Cells,
     ) -> Result<(f64, f64), RlError> {
         if targets.is_empty() {
             return Ok((0.0, f64::NAN));
@@ -446,12 +448,13 @@ impl PropertyLoss {
         let online = targets.len() - hard;
         let groups = (hard + usize::from(online > 0)) as f32;
         let per_update = self.config.boxes_per_update.unwrap_or(usize::MAX);
+        let scale_box = self.config.box_scale as f32;
         let cells: Vec<Vec<usize>> = targets
             .iter()
             .enumerate()
             .map(|(k, t)| {
                 let n = t.boxes();
-                match &mut cells {
+                match &mut which {
                     Cells::Drawn(rng) if k < hard && per_update < n => {
                         (0..per_update).map(|_| uniform_index(rng, n)).collect()
                     }
@@ -483,7 +486,14 @@ impl PropertyLoss {
             for &(k, t) in group {
                 for &cell in &cells[k] {
                     let at = cell * d..(cell + 1) * d;
-                    for (c, h) in t.centre[at.clone()].iter().zip(&t.half[at]) {
+                    for (&c, &h) in t.centre[at.clone()].iter().zip(&t.half[at]) {
+                        let (c, h) = match &mut which {
+                            Cells::Drawn(rng) if k < hard && scale_box < 1.0 => {
+                                let u = 2.0 * uniform01(&mut **rng) as f32 - 1.0;
+                                (c + (1.0 - scale_box) * h * u, scale_box * h)
+                            }
+                            _ => (c, h),
+                        };
                         lo.push(c - beta * h);
                         hi.push(c + beta * h);
                     }
@@ -678,6 +688,29 @@ mod tests {
         let sd = (draws.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / 399.0).sqrt();
         assert!(sd > 0.0, "the draws differ");
         assert!((mean - exact).abs() < 4.0 * sd / 20.0, "{mean} vs {exact} (sd {sd})");
+    }
+
+    #[test]
+    fn smaller_boxes_inside_the_sub_boxes_bound_no_worse() {
+        // Interval bounds are monotone in the box: a box inside a sub-box has a margin bound at
+        // least the sub-box's, so the hinge over boxes at 30% of the size is at most the whole
+        // sub-boxes' at every draw, and lower on average; at 100% it is the sub-boxes' bits.
+        let net = network();
+        let full = PropertyLossConfig { sub_boxes: 16, ..config(PropertyLossMode::Certified) };
+        let bound = |config: &PropertyLossConfig, seed: u64| {
+            let mut loss = PropertyLoss::new(config, &properties(), 3, 4, None).unwrap();
+            let mut grads = Gradients::zeros_like(&net);
+            loss.step(&net, &[], 0, &mut seeded_rng(seed), None, &mut grads).unwrap().bound
+        };
+        let whole = bound(&full, 0);
+        assert!(whole > 0.1, "the hinge is active ({whole})");
+        assert_eq!(bound(&PropertyLossConfig { box_scale: 1.0, ..full.clone() }, 5), whole);
+        let small = PropertyLossConfig { box_scale: 0.3, ..full };
+        let draws: Vec<f64> = (0..50).map(|seed| bound(&small, seed)).collect();
+        assert!(draws.iter().all(|d| *d <= whole + 1e-6), "{draws:?} vs {whole}");
+        let mean = draws.iter().sum::<f64>() / draws.len() as f64;
+        assert!(mean < 0.9 * whole, "{mean} vs {whole}");
+        assert!(draws.iter().any(|d| *d != draws[0]), "the boxes move between draws");
     }
 
     /// The loss as a function of the network, with the same points every call.
