@@ -756,7 +756,6 @@ mod tests {
 
     #[test]
     fn crown_ibp_is_never_looser_than_ibp_and_tighter_on_wide_boxes() {
-        let (mut tighter, mut total) = (0, 0);
         for net in networks() {
             let (lo, hi) = boxes(4, 6, 0.3);
             let c = spec(5, 3);
@@ -764,25 +763,13 @@ mod tests {
             let ibp = net.spec_lower_bounds(&lo, &hi, 6, &c, SpecBound::Interval, &mut tape);
             let ibp = ibp.unwrap().to_vec();
             let crown = net.spec_lower_bounds(&lo, &hi, 6, &c, SpecBound::CrownInterval, &mut tape);
+            let mut tighter = 0;
             for (a, b) in ibp.iter().zip(crown.unwrap()) {
                 assert!(b >= a, "{b} < {a}");
                 tighter += usize::from(*b > a + 1e-3);
-                total += 1;
             }
-        }
-        assert!(tighter * 4 > total, "tighter in only {tighter} of {total}");
-    }
-
-    #[test]
-    fn crown_ibp_tightens_tanh_and_sigmoid_networks_too() {
-        for net in &networks()[1..] {
-            let (lo, hi) = boxes(4, 6, 0.3);
-            let c = spec(5, 3);
-            let mut tape = IntervalTape::default();
-            let ibp = net.spec_lower_bounds(&lo, &hi, 6, &c, SpecBound::Interval, &mut tape);
-            let ibp = ibp.unwrap().to_vec();
-            let crown = net.spec_lower_bounds(&lo, &hi, 6, &c, SpecBound::CrownInterval, &mut tape);
-            let tighter = ibp.iter().zip(crown.unwrap()).filter(|(a, b)| **b > **a + 1e-3).count();
+            // ReLU by its chord; Tanh and Sigmoid by chords, tangents and parallel lines
+            // (with their interval alone, slope 0, CROWN-IBP gained on none of these rows).
             assert!(tighter * 2 > ibp.len(), "tighter in only {tighter} of {}", ibp.len());
         }
     }

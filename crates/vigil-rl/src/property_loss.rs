@@ -668,15 +668,18 @@ mod tests {
         }
     }
 
+    /// The bound hinge of one update of `config`'s loss on `net`, drawing from `seed`.
+    fn bound_hinge(net: &Network, config: &PropertyLossConfig, seed: u64) -> f64 {
+        let mut loss = PropertyLoss::new(config, &properties(), 3, 4, None).unwrap();
+        let mut grads = Gradients::zeros_like(net);
+        loss.step(net, &[], 0, &mut seeded_rng(seed), None, &mut grads).unwrap().bound
+    }
+
     #[test]
     fn drawn_sub_boxes_estimate_the_bound_over_all_of_them() {
         let net = network();
         let all = PropertyLossConfig { sub_boxes: 64, ..config(PropertyLossMode::Certified) };
-        let bound = |config: &PropertyLossConfig, seed: u64| {
-            let mut loss = PropertyLoss::new(config, &properties(), 3, 4, None).unwrap();
-            let mut grads = Gradients::zeros_like(&net);
-            loss.step(&net, &[], 0, &mut seeded_rng(seed), None, &mut grads).unwrap().bound
-        };
+        let bound = |config: &PropertyLossConfig, seed| bound_hinge(&net, config, seed);
         let exact = bound(&all, 0);
         // As many drawn as there are: the bound over all of them, to the bit.
         let every = PropertyLossConfig { boxes_per_update: Some(64), ..all.clone() };
@@ -697,11 +700,7 @@ mod tests {
         // sub-boxes' at every draw, and lower on average; at 100% it is the sub-boxes' bits.
         let net = network();
         let full = PropertyLossConfig { sub_boxes: 16, ..config(PropertyLossMode::Certified) };
-        let bound = |config: &PropertyLossConfig, seed: u64| {
-            let mut loss = PropertyLoss::new(config, &properties(), 3, 4, None).unwrap();
-            let mut grads = Gradients::zeros_like(&net);
-            loss.step(&net, &[], 0, &mut seeded_rng(seed), None, &mut grads).unwrap().bound
-        };
+        let bound = |config: &PropertyLossConfig, seed| bound_hinge(&net, config, seed);
         let whole = bound(&full, 0);
         assert!(whole > 0.1, "the hinge is active ({whole})");
         assert_eq!(bound(&PropertyLossConfig { box_scale: 1.0, ..full.clone() }, 5), whole);
