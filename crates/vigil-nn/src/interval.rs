@@ -8,9 +8,10 @@
 //! - **CROWN-IBP** (Zhang et al. 2020): IBP's pre-activation bounds for the hidden layers, then
 //!   one linear (CROWN) back-substitution of `C·y` to the input: each ReLU is bounded by the
 //!   lines through its range (the chord above, slope 0 or 1 below), each Tanh or Sigmoid by a
-//!   chord and a tangent on one side of 0, by two lines of its smaller end slope across it. The bound is the larger of this and IBP's, both sound, so it is never
-//!   looser than IBP; its gradient flows through the one that is larger, the linear one also
-//!   through the relaxation's dependence on the IBP ranges.
+//!   chord and a tangent on one side of 0, by two lines of its smaller end slope across it.
+//!   The bound is the larger of this and IBP's, both sound, so it is never looser than IBP;
+//!   its gradient flows through the one that is larger, the linear one also through the
+//!   relaxation's dependence on the IBP ranges.
 //!
 //! The specification `C` (m × outputs) is folded into an identity last layer (`C·W`, `C·b`), so
 //! the bound of `C·y` is computed from the last hidden layer's box and is tighter than `C`
