@@ -73,22 +73,29 @@ const CROWN_CERTIFIED_STEPS_PER_SECOND: f64 = 18_000.0;
 
 /// The CPU-seconds a run of `config` takes at the reference machine's rate, scaled by the
 /// hidden layers' size against the 64-unit ones measured (the grid's estimate uses it too).
+/// Certified training's share above PPO's grows with the boxes bounded per update: the rates
+/// were measured at 64 per property, where the bound is ≈ 4/7 of the loss's work and the
+/// sampled hinge the rest (BENCHMARKS.md, "Certified training": 512 sub-boxes took 2.6× the
+/// CPU time of 64, as this predicts).
 pub(crate) fn cpu_seconds(config: &Config) -> f64 {
-    let certified = config
-        .property_loss
-        .as_ref()
-        .filter(|l| l.mode == vigil_rl::PropertyLossMode::Certified)
-        .map(|l| l.bound);
-    let rate = match config.algorithm {
-        _ if certified == Some(vigil_nn::SpecBound::CrownInterval) => {
-            CROWN_CERTIFIED_STEPS_PER_SECOND
-        }
-        _ if certified.is_some() => CERTIFIED_STEPS_PER_SECOND,
+    let certified =
+        config.property_loss.as_ref().filter(|l| l.mode == vigil_rl::PropertyLossMode::Certified);
+    let base = match config.algorithm {
         vigil_rl::Algorithm::DuelDdqn => DQN_STEPS_PER_SECOND,
         _ => PPO_STEPS_PER_SECOND,
     };
+    let mut seconds_per_step = 1.0 / base;
+    if let Some(loss) = certified {
+        let rate = match loss.bound {
+            vigil_nn::SpecBound::CrownInterval => CROWN_CERTIFIED_STEPS_PER_SECOND,
+            vigil_nn::SpecBound::Interval => CERTIFIED_STEPS_PER_SECOND,
+        };
+        let boxes = loss.boxes_per_update.unwrap_or(loss.sub_boxes) as f64;
+        let extra = 1.0 / rate - 1.0 / PPO_STEPS_PER_SECOND;
+        seconds_per_step += extra * (3.0 / 7.0 + 4.0 / 7.0 * boxes / 64.0);
+    }
     let units: usize = config.network.hidden.iter().sum();
-    config.steps as f64 / rate * (units as f64 / 128.0).max(1.0).powi(2)
+    config.steps as f64 * seconds_per_step * (units as f64 / 128.0).max(1.0).powi(2)
 }
 
 /// One line on stderr: what the run will do and roughly how long it takes.
@@ -320,5 +327,29 @@ fn report_lines(out: &mut String, e: &EvalReport) {
         for p in &s.forbade {
             outln!(out, "forbade    {:<12} {} steps", p.property, p.steps);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_certified_estimate_grows_with_the_boxes_bounded() {
+        let text = "algorithm = \"ppo\"\nenv = \"fixed-obs-nt\"\nsteps = 2_400_000\n\
+                    [property_loss]\nmode = \"certified\"\n";
+        let at = |extra: &str| {
+            cpu_seconds(&Config::from_toml_str(&format!("{text}{extra}"), "t").unwrap())
+        };
+        // At the 64 sub-boxes the rates were measured with: the measured rate itself.
+        assert!((at("") - 2.4e6 / CERTIFIED_STEPS_PER_SECOND).abs() < 1e-9);
+        let crown = at("bound = \"crown-ibp\"\n");
+        assert!((crown - 2.4e6 / CROWN_CERTIFIED_STEPS_PER_SECOND).abs() < 1e-9);
+        // 512 bounded: the bound's share (4/7 of the loss) eight times over.
+        let fine = at("sub_boxes = 512\n");
+        let extra = 2.4e6 * (1.0 / CERTIFIED_STEPS_PER_SECOND - 1.0 / PPO_STEPS_PER_SECOND);
+        assert!((fine - at("") - extra * 4.0).abs() < 1e-6, "{fine}");
+        // 64 of them drawn per update cost what 64 sub-boxes do.
+        assert!((at("sub_boxes = 512\nboxes_per_update = 64\n") - at("")).abs() < 1e-9);
     }
 }
