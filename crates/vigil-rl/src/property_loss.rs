@@ -353,9 +353,9 @@ impl PropertyLoss {
         result
     }
 
-    /// The fraction of the hard-coded properties' sub-boxes (at full size; at most
-    /// [`PROVEN_CELLS`] of each, evenly spread) on which the bound proves the margin positive
-    /// (NaN without hard-coded properties).
+    /// The fraction of the hard-coded properties' sub-boxes (at full size; at most 4,096 of
+    /// each, evenly spread) on which the bound proves the margin positive (NaN without
+    /// hard-coded properties).
     pub fn certified_fraction(&mut self, net: &Network) -> Result<f64, RlError> {
         let hard_coded = std::mem::take(&mut self.hard_coded);
         let targets: Vec<&Target> = hard_coded.iter().collect();
