@@ -21,6 +21,7 @@ mod policy;
 mod ppo;
 mod property_loss;
 mod run;
+mod folded_shield;
 mod shield;
 pub mod tensorboard;
 
@@ -41,6 +42,7 @@ pub use run::{
     make_task, resume, resume_env, snapshot_steps, train, train_env, Progress, Start, Summary,
     SNAPSHOTS,
 };
+pub use folded_shield::{fold_shield, DEFAULT_BAND};
 pub use shield::{Decision, Shield, ShieldStats};
 
 /// A generator for one segment of a run (seeds come from [`vigil_env::episode_seed`]-style

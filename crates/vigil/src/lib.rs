@@ -10,6 +10,7 @@ mod check;
 mod driver;
 mod envs;
 mod estimate;
+mod fold;
 mod inspect;
 mod output;
 mod render;
@@ -49,6 +50,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate a trained policy: success, cost and violation per episode.
     Eval(train::EvalArgs),
+    /// Fold the property shield into a policy network, so that `check` proves what it enforces.
+    Fold(fold::Args),
     /// Reproduce the paper: the experiment grid, then a report with figures, tables and claims.
     Reproduce(reproduce::Args),
 }
@@ -82,6 +85,7 @@ where
         Command::Render(args) => render::run(args),
         Command::Train(args) => train::train(args),
         Command::Eval(args) => train::eval(args),
+        Command::Fold(args) => fold::run(args),
         Command::Reproduce(args) => reproduce::run(args),
     };
     match result {

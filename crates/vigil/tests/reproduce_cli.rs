@@ -43,6 +43,18 @@ fn the_tiny_grid_reports_resumes_and_merges_its_shards() {
     assert_numbers(&tables, "table1", 2);
     assert_numbers(&tables, "table2", 2);
     assert_numbers(&tables, "table3", 2);
+    // Beside each PPO_violation and DuelDDQN_violation row, its models with the shield folded
+    // in: every property proven (sound bounds [0, 0]), and a row in the arena's table.
+    let rows = |id| table(&tables, id)["rows"].as_array().unwrap().clone();
+    let folded = |row: &serde_json::Value| row[1].as_str().unwrap().ends_with("+ folded shield");
+    let table3: Vec<_> = rows("table3").into_iter().filter(folded).collect();
+    assert!(table3.iter().any(|r| r[1] == "PPO_violation + folded shield"), "{table3:?}");
+    for row in &table3 {
+        for k in 0..3 {
+            assert_eq!(row[3 + 3 * k], "[0.000, 0.000]", "{row:?}");
+        }
+    }
+    assert!(rows("table2").iter().any(folded));
     let claims = table(&tables, "claims")["rows"].as_array().unwrap().clone();
     for row in &claims {
         let verdict = row[7].as_str().unwrap();

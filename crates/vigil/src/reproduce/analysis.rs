@@ -92,6 +92,21 @@ pub struct RunAnalysis {
     pub arena: Option<Outcome>,
     /// Table 1 rows (PPO_violation on the ablation task only).
     pub table1: Vec<Table1Row>,
+    /// The best and the final model with the task's shield folded in (`vigil fold`), for the
+    /// discrete violation-penalised learners; absent in analyses written before it existed.
+    #[serde(default)]
+    pub folded: Option<Folded>,
+}
+
+/// A run's best and final model with the shield folded in: Tables 2 and 3 show them beside
+/// the models themselves.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Folded {
+    /// The folded best model on the training task, and in the unseen arena (NT tasks).
+    pub best_eval: Outcome,
+    pub arena: Option<Outcome>,
+    /// The folded final model's formal violation of each hard-coded property.
+    pub formal: Vec<Formal>,
 }
 
 /// Analyses the finished run `spec` in `dir`; `table1_snapshots` of its snapshots go into
@@ -142,6 +157,29 @@ pub fn analyse(
         None
     };
 
+    let folded = if matches!(spec.variant, Variant::PpoViolation | Variant::DuelDdqnViolation) {
+        let domain = vigil_env::Env::observation_space(&task).bounds();
+        let fold = |path: &Path| -> Result<Network> {
+            let model = vigil_nn::load(path)?;
+            Ok(vigil_rl::fold_shield(&model, &properties, domain, vigil_rl::DEFAULT_BAND)?)
+        };
+        let (best_net, final_net) = (fold(&best_path)?, fold(&final_path)?);
+        let evaluate = |task: &mut vigil_env::NavEnv, episodes| -> Result<Outcome> {
+            let report = vigil_rl::evaluate(task, &best_net, episodes, eval_seed, samples)?;
+            Ok(Outcome::of(&report))
+        };
+        let best_eval = evaluate(&mut task, preset.eval_episodes)?;
+        let arena = match arena {
+            Some(_) => Some(evaluate(&mut vigil_env::make(EVALUATION_TASK)?, preset.arena_episodes)?),
+            None => None,
+        };
+        let formal =
+            properties.iter().map(|p| self::formal(&final_net, p, preset)).collect::<Result<_>>()?;
+        Some(Folded { best_eval, arena, formal })
+    } else {
+        None
+    };
+
     let mut table1 = Vec::new();
     if spec.variant == Variant::PpoViolation && spec.task == ABLATION_TASK {
         let snapshots = &candidates[..candidates.len() - 1];
@@ -160,6 +198,7 @@ pub fn analyse(
         best_eval,
         arena,
         table1,
+        folded,
     })
 }
 

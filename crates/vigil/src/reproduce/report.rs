@@ -2,7 +2,7 @@
 //! figures as PNG and SVG, and `tables.json` (every table's cells, for machines and for the
 //! check that shards merge into the unsharded report). It reads only run directories.
 
-use super::analysis::{Outcome, RunAnalysis};
+use super::analysis::{Formal, Outcome, RunAnalysis};
 use super::grid::{hash, Preset, RunSpec, Variant, ABLATION_TASK, TASKS};
 use super::plot::{self, Panel, Series};
 use super::stats::{mann_whitney, mean_std, plateau, MannWhitney};
@@ -376,13 +376,21 @@ fn table2(cells: &Cells) -> Table {
             vec![TASKS[*task].to_string(), variant.label().to_string(), arena.len().to_string()];
         row.extend(outcome_cells(&arena));
         rows.push(row);
+        let folded: Vec<Outcome> =
+            runs.iter().filter_map(|r| r.analysis.folded.as_ref()?.arena).collect();
+        if !folded.is_empty() {
+            let mut row = vec![TASKS[*task].to_string(), folded_label(*variant), folded.len().to_string()];
+            row.extend(outcome_cells(&folded));
+            rows.push(row);
+        }
     }
     Table {
         id: "table2".into(),
         title: "Table 2 — best models in the unseen arena (evaluation-nt)".into(),
         note: "Each seed's best model (its snapshots and final model evaluated on the training \
                task, most success then least cost) evaluated in evaluation-nt; mean ± std over \
-               seeds of the per-episode means."
+               seeds of the per-episode means. \"+ folded shield\": the same model with the \
+               task's shield folded in (vigil fold)."
             .into(),
         header: ["trained on", "algorithm", "seeds", "success", "cost", "violation (Σ v_t)"]
             .map(String::from)
@@ -397,6 +405,29 @@ fn table2(cells: &Cells) -> Table {
 fn formal_violation(a: &RunAnalysis) -> f64 {
     let n = a.formal.len().max(1) as f64;
     a.formal.iter().map(|p| reference(&p.sound, p.hybrid)).sum::<f64>() / n
+}
+
+/// The label of a variant's models with the shield folded in.
+fn folded_label(variant: Variant) -> String {
+    format!("{} + folded shield", variant.label())
+}
+
+/// Table 3's row of one (task, algorithm): each seed's properties, in order.
+fn formal_row(task: &str, label: &str, runs: &[&[Formal]], properties: usize) -> Vec<String> {
+    let mut row = vec![task.to_string(), label.to_string(), runs.len().to_string()];
+    for k in 0..properties {
+        let get = |g: &dyn Fn(&Formal) -> f64| -> Vec<f64> {
+            runs.iter().filter_map(|r| r.get(k)).map(g).collect()
+        };
+        let (lo, hi) = (get(&|p| p.sound.lower), get(&|p| p.sound.upper));
+        row.push(format!("[{}, {}]", f(mean_std(&lo).0, 3), f(mean_std(&hi).0, 3)));
+        let hybrid = get(&|p| p.hybrid.map_or(f64::NAN, |(l, h)| (l + h) / 2.0));
+        row.push(pm(&hybrid, 3));
+        row.push(pm(&get(&|p| p.sampled), 3));
+    }
+    let secs: Vec<f64> = runs.iter().flat_map(|r| r.iter().map(|p| p.sound.seconds)).collect();
+    row.push(f(mean_std(&secs).0, 2));
+    row
 }
 
 fn table3(cells: &Cells) -> Table {
@@ -417,22 +448,13 @@ fn table3(cells: &Cells) -> Table {
         if Variant::ABLATIONS.contains(variant) {
             continue;
         }
-        let mut row =
-            vec![TASKS[*task].to_string(), variant.label().to_string(), runs.len().to_string()];
-        for k in 0..names.len() {
-            let get = |g: &dyn Fn(&super::analysis::Formal) -> f64| -> Vec<f64> {
-                runs.iter().filter_map(|r| r.analysis.formal.get(k)).map(g).collect()
-            };
-            let (lo, hi) = (get(&|p| p.sound.lower), get(&|p| p.sound.upper));
-            row.push(format!("[{}, {}]", f(mean_std(&lo).0, 3), f(mean_std(&hi).0, 3)));
-            let hybrid = get(&|p| p.hybrid.map_or(f64::NAN, |(l, h)| (l + h) / 2.0));
-            row.push(pm(&hybrid, 3));
-            row.push(pm(&get(&|p| p.sampled), 3));
+        let formal: Vec<&[Formal]> = runs.iter().map(|r| r.analysis.formal.as_slice()).collect();
+        rows.push(formal_row(TASKS[*task], variant.label(), &formal, names.len()));
+        let folded: Vec<&[Formal]> =
+            runs.iter().filter_map(|r| Some(r.analysis.folded.as_ref()?.formal.as_slice())).collect();
+        if !folded.is_empty() {
+            rows.push(formal_row(TASKS[*task], &folded_label(*variant), &folded, names.len()));
         }
-        let secs: Vec<f64> =
-            runs.iter().flat_map(|r| r.analysis.formal.iter().map(|p| p.sound.seconds)).collect();
-        row.push(f(mean_std(&secs).0, 2));
-        rows.push(row);
     }
     let last = header.len() - 1;
     Table {
@@ -441,7 +463,8 @@ fn table3(cells: &Cells) -> Table {
         note:
             "Per property: the sound bounds (means over seeds of the lower and upper bound), the \
                hybrid interval's midpoint and the sampled whole-box violation, mean ± std over \
-               seeds."
+               seeds. \"+ folded shield\": the final model with the task's shield folded in \
+               (vigil fold)."
                 .into(),
         header,
         rows,
