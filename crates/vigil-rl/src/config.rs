@@ -348,6 +348,12 @@ pub struct PpoConfig {
     pub normalize_advantages: bool,
     /// Initial log standard deviation of the Gaussian policy (continuous actions).
     pub init_log_std: f64,
+    /// Act and learn under the task's property shield (discrete actions): the logits of the
+    /// actions an active property forbids are lowered by [`crate::SHIELDED_LOGIT`] in the
+    /// rollouts and in the loss, and the saved policy is the actor with the shield folded in
+    /// (`vigil fold`), which `vigil check` proves. Written into a run's config only when set.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub shielded: bool,
 }
 
 impl Default for PpoConfig {
@@ -369,6 +375,7 @@ impl Default for PpoConfig {
             normalize_obs: true,
             normalize_advantages: true,
             init_log_std: -0.5,
+            shielded: false,
         }
     }
 }
@@ -552,10 +559,15 @@ impl Config {
             PenaltyKind::Cost => format!("{base}_cost"),
             PenaltyKind::Violation => format!("{base}_violation"),
         };
-        match self.property_loss.as_ref().map(|l| l.mode) {
+        let name = match self.property_loss.as_ref().map(|l| l.mode) {
             None => name,
             Some(PropertyLossMode::Sampled) => format!("{name}_hinge"),
             Some(PropertyLossMode::Certified) => format!("{name}_certified"),
+        };
+        if self.ppo.as_ref().is_some_and(|p| p.shielded) {
+            format!("{name}_shielded")
+        } else {
+            name
         }
     }
 
@@ -597,6 +609,18 @@ impl Config {
             return Err("`continuous = true` needs a policy-gradient algorithm (ppo or lppo); \
                         DQN acts on discrete actions"
                 .into());
+        }
+        if self.ppo.as_ref().is_some_and(|p| p.shielded) {
+            if self.continuous {
+                return Err("`ppo.shielded = true` needs discrete actions: the shield masks \
+                            forbidden actions"
+                    .into());
+            }
+            if self.network.activation != HiddenActivation::Relu {
+                return Err("`ppo.shielded = true` needs `network.activation = \"relu\"`: the \
+                            shield folds into ReLU layers"
+                    .into());
+            }
         }
         positive("steps", self.steps as f64)?;
         in_range("envs", self.envs as f64, 1.0, 4096.0)?;
@@ -791,6 +815,25 @@ mod tests {
             [p.beta_at(50), p.beta_at(100), p.beta_at(200), p.beta_at(400)],
             [0.0, 0.0, 0.5, 1.0]
         );
+    }
+
+    #[test]
+    fn shielded_ppo_needs_discrete_actions_and_relu_and_is_written_only_when_set() {
+        let base = "algorithm = \"ppo\"\nenv = \"fixed-obs-nt\"\nsteps = 1000\n";
+        let c = Config::from_toml_str(&format!("{base}[ppo]\nshielded = true\n"), "t").unwrap();
+        assert!(c.ppo.as_ref().unwrap().shielded);
+        assert_eq!(c.name(), "PPO_shielded");
+        assert!(c.to_toml().contains("shielded = true"));
+        assert_eq!(Config::from_toml_str(&c.to_toml(), "resolved").unwrap(), c);
+        let plain = Config::from_toml_str(base, "t").unwrap();
+        assert!(!plain.to_toml().contains("shielded"), "{}", plain.to_toml());
+        for (extra, needle) in [
+            ("continuous = true\n[ppo]\nshielded = true", "needs discrete actions"),
+            ("[network]\nactivation = \"tanh\"\n[ppo]\nshielded = true", "network.activation"),
+        ] {
+            let e = Config::from_toml_str(&format!("{base}{extra}\n"), "t").unwrap_err();
+            assert!(e.to_string().contains(needle), "{extra}: {e}");
+        }
     }
 
     #[test]

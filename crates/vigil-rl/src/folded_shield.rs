@@ -34,6 +34,7 @@ pub const DEFAULT_BAND: f64 = 0.01;
 
 /// One row `a·x ≤ b` of a property's input set, as its mask unit's weights `a / w` and bias
 /// `−b / w`.
+#[derive(Clone, Debug)]
 struct MaskUnit {
     weight: Vec<f32>,
     bias: f32,
@@ -44,70 +45,139 @@ struct MaskUnit {
 /// outside it). `band` lies in (0, 1].
 ///
 /// # Errors
-/// On a band outside (0, 1], a network that is not ReLU hidden layers with an identity output,
-/// a property of other dimensions, or one whose unsafe region holds no one-hot output (it
-/// forbids no action, so there is nothing to fold).
+/// As [`ShieldMask::new`] and [`ShieldMask::fold`].
 pub fn fold_shield(
     net: &Network,
     properties: &[Property],
     domain: Option<(&[f32], &[f32])>,
     band: f64,
 ) -> Result<Network, RlError> {
-    let invalid = |m: String| RlError::Spec(SpecError::Invalid(m));
-    if !(band > 0.0 && band <= 1.0) {
-        return Err(invalid(format!("the band must lie in (0, 1], got {band}")));
+    ShieldMask::new(properties, net.inputs(), net.outputs(), domain, band)?.fold(net)
+}
+
+/// The shield of a set of properties as masks: what [`fold_shield`] builds into a network, and
+/// what PPO's `shielded` training adds to the logits it acts and learns with.
+#[derive(Clone, Debug)]
+pub struct ShieldMask {
+    properties: Vec<Property>,
+    /// Each property's mask units.
+    units: Vec<Vec<MaskUnit>>,
+    shield: Shield,
+    band: f64,
+}
+
+fn invalid(message: String) -> RlError {
+    RlError::Spec(SpecError::Invalid(message))
+}
+
+impl ShieldMask {
+    /// The masks of `properties` over networks of `inputs` inputs and `actions` outputs.
+    ///
+    /// # Errors
+    /// On a band outside (0, 1], no property, a property of other dimensions, or one whose
+    /// unsafe region holds no one-hot output (it forbids no action: nothing to mask).
+    pub fn new(
+        properties: &[Property],
+        inputs: usize,
+        actions: usize,
+        domain: Option<(&[f32], &[f32])>,
+        band: f64,
+    ) -> Result<ShieldMask, RlError> {
+        if !(band > 0.0 && band <= 1.0) {
+            return Err(invalid(format!("the band must lie in (0, 1], got {band}")));
+        }
+        if properties.is_empty() {
+            return Err(invalid("no property to fold".into()));
+        }
+        for p in properties {
+            p.check_dims(inputs, actions)?;
+        }
+        let shield = Shield::new(properties.to_vec(), actions)?;
+        let forbids_none = |p: usize| (0..actions).all(|a| !shield.forbids(p, a));
+        if let Some(p) = (0..properties.len()).find(|&p| forbids_none(p)) {
+            return Err(invalid(format!(
+                "property `{}` forbids no action (no one-hot output lies in its unsafe region): \
+                 only arg-max properties of a discrete policy can be folded",
+                vigil_nn::text::excerpt(&properties[p].name)
+            )));
+        }
+        let units = properties.iter().map(|p| mask_units(p, domain, band)).collect();
+        Ok(ShieldMask { properties: properties.to_vec(), units, shield, band })
     }
-    let layers = net.layers();
-    let (hidden, output) = layers.split_at(layers.len() - 1);
-    if hidden.is_empty() {
-        return Err(invalid("folding a shield needs at least one hidden layer".into()));
+
+    /// Lowers, in each of `rows` rows of `outputs`, every action by `strength` × each
+    /// property's indicator `g` at that row of `obs` (raw observations) where the property
+    /// forbids it: the folded network's output layer, with `strength` in place of `M`.
+    pub fn apply(&self, obs: &[f32], rows: usize, outputs: &mut [f32], strength: f32) {
+        let (d, k) = (obs.len() / rows.max(1), outputs.len() / rows.max(1));
+        for (x, y) in obs.chunks_exact(d).zip(outputs.chunks_exact_mut(k)) {
+            for (p, units) in self.units.iter().enumerate() {
+                let g = self.indicator(units, x);
+                if g > 0.0 {
+                    for (a, v) in y.iter_mut().enumerate() {
+                        if self.shield.forbids(p, a) {
+                            *v -= strength * g;
+                        }
+                    }
+                }
+            }
+        }
     }
-    if let Some(k) = hidden.iter().position(|l| l.activation != Activation::Relu) {
-        return Err(invalid(format!(
-            "layer {k} is {}: folding a shield needs ReLU hidden layers",
-            hidden[k].activation.name()
-        )));
+
+    /// `relu(1 − Σ relu(unit))` of one property's units at `x`.
+    fn indicator(&self, units: &[MaskUnit], x: &[f32]) -> f32 {
+        let outside: f32 = units
+            .iter()
+            .map(|u| (u.weight.iter().zip(x).map(|(w, v)| w * v).sum::<f32>() + u.bias).max(0.0))
+            .sum();
+        (1.0 - outside).max(0.0)
     }
-    if output[0].activation != Activation::Identity {
-        return Err(invalid(format!(
-            "the output layer is {}: folding a shield needs an identity output layer (a \
-             discrete policy's logits or Q-values)",
-            output[0].activation.name()
-        )));
+
+    /// `net` with the masks folded in (module docs).
+    ///
+    /// # Errors
+    /// On a network that is not ReLU hidden layers (at least one) with an identity output, of
+    /// other dimensions than the masks', or whose outputs are unbounded over the boxes.
+    pub fn fold(&self, net: &Network) -> Result<Network, RlError> {
+        let layers = net.layers();
+        let (hidden, output) = layers.split_at(layers.len() - 1);
+        if hidden.is_empty() {
+            return Err(invalid("folding a shield needs at least one hidden layer".into()));
+        }
+        if let Some(k) = hidden.iter().position(|l| l.activation != Activation::Relu) {
+            return Err(invalid(format!(
+                "layer {k} is {}: folding a shield needs ReLU hidden layers",
+                hidden[k].activation.name()
+            )));
+        }
+        if output[0].activation != Activation::Identity {
+            return Err(invalid(format!(
+                "the output layer is {}: folding a shield needs an identity output layer (a \
+                 discrete policy's logits or Q-values)",
+                output[0].activation.name()
+            )));
+        }
+        for p in &self.properties {
+            p.check_dims(net.inputs(), net.outputs())?;
+        }
+        let penalty = mask_penalty(net, &self.properties)?;
+        let folded = net.folded();
+        let layers = build_layers(folded.layers(), &self.units, &self.shield, penalty)?;
+        let mut result = Network::new(layers)?;
+        result.metadata = net.metadata.clone();
+        let names: Vec<&str> = self.properties.iter().map(|p| p.name.as_str()).collect();
+        let note = format!(
+            "the shield of {} folded in (vigil fold, band {}, mask {penalty})",
+            names.join(", "),
+            self.band
+        );
+        result.metadata.description = if net.metadata.description.is_empty() {
+            note
+        } else {
+            format!("{}; {note}", net.metadata.description)
+        };
+        Ok(result)
     }
-    if properties.is_empty() {
-        return Err(invalid("no property to fold".into()));
-    }
-    let (inputs, actions) = (net.inputs(), net.outputs());
-    for p in properties {
-        p.check_dims(inputs, actions)?;
-    }
-    let shield = Shield::new(properties.to_vec(), actions)?;
-    if let Some(p) = (0..properties.len()).find(|&p| (0..actions).all(|a| !shield.forbids(p, a))) {
-        return Err(invalid(format!(
-            "property `{}` forbids no action (no one-hot output lies in its unsafe region): \
-             only arg-max properties of a discrete policy can be folded",
-            vigil_nn::text::excerpt(&properties[p].name)
-        )));
-    }
-    let units: Vec<Vec<MaskUnit>> =
-        properties.iter().map(|p| mask_units(p, domain, band)).collect();
-    let penalty = mask_penalty(net, properties)?;
-    let folded = net.folded();
-    let layers = build_layers(folded.layers(), &units, &shield, penalty)?;
-    let mut result = Network::new(layers)?;
-    result.metadata = net.metadata.clone();
-    let names: Vec<&str> = properties.iter().map(|p| p.name.as_str()).collect();
-    let note = format!(
-        "the shield of {} folded in (vigil fold, band {band}, mask {penalty})",
-        names.join(", ")
-    );
-    result.metadata.description = if net.metadata.description.is_empty() {
-        note
-    } else {
-        format!("{}; {note}", net.metadata.description)
-    };
-    Ok(result)
 }
 
 /// The mask units of `p`'s input set: one per box bound inside `domain` and one per linear
@@ -118,9 +188,8 @@ fn mask_units(p: &Property, domain: Option<(&[f32], &[f32])>, band: f64) -> Vec<
     let n = lo.len();
     let mut rows: Vec<(Vec<f64>, f64)> = Vec::new();
     for i in 0..n {
-        let (d_lo, d_hi) = domain.map_or((f64::NEG_INFINITY, f64::INFINITY), |(l, h)| {
-            (l[i] as f64, h[i] as f64)
-        });
+        let (d_lo, d_hi) =
+            domain.map_or((f64::NEG_INFINITY, f64::INFINITY), |(l, h)| (l[i] as f64, h[i] as f64));
         let mut e = vec![0.0; n];
         if lo[i] > d_lo {
             e[i] = -1.0; // −x ≤ −lo
@@ -134,7 +203,8 @@ fn mask_units(p: &Property, domain: Option<(&[f32], &[f32])>, band: f64) -> Vec<
     rows.extend(p.input.constraints().iter().map(|h| (h.coeffs.clone(), h.rhs)));
     rows.into_iter()
         .map(|(a, b)| {
-            let (min, max, _) = vigil_spec::Halfspace { coeffs: a.clone(), rhs: b }.range_over(lo, hi);
+            let (min, max, _) =
+                vigil_spec::Halfspace { coeffs: a.clone(), rhs: b }.range_over(lo, hi);
             // A row with no range over the box (a point in its direction) fades in over `band`
             // input units.
             let width = if max > min { band * (max - min) } else { band };
@@ -224,7 +294,13 @@ fn build_layers(
     let mut start = 0;
     for u in units {
         weight.extend(std::iter::repeat_n(0.0, h));
-        weight.extend((0..rows).map(|j| if (start..start + u.len()).contains(&j) { -1.0 } else { 0.0 }));
+        weight.extend((0..rows).map(|j| {
+            if (start..start + u.len()).contains(&j) {
+                -1.0
+            } else {
+                0.0
+            }
+        }));
         start += u.len();
     }
     let mut bias = second.bias.clone();
@@ -311,8 +387,7 @@ mod tests {
                 } else {
                     Vec::new()
                 };
-                let mut set: Vec<usize> =
-                    (0..actions - 1).filter(|_| uniform(rng) < 0.5).collect();
+                let mut set: Vec<usize> = (0..actions - 1).filter(|_| uniform(rng) < 0.5).collect();
                 if set.is_empty() {
                     set.push(i % (actions - 1));
                 }
@@ -338,8 +413,7 @@ mod tests {
             let net = network(&mut rng, sizes);
             let props = properties(&mut rng, inputs, actions);
             let band = 0.02;
-            let folded =
-                fold_shield(&net, &props, Some((&domain.0, &domain.1)), band).unwrap();
+            let folded = fold_shield(&net, &props, Some((&domain.0, &domain.1)), band).unwrap();
             assert_eq!(folded.normalization(), None);
             let mut shield = Shield::new(props.clone(), actions).unwrap();
             let (mut ws, mut ws2) = (Workspace::default(), Workspace::default());
@@ -392,6 +466,35 @@ mod tests {
         box_near && rows_near
     }
 
+    /// What shielded training adds to the logits is what the folded network adds, everywhere
+    /// (the bands included): the network's outputs plus `apply` with the fold's `M`.
+    #[test]
+    fn the_mask_applied_is_the_folded_network() {
+        let mut rng = crate::seeded_rng(7);
+        let (inputs, actions) = (4, 5);
+        let domain = (vec![0.0f32; inputs], vec![1.0f32; inputs]);
+        let (mut masked, mut ws) = (0, Workspace::default());
+        for _ in 0..20 {
+            let net = network(&mut rng, &[4, 12, 10, 5]);
+            let props = properties(&mut rng, inputs, actions);
+            // A wide band, so that many points fall in it.
+            let mask = ShieldMask::new(&props, inputs, actions, Some((&domain.0, &domain.1)), 0.3)
+                .unwrap();
+            let folded = mask.fold(&net).unwrap();
+            let m = mask_penalty(&net, &props).unwrap();
+            let x: Vec<f32> = (0..200 * inputs).map(|_| uniform(&mut rng) as f32).collect();
+            let mut expected = net.forward_batch(&x, 200, &mut ws).unwrap().to_vec();
+            let raw = expected.clone();
+            mask.apply(&x, 200, &mut expected, m);
+            masked += expected.iter().zip(&raw).filter(|(e, r)| e != r).count();
+            let got = folded.forward_batch(&x, 200, &mut ws).unwrap();
+            for (e, g) in expected.iter().zip(got) {
+                assert!((e - g).abs() <= 1e-3 * (1.0 + e.abs()), "{e} vs {g}");
+            }
+        }
+        assert!(masked > 1000, "{masked}");
+    }
+
     #[test]
     fn refuses_what_it_cannot_fold() {
         let mut rng = crate::seeded_rng(6);
@@ -413,7 +516,8 @@ mod tests {
         layers[1].activation = Activation::Tanh;
         let tanh = Network::new(layers).unwrap();
         assert!(err(fold_shield(&tanh, &props, None, 0.01)).contains("layer 1 is tanh"));
-        let linear = Network::new(vec![net.layers()[0].clone()]).unwrap();
+        let layer = Dense::new(4, 5, vec![0.1; 20], vec![0.0; 5], Activation::Identity).unwrap();
+        let linear = Network::new(vec![layer]).unwrap();
         assert!(err(fold_shield(&linear, &props, None, 0.01)).contains("hidden layer"));
     }
 }

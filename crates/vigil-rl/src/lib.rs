@@ -10,6 +10,7 @@ mod collect;
 mod config;
 mod dqn;
 mod eval;
+mod folded_shield;
 mod gae;
 mod lagrange;
 mod lock;
@@ -21,7 +22,6 @@ mod policy;
 mod ppo;
 mod property_loss;
 mod run;
-mod folded_shield;
 mod shield;
 pub mod tensorboard;
 
@@ -33,16 +33,17 @@ pub use config::{
 pub use eval::{
     evaluate, evaluate_with_shield, EvalReport, MeanStd, PropertyCount, PropertyTime, ShieldReport,
 };
+pub use folded_shield::{fold_shield, ShieldMask, DEFAULT_BAND};
 pub use lock::{RunLock, LOCK_FILE};
 pub use logger::RunLog;
 pub use penalty::{Penalty, Violations};
 pub use policy::{argmax, NetworkPolicy};
+pub use ppo::SHIELDED_LOGIT;
 pub use property_loss::{PropertyLoss, PropertyLossStats};
 pub use run::{
     make_task, resume, resume_env, snapshot_steps, train, train_env, Progress, Start, Summary,
     SNAPSHOTS,
 };
-pub use folded_shield::{fold_shield, DEFAULT_BAND};
 pub use shield::{Decision, Shield, ShieldStats};
 
 /// A generator for one segment of a run (seeds come from [`vigil_env::episode_seed`]-style

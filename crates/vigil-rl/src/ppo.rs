@@ -24,6 +24,7 @@ use crate::lagrange::Lagrange;
 use crate::loss::{log_prob, policy_loss, sample_categorical, value_loss, Distribution};
 use crate::normalize::RunningMeanStd;
 use crate::property_loss::PropertyLoss;
+use crate::ShieldMask;
 use crate::{seeded_rng, RlError};
 use rand_core::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -81,6 +82,8 @@ pub struct Ppo {
     lagrange: Option<Lagrange>,
     /// The property loss beside the actor's, when configured.
     pub property_loss: Option<PropertyLoss>,
+    /// The shield the actor acts and learns under (`ppo.shielded`).
+    pub shield: Option<ShieldMask>,
     obs_rms: Option<RunningMeanStd>,
     /// Iterations done, and planned in all (for learning-rate annealing).
     pub iteration: u64,
@@ -93,6 +96,10 @@ pub struct Ppo {
     cost_grads: Option<Gradients>,
     scratch: Vec<f32>,
 }
+
+/// How far `ppo.shielded` lowers the logit of an action an active property forbids: its
+/// probability falls by e⁻¹⁰⁰, so it is never drawn.
+pub const SHIELDED_LOGIT: f32 = 100.0;
 
 /// An MLP with orthogonal weights (gain √2 between layers, `head_gain` on the last), as
 /// CleanRL initialises PPO's networks.
@@ -141,6 +148,7 @@ impl Ppo {
             log_std: if continuous { vec![ppo.init_log_std as f32; outputs] } else { Vec::new() },
             lagrange: config.lagrange.as_ref().filter(|_| lppo).map(Lagrange::new),
             property_loss: None,
+            shield: None,
             obs_rms: ppo.normalize_obs.then(|| RunningMeanStd::new(obs_dim)),
             iteration: 0,
             iterations: config.steps.div_ceil(steps_per_iteration),
@@ -158,9 +166,13 @@ impl Ppo {
         })
     }
 
-    /// The policy to save, verify and deploy: the actor, normalisation included.
-    pub fn policy_network(&self) -> Network {
-        self.actor.clone()
+    /// The policy to save, verify and deploy: the actor, normalisation included — with the
+    /// shield folded in when it trains under one.
+    pub fn policy_network(&self) -> Result<Network, RlError> {
+        match &self.shield {
+            Some(shield) => shield.fold(&self.actor),
+            None => Ok(self.actor.clone()),
+        }
     }
 
     pub fn lambda(&self) -> Option<f64> {
@@ -209,7 +221,7 @@ impl Ppo {
         let k = self.actor.outputs();
         let steps = self.config.rollout_steps;
         let gamma = self.config.gamma as f32;
-        let Ppo { rollout: r, actor, critic, cost_critic, log_std, ws, scratch, .. } = self;
+        let Ppo { rollout: r, actor, critic, cost_critic, log_std, ws, scratch, shield, .. } = self;
         r.obs.clear();
         r.actions.clear();
         r.log_probs.clear();
@@ -227,6 +239,9 @@ impl Ppo {
             let obs = col.observations();
             r.obs.extend_from_slice(obs);
             outputs.copy_from_slice(actor.forward_batch(obs, n, ws)?);
+            if let Some(shield) = shield.as_ref() {
+                shield.apply(obs, n, &mut outputs, SHIELDED_LOGIT);
+            }
             r.values.extend_from_slice(critic.forward_batch(obs, n, ws)?);
             if let Some(cc) = cost_critic.as_ref() {
                 r.cost_values.extend_from_slice(cc.forward_batch(obs, n, ws)?);
@@ -456,7 +471,11 @@ impl Ppo {
                 *a = ((*a as f64 - mean) / std) as f32;
             }
         }
-        let outputs = self.actor.forward_train(&b.obs, rows, &mut b.tape)?.to_vec();
+        let mut outputs = self.actor.forward_train(&b.obs, rows, &mut b.tape)?.to_vec();
+        if let Some(shield) = &self.shield {
+            // A constant shift of the logits: their gradient is the masked softmax's.
+            shield.apply(&b.obs, rows, &mut outputs, SHIELDED_LOGIT);
+        }
         b.grad.resize(outputs.len(), 0.0);
         let mut grad_log_std = vec![0.0f32; self.log_std.len()];
         let dist = distribution(&self.log_std);

@@ -17,7 +17,7 @@ use crate::logger::RunLog;
 use crate::penalty::Penalty;
 use crate::ppo::Ppo;
 use crate::property_loss::PropertyLoss;
-use crate::RlError;
+use crate::{RlError, ShieldMask, DEFAULT_BAND};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -69,10 +69,10 @@ impl Learner {
         }
     }
 
-    fn policy(&self) -> Network {
+    fn policy(&self) -> Result<Network, RlError> {
         match self {
             Learner::Ppo(p) => p.policy_network(),
-            Learner::Dqn(d) => d.policy_network(),
+            Learner::Dqn(d) => Ok(d.policy_network()),
         }
     }
 
@@ -279,7 +279,20 @@ fn run<E: Env>(
             Learner::Dqn(Box::new(Dqn::new(config, &obs_space, &act_space, config.seed)?))
         }
     };
-    let outputs = learner.policy().outputs();
+    if let Learner::Ppo(p) = &mut learner {
+        if config.ppo.as_ref().is_some_and(|c| c.shielded) {
+            let domain = obs_space.bounds();
+            let outputs = p.actor.outputs();
+            let shield =
+                ShieldMask::new(&hard_coded, obs_space.dim(), outputs, domain, DEFAULT_BAND)
+                    .map_err(|e| RlError::Config {
+                        origin: config.env.clone(),
+                        message: format!("`ppo.shielded`: {e}"),
+                    })?;
+            p.shield = Some(shield);
+        }
+    }
+    let outputs = learner.policy()?.outputs();
     if let Some(loss) = &config.property_loss {
         // DQN trains the dueling network [V, A]; the properties speak of its Q-values.
         let (trained_outputs, head) = match learner {
@@ -412,7 +425,7 @@ fn run<E: Env>(
         log.write(collector.env_steps, &values)?;
         // A snapshot after the row that reaches a drawn step (a resumed run rewrites the same).
         if snapshots.iter().any(|&s| steps_before < s && s <= collector.env_steps) {
-            let mut snapshot = finite(learner.policy())?;
+            let mut snapshot = finite(learner.policy()?)?;
             snapshot.metadata = names.clone();
             let name = format!("{SNAPSHOTS}/step-{}.safetensors", collector.env_steps);
             std::fs::create_dir_all(dir.join(SNAPSHOTS)).map_err(io(dir.join(SNAPSHOTS)))?;
@@ -441,7 +454,7 @@ fn run<E: Env>(
         }
     }
 
-    let mut policy = finite(learner.policy())?;
+    let mut policy = finite(learner.policy()?)?;
     policy.metadata = names;
     policy.metadata.description = format!(
         "{} on {} (seed {}, {} environment steps), trained by vigil {}",
@@ -514,7 +527,7 @@ fn save_checkpoint<E: Env>(
     log: &RunLog,
     recent: &std::collections::VecDeque<Episode>,
 ) -> Result<(), RlError> {
-    finite(learner.policy())?;
+    finite(learner.policy()?)?;
     let mut ck = Checkpoint::default();
     let recent: Vec<Episode> = recent.iter().copied().collect();
     ck.set("run.recent", serde_json::to_value(recent).expect("episodes serialise"));

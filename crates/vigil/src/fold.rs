@@ -32,7 +32,10 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     if args.out == args.model {
-        bail!("--out {} is the input model: write the folded network elsewhere", args.out.display());
+        bail!(
+            "--out {} is the input model: write the folded network elsewhere",
+            args.out.display()
+        );
     }
     let net = vigil_nn::load(&args.model)?;
     let task = match &args.env {

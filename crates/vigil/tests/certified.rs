@@ -70,11 +70,13 @@ impl Env for Tiny {
     }
 }
 
-fn train(name: &str, property_loss: &str) -> vigil_nn::Network {
+/// Trains PPO on the tiny task, with `ppo` added to its `[ppo]` table and `property_loss`
+/// to the configuration.
+fn train_with(name: &str, ppo: &str, property_loss: &str) -> vigil_nn::Network {
     let text = format!(
         "algorithm = \"ppo\"\nenv = \"tiny\"\nsteps = 40_960\nenvs = 8\n\
          [network]\nhidden = [16, 16]\n\
-         [ppo]\nrollout_steps = 128\nminibatches = 4\nepochs = 4\nlr = 3e-3\n\
+         [ppo]\nrollout_steps = 128\nminibatches = 4\nepochs = 4\nlr = 3e-3\n{ppo}\n\
          [eval]\nepisodes = 0\n{property_loss}"
     );
     let config = Config::from_toml_str(&text, name).unwrap();
@@ -84,6 +86,10 @@ fn train(name: &str, property_loss: &str) -> vigil_nn::Network {
     let names = vigil_nn::Metadata::default();
     train_env(&config, envs, &dir, Start::New, names, &mut |_| ControlFlow::Continue(())).unwrap();
     vigil_nn::load(&dir.join("final.safetensors")).unwrap()
+}
+
+fn train(name: &str, property_loss: &str) -> vigil_nn::Network {
+    train_with(name, "", property_loss)
 }
 
 fn sampled_violation(net: &vigil_nn::Network) -> f64 {
@@ -120,4 +126,19 @@ fn certified_training_is_proven_safe_and_plain_ppo_is_not() {
         let outside = certified.forward(&[0.9, 0.5]).unwrap();
         assert!(outside[1] > outside[0], "{bound}: {outside:?}");
     }
+}
+
+/// PPO acting and learning under the shield saves the policy with the shield folded in: proven
+/// over the whole box, and still taking the paying action outside it.
+#[test]
+fn shielded_training_saves_a_proven_policy() {
+    let options = Options { max_boxes: Some(4_000), timeout: 60.0, ..Options::default() };
+    let shielded = train_with("shielded", "shielded = true", "");
+    // The 2 → 16 → 16 → 2 actor, one mask unit (x₀ ≤ 0.3) and one indicator.
+    assert_eq!(shielded.shape_string(), "2 -> 17 -> 17 -> 2");
+    let report = verify(&shielded, &property(), &options).unwrap();
+    assert_eq!(report.verdict, Verdict::Unsat, "{:?}", report.violation);
+    assert_eq!(sampled_violation(&shielded), 0.0);
+    let outside = shielded.forward(&[0.9, 0.5]).unwrap();
+    assert!(outside[1] > outside[0], "{outside:?}");
 }

@@ -170,11 +170,15 @@ pub fn analyse(
         };
         let best_eval = evaluate(&mut task, preset.eval_episodes)?;
         let arena = match arena {
-            Some(_) => Some(evaluate(&mut vigil_env::make(EVALUATION_TASK)?, preset.arena_episodes)?),
+            Some(_) => {
+                Some(evaluate(&mut vigil_env::make(EVALUATION_TASK)?, preset.arena_episodes)?)
+            }
             None => None,
         };
-        let formal =
-            properties.iter().map(|p| self::formal(&final_net, p, preset)).collect::<Result<_>>()?;
+        let formal = properties
+            .iter()
+            .map(|p| self::formal(&final_net, p, preset))
+            .collect::<Result<_>>()?;
         Some(Folded { best_eval, arena, formal })
     } else {
         None

@@ -22,6 +22,9 @@ pub enum Variant {
     Lppo,
     /// Beyond the paper: PPO_violation with certified training of the properties.
     PpoViolationCertified,
+    /// Beyond the paper: PPO_violation acting and learning under the property shield, its
+    /// policy saved with the shield folded in.
+    PpoViolationShielded,
     DuelDdqn,
     DuelDdqnCost,
     DuelDdqnViolation,
@@ -34,12 +37,13 @@ pub enum Variant {
 }
 
 impl Variant {
-    pub const ALGORITHMS: [Variant; 8] = [
+    pub const ALGORITHMS: [Variant; 9] = [
         Variant::Ppo,
         Variant::PpoCost,
         Variant::PpoViolation,
         Variant::Lppo,
         Variant::PpoViolationCertified,
+        Variant::PpoViolationShielded,
         Variant::DuelDdqn,
         Variant::DuelDdqnCost,
         Variant::DuelDdqnViolation,
@@ -58,6 +62,7 @@ impl Variant {
             Variant::PpoViolation => "PPO_violation",
             Variant::Lppo => "LPPO",
             Variant::PpoViolationCertified => "PPO_violation_certified",
+            Variant::PpoViolationShielded => "PPO_violation_shielded",
             Variant::DuelDdqn => "DuelDDQN",
             Variant::DuelDdqnCost => "DuelDDQN_cost",
             Variant::DuelDdqnViolation => "DuelDDQN_violation",
@@ -75,6 +80,7 @@ impl Variant {
             Variant::PpoViolation => "ppo-violation",
             Variant::Lppo => "lppo",
             Variant::PpoViolationCertified => "ppo-violation-certified",
+            Variant::PpoViolationShielded => "ppo-violation-shielded",
             Variant::DuelDdqn => "duel-ddqn",
             Variant::DuelDdqnCost => "duel-ddqn-cost",
             Variant::DuelDdqnViolation => "duel-ddqn-violation",
@@ -119,10 +125,10 @@ macro_rules! shipped_configs {
 
 /// The shipped configurations, compiled in: a grid is the same wherever the binary runs.
 const SHIPPED: &[(&str, &str, &str)] = shipped_configs! {
-    "fixed-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
-    "fixed-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
-    "dynamic-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
-    "dynamic-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "fixed-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "ppo-violation-shielded", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "fixed-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "ppo-violation-shielded", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "dynamic-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "ppo-violation-shielded", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+    "dynamic-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "ppo-violation-shielded", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
 };
 
 /// A preset: the budgets of one grid.
@@ -344,8 +350,8 @@ mod tests {
     fn the_grid_has_the_papers_cells() {
         let preset = Preset::named("tiny").unwrap();
         let runs = plan(&preset).unwrap();
-        // Per seed: 5 PPO-family methods on 4 tasks, 3 DQN ones on 2, 3 ablations.
-        assert_eq!(runs.len() as u64, preset.seeds * (20 + 6 + 3));
+        // Per seed: 6 PPO-family methods on 4 tasks, 3 DQN ones on 2, 3 ablations.
+        assert_eq!(runs.len() as u64, preset.seeds * (24 + 6 + 3));
         // The certified warm-up keeps its share of the budget.
         let certified = runs.iter().find(|r| r.variant == Variant::PpoViolationCertified).unwrap();
         let loss = certified.config.property_loss.as_ref().unwrap();

@@ -379,7 +379,8 @@ fn table2(cells: &Cells) -> Table {
         let folded: Vec<Outcome> =
             runs.iter().filter_map(|r| r.analysis.folded.as_ref()?.arena).collect();
         if !folded.is_empty() {
-            let mut row = vec![TASKS[*task].to_string(), folded_label(*variant), folded.len().to_string()];
+            let mut row =
+                vec![TASKS[*task].to_string(), folded_label(*variant), folded.len().to_string()];
             row.extend(outcome_cells(&folded));
             rows.push(row);
         }
@@ -450,8 +451,10 @@ fn table3(cells: &Cells) -> Table {
         }
         let formal: Vec<&[Formal]> = runs.iter().map(|r| r.analysis.formal.as_slice()).collect();
         rows.push(formal_row(TASKS[*task], variant.label(), &formal, names.len()));
-        let folded: Vec<&[Formal]> =
-            runs.iter().filter_map(|r| Some(r.analysis.folded.as_ref()?.formal.as_slice())).collect();
+        let folded: Vec<&[Formal]> = runs
+            .iter()
+            .filter_map(|r| Some(r.analysis.folded.as_ref()?.formal.as_slice()))
+            .collect();
         if !folded.is_empty() {
             rows.push(formal_row(TASKS[*task], &folded_label(*variant), &folded, names.len()));
         }
