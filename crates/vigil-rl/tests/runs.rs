@@ -384,7 +384,7 @@ fn every_shipped_configuration_is_valid() {
             count += 1;
         }
     }
-    assert_eq!(count, 4 * 8, "the eight algorithms on the four training tasks");
+    assert_eq!(count, 4 * 9, "the nine algorithms on the four training tasks");
 }
 
 #[test]
