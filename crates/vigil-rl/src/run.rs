@@ -71,7 +71,8 @@ impl Learner {
 
     fn policy(&self) -> Result<Network, RlError> {
         match self {
-            Learner::Ppo(p) => p.policy_network(),
+            // A diverged actor is reported as such, before folding a shield into it.
+            Learner::Ppo(p) => finite(p.actor.clone()).and_then(|_| p.policy_network()),
             Learner::Dqn(d) => Ok(d.policy_network()),
         }
     }
