@@ -74,8 +74,9 @@ impl ShieldMask {
     /// The masks of `properties` over networks of `inputs` inputs and `actions` outputs.
     ///
     /// # Errors
-    /// On a band outside (0, 1], no property, a property of other dimensions, or one whose
-    /// unsafe region holds no one-hot output (it forbids no action: nothing to mask).
+    /// On a band outside (0, 1], no property, a property or a domain of other dimensions, or a
+    /// property whose unsafe region holds no one-hot output (it forbids no action: nothing to
+    /// mask).
     pub fn new(
         properties: &[Property],
         inputs: usize,
@@ -91,6 +92,14 @@ impl ShieldMask {
         }
         for p in properties {
             p.check_dims(inputs, actions)?;
+        }
+        if let Some((lo, hi)) = domain {
+            if lo.len() != inputs || hi.len() != inputs {
+                return Err(invalid(format!(
+                    "the observation space has {} values but the network takes {inputs}",
+                    lo.len()
+                )));
+            }
         }
         let shield = Shield::new(properties.to_vec(), actions)?;
         let forbids_none = |p: usize| (0..actions).all(|a| !shield.forbids(p, a));

@@ -38,31 +38,13 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     let net = vigil_nn::load(&args.model)?;
-    let task = match &args.env {
-        Some(env) => {
-            let text = format!("algorithm = \"ppo\"\nenv = {env:?}\nsteps = 1\n");
-            let config = vigil_rl::Config::from_toml_str(&text, "--env")?;
-            Some(vigil_rl::make_task(&config)?)
-        }
-        None => None,
-    };
+    let task = args.env.as_deref().map(vigil_env::make).transpose()?;
     let properties = match (&args.property, &task) {
         (Some(path), _) => vigil_spec::load_properties_for(path, net.inputs(), net.outputs())?,
         (None, Some(task)) => task.properties().to_vec(),
         (None, None) => unreachable!("clap requires --env or --property"),
     };
     let domain = task.as_ref().and_then(|t| t.observation_space().bounds());
-    if let Some((lo, _)) = domain {
-        if lo.len() != net.inputs() {
-            bail!(
-                "--env {}: the task observes {} values but {} takes {}",
-                args.env.as_deref().unwrap_or_default(),
-                lo.len(),
-                args.model.display(),
-                net.inputs()
-            );
-        }
-    }
     let folded = vigil_rl::fold_shield(&net, &properties, domain, args.band)
         .with_context(|| format!("folding the shield into {}", args.model.display()))?;
     vigil_nn::save(&folded, &args.out)?;
