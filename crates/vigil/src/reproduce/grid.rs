@@ -290,12 +290,28 @@ pub struct Shard {
 impl Shard {
     pub const WHOLE: Shard = Shard { index: 1, count: 1 };
 
+    /// At most this many slices (far more than any grid's units: the rest would be empty).
+    pub const MAX_COUNT: usize = 100_000;
+
     pub fn parse(text: &str) -> Result<Shard> {
         let bad = || anyhow::anyhow!("--shard `{text}`: expected K/N with 1 <= K <= N (e.g. 3/8)");
         let (k, n) = text.split_once('/').ok_or_else(bad)?;
-        let (index, count): (usize, usize) =
-            (k.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
-        if index == 0 || count == 0 || index > count || count > 100_000 {
+        let number = |part: &str| -> Result<usize> {
+            let part = part.trim();
+            if !part.is_empty() && part.bytes().all(|b| b.is_ascii_digit()) {
+                // Digits only: a failure to parse is an overflow, as is a count past the limit.
+                match part.parse::<usize>() {
+                    Ok(v) if v <= Self::MAX_COUNT => return Ok(v),
+                    _ => anyhow::bail!(
+                        "--shard `{text}`: {part} is too large (K and N are at most {})",
+                        Self::MAX_COUNT
+                    ),
+                }
+            }
+            Err(bad())
+        };
+        let (index, count) = (number(k)?, number(n)?);
+        if index == 0 || count == 0 || index > count {
             return Err(bad());
         }
         Ok(Shard { index, count })
@@ -383,9 +399,12 @@ mod tests {
         let mut all: Vec<String> = runs.iter().map(RunSpec::dir).collect();
         all.sort();
         assert_eq!(seen, all);
-        for bad in ["0/3", "4/3", "1", "a/b", "1/0"] {
+        for bad in ["0/3", "4/3", "1", "a/b", "1/0", "+1/2", "1/100001"] {
             assert!(Shard::parse(bad).is_err(), "{bad}");
         }
+        let overflow = Shard::parse("4294967296/4294967297").unwrap_err().to_string();
+        assert!(overflow.contains("4294967296 is too large") && overflow.contains("100000"));
+        assert_eq!(Shard::parse("100000/100000").unwrap().count, Shard::MAX_COUNT);
         assert_eq!(Shard::parse("2/3").unwrap(), Shard { index: 2, count: 3 });
     }
 }
