@@ -96,7 +96,7 @@ fn the_tiny_grid_reports_resumes_and_merges_its_shards() {
     let analysis = whole.join("runs/fixed-obs-nt/ppo-violation/seed1/analysis.json");
     let before = std::fs::metadata(&analysis).unwrap().modified().unwrap();
     let log = run(&["reproduce", "--preset", "tiny", "--out", &w, "--resume"]);
-    assert!(log.contains("0 to do"), "{log}");
+    assert!(log.contains("nothing left to run") && !log.contains("-0"), "{log}");
     assert_eq!(std::fs::metadata(&analysis).unwrap().modified().unwrap(), before);
     assert_eq!(report_tables_without_times(&report), tables);
 

@@ -9,6 +9,7 @@
 use super::grid::{Preset, RunSpec, Variant, ABLATION_TASK, EVALUATION_TASK};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vigil_nn::Network;
@@ -96,6 +97,11 @@ pub struct RunAnalysis {
     /// discrete violation-penalised learners; absent in analyses written before it existed.
     #[serde(default)]
     pub folded: Option<Folded>,
+    /// The SHA-256 of each file of the run directory the report reads or this analysis copied
+    /// from, by file name (`super::inputs::READ`), as analysed; empty in analyses written before
+    /// they were recorded (the report refuses those; `--resume` analyses the run again).
+    #[serde(default)]
+    pub digests: BTreeMap<String, String>,
 }
 
 /// A run's best and final model with the shield folded in: Tables 2 and 3 show them beside
@@ -117,6 +123,9 @@ pub fn analyse(
     preset: &Preset,
     table1_snapshots: usize,
 ) -> Result<RunAnalysis> {
+    // First what the report will read: recorded as it is now, progress.csv validated.
+    let (digests, eval) = super::inputs::record(spec, dir)?;
+    let final_eval = parse_eval(&dir.join(super::inputs::EVAL), &eval)?;
     let final_path = dir.join("final.safetensors");
     let net = vigil_nn::load(&final_path).with_context(|| final_path.display().to_string())?;
     let mut task = vigil_env::make(&spec.task)?;
@@ -196,13 +205,14 @@ pub fn analyse(
     }
 
     Ok(RunAnalysis {
-        final_eval: read_eval(dir)?,
+        final_eval,
         formal,
         best: relative(dir, &best_path),
         best_eval,
         arena,
         table1,
         folded,
+        digests,
     })
 }
 
@@ -239,11 +249,16 @@ fn relative(dir: &Path, path: &Path) -> String {
 
 /// The final evaluation the run wrote.
 pub fn read_eval(dir: &Path) -> Result<Outcome> {
-    let path = dir.join("eval.json");
+    let path = dir.join(super::inputs::EVAL);
     let text = vigil_nn::read_text_limited(&path, vigil_nn::CONFIG_LIMIT)
         .with_context(|| path.display().to_string())?;
+    parse_eval(&path, &text)
+}
+
+/// The final evaluation in `text`, read from `path`.
+fn parse_eval(path: &Path, text: &str) -> Result<Outcome> {
     let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| path.display().to_string())?;
+        serde_json::from_str(text).with_context(|| path.display().to_string())?;
     let mean = |key: &str| v[key]["mean"].as_f64().unwrap_or(f64::NAN);
     Ok(Outcome { success: mean("success"), cost: mean("cost"), violation: mean("violation") })
 }

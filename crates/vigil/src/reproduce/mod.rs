@@ -9,6 +9,7 @@
 mod analysis;
 mod drone;
 mod grid;
+mod inputs;
 mod plot;
 mod report;
 mod runner;
@@ -85,19 +86,31 @@ pub fn run(args: Args) -> Result<()> {
     let _lock = vigil_rl::RunLock::acquire(&args.out)?;
 
     let steps: u64 = runs.iter().map(|r| r.config.steps).sum();
-    let left: Vec<RunSpec> =
-        runs.iter().filter(|r| !runner::is_complete(&args.out, r)).cloned().collect();
+    let (done, left): (Vec<RunSpec>, Vec<RunSpec>) =
+        runs.iter().cloned().partition(|r| runner::is_done(&args.out, r));
+    // The finished runs' files are checked against their analyses first: one changed since is
+    // refused now, before the rest of the slice trains.
+    for r in &done {
+        report::RunData::load(r.clone(), runner::run_dir(&args.out, r))?;
+    }
+    let work = if left.is_empty() {
+        "nothing left to run".to_string()
+    } else {
+        format!(
+            "{} to do, estimated {} on {jobs} worker(s)",
+            left.len(),
+            duration(runner::estimate_seconds(&left, &preset, jobs))
+        )
+    };
     eprintln!(
         "grid `{}` {}: {} runs in this slice ({} of {} in the grid), {:.1} M environment steps; \
-         {} to do, estimated {} on {jobs} worker(s)",
+         {work}",
         preset.name,
         shard,
         runs.len(),
         runs.len(),
         all.len(),
         steps as f64 / 1e6,
-        left.len(),
-        duration(runner::estimate_seconds(&left, &preset, jobs)),
     );
     runner::execute(&args.out, &preset, &runs, jobs)?;
     // Safe-DroneRun is one more unit of work: the first slice runs it.
@@ -121,6 +134,8 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn duration(seconds: f64) -> String {
+    // An empty sum of f64 is -0.0: never print "-0 s".
+    let seconds = if seconds > 0.0 { seconds } else { 0.0 };
     if seconds < 90.0 {
         format!("{seconds:.0} s")
     } else if seconds < 5400.0 {

@@ -22,57 +22,23 @@ pub struct RunData {
     pub analysis: RunAnalysis,
 }
 
-/// One row of a run's progress.csv.
-#[derive(Clone, Copy, Debug)]
-pub struct CurveRow {
-    pub steps: f64,
-    pub success: f64,
-    pub cost: f64,
-    pub violation: f64,
-    pub active: f64,
-}
+pub use super::inputs::CurveRow;
 
 impl RunData {
+    /// The finished run `spec` in `dir`: its analysis, and its curve checked against the
+    /// digests the analysis recorded (an analysis without them is refused).
     pub fn load(spec: RunSpec, dir: PathBuf) -> Result<RunData> {
         let analysis = super::runner::read_analysis(&dir)?;
-        let curve = read_curve(&dir)?;
+        if analysis.digests.is_empty() {
+            anyhow::bail!(
+                "{} records no digests of the files the report reads (analysed by an older \
+                 vigil): re-run `vigil reproduce --resume` on its grid to analyse the run again",
+                dir.join(super::analysis::FILE).display()
+            );
+        }
+        let curve = super::inputs::verified_curve(&spec, &dir, &analysis.digests)?;
         Ok(RunData { spec, curve, analysis })
     }
-}
-
-fn read_curve(dir: &Path) -> Result<Vec<CurveRow>> {
-    let path = dir.join("progress.csv");
-    // A run's log: a row per iteration, far below this for any budget vigil accepts.
-    let text =
-        vigil_nn::read_text_limited(&path, 1 << 30).with_context(|| path.display().to_string())?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .with_context(|| format!("{}: no column {name}", path.display()))
-    };
-    let (s, su, c, v, a) = (
-        col("TotalEnvSteps")?,
-        col("Metrics/EpSuccess")?,
-        col("Metrics/EpCost")?,
-        col("Metrics/EpViolation")?,
-        col("Metrics/PropertiesActive")?,
-    );
-    Ok(lines
-        .map(|line| {
-            let cells: Vec<&str> = line.split(',').collect();
-            let num = |i: usize| cells.get(i).and_then(|c| c.parse().ok()).unwrap_or(f64::NAN);
-            CurveRow {
-                steps: num(s),
-                success: num(su),
-                cost: num(c),
-                violation: num(v),
-                active: num(a),
-            }
-        })
-        .collect())
 }
 
 /// A table as both writers render it.

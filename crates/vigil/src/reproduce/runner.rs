@@ -41,6 +41,13 @@ pub fn is_complete(out: &Path, spec: &RunSpec) -> bool {
     dir.join("final.safetensors").is_file() && dir.join(analysis::FILE).is_file()
 }
 
+/// Is the run trained and analysed with the digests the report checks? A run analysed by an
+/// older vigil (no digests) is analysed again, not trained again.
+pub fn is_done(out: &Path, spec: &RunSpec) -> bool {
+    is_complete(out, spec)
+        && read_analysis(&run_dir(out, spec)).is_ok_and(|a| !a.digests.is_empty())
+}
+
 struct Queue {
     pending: VecDeque<RunSpec>,
     done: HashSet<String>,
@@ -52,7 +59,7 @@ struct Queue {
 pub fn execute(out: &Path, preset: &Preset, runs: &[RunSpec], jobs: usize) -> Result<()> {
     let total = runs.len() as u64;
     let finished: HashSet<String> =
-        runs.iter().filter(|r| is_complete(out, r)).map(RunSpec::dir).collect();
+        runs.iter().filter(|r| is_done(out, r)).map(RunSpec::dir).collect();
     let bar = ProgressBar::new(total);
     bar.set_style(
         ProgressStyle::with_template(
