@@ -3,6 +3,7 @@
 
 use crate::linalg::{matmul, View};
 use crate::NnError;
+use std::collections::TryReserveError;
 
 /// Element-wise activation applied after a layer's affine map.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -262,6 +263,32 @@ pub struct Workspace {
     output: Vec<f32>,
 }
 
+/// Grows `buf` to hold at least `len` values, fallibly (its length does not change).
+fn reserve_values(buf: &mut Vec<f32>, len: usize) -> Result<(), TryReserveError> {
+    buf.try_reserve_exact(len.saturating_sub(buf.len()))
+}
+
+impl Workspace {
+    /// Allocates what a [`Network::forward_batch`] of `rows` rows through `net` needs, and
+    /// reports an allocation that fails instead of aborting (network widths and batch sizes
+    /// can come from outside). `forward_batch` calls it; a caller that wants to tell "out of
+    /// memory" apart from other errors calls it first.
+    pub fn try_reserve(&mut self, net: &Network, rows: usize) -> Result<(), TryReserveError> {
+        let block = rows.min(BLOCK_ROWS);
+        let width = net.max_width();
+        let overflow = || Vec::<f32>::new().try_reserve_exact(usize::MAX).unwrap_err();
+        let scratch = block.checked_mul(width).ok_or_else(overflow)?;
+        let output = rows.checked_mul(net.outputs()).ok_or_else(overflow)?;
+        reserve_values(&mut self.ping, scratch)?;
+        reserve_values(&mut self.pong, scratch)?;
+        reserve_values(&mut self.output, output)?;
+        if net.normalization.is_some() {
+            reserve_values(&mut self.normalized, block * net.inputs())?;
+        }
+        Ok(())
+    }
+}
+
 impl Network {
     /// A network of `layers` without input normalisation (see [`Network::with_normalization`]).
     pub fn new(layers: Vec<Dense>) -> Result<Self, NnError> {
@@ -423,6 +450,15 @@ impl Network {
         let (n_in, n_out) = (self.inputs(), self.outputs());
         let width = self.max_width();
         let block = rows.min(BLOCK_ROWS);
+        // Sizes come from outside (a model file, numpy weights): a buffer that does not fit is
+        // an error, not an abort.
+        ws.try_reserve(self, rows).map_err(|_| {
+            NnError::Shape(format!(
+                "a batch of {rows} rows through {} needs {} work values, more than fit in memory",
+                self.shape_string(),
+                self.work_values(rows)
+            ))
+        })?;
         ws.ping.resize(block * width, 0.0);
         ws.pong.resize(block * width, 0.0);
         ws.output.resize(rows * n_out, 0.0);
@@ -453,6 +489,17 @@ impl Network {
             }
         }
         Ok(&ws.output[..rows * n_out])
+    }
+
+    /// The f32 values of the work buffers a [`Network::forward_batch`] of `rows` rows holds
+    /// (saturating: a size past `usize` is `usize::MAX`).
+    pub fn work_values(&self, rows: usize) -> usize {
+        let block = rows.min(BLOCK_ROWS);
+        let scratch = block.saturating_mul(self.max_width()).saturating_mul(2);
+        let output = rows.saturating_mul(self.outputs());
+        let normalized =
+            if self.normalization.is_some() { block.saturating_mul(self.inputs()) } else { 0 };
+        scratch.saturating_add(output).saturating_add(normalized)
     }
 
     /// Convenience forward for one input that allocates; prefer [`Network::forward_one`] in

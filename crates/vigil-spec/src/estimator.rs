@@ -231,21 +231,43 @@ struct Slot {
 impl Slot {
     /// A slot whose sample buffer is allocated and written for `rows × inputs` values, so
     /// that the first call does not pay the page faults.
-    fn with_rows(rows: usize, inputs: usize) -> Slot {
+    fn with_rows(rows: usize, inputs: usize) -> Result<Slot, SpecError> {
         let mut slot = Slot::default();
-        slot.reserve(rows, inputs);
-        slot
+        slot.reserve(rows, inputs)?;
+        Ok(slot)
     }
 
-    fn reserve(&mut self, rows: usize, inputs: usize) {
-        let len = rows * inputs;
-        if self.x.len() < len {
-            // `resize` writes every value (unlike a zeroed allocation, which maps pages lazily).
-            self.x.resize(len, 0.0);
+    /// Allocates (fallibly: sizes come from the network) and writes the sample buffer for
+    /// `rows × inputs` values, and the box tiles.
+    fn reserve(&mut self, rows: usize, inputs: usize) -> Result<(), SpecError> {
+        let len = rows.saturating_mul(inputs);
+        let tile = TILE_ROWS.saturating_mul(inputs);
+        grow_samples(&mut self.x, len)?;
+        let tiles = [&mut self.lo, &mut self.width];
+        for buf in tiles {
+            buf.try_reserve(tile.saturating_sub(buf.len())).map_err(|_| out_of_memory(2 * tile))?;
         }
-        self.lo.reserve(TILE_ROWS * inputs);
-        self.width.reserve(TILE_ROWS * inputs);
+        Ok(())
     }
+}
+
+/// The error of a work buffer of `values` values that could not be allocated.
+#[cold]
+fn out_of_memory(values: usize) -> SpecError {
+    SpecError::Argument(format!(
+        "out of memory: the estimator's work buffers ({values} more values) could not be \
+         allocated"
+    ))
+}
+
+/// Grows `x` to at least `len` values, fallibly; `resize` writes every value (unlike a zeroed
+/// allocation, which maps pages lazily).
+fn grow_samples(x: &mut Vec<f32>, len: usize) -> Result<(), SpecError> {
+    if x.len() < len {
+        x.try_reserve_exact(len - x.len()).map_err(|_| out_of_memory(len))?;
+        x.resize(len, 0.0);
+    }
+    Ok(())
 }
 
 /// The random stream, the pair list and the per-thread buffers shared by both estimators.
@@ -410,9 +432,15 @@ impl<P: Borrow<Property>> Call<'_, P> {
         let start = chunk * chunk_rows;
         let rows = chunk_rows.min(pairs.len() * m - start);
         let Slot { x, lo, width, workspace, counts, .. } = slot;
-        if x.len() < rows * n_in {
-            x.resize(rows * n_in, 0.0);
-        }
+        grow_samples(x, rows * n_in)?;
+        workspace.try_reserve(net, rows).map_err(|_| {
+            SpecError::Argument(format!(
+                "out of memory: a chunk of {rows} samples through the {} network needs {} work \
+                 values, which could not be allocated",
+                net.shape_string(),
+                net.work_values(rows)
+            ))
+        })?;
         let x = &mut x[..rows * n_in];
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(chunk_seed(base, chunk as u64));
         fill_unit(&mut rng, x);
@@ -523,8 +551,8 @@ impl Sampler {
         let chunks = total.div_ceil(rows);
         let threads =
             if total < PARALLEL_FROM { 1 } else { rayon::current_num_threads().clamp(1, chunks) };
-        if slots.len() < threads {
-            slots.resize_with(threads, || Slot::with_rows(rows, net.inputs()));
+        while slots.len() < threads {
+            slots.push(Slot::with_rows(rows, net.inputs())?);
         }
         for slot in &mut slots[..threads] {
             slot.counts.clear();
@@ -762,7 +790,7 @@ impl BatchEstimator {
         }
         let mut sampler = Sampler::new(samples, seed)?;
         sampler.name_states = true;
-        sampler.slots[0].reserve(chunk_rows(inputs, outputs), inputs);
+        sampler.slots[0].reserve(chunk_rows(inputs, outputs), inputs)?;
         Ok(BatchEstimator { inputs, outputs, sampler })
     }
 
