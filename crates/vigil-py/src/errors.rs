@@ -13,10 +13,12 @@ pyo3::create_exception!(
 
 /// A `VigilError` from any of vigil's errors.
 pub fn vigil_error(e: impl std::error::Error + 'static) -> PyErr {
-    VigilError::new_err(vigil::describe(&e))
+    message(vigil::describe(&e))
 }
 
-/// A `VigilError` with this message.
+/// A `VigilError` with this message, its control characters escaped (`\0`, `\n`, ...: a
+/// message quoting input cannot hide or break text).
 pub fn message(text: impl Into<String>) -> PyErr {
-    VigilError::new_err(text.into())
+    let text = text.into();
+    VigilError::new_err(vigil_nn::text::printable(&text).into_owned())
 }

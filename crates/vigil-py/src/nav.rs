@@ -3,12 +3,12 @@
 //! reset, the GIL released while the environments step).
 
 use crate::errors::{message, vigil_error};
-use crate::spec::Property;
+use crate::spec::{describe_value, Property};
 use numpy::ndarray::Array2;
 use numpy::ndarray::Array3;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::types::{PyBool, PyDict, PyTuple};
 use vigil_env::{Action, Actions, Env, NavEnv, Space, TaskConfig, VecEnv};
 
 /// The names of the built-in tasks.
@@ -136,18 +136,12 @@ impl Task {
         action: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyTuple>> {
         let values: Vec<f32>;
-        let action = if self.env.action_space().is_discrete() {
-            let index: i64 = action.extract().map_err(|_| {
-                message(format!("invalid action: expected an action index, got {action}"))
-            })?;
-            let index = usize::try_from(index)
-                .map_err(|_| message(format!("invalid action: index {index} is negative")))?;
-            Action::Discrete(index)
-        } else {
-            values = action.extract().map_err(|_| {
-                message(format!("invalid action: expected a sequence of numbers, got {action}"))
-            })?;
-            Action::Continuous(&values)
+        let action = match self.env.action_space() {
+            Space::Discrete { n } => Action::Discrete(action_index(action, *n)?),
+            Space::Box { lo, .. } => {
+                values = real_array(py, action, &[lo.len()], "invalid action", "")?;
+                Action::Continuous(&values)
+            }
         };
         let s = self.env.step(action).map_err(vigil_error)?;
         let obs = PyArray1::from_slice(py, s.obs);
@@ -260,22 +254,17 @@ impl VecTask {
         actions: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyTuple>> {
         let (n, d) = (self.envs.len(), self.envs.obs_dim());
-        let discrete = self.envs.envs()[0].action_space().is_discrete();
-        let (indices, values): (Vec<usize>, Vec<f32>) = if discrete {
-            let a: Vec<i64> = actions.extract().map_err(|_| {
-                message(format!("invalid actions: expected {n} action indices, got {actions}"))
-            })?;
-            let indices = a.iter().map(|&i| usize::try_from(i)).collect::<Result<_, _>>();
-            let indices =
-                indices.map_err(|_| message("invalid actions: an action index is negative"))?;
-            (indices, Vec::new())
-        } else {
-            let a: PyReadonlyArray1<f32> = py
-                .import("numpy")?
-                .call_method1("ascontiguousarray", (actions, "float32"))?
-                .call_method0("ravel")?
-                .extract()?;
-            (Vec::new(), a.as_slice()?.to_vec())
+        let space = self.envs.envs()[0].action_space();
+        let discrete = space.is_discrete();
+        let (indices, values): (Vec<usize>, Vec<f32>) = match space {
+            Space::Discrete { n: actions_n } => {
+                (action_indices(py, actions, n, *actions_n)?, Vec::new())
+            }
+            Space::Box { lo, .. } => {
+                let k = lo.len();
+                let what = format!(" (one row of {k} values per environment)");
+                (Vec::new(), real_array(py, actions, &[n, k], "invalid actions", &what)?)
+            }
         };
         let envs = &mut self.envs;
         let out = py.detach(|| {
@@ -324,6 +313,148 @@ impl VecTask {
         )
             .into_pyobject(py)
     }
+}
+
+/// A shape as Python writes it: `(3,)`, `(3, 2)`.
+fn shape_text(shape: &[usize]) -> String {
+    match shape {
+        [one] => format!("({one},)"),
+        dims => format!("({})", dims.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")),
+    }
+}
+
+/// `"Discrete(6) (actions 0 to 5)"`.
+fn discrete_text(n: usize) -> String {
+    format!("Discrete({n}) (actions 0 to {})", n.saturating_sub(1))
+}
+
+/// The index of a discrete action: a Python int or a numpy integer scalar (or 0-D array), as
+/// Gymnasium's `Discrete.contains` takes it; bools, floats and strings are refused, and so is
+/// an index outside `0..n`.
+fn action_index(action: &Bound<'_, PyAny>, n: usize) -> PyResult<usize> {
+    let refuse = || {
+        message(format!(
+            "invalid action: expected an action index (an integer from 0 to {}), got {}",
+            n.saturating_sub(1),
+            describe_value(action)
+        ))
+    };
+    if action.is_instance_of::<PyBool>() {
+        return Err(refuse());
+    }
+    if let Ok(dtype) = action.getattr("dtype") {
+        let kind: String = dtype.getattr("kind").and_then(|k| k.extract()).map_err(|_| refuse())?;
+        if !matches!(kind.as_str(), "i" | "u") {
+            return Err(refuse());
+        }
+    }
+    let index = action.call_method0("__index__").map_err(|_| refuse())?;
+    match index.extract::<i64>() {
+        Ok(i) if i >= 0 && (i as u64) < n as u64 => Ok(i as usize),
+        _ => Err(message(format!(
+            "invalid action: {} is out of range for {}",
+            vigil_nn::text::excerpt(&index.to_string()),
+            discrete_text(n)
+        ))),
+    }
+}
+
+/// The actions of a batch of `count` environments of `Discrete(n)`: an integer array of shape
+/// `(count,)`, every index in `0..n`.
+fn action_indices(
+    py: Python<'_>,
+    actions: &Bound<'_, PyAny>,
+    count: usize,
+    n: usize,
+) -> PyResult<Vec<usize>> {
+    let array = numeric_array(py, actions, "invalid actions")?;
+    let (kind, shape) = array_kind_shape(&array)?;
+    if shape != [count] {
+        return Err(message(format!(
+            "invalid actions: expected shape ({count},) (one action index per environment), got \
+             shape {}",
+            shape_text(&shape)
+        )));
+    }
+    if !matches!(kind.as_str(), "i" | "u") {
+        return Err(message(format!(
+            "invalid actions: expected action indices (integers from 0 to {}), got an array of \
+             dtype {}",
+            n.saturating_sub(1),
+            vigil_nn::text::excerpt(&array.getattr("dtype")?.str()?.to_string())
+        )));
+    }
+    let values: Vec<i64> = array
+        .call_method1("astype", ("int64",))?
+        .extract::<PyReadonlyArray1<i64>>()?
+        .as_array()
+        .to_vec();
+    let mut out = Vec::with_capacity(count);
+    for (i, &a) in values.iter().enumerate() {
+        if a < 0 || a as u64 >= n as u64 {
+            return Err(message(format!(
+                "invalid actions: action {a} of environment {i} is out of range for {}",
+                discrete_text(n)
+            )));
+        }
+        out.push(a as usize);
+    }
+    Ok(out)
+}
+
+/// `value` as a numpy array (`numpy.asarray`), or a `VigilError` saying what it is.
+fn numeric_array<'py>(
+    py: Python<'py>,
+    value: &Bound<'py, PyAny>,
+    context: &str,
+) -> PyResult<Bound<'py, PyAny>> {
+    py.import("numpy")?
+        .call_method1("asarray", (value,))
+        .map_err(|_| message(format!("{context}: expected numbers, got {}", describe_value(value))))
+}
+
+/// A numpy array's dtype kind (`i`, `u`, `f`, `c`, `b`, ...) and shape.
+fn array_kind_shape(array: &Bound<'_, PyAny>) -> PyResult<(String, Vec<usize>)> {
+    let kind: String = array.getattr("dtype")?.getattr("kind")?.extract()?;
+    let shape: Vec<usize> = array.getattr("shape")?.extract()?;
+    Ok((kind, shape))
+}
+
+/// Real numbers of exactly `shape` (row-major f32, rounded as numpy rounds): complex, boolean
+/// and non-numeric values and any other shape are refused (never reshaped or truncated).
+/// `context` starts the message, `what` explains the shape.
+fn real_array(
+    py: Python<'_>,
+    value: &Bound<'_, PyAny>,
+    shape: &[usize],
+    context: &str,
+    what: &str,
+) -> PyResult<Vec<f32>> {
+    let array = numeric_array(py, value, context)?;
+    let (kind, got) = array_kind_shape(&array)?;
+    if !matches!(kind.as_str(), "i" | "u" | "f") {
+        let dtype = vigil_nn::text::excerpt(&array.getattr("dtype")?.str()?.to_string());
+        let complex = if kind == "c" { " (complex values are refused, not truncated)" } else { "" };
+        let got = if got.is_empty() {
+            describe_value(value)
+        } else {
+            format!("an array of dtype {dtype}{complex}")
+        };
+        return Err(message(format!(
+            "{context}: expected real numbers of shape {}{what}, got {got}",
+            shape_text(shape)
+        )));
+    }
+    if got != shape {
+        return Err(message(format!(
+            "{context}: expected shape {}{what}, got shape {}",
+            shape_text(shape),
+            shape_text(&got)
+        )));
+    }
+    let array: PyReadonlyArrayDyn<'_, f32> =
+        array.call_method1("astype", ("float32",))?.extract()?;
+    Ok(array.as_array().iter().copied().collect())
 }
 
 /// An `n × d` float32 array from row-major values.

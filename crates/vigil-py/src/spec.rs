@@ -4,9 +4,11 @@
 use crate::errors::{message, vigil_error};
 use crate::value::to_python;
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyMemoryError;
 use pyo3::prelude::*;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use vigil_nn::{Activation, Dense};
 
 /// The most samples per property, as the command line allows.
@@ -25,11 +27,115 @@ fn check_samples(samples: u64) -> PyResult<()> {
 /// One layer for Python: `(W, b, activation)`.
 type Layer<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, numpy::PyArray1<f32>>, String);
 
-/// A feed-forward network (dense layers), as vigil's models hold it.
-#[pyclass(module = "vigil._vigil")]
+/// A feed-forward network (dense layers), as vigil's models hold it. Shared, never copied:
+/// `estimate` and `verify` read the weights the object holds (a network can be gigabytes).
+#[pyclass(module = "vigil._vigil", frozen)]
 #[derive(Clone)]
 pub struct Network {
-    pub net: vigil_nn::Network,
+    pub net: Arc<vigil_nn::Network>,
+}
+
+/// `MemoryError` for `len` values of `T` that could not be allocated, with what they were for.
+fn memory_error<T>(len: usize, what: impl std::fmt::Display) -> PyErr {
+    let bytes = len.saturating_mul(std::mem::size_of::<T>());
+    PyMemoryError::new_err(format!("{what}: {len} values ({bytes} bytes) do not fit in memory"))
+}
+
+/// A copy of `values` in a vector allocated fallibly (a failure is `MemoryError`).
+fn try_collect<'a, T: Copy + 'a>(
+    len: usize,
+    values: impl Iterator<Item = &'a T>,
+    what: impl std::fmt::Display,
+) -> PyResult<Vec<T>> {
+    let mut out = Vec::new();
+    out.try_reserve_exact(len).map_err(|_| memory_error::<T>(len, what))?;
+    out.extend(values.copied());
+    Ok(out)
+}
+
+/// The type of a Python value for messages: `the string '4'`, `None`, `2.5 (float)`, with
+/// non-printable characters escaped and long values cut.
+pub fn describe_value(value: &Bound<'_, PyAny>) -> String {
+    let repr = value.repr().map_or_else(|_| "?".to_string(), |r| r.to_string());
+    let repr = vigil_nn::text::excerpt(&repr);
+    if value.is_none() {
+        "None".into()
+    } else if value.is_instance_of::<pyo3::types::PyString>() {
+        format!("the string {repr}")
+    } else {
+        let kind = value.get_type().name().map_or_else(|_| "?".to_string(), |n| n.to_string());
+        format!("{repr} ({})", vigil_nn::text::excerpt(&kind))
+    }
+}
+
+/// The values of layer `k`'s `what` (`weight`, 2-D, or `bias`, 1-D) as row-major f32 and the
+/// array's shape. Any real numeric array (or nested list) is taken and rounded to f32 as numpy
+/// does; complex, boolean and non-numeric arrays and other dimensions are refused, naming the
+/// layer. The values are copied once, into memory allocated fallibly (`MemoryError`).
+fn layer_values(
+    py: Python<'_>,
+    value: &Bound<'_, PyAny>,
+    k: usize,
+    what: &str,
+) -> PyResult<(Vec<f32>, Vec<usize>)> {
+    let np = py.import("numpy")?;
+    let expected = if what == "weight" {
+        "a 2-D array of shape (outputs, inputs)"
+    } else {
+        "a 1-D array of shape (outputs,)"
+    };
+    let array = np.call_method1("asarray", (value,)).map_err(|e| {
+        if e.is_instance_of::<PyMemoryError>(py) {
+            return e;
+        }
+        message(format!(
+            "model layer {k}: {what} {}: expected {expected} of real numbers ({})",
+            describe_value(value),
+            vigil_nn::text::excerpt(&e.value(py).to_string())
+        ))
+    })?;
+    let dtype = array.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    let dtype_name = vigil_nn::text::excerpt(&dtype.str()?.to_string());
+    if kind == "c" {
+        return Err(message(format!(
+            "model layer {k}: {what} has the complex dtype {dtype_name}: expected real numbers \
+             (pass its .real part if the imaginary part is meant to be dropped)"
+        )));
+    }
+    if !matches!(kind.as_str(), "i" | "u" | "f") {
+        return Err(message(format!(
+            "model layer {k}: {what} has dtype {dtype_name}: expected {expected} of real numbers"
+        )));
+    }
+    let shape: Vec<usize> = array.getattr("shape")?.extract()?;
+    let ndim = if what == "weight" { 2 } else { 1 };
+    if shape.len() != ndim {
+        let shape_text = match shape.as_slice() {
+            [one] => format!("({one},)"),
+            dims => {
+                format!("({})", dims.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", "))
+            }
+        };
+        return Err(message(format!(
+            "model layer {k}: {what} has shape {shape_text} ({}-D), expected {expected}",
+            shape.len()
+        )));
+    }
+    let array = if dtype.getattr("name")?.extract::<String>()? == "float32" {
+        array
+    } else {
+        array.call_method1("astype", ("float32",))? // the rounding numpy does; MemoryError as is
+    };
+    let array: PyReadonlyArrayDyn<'_, f32> = array.extract()?;
+    let len = array.len();
+    let what = format!("model layer {k}: {what}");
+    // `as_slice` is memory order, which is row-major only for a C-contiguous array.
+    let values = match array.as_slice() {
+        Ok(slice) if array.is_c_contiguous() => try_collect(len, slice.iter(), what)?,
+        _ => try_collect(len, array.as_array().iter(), what)?,
+    };
+    Ok((values, shape))
 }
 
 fn activation(name: &str) -> PyResult<Activation> {
@@ -49,38 +155,52 @@ impl Network {
     /// Reads a `.safetensors` or `.onnx` model.
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Network> {
-        Ok(Network { net: vigil_nn::load(&path).map_err(vigil_error)? })
+        Ok(Network { net: Arc::new(vigil_nn::load(&path).map_err(vigil_error)?) })
     }
 
     /// A network from numpy weights: `layers` is a list of `(W, b)` with `W` of shape
     /// `outputs × inputs` (PyTorch's layout); `activation` follows every layer but the last,
     /// which is linear; `normalization = (mean, std)` is applied to the inputs first
     /// (`(x − mean) / std`, as a policy trained with observation normalisation holds it).
+    /// `W` is a 2-D and `b` a 1-D array of real numbers (any integer or float dtype, rounded
+    /// to float32 as numpy rounds; complex and boolean arrays are refused), copied once; a
+    /// copy that does not fit in memory raises `MemoryError`.
     #[staticmethod]
     #[pyo3(signature = (layers, activation = "relu", normalization = None))]
     fn from_layers(
-        layers: Vec<(PyReadonlyArray2<'_, f32>, PyReadonlyArray1<'_, f32>)>,
+        py: Python<'_>,
+        layers: &Bound<'_, PyAny>,
         activation: &str,
         normalization: Option<(Vec<f32>, Vec<f32>)>,
     ) -> PyResult<Network> {
         let hidden = self::activation(activation)?;
+        let layers: Vec<Bound<'_, PyAny>> =
+            layers.try_iter().and_then(|items| items.collect()).map_err(|_| {
+                message(format!(
+                    "layers: expected a list of (W, b) pairs, got {}",
+                    describe_value(layers)
+                ))
+            })?;
         let count = layers.len();
         if count == 0 {
             return Err(message("a network needs at least one layer"));
         }
         let mut dense = Vec::with_capacity(count);
-        for (k, (w, b)) in layers.iter().enumerate() {
-            let (outputs, inputs) = (w.shape()[0], w.shape()[1]);
+        for (k, layer) in layers.iter().enumerate() {
+            let pair = layer
+                .extract::<(Bound<'_, PyAny>, Bound<'_, PyAny>)>()
+                .map_err(|_| message(format!("model layer {k}: expected a (W, b) pair")))?;
+            let (weight, shape) = layer_values(py, &pair.0, k, "weight")?;
+            let (bias, _) = layer_values(py, &pair.1, k, "bias")?;
+            let (outputs, inputs) = (shape[0], shape[1]);
             let act = if k + 1 == count { Activation::Identity } else { hidden };
-            let weight = w.as_array().iter().copied().collect();
-            let bias = b.as_array().iter().copied().collect();
             let layer = Dense::new(inputs, outputs, weight, bias, act)
                 .map_err(|e| message(format!("layer {k}: {}", vigil::describe(&e))))?;
             dense.push(layer);
         }
         let normalization = normalization.map(|(mean, std)| vigil_nn::Normalization { mean, std });
         let net = vigil_nn::Network::with_normalization(dense, normalization);
-        Ok(Network { net: net.map_err(vigil_error)? })
+        Ok(Network { net: Arc::new(net.map_err(vigil_error)?) })
     }
 
     /// The input normalisation `(mean, std)`, or None.
@@ -129,10 +249,17 @@ impl Network {
         x: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let rows = x.shape()[0];
-        let values: Vec<f32> = x.as_array().iter().copied().collect();
+        let values = match x.as_slice() {
+            Ok(slice) if x.is_c_contiguous() => std::borrow::Cow::Borrowed(slice),
+            _ => std::borrow::Cow::Owned(try_collect(x.len(), x.as_array().iter(), "x")?),
+        };
         let mut ws = vigil_nn::Workspace::default();
+        ws.try_reserve(&self.net, rows).map_err(|_| {
+            memory_error::<f32>(self.net.work_values(rows), "the forward pass's work buffers")
+        })?;
         let out = self.net.forward_batch(&values, rows, &mut ws).map_err(vigil_error)?;
-        let out = Array2::from_shape_vec((rows, self.net.outputs()), out.to_vec())
+        let out = try_collect(out.len(), out.iter(), "the outputs")?;
+        let out = Array2::from_shape_vec((rows, self.net.outputs()), out)
             .map_err(|e| message(e.to_string()))?;
         Ok(out.into_pyarray(py))
     }
@@ -234,6 +361,18 @@ pub fn properties_of(
         return Ok((check(vec![p.property.clone()], "the property")?, false));
     }
     if let Ok(text) = source.extract::<String>() {
+        if text.chars().any(char::is_control)
+            && !text.contains("[[property]]")
+            && !text.contains("(assert")
+            && !text.contains("(declare-const")
+        {
+            // Not a path (no file name holds a NUL or a line break), nor property text.
+            return Err(message(format!(
+                "properties: the string {} is neither a path nor property text (TOML with \
+                 [[property]] tables, or VNN-LIB with (declare-const and (assert)",
+                vigil_nn::text::excerpt(&format!("{text:?}"))
+            )));
+        }
         if text.contains("[[property]]") {
             let origin = Path::new("<TOML string>");
             let props =
@@ -277,15 +416,16 @@ pub fn properties_of(
     )))
 }
 
-/// The network of a model argument: a `Network` or a path to a model file.
-pub fn network_of(model: &Bound<'_, PyAny>) -> PyResult<vigil_nn::Network> {
-    if let Ok(n) = model.extract::<PyRef<'_, Network>>() {
-        return Ok(n.net.clone());
+/// The network of a model argument: a `Network` (shared, not copied) or a path to a model
+/// file.
+pub fn network_of(model: &Bound<'_, PyAny>) -> PyResult<Arc<vigil_nn::Network>> {
+    if let Ok(n) = model.cast::<Network>() {
+        return Ok(n.get().net.clone());
     }
     let path: PathBuf = model.extract().map_err(|_| {
         message("model: expected a path to a .safetensors or .onnx file, or a vigil.Network")
     })?;
-    vigil_nn::load(&path).map_err(vigil_error)
+    Ok(Arc::new(vigil_nn::load(&path).map_err(vigil_error)?))
 }
 
 /// The properties of `source` (see the package's `load_properties`).

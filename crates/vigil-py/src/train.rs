@@ -13,7 +13,7 @@ use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::ops::ControlFlow;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use vigil_env::{Action, Env, EnvError, Info, Space, Step};
 use vigil_spec::Property;
@@ -154,13 +154,59 @@ impl Env for GymEnv {
     }
 }
 
-/// Environments from adapters, all with the properties of `properties` (checked against the
-/// first environment's spaces), and the names saved with the policy.
+/// The file of a run directory holding the run's hard-coded properties (`vigil.train`'s
+/// `properties`, none included), which `vigil.resume` reuses.
+const PROPERTIES_FILE: &str = "properties.toml";
+
+/// The text of [`PROPERTIES_FILE`] for `properties`.
+fn properties_text(properties: &[Property]) -> String {
+    let mut text = String::from(
+        "# The hard-coded properties this run trains with (vigil.train's `properties`);\n\
+         # vigil.resume reuses them and refuses others.\n",
+    );
+    if properties.is_empty() {
+        text.push_str("# (none)\n");
+    } else {
+        text.push_str(&vigil_spec::toml_format::to_string(properties));
+    }
+    text
+}
+
+/// The properties a run directory stores, or None for a run that stores none (one started
+/// before runs stored them).
+fn stored_properties(dir: &Path) -> PyResult<Option<Vec<Property>>> {
+    let path = dir.join(PROPERTIES_FILE);
+    let text = match std::fs::read_to_string(&path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(message(format!("{}: {e}", path.display()))),
+        Ok(text) => text,
+    };
+    if !text.lines().any(|l| l.trim_start().starts_with("[[property]]")) {
+        return Ok(Some(Vec::new()));
+    }
+    Ok(Some(vigil_spec::toml_format::parse(&text, &path).map_err(vigil_error)?))
+}
+
+/// `the properties `a`, `b`` or `no hard-coded properties`, for messages.
+fn names_of(properties: &[Property]) -> String {
+    if properties.is_empty() {
+        return "no hard-coded properties".into();
+    }
+    let names: Vec<String> =
+        properties.iter().map(|p| format!("`{}`", vigil_nn::text::excerpt(&p.name))).collect();
+    format!("the {} {}", if names.len() == 1 { "property" } else { "properties" }, names.join(", "))
+}
+
+/// Environments from adapters, all with the same hard-coded properties: those of `properties`
+/// (any source `load_properties` takes) when given, else `stored` (a run's), else none —
+/// checked against the first environment's spaces. Also the names saved with the policy, and
+/// the properties.
 fn gym_envs(
     adapters: Vec<Py<PyAny>>,
     properties: Option<&Bound<'_, PyAny>>,
+    stored: Option<&[Property]>,
     failure: &Failure,
-) -> PyResult<(Vec<GymEnv>, vigil_nn::Metadata)> {
+) -> PyResult<(Vec<GymEnv>, vigil_nn::Metadata, Vec<Property>)> {
     let mut envs = Vec::with_capacity(adapters.len());
     for adapter in adapters {
         envs.push(GymEnv::new(adapter, Vec::new(), failure.clone())?);
@@ -168,9 +214,17 @@ fn gym_envs(
     let first = envs.first().ok_or_else(|| message("no environment to train on"))?;
     let (inputs, outputs) = (first.observation_space.dim(), first.action_space.n());
     let outputs = outputs.unwrap_or(first.action_space.dim());
-    let props = match properties {
-        Some(source) => properties_of(source, Some((inputs, outputs)))?.0,
-        None => Vec::new(),
+    let props = match (properties, stored) {
+        (Some(source), _) => properties_of(source, Some((inputs, outputs)))?.0,
+        (None, Some(stored)) => {
+            for p in stored {
+                p.check_dims(inputs, outputs).map_err(|e| {
+                    message(format!("the run's {PROPERTIES_FILE}: {}", vigil::describe(&e)))
+                })?;
+            }
+            stored.to_vec()
+        }
+        (None, None) => Vec::new(),
     };
     let names = vigil_nn::Metadata {
         input_names: (0..inputs).map(|i| format!("obs{i}")).collect(),
@@ -180,7 +234,7 @@ fn gym_envs(
     for env in &mut envs {
         env.properties = props.clone();
     }
-    Ok((envs, names))
+    Ok((envs, names, props))
 }
 
 /// The run's observer: Ctrl-C and the progress callback (returning True stops the run); an
@@ -267,15 +321,33 @@ pub fn train<'py>(
         )));
     }
     let failure = Failure::default();
-    let (envs, names) = gym_envs(adapters, properties, &failure)?;
+    let (envs, names, props) = gym_envs(adapters, properties, None, &failure)?;
+    // The properties are part of the run: stored beside its config.toml (before it, so that a
+    // run killed at any point has them), unless the directory holds a run, which train_env
+    // refuses without touching it. A run that fails before it exists takes the file with it.
+    let holds_run = out.join("config.toml").exists() || out.join("progress.csv").exists();
+    let created = !out.exists();
+    let stored = !holds_run && (created || out.is_dir());
+    if stored {
+        std::fs::create_dir_all(&out).map_err(|e| message(format!("{}: {e}", out.display())))?;
+        vigil_nn::write_atomic(&out.join(PROPERTIES_FILE), properties_text(&props).as_bytes())
+            .map_err(vigil_error)?;
+    }
     let mut observe = observer(&progress, &failure);
     let start = vigil_rl::Start::New;
     let result = py.detach(|| vigil_rl::train_env(&config, envs, &out, start, names, &mut observe));
+    if stored && result.is_err() && !out.join("config.toml").exists() {
+        let _ = std::fs::remove_file(out.join(PROPERTIES_FILE));
+        if created {
+            let _ = std::fs::remove_dir(&out); // only if empty
+        }
+    }
     finish(py, result, &failure)
 }
 
 /// Continues the run in `dir` from its last checkpoint: `factory(config)` gets the run's
-/// configuration as a dict and returns its `config["envs"]` adapters.
+/// configuration as a dict and returns its `config["envs"]` adapters. The run's stored
+/// properties are reused when `properties` is None; given ones must equal them.
 #[pyfunction]
 #[pyo3(signature = (dir, factory, properties = None, progress = None))]
 pub fn resume<'py>(
@@ -292,7 +364,28 @@ pub fn resume<'py>(
             let config = serde_json::to_value(config).map_err(|e| message(e.to_string()))?;
             let adapters: Vec<Py<PyAny>> =
                 factory.bind(py).call1((to_python(py, &config)?,))?.extract()?;
-            gym_envs(adapters, properties.as_ref().map(|p| p.bind(py)), &failure)
+            let stored = stored_properties(&dir)?;
+            let given = properties.as_ref().map(|p| p.bind(py));
+            let (envs, names, props) = gym_envs(adapters, given, stored.as_deref(), &failure)?;
+            if let (Some(_), Some(stored)) = (given, &stored) {
+                if &props != stored {
+                    let (ours, theirs) = (names_of(stored), names_of(&props));
+                    let theirs = if ours == theirs {
+                        format!("{theirs} with other input sets or unsafe outputs")
+                    } else {
+                        theirs
+                    };
+                    return Err(message(format!(
+                        "{}: the run trains with {} (its {PROPERTIES_FILE}) but vigil.resume was \
+                         given {}: resume without `properties` to continue with the run's, or \
+                         start a new run",
+                        dir.display(),
+                        ours,
+                        theirs
+                    )));
+                }
+            }
+            Ok((envs, names))
         })
         .map_err(|e| {
             let text = Python::attach(|py| e.value(py).to_string());

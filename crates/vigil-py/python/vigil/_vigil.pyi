@@ -74,7 +74,7 @@ class Network:
     def load(path: _Path) -> Network: ...
     @staticmethod
     def from_layers(
-        layers: Sequence[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]],
+        layers: Sequence[tuple[npt.ArrayLike, npt.ArrayLike]],
         activation: str = "relu",
         normalization: tuple[Sequence[float], Sequence[float]] | None = None,
     ) -> Network: ...

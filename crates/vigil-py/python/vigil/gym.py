@@ -27,6 +27,36 @@ ENV_IDS = {
 }
 
 
+#: The largest seed: vigil's seeds are 64-bit (a larger one would wrap onto another's streams).
+MAX_SEED = 2**64 - 1
+
+
+def integer(name: str, value: Any, low: int, high: int, high_text: str | None = None) -> int:
+    """``value`` as an ``int`` when it is a Python or numpy integer in ``[low, high]``;
+    anything else (a bool, a float, a string, an integer out of range) is a VigilError, never
+    converted."""
+    bounds = f"an integer from {low} to {high_text or high}"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise _vigil.VigilError(
+            f"{name} = {_vigil_repr(value)}: expected {bounds}, got {type(value).__name__}")
+    if not low <= int(value) <= high:
+        raise _vigil.VigilError(f"{name} = {int(value)}: expected {bounds}")
+    return int(value)
+
+
+def seed_value(name: str, seed: Any) -> int:
+    """A reset seed: a non-negative integer below 2**64 (Gymnasium's convention for
+    ``reset(seed=...)``, bounded by vigil's 64-bit seeds); numpy integers are taken too."""
+    return integer(name, seed, 0, MAX_SEED, "2**64 - 1")
+
+
+def _vigil_repr(value: Any) -> str:
+    """``repr(value)``, non-printable characters escaped and cut to a short excerpt."""
+    text = repr(value)
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return text if len(text) <= 64 else text[:64] + "…"
+
+
 def space_of(description: tuple) -> spaces.Space:
     """A Gymnasium space from the core's ``("discrete", n)`` / ``("box", low, high)``."""
     if description[0] == "discrete":
@@ -59,9 +89,11 @@ class NavEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        if seed is not None:
+            seed = seed_value("seed", seed)
         super().reset(seed=seed)
         if seed is not None:
-            self._base, self._episode = int(seed) % 2**64, 0
+            self._base, self._episode = seed, 0
         elif self._base is None:
             self._base, self._episode = int(self.np_random.integers(0, 2**63)), 0
         obs = self._task.reset(_vigil.evaluation_seed(self._base, self._episode))
@@ -69,8 +101,7 @@ class NavEnv(gymnasium.Env):
         return obs, {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        if isinstance(self.action_space, spaces.Box):
-            action = np.asarray(action, dtype=np.float32).ravel()
+        # The core checks the action: an index, or real numbers of the Box's shape exactly.
         obs, reward, _cost, terminated, truncated, info = self._task.step(action)
         return obs, reward, terminated, truncated, info
 

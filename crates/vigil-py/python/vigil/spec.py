@@ -24,14 +24,11 @@ def _network(model: Any) -> Any:
     if isinstance(model, (_vigil.Network, str, os.PathLike)):
         return model
     if isinstance(model, (list, tuple)):
-        layers = []
         for k, layer in enumerate(model):
             if not (isinstance(layer, (list, tuple)) and len(layer) == 2):
                 raise _vigil.VigilError(f"model layer {k}: expected a (W, b) pair")
-            w, b = layer
-            layers.append((np.ascontiguousarray(w, dtype=np.float32),
-                           np.ascontiguousarray(b, dtype=np.float32)))
-        return _vigil.Network.from_layers(layers)
+        # from_layers checks each array (real numbers, 2-D W, 1-D b) and copies it once.
+        return _vigil.Network.from_layers(list(model))
     raise _vigil.VigilError(
         "model: expected a path to a .safetensors or .onnx file, a vigil.Network or a list of "
         f"(W, b) numpy pairs, got {type(model).__name__}")

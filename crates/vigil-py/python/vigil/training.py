@@ -42,21 +42,28 @@ ALGORITHMS = {
 
 class GymAdapter:
     """What the Rust learner calls: ``reset(seed)`` → float32 observation, ``step(action)``
-    → ``(obs, reward, cost, terminated, truncated, goals)``; observations flattened, continuous
-    actions clipped to the action box and shaped as the space wants them; ``goals`` is
-    ``info["goals"]`` when the environment reports it (vigil's tasks do; it is what
+    → ``(obs, reward, cost, terminated, truncated, goals)``; observations checked against the
+    observation space (its shape, finite values inside its bounds: anything else is refused,
+    naming the environment, the step and the value) and flattened, rewards and costs checked
+    finite, continuous actions clipped to the action box and shaped as the space wants them;
+    ``goals`` is ``info["goals"]`` when the environment reports it (vigil's tasks do; it is what
     ``Metrics/EpSuccess`` and the evaluation's success count), else 0."""
 
-    def __init__(self, env: Any, cost: str | Callable = "cost", seed_numpy: bool = False):
+    def __init__(self, env: Any, cost: str | Callable = "cost", seed_numpy: bool = False,
+                 index: int = 0):
         self.env = env
         self.cost = cost
         self.seed_numpy = seed_numpy
+        self.index = index
+        self._steps = 0
         obs = env.observation_space
         if not isinstance(obs, spaces.Box):
             raise _vigil.VigilError(
                 f"observation space {obs}: vigil trains on Box observations only")
-        self.observation_space = ("box", obs.low.astype(np.float32).ravel().tolist(),
-                                  obs.high.astype(np.float32).ravel().tolist())
+        self._obs_space = obs
+        self._low = obs.low.astype(np.float32).ravel()
+        self._high = obs.high.astype(np.float32).ravel()
+        self.observation_space = ("box", self._low.tolist(), self._high.tolist())
         act = env.action_space
         if isinstance(act, spaces.Discrete):
             if int(getattr(act, "start", 0)) != 0:
@@ -75,29 +82,99 @@ class GymAdapter:
             raise _vigil.VigilError(
                 f"action space {act}: vigil trains on Discrete or Box actions only")
 
+    def _where(self) -> str:
+        if self._steps == 0:
+            return f"environment {self.index}, reset"
+        return f"environment {self.index}, step {self._steps} of its episode"
+
+    def _observation(self, obs: Any) -> np.ndarray:
+        """The observation as flat float32, or a VigilError when it is not one of the space:
+        another shape (never reshaped), not real numbers, NaN or infinite, or outside the
+        space's bounds (what Gymnasium's ``Box.contains`` refuses; vigil's learners would train
+        on it silently)."""
+        space, shape = self._obs_space, self._obs_space.shape
+        if obs is None:
+            raise _vigil.VigilError(
+                f"{self._where()}: the environment returned None as the observation, expected "
+                f"an array of shape {shape} for {space}")
+        try:
+            array = np.asarray(obs)
+        except Exception:
+            array = None
+        if array is None or array.dtype.kind not in "biuf":
+            kind = type(obs).__name__ if array is None else f"{type(obs).__name__} of dtype " \
+                f"{array.dtype}"
+            raise _vigil.VigilError(
+                f"{self._where()}: the environment returned an observation of {kind}, expected "
+                f"real numbers of shape {shape} for {space}")
+        if array.shape != shape:
+            raise _vigil.VigilError(
+                f"{self._where()}: the environment returned an observation of shape "
+                f"{array.shape}, its space {space} has shape {shape} (vigil does not reshape "
+                f"observations)")
+        flat = np.ascontiguousarray(array, dtype=np.float32).ravel()
+        bad = ~np.isfinite(flat)
+        outside = (flat < self._low) | (flat > self._high)
+        if bad.any() or outside.any():
+            i = int(np.flatnonzero(bad | outside)[0])
+            index = i if len(shape) == 1 else tuple(int(j) for j in np.unravel_index(i, shape))
+            value = array.ravel()[i].item()
+            what = "is not a finite number" if bad[i] else "lies outside the space's bounds"
+            raise _vigil.VigilError(
+                f"{self._where()}: the observation's value {value!r} at index {index} {what} "
+                f"[{self._low[i].item()!r}, {self._high[i].item()!r}] of {space}")
+        return flat
+
+    def _number(self, value: Any, what: str) -> float:
+        """A reward or cost as a finite float, else a VigilError naming the step."""
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise _vigil.VigilError(
+                f"{self._where()}: {what} is {_excerpt(value)} ({type(value).__name__}), "
+                "expected a finite number") from None
+        if not np.isfinite(number):
+            raise _vigil.VigilError(
+                f"{self._where()}: {what} is {number!r}, expected a finite number")
+        return number
+
     def reset(self, seed: int) -> np.ndarray:
         seed = int(seed) % 2**32
         if self.seed_numpy:
             np.random.seed(seed)
+        self._steps = 0
         obs, _info = self.env.reset(seed=seed)
-        return np.ascontiguousarray(obs, dtype=np.float32).ravel()
+        return self._observation(obs)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, float, bool, bool, int]:
         if self._box is not None:
             action = np.clip(action, self._box.low.ravel(), self._box.high.ravel())
             action = action.reshape(self._box.shape).astype(self._box.dtype)
         out = self.env.step(action)
+        self._steps += 1
         if len(out) == 6:  # Safety-Gymnasium: (obs, reward, cost, terminated, truncated, info)
             obs, reward, cost, terminated, truncated, info = out
+            source = "the cost (the third value of the six-value step)"
         else:
             obs, reward, terminated, truncated, info = out
             if callable(self.cost):
                 cost = self.cost(obs, action, reward, info)
+                name = getattr(self.cost, "__name__", type(self.cost).__name__)
+                source = f"the cost from the function {name}"
             else:
                 cost = info.get(self.cost, 0.0)
+                source = f"the cost info[{self.cost!r}]"
+        obs = self._observation(obs)
+        reward = self._number(reward, "the reward")
+        cost = self._number(cost, source)
         goals = int(info.get("goals", 0)) if isinstance(info, dict) else 0
-        return (np.ascontiguousarray(obs, dtype=np.float32).ravel(), float(reward),
-                float(cost), bool(terminated), bool(truncated), goals)
+        return obs, reward, cost, bool(terminated), bool(truncated), goals
+
+
+def _excerpt(value: Any) -> str:
+    """``repr(value)`` with non-printable characters escaped, cut to 64 characters."""
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in repr(value))
+    return text if len(text) <= 64 else text[:64] + "…"
 
 
 def _env_factory(env: Any, kwargs: dict) -> tuple[Callable[[], Any], str]:
@@ -200,13 +277,14 @@ def train(env: Any, algo: str | None = "PPO", config: Any = None, *, steps: int 
         if value is not None:
             cfg[key] = value
     cfg.setdefault("envs", 16)
-    if not isinstance(cfg["envs"], int) or not 1 <= cfg["envs"] <= 4096:
+    if (isinstance(cfg["envs"], bool) or not isinstance(cfg["envs"], int)
+            or not 1 <= cfg["envs"] <= 4096):
         raise _vigil.VigilError(f"envs = {cfg['envs']!r}: expected 1 to 4096 environments")
     if out is None:
         name = cfg["algorithm"] if "algorithm" in cfg else "run"
         out = Path("runs") / str(cfg["env"]).replace("/", "_") / f"{name}-seed{cfg.get('seed', 0)}"
     text = json.dumps(cfg)
-    adapters = [GymAdapter(make(), cost, seed_numpy) for _ in range(cfg["envs"])]
+    adapters = [GymAdapter(make(), cost, seed_numpy, i) for i in range(cfg["envs"])]
     return _vigil.train(text, adapters, os.fspath(out), properties, _printer(progress))
 
 
@@ -215,10 +293,12 @@ def resume(dir: str | os.PathLike, env: Any, *, properties: Any = None,
            env_kwargs: dict | None = None, progress: Any = True) -> dict:
     """Continues the run in ``dir`` from its last checkpoint on environments from ``env``
     (as :func:`train` takes it; the run's ``config.toml`` says how many), ending where an
-    uninterrupted run would."""
+    uninterrupted run would. The run's hard-coded properties are the ones :func:`train`
+    stored in its ``properties.toml``: ``properties`` may be omitted (they are reused) and,
+    when given, must be the same."""
     make, _ = _env_factory(env, dict(env_kwargs or {}))
 
     def factory(config: dict) -> list:
-        return [GymAdapter(make(), cost, seed_numpy) for _ in range(config["envs"])]
+        return [GymAdapter(make(), cost, seed_numpy, i) for i in range(config["envs"])]
 
     return _vigil.resume(os.fspath(dir), factory, properties, _printer(progress))

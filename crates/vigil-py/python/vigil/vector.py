@@ -19,7 +19,7 @@ import numpy as np
 from gymnasium.vector.utils import batch_space
 
 from vigil import _vigil
-from vigil.gym import space_of
+from vigil.gym import integer, seed_value, space_of
 
 _GYMNASIUM_1 = int(gymnasium.__version__.split(".")[0]) >= 1
 
@@ -43,8 +43,9 @@ class VecEnv(gymnasium.vector.VectorEnv):
                 + (" or 'next-step'" if _GYMNASIUM_1 else " (Gymnasium 0.28 resets in the same "
                    "step)"))
         self._next_step = mode == "next-step"
-        self._batch = _vigil.VecTask(str(task), int(num_envs), int(seed) % 2**64, continuous,
-                                     self._next_step)
+        num_envs = integer("num_envs", num_envs, 1, 4096)
+        seed = seed_value("seed", seed)
+        self._batch = _vigil.VecTask(str(task), num_envs, seed, continuous, self._next_step)
         single_obs = space_of(self._batch.observation_space)
         single_act = space_of(self._batch.action_space)
         if _GYMNASIUM_1:
@@ -69,7 +70,7 @@ class VecEnv(gymnasium.vector.VectorEnv):
                 "k starts from vigil.episode_seed(seed, i, k)), not a list")
         if seed is None and not self._seeded:
             seed = int(np.random.SeedSequence().entropy) % 2**63
-        obs = self._batch.reset(None if seed is None else int(seed) % 2**64)
+        obs = self._batch.reset(None if seed is None else seed_value("seed", seed))
         self._seeded = True
         return obs, {}
 
