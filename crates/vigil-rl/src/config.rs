@@ -564,7 +564,10 @@ impl Config {
             Some(PropertyLossMode::Sampled) => format!("{name}_hinge"),
             Some(PropertyLossMode::Certified) => format!("{name}_certified"),
         };
-        if self.ppo.as_ref().is_some_and(|p| p.shielded) {
+        // A DQN config with a stray `[ppo]` section is refused by `validate`, which names the
+        // algorithm: not with a suffix of a section it does not use.
+        let is_ppo = matches!(self.algorithm, Algorithm::Ppo | Algorithm::Lppo);
+        if is_ppo && self.ppo.as_ref().is_some_and(|p| p.shielded) {
             format!("{name}_shielded")
         } else {
             name

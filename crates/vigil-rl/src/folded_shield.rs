@@ -26,7 +26,7 @@
 
 use crate::{RlError, Shield};
 use vigil_nn::{Activation, Dense, IntervalTape, Network, SpecBound};
-use vigil_spec::{Property, SpecError};
+use vigil_spec::Property;
 
 /// The fraction of each constrained row's range over which a mask fades in (`vigil fold`'s
 /// default `--band`).
@@ -67,7 +67,7 @@ pub struct ShieldMask {
 }
 
 fn invalid(message: String) -> RlError {
-    RlError::Spec(SpecError::Invalid(message))
+    RlError::Fold(message)
 }
 
 impl ShieldMask {
@@ -110,8 +110,45 @@ impl ShieldMask {
                 vigil_nn::text::excerpt(&properties[p].name)
             )));
         }
-        let units = properties.iter().map(|p| mask_units(p, domain, band)).collect();
+        let units: Vec<Vec<MaskUnit>> =
+            properties.iter().map(|p| mask_units(p, domain, band)).collect();
+        for (p, units) in properties.iter().zip(&units) {
+            let finite =
+                |u: &MaskUnit| u.bias.is_finite() && u.weight.iter().all(|w| w.is_finite());
+            if let Some(row) = units.iter().position(|u| !finite(u)) {
+                return Err(invalid(format!(
+                    "the band {band:?} is too narrow: row {row} of property `{}` would fade \
+                     in over so small a width that its mask unit's weights overflow f32; use \
+                     a wider band",
+                    vigil_nn::text::excerpt(&p.name)
+                )));
+            }
+        }
         Ok(ShieldMask { properties: properties.to_vec(), units, shield, band })
+    }
+
+    /// The properties the shield cannot make hold, as groups of indices: each property that
+    /// forbids every action, and each pair whose boxes overlap and that forbid every action
+    /// between them (where both sets hold, every action is forbidden by one; a polytope's
+    /// constraints may keep the two sets apart, so such a pair may still be proven). Every
+    /// other property holds in its whole set under the shield, so the folded network is
+    /// proven on it.
+    pub fn conflicts(&self) -> Vec<Vec<usize>> {
+        let actions = self.shield.actions();
+        let forbids_all =
+            |ps: &[usize]| (0..actions).all(|a| ps.iter().any(|&p| self.shield.forbids(p, a)));
+        let n = self.properties.len();
+        let mut groups: Vec<Vec<usize>> =
+            (0..n).filter(|&p| forbids_all(&[p])).map(|p| vec![p]).collect();
+        let alone: Vec<bool> = (0..n).map(|p| forbids_all(&[p])).collect();
+        for p in (0..n).filter(|&p| !alone[p]) {
+            for q in (p + 1..n).filter(|&q| !alone[q]) {
+                if forbids_all(&[p, q]) && boxes_overlap(&self.properties[p], &self.properties[q]) {
+                    groups.push(vec![p, q]);
+                }
+            }
+        }
+        groups
     }
 
     /// Lowers, in each of `rows` rows of `outputs`, every action by `strength` × each
@@ -169,6 +206,19 @@ impl ShieldMask {
         for p in &self.properties {
             p.check_dims(net.inputs(), net.outputs())?;
         }
+        let parameters = folded_parameters(net, &self.units);
+        if parameters > vigil_nn::onnx::MAX_PARAMETERS as u128 {
+            return Err(invalid(format!(
+                "folding {} properties ({} mask units) into this {} network would make a \
+                 network of {parameters} parameters ({:.1} GB), more than a model file may \
+                 hold ({}): fold fewer properties",
+                self.units.len(),
+                self.units.iter().map(Vec::len).sum::<usize>(),
+                net.shape_string(),
+                parameters as f64 * 4e-9,
+                vigil_nn::onnx::MAX_PARAMETERS
+            )));
+        }
         let penalty = mask_penalty(net, &self.properties)?;
         let folded = net.folded();
         let layers = build_layers(folded.layers(), &self.units, &self.shield, penalty)?;
@@ -187,6 +237,31 @@ impl ShieldMask {
         };
         Ok(result)
     }
+}
+
+/// Whether the boxes of `p` and `q` share a point.
+fn boxes_overlap(p: &Property, q: &Property) -> bool {
+    let (a, b) = (p.input.bounds(), q.input.bounds());
+    (0..a.lo().len()).all(|i| a.lo()[i].max(b.lo()[i]) <= a.hi()[i].min(b.hi()[i]))
+}
+
+/// How many weights and biases the folded network has (the shapes [`build_layers`] makes),
+/// counted before anything is allocated: the indicator layer grows with properties × rows.
+fn folded_parameters(net: &Network, units: &[Vec<MaskUnit>]) -> u128 {
+    let rows = units.iter().map(Vec::len).sum::<usize>() as u128;
+    let props = units.len() as u128;
+    let layers = net.layers();
+    let dense = |inputs: u128, outputs: u128| (inputs + 1) * outputs;
+    let h = layers[0].outputs as u128;
+    let mut total = dense(layers[0].inputs as u128, h + rows);
+    let second = if layers.len() > 2 { layers[1].outputs as u128 } else { h };
+    total += dense(h + rows, second + props);
+    let rest = if layers.len() > 2 { &layers[2..] } else { &layers[1..] };
+    for (k, layer) in rest.iter().enumerate() {
+        let carried = if k + 1 == rest.len() { 0 } else { props };
+        total += dense(layer.inputs as u128 + props, layer.outputs as u128 + carried);
+    }
+    total
 }
 
 /// The mask units of `p`'s input set: one per box bound inside `domain` and one per linear
@@ -258,9 +333,9 @@ fn mask_penalty(net: &Network, properties: &[Property]) -> Result<f32, RlError> 
         lower.iter().fold(0.0f32, |g, &l| g.max(-l))
     };
     if !gap.is_finite() {
-        return Err(RlError::Spec(SpecError::Invalid(
+        return Err(invalid(
             "the network's outputs are unbounded over the properties' boxes".into(),
-        )));
+        ));
     }
     Ok(2.0 * gap + 1.0)
 }

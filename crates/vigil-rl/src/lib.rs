@@ -102,6 +102,10 @@ pub enum RlError {
     /// Training produced a non-finite value; the last good checkpoint is kept.
     #[error("{0}")]
     Diverged(String),
+    /// What cannot be folded into a shield: a band, a network or properties it does not
+    /// apply to, or a folded network too large to hold.
+    #[error("{0}")]
+    Fold(String),
     /// A network or model file error.
     #[error(transparent)]
     Nn(#[from] vigil_nn::NnError),

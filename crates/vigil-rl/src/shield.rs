@@ -131,6 +131,11 @@ impl Shield {
         &self.properties
     }
 
+    /// The number of actions.
+    pub fn actions(&self) -> usize {
+        self.actions
+    }
+
     /// Does property `p` forbid action `a`?
     pub fn forbids(&self, p: usize, a: usize) -> bool {
         self.forbids[p * self.actions + a]

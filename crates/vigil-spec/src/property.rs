@@ -430,7 +430,8 @@ impl Halfspace {
         if s.is_empty() {
             s.push('0');
         }
-        format!("{s} <= {}", self.rhs)
+        // `+ 0.0` prints −0 (a negated 0 read from `(<= (- X_0) 0)`) as 0.
+        format!("{s} <= {}", self.rhs + 0.0)
     }
 
     /// `Σ coeffs[j] · y[j]`, in f64.

@@ -26,7 +26,8 @@ fn describe(p: &vigil_spec::Property) -> Vec<String> {
     let mut lines = vec![format!(
         "box       {}",
         (0..b.dim())
-            .map(|i| format!("x{i} in [{}, {}]", b.lo()[i], b.hi()[i]))
+            // `+ 0.0`: a bound of −0 (from `(>= X_0 -0)`) prints as 0.
+            .map(|i| format!("x{i} in [{}, {}]", b.lo()[i] + 0.0, b.hi()[i] + 0.0))
             .collect::<Vec<_>>()
             .join(", ")
     )];
@@ -44,6 +45,7 @@ fn describe(p: &vigil_spec::Property) -> Vec<String> {
 
 fn property_json(p: &vigil_spec::Property) -> serde_json::Value {
     let b = p.input.bounds();
+    let unsigned_zero = |v: &[f64]| v.iter().map(|x| x + 0.0).collect::<Vec<f64>>();
     let constraints: Vec<_> = p
         .input
         .constraints()
@@ -56,13 +58,13 @@ fn property_json(p: &vigil_spec::Property) -> serde_json::Value {
                 .filter(|(_, v)| **v != 0.0)
                 .map(|(i, v)| (i.to_string(), serde_json::json!(v)))
                 .collect();
-            serde_json::json!({"coeffs": coeffs, "rhs": c.rhs, "text": c.to_text("x")})
+            serde_json::json!({"coeffs": coeffs, "rhs": c.rhs + 0.0, "text": c.to_text("x")})
         })
         .collect();
     serde_json::json!({
         "name": p.name,
-        "lo": b.lo(),
-        "hi": b.hi(),
+        "lo": unsigned_zero(b.lo()),
+        "hi": unsigned_zero(b.hi()),
         "constraints": constraints,
         "unsafe_disjuncts": p.unsafe_region.disjuncts().len(),
     })

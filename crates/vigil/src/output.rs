@@ -3,6 +3,7 @@
 
 use anyhow::{Context, Result};
 use std::io::Write;
+use std::path::Path;
 
 /// Appends a formatted line to a `String`.
 macro_rules! outln {
@@ -25,6 +26,22 @@ pub fn emit(text: &str) -> Result<()> {
 /// Pretty JSON plus a newline.
 pub fn emit_json(value: &serde_json::Value) -> Result<()> {
     emit(&(serde_json::to_string_pretty(value)? + "\n"))
+}
+
+/// Errors when writing `out` would replace or write into one of `inputs`: the same file under
+/// another spelling (`./m/../m.onnx`), a symbolic or hard link to it. Paths that do not exist
+/// yet are no input.
+pub fn refuse_overwriting_inputs(out: &Path, flag: &str, inputs: &[(&str, &Path)]) -> Result<()> {
+    for (input_flag, input) in inputs {
+        if same_file::is_same_file(out, input).unwrap_or(false) {
+            anyhow::bail!(
+                "{flag} {} is the file of {input_flag} {}: write the output elsewhere",
+                out.display(),
+                input.display()
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Most samples a command may be asked for (`--samples`): 10^9, about a minute of forward

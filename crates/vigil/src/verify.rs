@@ -4,7 +4,7 @@
 //! Every run decides the verdict first (and prints it, and writes the VNN-COMP result file, as
 //! soon as it is known), then spends the rest of its budget on the violation bounds.
 
-use crate::output::{check_samples, emit, emit_json, name, outln};
+use crate::output::{check_samples, emit, emit_json, name, outln, refuse_overwriting_inputs};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -66,6 +66,10 @@ pub fn run(args: Args) -> Result<()> {
     }
     if args.samples > 0 {
         check_samples(args.samples)?;
+    }
+    if let Some(out) = &args.vnncomp_result {
+        let inputs = [("--model", args.model.as_path()), ("--property", args.property.as_path())];
+        refuse_overwriting_inputs(out, "--vnncomp-result", &inputs)?;
     }
     let start = Instant::now();
     let net = vigil_nn::load(&args.model)

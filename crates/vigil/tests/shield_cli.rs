@@ -108,7 +108,7 @@ fn fold_refuses_bad_input_and_writes_nothing() {
     let task = [&model[..], &["--env", "no-such-task", "--out", &o]].concat();
     assert_fails(&task, &vigil(&task), &["no-such-task"]);
     let same = [&base[..], &["--out", "examples/nav-policy.safetensors"]].concat();
-    assert_fails(&same, &vigil(&same), &["is the input model"]);
+    assert_fails(&same, &vigil(&same), &["is the file of --model"]);
     // A continuous policy (Tanh hidden layer) has no shield to fold.
     let model = common::temp_path("fold-bad", "tanh.safetensors");
     let tanh = |i, o| {
