@@ -18,6 +18,11 @@ use crate::rounding::{ABS, REL};
 const DROP: f64 = 0.02;
 /// Accept the closed form only when its rounding-error bound is below this.
 const MAX_ERR: f64 = 1e-7;
+/// At most this many coefficients are integrated (the closed form sums over up to 2^k
+/// subsets); smaller ones beyond are charged at their full range, like those below `DROP`.
+/// The navigation policies' 13 inputs and ACAS Xu's 5 are below it; in 23 dimensions the sum
+/// took up to seconds a box (issue 34).
+const MAX_DIMS: usize = 14;
 
 /// Lower bound on the fraction of `t ∈ [−1, 1]^f` with `a·t + c < 0`.
 pub(crate) fn frac_negative(a: &[f64], c: f64) -> f64 {
@@ -45,7 +50,7 @@ pub(crate) fn frac_negative(a: &[f64], c: f64) -> f64 {
     beta.sort_by(|x, y| y.total_cmp(x));
     let top = beta[0];
     while let Some(&last) = beta.last() {
-        if last < DROP * top {
+        if last < DROP * top || beta.len() > MAX_DIMS {
             s -= last;
             beta.pop();
         } else {
@@ -108,6 +113,16 @@ fn cdf(beta: &[f64], s: f64) -> (f64, f64) {
     for (i, v) in b.iter().enumerate() {
         denom *= v * (i + 1) as f64;
     }
+    let kf = k as f64;
+    let terms = 2f64.powi(k as i32);
+    // The error bound below is at least this one (`abs_sum` starts with the empty subset's
+    // `s^k`, and the expression is monotone in it): when it already exceeds what `frac_negative`
+    // accepts, the sum over up to 2^k subsets is not worth computing (in 23 dimensions it took
+    // seconds, and was then thrown away). The result is the same, bit for bit.
+    let floor = error_bound(kf, terms, pow(s, k as i32), denom);
+    if floor > MAX_ERR {
+        return (f64::NAN, floor);
+    }
     let mut sum = 0.0;
     let mut abs_sum = 0.0;
     // Depth-first over subsets; b is sorted descending, so once s − b_S ≤ 0 every superset
@@ -136,13 +151,16 @@ fn cdf(beta: &[f64], s: f64) -> (f64, f64) {
     }
     rec(&b, 0, s, 1.0, k as i32, &mut sum, &mut abs_sum, s);
     let v = sum / denom;
-    // Each term's argument carries at most (k + 1) roundings relative to s + b_S; the k-th
-    // power multiplies that by k; the sum adds one rounding per term; the scaling a few more.
-    let kf = k as f64;
-    let terms = 2f64.powi(k as i32);
-    let err = (4.0 * (kf + 2.0) * (kf + 2.0) + 2.0 * terms) * f64::EPSILON * abs_sum / denom
-        + 8.0 * f64::EPSILON;
-    (v, err)
+    (v, error_bound(kf, terms, abs_sum, denom))
+}
+
+/// The rounding-error bound of `cdf`'s sum: each term's argument carries at most (k + 1)
+/// roundings relative to s + b_S; the k-th power multiplies that by k; the sum adds one
+/// rounding per term; the scaling a few more.
+#[inline]
+fn error_bound(kf: f64, terms: f64, abs_sum: f64, denom: f64) -> f64 {
+    (4.0 * (kf + 2.0) * (kf + 2.0) + 2.0 * terms) * f64::EPSILON * abs_sum / denom
+        + 8.0 * f64::EPSILON
 }
 
 /// Bounds of the linear function `fun = (a, c)` (`a·t + c`) over the t-cube, rounded outward.
