@@ -112,7 +112,10 @@ impl Problem {
     }
 
     /// Samples `n` points of `[lo, hi]`, then descends from the `starts` best. Returns a
-    /// confirmed counterexample, if any.
+    /// confirmed counterexample, if any. Past `deadline` no more points are sampled (the clock
+    /// is read every 64) and no descent is started: on a wide network the search takes a
+    /// tenth of a second or more.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn search(
         &self,
         lo: &[f64],
@@ -121,13 +124,18 @@ impl Problem {
         starts: usize,
         steps: usize,
         rng: &mut Xoshiro256PlusPlus,
+        deadline: std::time::Instant,
     ) -> Option<Counterexample> {
+        let late = || std::time::Instant::now() >= deadline;
         let f = lo.len();
         let mut scored: Vec<(f64, Vec<f64>)> = Vec::with_capacity(n + 1);
         let centre: Vec<f64> = (0..f).map(|i| 0.5 * (lo[i] + hi[i])).collect();
         let centre = self.moved_inside(centre, lo, hi);
         scored.push((self.phi(&centre), centre));
-        for _ in 0..n {
+        for k in 0..n {
+            if k % 64 == 63 && late() {
+                break;
+            }
             let x: Vec<f64> = (0..f).map(|i| lo[i] + (hi[i] - lo[i]) * uniform01(rng)).collect();
             let x = self.moved_inside(x, lo, hi);
             scored.push((self.phi(&x), x));
@@ -142,6 +150,9 @@ impl Problem {
             }
         }
         for (_, x) in scored.iter().take(starts) {
+            if late() {
+                break;
+            }
             let (p, phi) = self.pgd(lo, hi, x, steps);
             if phi <= 0.0 {
                 if let Some(cex) = self.confirm(&p) {

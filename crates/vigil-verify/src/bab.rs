@@ -247,8 +247,10 @@ pub(crate) struct Search<'a> {
 }
 
 impl<'a> Search<'a> {
-    /// Starts a run: the initial counterexample search and the root box's bounds.
-    pub(crate) fn new(problem: Cow<'a, Problem>, opts: &Options) -> Search<'a> {
+    /// Starts a run: the initial counterexample search and the root box's bounds. The
+    /// search stops at `deadline` (the root is bounded whatever the time: it is the bounds
+    /// reported).
+    pub(crate) fn new(problem: Cow<'a, Problem>, opts: &Options, deadline: Instant) -> Search<'a> {
         let start = Instant::now();
         let p: &Problem = &problem;
         let f = p.free_dims();
@@ -271,6 +273,7 @@ impl<'a> Search<'a> {
                 opts.attack_starts,
                 opts.pgd_steps,
                 &mut rng,
+                deadline,
             );
         }
         if matches!(root, Outcome::Unsafe) && cex.is_none() {
@@ -447,7 +450,7 @@ impl<'a> Search<'a> {
                 stop = Stop::QueueLimit;
                 break;
             }
-            self.round(f, eps, &opts);
+            self.round(f, eps, &opts, start + std::time::Duration::from_secs_f64(budget.min(1e9)));
             if self.cex.is_some() && self.verdict_seconds.is_none() {
                 self.verdict_seconds = Some(self.spent + start.elapsed().as_secs_f64());
             }
@@ -458,7 +461,15 @@ impl<'a> Search<'a> {
     }
 
     /// One round: pop a batch, bisect, bound the children in parallel, push the open ones.
-    fn round(&mut self, f: usize, eps: f64, opts: &Options) {
+    ///
+    /// No child is started after `deadline`: a round of 128 children of tens of milliseconds
+    /// each lasts seconds (issue 34), so the budget is checked before every child rather than
+    /// only between rounds. A parent some of whose children were not bounded goes back to the
+    /// queue whole (a counterexample its bounded children found is kept), so the partition,
+    /// and every bound on it, stays what it was; the run then stops on its timeout. Without a
+    /// deadline passing, rounds are what they were (a run with a box budget stays
+    /// deterministic).
+    fn round(&mut self, f: usize, eps: f64, opts: &Options, deadline: Instant) {
         let p: &Problem = &self.p;
         let alpha =
             if self.deciding { opts.decision_alpha_iters } else { opts.alpha_iters }.min(255);
@@ -488,14 +499,46 @@ impl<'a> Search<'a> {
         }
         offsets.push(kids.len());
         let look = self.cex.is_none();
-        let mut results: Vec<Evaluated> = kids
+        let bounded: Vec<Option<Evaluated>> = kids
             .par_iter()
             .map_init(
                 || (Scratch::default(), RowBounds::default()),
-                |(s, rb), (lo, hi)| p.evaluate_child(lo, hi, opts, alpha, look, s, rb),
+                |(s, rb), (lo, hi)| {
+                    (Instant::now() < deadline)
+                        .then(|| p.evaluate_child(lo, hi, opts, alpha, look, s, rb))
+                },
             )
             .collect();
-        self.boxes += results.len() as u64;
+        self.boxes += bounded.iter().filter(|e| e.is_some()).count() as u64;
+        // Parents with every child bounded go on; the others go back to the queue whole.
+        let mut results: Vec<Evaluated> = Vec::with_capacity(bounded.len());
+        if bounded.iter().all(Option::is_some) {
+            results.extend(bounded.into_iter().flatten());
+        } else {
+            let mut bounded: Vec<Option<Evaluated>> = bounded;
+            let (mut keep_parents, mut keep_kids, mut keep_offsets) =
+                (Vec::new(), Vec::new(), Vec::new());
+            let mut kids_iter = kids.into_iter();
+            for (n, w) in parents.into_iter().zip(offsets.windows(2)) {
+                let (a, b) = (w[0], w[1]);
+                let these: Vec<Child> = kids_iter.by_ref().take(b - a).collect();
+                if bounded[a..b].iter().all(Option::is_some) {
+                    keep_offsets.push(results.len());
+                    results.extend(bounded[a..b].iter_mut().map(|e| e.take().expect("bounded")));
+                    keep_kids.extend(these);
+                    keep_parents.push(n);
+                } else {
+                    for e in bounded[a..b].iter_mut().flatten() {
+                        if self.cex.is_none() {
+                            self.cex = e.cex.take();
+                        }
+                    }
+                    self.heap.push(Queued(n));
+                }
+            }
+            keep_offsets.push(results.len());
+            (parents, kids, offsets) = (keep_parents, keep_kids, keep_offsets);
+        }
         if tries > 1 {
             let certified = |e: &Evaluated| match e.outcome {
                 Outcome::Safe | Outcome::Unsafe | Outcome::Empty => 1.0,

@@ -482,6 +482,8 @@ pub fn verify_instance_with(
     // share, and it stops at the deadline.
     let deadline = start + std::time::Duration::from_secs_f64(opts.timeout.min(1e9));
     let left = || opts.timeout - hybrid_share(opts) - start.elapsed().as_secs_f64();
+    let search_end =
+        start + std::time::Duration::from_secs_f64((opts.timeout - hybrid_share(opts)).min(1e9));
     let verdict_only = opts.stop_at_decision || opts.gap >= 1.0;
     let mut searches: Vec<Option<bab::Search<'static>>> =
         (0..properties.len()).map(|_| None).collect();
@@ -496,12 +498,13 @@ pub fn verify_instance_with(
     // Phase 1, box after box, until one is sat or all are unsat.
     let mut decided_at = None;
     for (i, property) in properties.iter().enumerate() {
-        let budget = left();
-        if budget <= 0.0 {
+        if left() <= 0.0 {
             break;
         }
-        let mut search = bab::Search::new(Cow::Owned(Problem::new(network, property)?), opts);
-        search.run(bab::Goal::Verdict, budget, &mut |_, _, _| {});
+        let mut search =
+            bab::Search::new(Cow::Owned(Problem::new(network, property)?), opts, search_end);
+        // The budget once the root is bounded (a non-positive one stops at once).
+        search.run(bab::Goal::Verdict, left(), &mut |_, _, _| {});
         let verdict = search.verdict();
         searches[i] = Some(search);
         match verdict {
@@ -541,9 +544,12 @@ pub fn verify_instance_with(
                     reports.push(Report::not_started(property, Stop::Timeout));
                     continue;
                 }
-                let mut search =
-                    bab::Search::new(Cow::Owned(Problem::new(network, property)?), opts);
-                search.run(bab::Goal::Gap, budget, &mut |_, _, _| {});
+                let mut search = bab::Search::new(
+                    Cow::Owned(Problem::new(network, property)?),
+                    opts,
+                    search_end,
+                );
+                search.run(bab::Goal::Gap, left(), &mut |_, _, _| {});
                 search
             }
         };
@@ -618,10 +624,13 @@ impl Problem {
         on_verdict: &mut dyn FnMut(&VerdictNotice),
     ) -> Result<Report, VerifyError> {
         opts.check()?;
-        let deadline =
-            std::time::Instant::now() + std::time::Duration::from_secs_f64(opts.timeout.min(1e9));
-        let mut search = bab::Search::new(Cow::Borrowed(self), opts);
-        let budget = opts.timeout - hybrid_share(opts);
+        let start = std::time::Instant::now();
+        let deadline = start + std::time::Duration::from_secs_f64(opts.timeout.min(1e9));
+        let search_end = start
+            + std::time::Duration::from_secs_f64((opts.timeout - hybrid_share(opts)).min(1e9));
+        let mut search = bab::Search::new(Cow::Borrowed(self), opts, search_end);
+        // What is left once the root is bounded and the first attack is done.
+        let budget = opts.timeout - hybrid_share(opts) - start.elapsed().as_secs_f64();
         search.run(bab::Goal::Gap, budget, &mut |verdict, seconds, cex| {
             on_verdict(&VerdictNotice { index: 0, verdict, seconds, counterexample: cex })
         });
@@ -761,14 +770,30 @@ impl Problem {
                         batch.iter().map(|b| b.0).filter(|i| !certs.contains_key(i)).collect();
                     fresh.sort_unstable();
                     fresh.dedup();
-                    let made: Vec<(usize, OpenCertificate)> = fresh
+                    // Bounding a box again can take tens of milliseconds (issue 34): none is
+                    // started after the deadline, and a batch that misses one is dropped
+                    // whole — a choice made by the clock, not by what the samples showed.
+                    let made: Vec<Option<(usize, OpenCertificate)>> = fresh
                         .par_iter()
-                        .map(|&i| (i, self.open_certificate(&run.open[i], opts)))
+                        .map(|&i| {
+                            (std::time::Instant::now() < deadline)
+                                .then(|| (i, self.open_certificate(&run.open[i], opts)))
+                        })
                         .collect();
-                    certs.extend(made);
+                    if made.iter().any(Option::is_none) {
+                        drawn -= want;
+                        break;
+                    }
+                    certs.extend(made.into_iter().flatten());
                 }
-                for (idx, x) in &batch {
+                for (j, (idx, x)) in batch.iter().enumerate() {
                     if n >= opts.prob_samples {
+                        break;
+                    }
+                    // A forward pass of a wide network is not free either: the clock is read
+                    // every 64 samples (the points not looked at are not counted as drawn).
+                    if j % 64 == 63 && std::time::Instant::now() >= deadline {
+                        drawn -= (batch.len() - j) as u64;
                         break;
                     }
                     if let Some((hs, ctr, rad)) = certs.get(idx) {
