@@ -8,6 +8,13 @@
 //!   for each constraint and each input, `a_i x_i <= b − Σ_{j≠i} min(a_j x_j)` over `B` — to a
 //!   smaller box that still contains `B ∩ P` (every bound rounded outward). Bounds on the
 //!   smaller box are sound for `B ∩ P`, and the part cut away holds no point of `P`.
+//! - **cut of the first layer**: on a box that straddles `P`, every first-layer
+//!   pre-activation `w·x + c` is bounded over `B ∩ P`, not `B`, by a Lagrangian of each
+//!   constraint row ([`Constraints::max_linear`], exact for `w` parallel to a row), and every
+//!   later bound of the box builds on those (`crate::bounds`). So a unit that is inactive on
+//!   `P` — a folded shield's mask unit `relu((a·x − b)/w)` — is stable on every box, and a box
+//!   whose rows are then decided is decided on `B ∩ P`, which is all that its verdict and its
+//!   volume (below) count.
 //! - **classification**: a box where some constraint's minimum exceeds its right-hand side is
 //!   **empty** (dropped: volume 0, nothing to prove); one where every constraint's maximum is
 //!   at most its right-hand side is **inside** `P`; the rest **straddle** its border. Margins
@@ -187,6 +194,66 @@ impl Constraints {
         self.place(lo, hi)
     }
 
+    /// A sound upper bound on `max w·x` over the box `[lo, hi]` cut by the constraints, from
+    /// each row alone by weak Lagrangian duality: for a row `a·x <= b` and any `λ >= 0`,
+    /// `w·x <= (w − λa)·x + λb` on the polytope, so `max over the box of (w − λa)·x + λb`
+    /// bounds it. That is a convex piecewise-linear function of `λ` whose slope, `b − a·x*(λ)`
+    /// (`x*` the maximising corner), grows by `|a_j|·(hi_j − lo_j)` as `λ` passes `w_j / a_j`:
+    /// the best `λ` is the breakpoint where the slope turns non-negative, found by sorting
+    /// them (`λ = 0`, the box's own bound, when it is non-negative already; `λ = |w| / |a|`
+    /// when `w` is parallel to `a`, which gives the exact maximum `λb`). The least bound over
+    /// the rows is returned, its rounding added (every `λ` gives a valid bound, so how
+    /// accurately `λ` is found does not matter). `breaks` is a buffer.
+    pub(crate) fn max_linear(
+        &self,
+        w: &[f64],
+        lo: &[f64],
+        hi: &[f64],
+        breaks: &mut Vec<(f64, f64)>,
+    ) -> f64 {
+        let mut best = f64::INFINITY;
+        for Halfspace { coeffs: a, rhs: b } in &self.rows {
+            let b = *b;
+            // The slope just above λ = 0, and the breakpoints after it.
+            let mut slope = b;
+            breaks.clear();
+            for j in 0..w.len() {
+                let (wj, aj) = (w[j], a[j]);
+                let d = if wj != 0.0 { wj } else { -aj }; // the sign of w_j − λa_j above 0
+                slope -= aj * if d > 0.0 { hi[j] } else { lo[j] };
+                if wj != 0.0 && aj != 0.0 && (wj > 0.0) == (aj > 0.0) {
+                    breaks.push((wj / aj, aj.abs() * (hi[j] - lo[j])));
+                }
+            }
+            let mut lam = 0.0;
+            if slope < 0.0 {
+                breaks.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+                for &(at, rise) in breaks.iter() {
+                    lam = at;
+                    slope += rise;
+                    if slope >= 0.0 {
+                        break;
+                    }
+                }
+            }
+            if lam == 0.0 || !lam.is_finite() {
+                continue; // the box's own bound, which the caller has
+            }
+            let (mut v, mut mag) = (lam * b, (lam * b).abs());
+            for j in 0..w.len() {
+                let d = w[j] - lam * a[j];
+                v += (d * lo[j]).max(d * hi[j]);
+                mag += (w[j].abs() + (lam * a[j]).abs()) * lo[j].abs().max(hi[j].abs());
+            }
+            // REL exceeds the relative rounding of these sums many times over.
+            let v = v + crate::rounding::REL * mag + crate::rounding::ABS;
+            if v.is_finite() {
+                best = best.min(v);
+            }
+        }
+        best
+    }
+
     /// Where the box `[lo, hi]` lies (without tightening it).
     pub(crate) fn place(&self, lo: &[f64], hi: &[f64]) -> Place {
         Halfspace::place(&self.rows, lo, hi)
@@ -304,6 +371,52 @@ mod tests {
         let (mut lo, mut hi) = (vec![0.0, 0.25], vec![1.0, 1.0]);
         assert_eq!(c.tighten(&mut lo, &mut hi), Place::Straddles);
         assert!(hi[0] >= 0.75 && lo == vec![0.0, 0.25], "{lo:?} {hi:?}");
+    }
+
+    /// `max_linear` bounds `w·x` at every sampled point of box ∩ polytope, is exact (up to
+    /// its rounding margin) for `w` parallel to a row, and leaves a row that does not cut the
+    /// maximising corner to the box's own bound (infinity).
+    #[test]
+    fn the_lagrangian_bound_is_sound_and_exact_when_parallel() {
+        use rand_core::SeedableRng;
+        use vigil_nn::rng::uniform01 as uniform;
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(9);
+        let mut breaks = Vec::new();
+        let mut gained = 0;
+        for case in 0..300 {
+            let f = 1 + case % 5;
+            let lo: Vec<f64> = (0..f).map(|_| 2.0 * uniform(&mut rng) - 1.0).collect();
+            let hi: Vec<f64> = lo.iter().map(|l| l + 0.05 + uniform(&mut rng)).collect();
+            let point: Vec<f64> =
+                (0..f).map(|i| lo[i] + (hi[i] - lo[i]) * uniform(&mut rng)).collect();
+            let rows: Vec<Halfspace> = (0..1 + case % 2)
+                .map(|_| {
+                    let a: Vec<f64> = (0..f).map(|_| 2.0 * uniform(&mut rng) - 1.0).collect();
+                    let b = a.iter().zip(&point).map(|(p, q)| p * q).sum::<f64>();
+                    Halfspace { coeffs: a, rhs: b }
+                })
+                .collect();
+            let c = Constraints { rows: rows.clone() };
+            let w: Vec<f64> = (0..f).map(|_| 2.0 * uniform(&mut rng) - 1.0).collect();
+            let bound = c.max_linear(&w, &lo, &hi, &mut breaks);
+            let boxed: f64 = (0..f).map(|i| (w[i] * lo[i]).max(w[i] * hi[i])).sum();
+            gained += usize::from(bound < boxed - 1e-9);
+            for _ in 0..2000 {
+                let x: Vec<f64> =
+                    (0..f).map(|i| lo[i] + (hi[i] - lo[i]) * uniform(&mut rng)).collect();
+                let dot = |a: &[f64]| a.iter().zip(&x).map(|(p, q)| p * q).sum::<f64>();
+                if rows.iter().all(|r| dot(&r.coeffs) <= r.rhs) {
+                    assert!(dot(&w) <= bound, "case {case}: {} > {bound}", dot(&w));
+                }
+            }
+            // Parallel: w = 3a gives at most 3b, exactly up to the rounding margin.
+            let a = &rows[0].coeffs;
+            let w3: Vec<f64> = a.iter().map(|v| 3.0 * v).collect();
+            let par = c.max_linear(&w3, &lo, &hi, &mut breaks);
+            assert!(par >= 3.0 * rows[0].rhs, "case {case}");
+            assert!(par <= 3.0 * rows[0].rhs + 1e-6, "case {case}: {par} vs {}", 3.0 * rows[0].rhs);
+        }
+        assert!(gained > 50, "the constraints never tightened a bound: {gained}");
     }
 
     #[test]

@@ -88,3 +88,43 @@ fn the_hybrid_interval_is_left_out_for_polytopes() {
     let square = property(vec![], vec![row(&[-1.0, 0.0], -0.5)]);
     assert!(verify(&identity(), &square, &o).unwrap().probabilistic.is_some());
 }
+
+/// Issue 31 item 6: the shipped nav policy with the closer_left shield folded in (`vigil fold
+/// --model examples/nav-policy.safetensors --property examples/properties/closer_left.toml`,
+/// 13 → 91 → 65 → 6) is proven unsat. Its mask unit for `x3 − x7 ≤ −0.1` is stable only on the
+/// polytope, not on the boxes straddling its border: before the first layer's bounds took the
+/// constraints in, the run stayed unknown with [0, 0.64] after 5 s (16 629 boxes).
+#[test]
+fn the_folded_closer_left_shield_is_proven() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let net = vigil_nn::load(&root.join("data/verify/nav-policy-folded-closer-left.safetensors"))
+        .unwrap();
+    let props = vigil_spec::load_properties_for(
+        &root.join("examples/properties/closer_left.toml"),
+        net.inputs(),
+        net.outputs(),
+    )
+    .unwrap();
+    let r = verify(&net, &props[0], &opts(1000)).unwrap();
+    assert_eq!(r.verdict, Verdict::Unsat, "{r:?}");
+    assert_eq!((r.violation.lower, r.violation.upper), (0.0, 0.0));
+}
+
+/// A hidden unit parallel to the constraint row, `h = relu(10·(x0 − x1 + 0.1))`, is 0 on the
+/// polytope `x0 − x1 ≤ −0.1`; the output `0.5 − 100·h` is then 0.5 there. With the cut the
+/// root box is proven (one box); before, boxes straddling the border stayed open until they
+/// were thinner than 1/2000 of it.
+#[test]
+fn a_unit_parallel_to_a_constraint_is_proven_stable() {
+    let l0 = Dense::new(2, 1, vec![10.0, -10.0], vec![1.0], Activation::Relu).unwrap();
+    let l1 = Dense::new(1, 1, vec![-100.0], vec![0.5], Activation::Identity).unwrap();
+    let net = Network::new(vec![l0, l1]).unwrap();
+    let square = BoxRegion::new(vec![0.0, 0.0], vec![0.3, 1.0]).unwrap();
+    let input = InputRegion::new(square, vec![row(&[1.0, -1.0], -0.1)]).unwrap();
+    // Unsafe where y ≤ 0.
+    let unsafe_ = OutputRegion::new(1, vec![Conjunction { rows: vec![row(&[1.0], 0.0)] }]);
+    let p = Property::new("parallel", input, unsafe_.unwrap());
+    let r = verify(&net, &p, &opts(50)).unwrap();
+    assert_eq!(r.verdict, Verdict::Unsat, "{r:?}");
+    assert_eq!(r.boxes, 1, "{r:?}");
+}

@@ -60,6 +60,9 @@ impl Problem {
                 iv.hr.clear();
                 for i in 0..layer.rows {
                     let (l, u) = (zc[i] - zr[i], zc[i] + zr[i]);
+                    // Only the post-activation takes the polytope's cut: `c`, `r` stay the
+                    // box's (the symbolic pass reads layer 0's centre as its constant).
+                    let (l, u) = super::cut_bounds(&s.cut_lo, &s.cut_hi, k, i, l, u);
                     let (l, u) = match layer.activation {
                         Activation::Relu => (l.max(0.0), u.max(0.0)),
                         Activation::Identity => (l, u),

@@ -15,6 +15,8 @@
 //! and the Tanh/Sigmoid lines likewise carry margins for libm's error and their own rounding.
 
 mod backsub;
+#[cfg(test)]
+mod cut_tests;
 mod interval;
 mod relax;
 mod symbolic;
@@ -64,6 +66,12 @@ pub(crate) struct Scratch {
     /// Optimise slopes for each row's value at the box centre (the mean of its linear bound
     /// over the box, a volume objective) instead of its minimum.
     pub(crate) centre: bool,
+    /// For a box straddling the input polytope: bounds on each first-layer pre-activation over
+    /// the box cut by the polytope (`first_layer_cut`); empty otherwise.
+    cut_lo: Vec<f64>,
+    cut_hi: Vec<f64>,
+    cut_w: Vec<f64>,
+    breaks: Vec<(f64, f64)>,
 }
 
 /// Centre and radius of the t-cube of the box `[lo, hi]`, as every bound uses them (the radius
@@ -104,6 +112,7 @@ impl Problem {
     ) {
         let f = lo.len();
         cube_into(lo, hi, &mut s.ctr, &mut s.rad);
+        self.first_layer_cut(lo, hi, s);
         self.interval_pass(s);
         let k_hidden = self.hidden();
         let m = self.rows();
@@ -118,8 +127,9 @@ impl Problem {
                 s.pre_lo[k].clear();
                 s.pre_hi[k].clear();
                 for j in 0..c.len() {
-                    s.pre_lo[k].push(c[j] - r[j]);
-                    s.pre_hi[k].push(c[j] + r[j]);
+                    let (l, h) = cut_bounds(&s.cut_lo, &s.cut_hi, k, j, c[j] - r[j], c[j] + r[j]);
+                    s.pre_lo[k].push(l);
+                    s.pre_hi[k].push(h);
                 }
             }
             let (c, r) = (&iv.c[k_hidden], &iv.r[k_hidden]);
@@ -141,6 +151,58 @@ impl Problem {
         for j in 0..m {
             out.lo[j] = out.lo[j].max(c[j] - r[j]);
             out.hi[j] = out.hi[j].min(c[j] + r[j]);
+        }
+    }
+}
+
+/// The bounds `[l, u]` of unit `j` of hidden layer `k` intersected with the polytope's cut
+/// `[cut_lo, cut_hi]` (only the first layer has one; none when they are empty), kept
+/// non-empty.
+#[inline]
+fn cut_bounds(cut_lo: &[f64], cut_hi: &[f64], k: usize, j: usize, l: f64, u: f64) -> (f64, f64) {
+    if k > 0 || cut_lo.is_empty() {
+        return (l, u);
+    }
+    let l = l.max(cut_lo[j]);
+    (l, u.min(cut_hi[j]).max(l))
+}
+
+impl Problem {
+    /// For a box `[lo, hi]` that straddles the input polytope's border, bounds on every
+    /// first-layer pre-activation `w·x + c` over the box cut by the polytope
+    /// ([`crate::polytope::Constraints::max_linear`], for `w` and `−w`), into `s.cut_lo` and
+    /// `s.cut_hi`; they are left empty for a plain box or one inside the polytope (where the
+    /// box's own bounds are exact). Every bound computed from them holds on the box cut by the
+    /// polytope only — what the search needs for a box that straddles it (`crate::polytope`). A
+    /// unit parallel to a constraint row, such as a folded shield's mask unit
+    /// `relu((a·x − b)/w)`, is then seen to be inactive on the polytope.
+    fn first_layer_cut(&self, lo: &[f64], hi: &[f64], s: &mut Scratch) {
+        s.cut_lo.clear();
+        s.cut_hi.clear();
+        if self.hidden() == 0
+            || self.constraints.is_empty()
+            || self.constraints.place(lo, hi) != crate::polytope::Place::Straddles
+        {
+            return;
+        }
+        let l0 = &self.layers[0];
+        for i in 0..l0.rows {
+            let w = l0.row(i);
+            let c = l0.b[i];
+            // The f64 layer's own error against the network (as the interval pass charges it).
+            let ew: f64 = l0
+                .err_row(i)
+                .iter()
+                .zip(lo.iter().zip(hi))
+                .map(|(e, (l, h))| e * l.abs().max(h.abs()))
+                .sum();
+            let err = crate::rounding::REL * (ew + l0.err_b[i] + 2.0 * c.abs()) + ABS;
+            let up = self.constraints.max_linear(w, lo, hi, &mut s.breaks);
+            s.cut_w.clear();
+            s.cut_w.extend(w.iter().map(|v| -v));
+            let down = self.constraints.max_linear(&s.cut_w, lo, hi, &mut s.breaks);
+            s.cut_hi.push(c + up + err);
+            s.cut_lo.push(c - down - err);
         }
     }
 }

@@ -67,6 +67,9 @@ impl Problem {
                 pl.clear();
                 ph.clear();
                 let (ic, ir) = (&s.intervals.c[k], &s.intervals.r[k]);
+                let cut = |k: usize, i: usize, l: f64, u: f64| {
+                    super::cut_bounds(&s.cut_lo, &s.cut_hi, k, i, l, u)
+                };
                 for i in 0..n {
                     let (mut la, mut ua) = (0.0, 0.0);
                     for c in 0..f {
@@ -82,8 +85,9 @@ impl Problem {
                     let r = [lc - la - e, lc + la + e, uc - ua - e, uc + ua + e];
                     let l = r[0].max(ic[i] - ir[i]);
                     let u = r[3].min(ic[i] + ir[i]);
+                    let (l, u) = cut(k, i, l, u.max(l));
                     pl.push(l);
-                    ph.push(u.max(l));
+                    ph.push(u);
                     sy.ranges.push(r);
                 }
             }
