@@ -40,7 +40,8 @@ pub struct BoxCertificate {
 }
 
 impl BoxCertificate {
-    /// What the certificate proves about a point of the box (free dimensions).
+    /// What the certificate proves about a point of the box (free dimensions; inside the
+    /// input polytope, for a property with input constraints: [`Problem::certify`]).
     pub fn at(&self, x: &[f64]) -> Decision {
         match self.decision {
             Decision::Undecided if self.linear => {}
@@ -89,7 +90,10 @@ impl BoxCertificate {
 
 impl Problem {
     /// Bounds one box (free dimensions) and returns what it proves: the building block of the
-    /// branch and bound, exposed for tests and tools. Bounded as phase 1 bounds boxes (with
+    /// branch and bound, exposed for tests and tools. For a property with input constraints,
+    /// what it proves about a box that straddles the polytope's border holds on the box's
+    /// points inside the polytope (the property's input set; `crate::polytope`), not on the
+    /// rest of the box. Bounded as phase 1 bounds boxes (with
     /// [`Options::decision_alpha_iters`] slope rounds) when `opts.stop_at_decision` is set, as
     /// phase 2 does (with [`Options::alpha_iters`]) otherwise.
     pub fn certify(&self, lo: &[f64], hi: &[f64], opts: &Options) -> BoxCertificate {
