@@ -638,6 +638,9 @@ impl<'a> Search<'a> {
                 best.iter().map(|q| (q.0.lo.clone(), q.0.hi.clone())).collect();
             self.heap.extend(best);
             for (lo, hi) in tops {
+                if Instant::now() >= deadline {
+                    break;
+                }
                 let startp: Vec<f64> =
                     (0..f).map(|i| lo[i] + (hi[i] - lo[i]) * uniform01(&mut self.rng)).collect();
                 let (x, phi) = p.pgd(&lo, &hi, &startp, opts.pgd_steps);
