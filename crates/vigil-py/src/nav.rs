@@ -19,14 +19,14 @@ pub fn builtin_tasks() -> Vec<String> {
 
 /// The reset seed of episode `episode` of environment `env` in a batch seeded with `seed`.
 #[pyfunction]
-pub fn episode_seed(seed: u64, env: usize, episode: u64) -> u64 {
+pub fn episode_seed(#[pyo3(from_py_with = seed_arg)] seed: u64, env: usize, episode: u64) -> u64 {
     vigil_env::episode_seed(seed, env, episode)
 }
 
 /// The reset seed of episode `episode` of an evaluation seeded with `seed` (what `vigil
 /// rollout --seed` resets episode `episode` with).
 #[pyfunction]
-pub fn evaluation_seed(seed: u64, episode: u64) -> u64 {
+pub fn evaluation_seed(#[pyo3(from_py_with = seed_arg)] seed: u64, episode: u64) -> u64 {
     vigil_env::evaluation_seed(seed, episode)
 }
 
@@ -123,7 +123,11 @@ impl Task {
 
     /// Starts an episode from `seed` (every random choice of the episode derives from it) and
     /// returns the first observation.
-    fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> Bound<'py, PyArray1<f32>> {
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        #[pyo3(from_py_with = seed_arg)] seed: u64,
+    ) -> Bound<'py, PyArray1<f32>> {
         PyArray1::from_slice(py, self.env.reset(seed))
     }
 
@@ -190,10 +194,14 @@ impl VecTask {
     /// of in the same step.
     #[new]
     #[pyo3(signature = (task, n, seed = 0, continuous = false, next_step = false))]
-    fn new(task: &str, n: usize, seed: u64, continuous: bool, next_step: bool) -> PyResult<Self> {
-        if !(1..=4096).contains(&n) {
-            return Err(message(format!("n = {n}: a batch holds 1 to 4096 environments")));
-        }
+    fn new(
+        task: &str,
+        n: &Bound<'_, PyAny>,
+        #[pyo3(from_py_with = seed_arg)] seed: u64,
+        continuous: bool,
+        next_step: bool,
+    ) -> PyResult<Self> {
+        let n = strict_int(n, "n", 1, 4096, "4096")? as usize;
         let env = make(task, continuous)?;
         let mut envs = VecEnv::from_template(env, n, seed).map_err(vigil_error)?;
         if next_step {
@@ -232,9 +240,11 @@ impl VecTask {
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
-        seed: Option<u64>,
+        seed: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        self.seed = seed.unwrap_or(self.seed);
+        if let Some(seed) = seed.filter(|s| !s.is_none()) {
+            self.seed = seed_arg(seed)?;
+        }
         let (n, d, seed) = (self.envs.len(), self.envs.obs_dim(), self.seed);
         let envs = &mut self.envs;
         let obs = py.detach(|| envs.reset_with_seed(seed).to_vec());
@@ -313,6 +323,42 @@ impl VecTask {
         )
             .into_pyobject(py)
     }
+}
+
+/// `value` when it is a Python or numpy integer from `lo` to `hi` (`hi_text`); a bool, a
+/// float, a string or an integer out of range is refused, never converted.
+fn strict_int(
+    value: &Bound<'_, PyAny>,
+    name: &str,
+    lo: u64,
+    hi: u64,
+    hi_text: &str,
+) -> PyResult<u64> {
+    let bounds = format!("an integer from {lo} to {hi_text}");
+    let refuse = || message(format!("{name} = {}: expected {bounds}", describe_value(value)));
+    if value.is_instance_of::<PyBool>() {
+        return Err(refuse());
+    }
+    if let Ok(dtype) = value.getattr("dtype") {
+        let kind: String = dtype.getattr("kind").and_then(|k| k.extract()).map_err(|_| refuse())?;
+        if !matches!(kind.as_str(), "i" | "u") {
+            return Err(refuse());
+        }
+    }
+    let index = value.call_method0("__index__").map_err(|_| refuse())?;
+    match index.extract::<u64>() {
+        Ok(v) if (lo..=hi).contains(&v) => Ok(v),
+        _ => Err(message(format!(
+            "{name} = {}: expected {bounds}",
+            vigil_nn::text::excerpt(&index.to_string())
+        ))),
+    }
+}
+
+/// A seed: an integer from 0 to 2**64 − 1 (Gymnasium's non-negative integers, bounded by
+/// vigil's 64-bit seeds, so that no two seeds give the same streams).
+fn seed_arg(value: &Bound<'_, PyAny>) -> PyResult<u64> {
+    strict_int(value, "seed", 0, u64::MAX, "2**64 - 1")
 }
 
 /// A shape as Python writes it: `(3,)`, `(3, 2)`.

@@ -92,6 +92,24 @@ def test_the_batch_takes_numpy_integers_and_refuses_bad_reset_seeds():
         batch.reset(seed=-3)
 
 
+def test_the_core_classes_and_seed_functions_refuse_coerced_numbers_too():
+    task = vigil.Task("fixed-obs-nt")
+    for bad in (True, 1.5, -1, 2**64):
+        with pytest.raises(vigil.VigilError, match=r"seed = .*expected an integer from 0 to "
+                                                   r"2\*\*64 - 1"):
+            task.reset(bad)
+        with pytest.raises(vigil.VigilError, match="seed = "):
+            vigil.episode_seed(bad, 0, 0)
+        with pytest.raises(vigil.VigilError, match="seed = "):
+            vigil.evaluation_seed(bad, 0)
+    assert np.array_equal(task.reset(np.uint64(5)), vigil.Task("fixed-obs-nt").reset(5))
+    for bad in (True, 1.5, "4", 0):
+        with pytest.raises(vigil.VigilError, match=r"n = .*expected an integer from 1 to 4096"):
+            vigil.VecTask("fixed-obs-nt", bad)
+    with pytest.raises(vigil.VigilError, match="seed = -2"):
+        vigil.VecTask("fixed-obs-nt", 2).reset(-2)
+
+
 def test_the_batchs_actions_must_have_the_batchs_shape():
     batch = vigil.VecEnv("fixed-obs-nt", 3)
     batch.reset(seed=0)
