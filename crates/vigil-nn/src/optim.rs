@@ -85,8 +85,16 @@ impl Adam {
     pub fn step(&mut self, net: &mut Network, grads: &Gradients) -> f32 {
         assert_eq!(self.m.len(), net.parameter_count(), "optimiser was made for another network");
         let norm = grads.norm();
-        let params = net.layers_mut().flat_map(|(w, b)| w.iter_mut().chain(b.iter_mut()));
-        self.update(params, grads.values(), norm);
+        let c = self.begin(norm);
+        let mut offset = 0;
+        for ((w, b), (gw, gb)) in net.layers_mut().zip(&grads.layers) {
+            for (params, g) in [(w, gw.as_slice()), (b, gb.as_slice())] {
+                let len = params.len();
+                let (m, v) = (&mut self.m[offset..offset + len], &mut self.v[offset..offset + len]);
+                update(params, g, m, v, c);
+                offset += len;
+            }
+        }
         norm
     }
 
@@ -99,16 +107,13 @@ impl Adam {
         assert_eq!(self.m.len(), params.len(), "optimiser was made for another parameter count");
         assert_eq!(params.len(), grads.len(), "one gradient per parameter");
         let norm = grads.iter().map(|g| (*g as f64).powi(2)).sum::<f64>().sqrt() as f32;
-        self.update(params.iter_mut(), grads.iter(), norm);
+        let c = self.begin(norm);
+        update(params, grads, &mut self.m, &mut self.v, c);
         norm
     }
 
-    fn update<'p, 'g>(
-        &mut self,
-        params: impl Iterator<Item = &'p mut f32>,
-        grads: impl Iterator<Item = &'g f32>,
-        norm: f32,
-    ) {
+    /// Counts a step and returns its coefficients.
+    fn begin(&mut self, norm: f32) -> Coefficients {
         let clip = match self.max_grad_norm {
             Some(max) if norm > max => max / (norm + 1e-6),
             _ => 1.0,
@@ -118,13 +123,38 @@ impl Adam {
         let correction1 = 1.0 - self.beta1.powi(t);
         let correction2 = 1.0 - self.beta2.powi(t);
         let step_size = self.lr / correction1;
-        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
-        for (((p, g), m), v) in params.zip(grads).zip(&mut self.m).zip(&mut self.v) {
-            let g = g * clip;
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
-            *p -= step_size * *m / ((*v / correction2).sqrt() + eps);
-        }
+        Coefficients { clip, step_size, correction2, b1: self.beta1, b2: self.beta2, eps: self.eps }
+    }
+}
+
+/// What one step applies to every parameter.
+#[derive(Clone, Copy)]
+struct Coefficients {
+    clip: f32,
+    step_size: f32,
+    correction2: f32,
+    b1: f32,
+    b2: f32,
+    eps: f32,
+}
+
+/// One step of Adam over contiguous slices (one layer's weights or biases), element by element
+/// with the same operations in the same order for each: the compiler vectorises it, and every
+/// lane rounds as the scalar code would.
+///
+/// # Panics
+/// When the slices differ in length (gradients made for another network).
+fn update(params: &mut [f32], grads: &[f32], m: &mut [f32], v: &mut [f32], c: Coefficients) {
+    assert!(
+        grads.len() == params.len() && m.len() == params.len() && v.len() == params.len(),
+        "gradients were made for another network"
+    );
+    let Coefficients { clip, step_size, correction2, b1, b2, eps } = c;
+    for (((p, g), m), v) in params.iter_mut().zip(grads).zip(m.iter_mut()).zip(v.iter_mut()) {
+        let g = g * clip;
+        *m = b1 * *m + (1.0 - b1) * g;
+        *v = b2 * *v + (1.0 - b2) * g * g;
+        *p -= step_size * *m / ((*v / correction2).sqrt() + eps);
     }
 }
 
