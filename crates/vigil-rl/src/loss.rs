@@ -24,7 +24,8 @@ pub fn log_softmax(logits: &[f32], out: &mut [f32]) {
 }
 
 /// Draws from the categorical distribution of `logits` with one uniform `u` in [0, 1)
-/// (inverse CDF), using `scratch` (one value per logit).
+/// (inverse CDF), using `scratch` (one value per logit), which it leaves holding
+/// ln softmax(logits): the log-probability of the draw is `scratch[index]`.
 pub fn sample_categorical(logits: &[f32], u: f64, scratch: &mut [f32]) -> usize {
     log_softmax(logits, scratch);
     let mut acc = 0.0;
@@ -97,6 +98,8 @@ pub fn policy_loss(
     let adim = actions.len() / rows;
     let inv = 1.0 / rows as f64;
     let mut stats = PolicyStats::default();
+    // One row's probabilities exp(ln p), computed once for the entropy and the gradient.
+    let mut probs = vec![0.0f64; if matches!(dist, Distribution::Categorical) { k } else { 0 }];
     for i in 0..rows {
         let out = &outputs[i * k..(i + 1) * k];
         let act = &actions[i * adim..(i + 1) * adim];
@@ -116,13 +119,16 @@ pub fn policy_loss(
         match dist {
             Distribution::Categorical => {
                 // scratch holds ln p after log_prob.
+                for (p, lp) in probs.iter_mut().zip(scratch.iter()) {
+                    *p = libm::exp(*lp as f64);
+                }
                 let entropy: f64 =
-                    scratch.iter().map(|lp| -libm::exp(*lp as f64) * *lp as f64).sum();
+                    probs.iter().zip(scratch.iter()).map(|(p, lp)| -p * *lp as f64).sum();
                 stats.entropy += inv * entropy;
                 let a = act[0] as usize;
                 for (j, g) in grad.iter_mut().enumerate() {
                     let lp = scratch[j] as f64;
-                    let p = libm::exp(lp);
+                    let p = probs[j];
                     let d_logp = (j == a) as u8 as f64 - p;
                     // ∂H/∂logit_j = −p_j (ln p_j + H); the loss has −c_H · H / rows.
                     let d_entropy = -p * (lp + entropy);

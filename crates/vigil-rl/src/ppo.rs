@@ -255,6 +255,9 @@ impl Ppo {
                         let a = sample_categorical(out, u, scratch);
                         r.actions.push(a as f32);
                         env_actions[i] = a as f32;
+                        // sample_categorical leaves ln softmax in scratch: log_prob's value.
+                        r.log_probs.push(scratch[a]);
+                        continue;
                     }
                     Distribution::Gaussian { log_std } => {
                         for j in 0..ad {
