@@ -34,6 +34,15 @@ pub struct Penalty {
     violation: Vec<f32>,
     hard_coded_violation: Vec<f32>,
     active: Vec<u32>,
+    /// The properties' boxes as the f32 bounds `InputRegion::contains` compares with,
+    /// input-major (`lo[j · P + p]` for input `j`, property `p`), for [`Penalty::candidates`].
+    box_lo: Vec<f32>,
+    box_hi: Vec<f32>,
+    /// Scratch of [`Penalty::candidates`]: per property, whether the state in hand (and then
+    /// any state) lies in its box; the indices of the properties that pass.
+    inside: Vec<u32>,
+    any_inside: Vec<u32>,
+    candidates: Vec<usize>,
 }
 
 impl Penalty {
@@ -59,7 +68,64 @@ impl Penalty {
             violation: Vec::new(),
             hard_coded_violation: Vec::new(),
             active: Vec::new(),
-        })
+            box_lo: Vec::new(),
+            box_hi: Vec::new(),
+            inside: Vec::new(),
+            any_inside: Vec::new(),
+            candidates: Vec::new(),
+        }
+        .with_boxes())
+    }
+
+    /// Rebuilds the box table after the properties changed.
+    fn with_boxes(mut self) -> Self {
+        self.rebuild_boxes();
+        self
+    }
+
+    fn rebuild_boxes(&mut self) {
+        let count = self.properties.len();
+        let d = self.estimator.inputs();
+        self.box_lo.clear();
+        self.box_hi.clear();
+        self.box_lo.resize(d * count, f32::NEG_INFINITY);
+        self.box_hi.resize(d * count, f32::INFINITY);
+        for (p, property) in self.properties.iter().enumerate() {
+            let b = property.input.bounds();
+            for (j, (l, h)) in b.lo().iter().zip(b.hi()).enumerate().take(d) {
+                self.box_lo[j * count + p] = *l as f32;
+                self.box_hi[j * count + p] = *h as f32;
+            }
+        }
+    }
+
+    /// The indices, in order, of the properties whose box holds at least one of `states`: a
+    /// superset of those the estimator finds active (it tests each pair again, polytope
+    /// constraints included), so that it tests 16 states against a few properties rather
+    /// than against the whole online store. Compared as `InputRegion::contains` compares,
+    /// across properties at once.
+    fn candidates(&mut self, states: &[f32]) {
+        let count = self.properties.len();
+        let d = self.estimator.inputs();
+        self.any_inside.clear();
+        self.any_inside.resize(count, 0);
+        for s in states.chunks_exact(d) {
+            self.inside.clear();
+            self.inside.resize(count, 1);
+            for (j, &v) in s.iter().enumerate() {
+                let lo = &self.box_lo[j * count..(j + 1) * count];
+                let hi = &self.box_hi[j * count..(j + 1) * count];
+                for ((m, l), h) in self.inside.iter_mut().zip(lo).zip(hi) {
+                    // Lanes of one width (u32 beside f32) so that this vectorises.
+                    *m &= ((*l <= v) & (v <= *h)) as u32;
+                }
+            }
+            for (a, m) in self.any_inside.iter_mut().zip(&self.inside) {
+                *a |= *m;
+            }
+        }
+        self.candidates.clear();
+        self.candidates.extend((0..count).filter(|&p| self.any_inside[p] != 0));
     }
 
     /// Restarts the sampling stream (at a checkpoint boundary, so a resumed run draws the same
@@ -90,17 +156,29 @@ impl Penalty {
         if self.config.precondition == Precondition::AroundState {
             return self.evaluate_around_states(policy, states);
         }
+        // Only the properties some state can activate: the same (state, property) pairs in
+        // the same order, so the same samples and the same means.
+        if states.len().is_multiple_of(self.estimator.inputs()) {
+            self.candidates(states);
+        } else {
+            // The estimator reports the shape error.
+            self.candidates.clear();
+            self.candidates.extend(0..self.properties.len());
+        }
+        let properties: Vec<&Property> =
+            self.candidates.iter().map(|&p| &self.properties[p]).collect();
         self.estimator.penalties(
             policy,
             states,
-            &self.properties,
+            &properties,
             &mut self.violation,
             &mut self.active,
         )?;
         if self.online_count() == 0 {
             self.hard_coded_violation.copy_from_slice(&self.violation);
         } else {
-            self.estimator.violation_over_first(self.hard_coded, &mut self.hard_coded_violation);
+            let hard_coded = self.candidates.iter().take_while(|&&p| p < self.hard_coded).count();
+            self.estimator.violation_over_first(hard_coded, &mut self.hard_coded_violation);
         }
         Ok(Violations {
             own: &self.violation,
@@ -184,6 +262,7 @@ impl Penalty {
             self.properties.remove(self.hard_coded);
         }
         self.properties.push(property);
+        self.rebuild_boxes();
         Ok(())
     }
 
@@ -229,6 +308,7 @@ impl Penalty {
         self.properties.truncate(self.hard_coded);
         self.properties.extend(online);
         self.created = created;
+        self.rebuild_boxes();
         Ok(())
     }
 }
