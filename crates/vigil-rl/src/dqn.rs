@@ -373,10 +373,10 @@ impl Dqn {
         self.updates += 1;
         if self.updates.is_multiple_of(self.config.target_every) {
             let tau = self.config.tau as f32;
-            let sources: Vec<(Vec<f32>, Vec<f32>)> =
-                self.online.layers().iter().map(|l| (l.weight.clone(), l.bias.clone())).collect();
-            for ((w, bias), (sw, sb)) in self.target.layers_mut().zip(&sources) {
-                for (t, s) in w.iter_mut().zip(sw).chain(bias.iter_mut().zip(sb)) {
+            for ((w, bias), source) in self.target.layers_mut().zip(self.online.layers()) {
+                for (t, s) in
+                    w.iter_mut().zip(&source.weight).chain(bias.iter_mut().zip(&source.bias))
+                {
                     *t += tau * (s - *t);
                 }
             }
