@@ -11,6 +11,7 @@ mod drone;
 mod grid;
 mod inputs;
 mod plot;
+mod prove;
 mod report;
 mod runner;
 mod stats;
