@@ -14,13 +14,131 @@ pub enum Distribution<'a> {
 
 const HALF_LOG_TAU: f64 = 0.918_938_533_204_672_7; // ½ ln 2π
 
+/// Logits per row up to which [`log_softmax`] and the categorical loss take their `exp`s four
+/// at a time ([`exp_all`]) from a buffer on the stack.
+const STACK_LOGITS: usize = 16;
+
 /// `ln softmax(logits)` into `out` (stable: shifted by the maximum).
 pub fn log_softmax(logits: &[f32], out: &mut [f32]) {
     let max = logits.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
-    let lse = max + libm::log(logits.iter().map(|l| libm::exp(*l as f64 - max)).sum::<f64>());
+    let sum = if logits.len() <= STACK_LOGITS {
+        let mut shifted = [0.0f64; STACK_LOGITS];
+        let mut exps = [0.0f64; STACK_LOGITS];
+        let k = logits.len();
+        for (x, l) in shifted.iter_mut().zip(logits) {
+            *x = *l as f64 - max;
+        }
+        exp_all(&shifted[..k], &mut exps[..k]);
+        exps[..k].iter().sum::<f64>()
+    } else {
+        logits.iter().map(|l| libm::exp(*l as f64 - max)).sum::<f64>()
+    };
+    let lse = max + libm::log(sum);
     for (o, l) in out.iter_mut().zip(logits) {
         *o = (*l as f64 - lse) as f32;
     }
+}
+
+/// `libm::exp` of every value of `xs` into `out`, bit for bit: four lanes at a time in AVX2
+/// registers where the CPU has it, by the same operations as `libm::exp` (FreeBSD's
+/// `e_exp.c`: the reduction `x = k·ln 2 + r`, the rational approximation, the scaling by
+/// `2^k`), each an IEEE-rounded add, multiply or divide, so every lane rounds as the scalar
+/// code does; a group with a value outside the range those operations cover (|x| ≥ 708.39,
+/// infinities, NaN) is left to `libm::exp`.
+pub fn exp_all(xs: &[f64], out: &mut [f64]) {
+    assert_eq!(xs.len(), out.len(), "one output per value");
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        let mut groups = xs.chunks_exact(4).zip(out.chunks_exact_mut(4));
+        for (x, o) in &mut groups {
+            let x: &[f64; 4] = x.try_into().expect("chunks of 4");
+            // SAFETY: the CPU has AVX2 (checked above).
+            let Some(y) = (unsafe { exp4_avx2(x) }) else {
+                o.iter_mut().zip(x).for_each(|(o, x)| *o = libm::exp(*x));
+                continue;
+            };
+            o.copy_from_slice(&y);
+        }
+        let done = xs.len() / 4 * 4;
+        if done < xs.len() {
+            // The last values padded with zeros (exp(0) = 1, computed and dropped).
+            let mut x = [0.0f64; 4];
+            x[..xs.len() - done].copy_from_slice(&xs[done..]);
+            // SAFETY: as above.
+            match unsafe { exp4_avx2(&x) } {
+                Some(y) => out[done..].copy_from_slice(&y[..xs.len() - done]),
+                None => {
+                    out[done..].iter_mut().zip(&xs[done..]).for_each(|(o, x)| *o = libm::exp(*x))
+                }
+            }
+        }
+        return;
+    }
+    for (o, x) in out.iter_mut().zip(xs) {
+        *o = libm::exp(*x);
+    }
+}
+
+/// Four lanes of `libm::exp` (see [`exp_all`]); `None` when a lane is outside the range
+/// handled here.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn exp4_avx2(x: &[f64; 4]) -> Option<[f64; 4]> {
+    use std::arch::x86_64::*;
+    // libm's constants (FreeBSD e_exp.c).
+    const LN2HI: f64 = 6.93147180369123816490e-01;
+    const LN2LO: f64 = 1.90821492927058770002e-10;
+    const INVLN2: f64 = 1.44269504088896338700e+00;
+    const P1: f64 = 1.66666666666666019037e-01;
+    const P2: f64 = -2.77777777770155933842e-03;
+    const P3: f64 = 6.61375632143793436117e-05;
+    const P4: f64 = -1.65339022054652515390e-06;
+    const P5: f64 = 4.13813679705723846039e-08;
+    // SAFETY: x holds 4 values.
+    let v = unsafe { _mm256_loadu_pd(x.as_ptr()) };
+    let bits = _mm256_castpd_si256(v);
+    let abs = _mm256_and_si256(bits, _mm256_set1_epi64x(0x7fff_ffff_ffff_ffff));
+    // `hx`, the high word of |x|, compared as the whole of |x|'s bits: hx ≥ T ⇔ bits ≥ T·2³²,
+    // hx > T ⇔ bits ≥ (T + 1)·2³² (|x|'s bits are below 2⁶³, so signed compares do).
+    let at_least = |t: i64| _mm256_cmpgt_epi64(abs, _mm256_set1_epi64x((t << 32) - 1));
+    if _mm256_movemask_pd(_mm256_castsi256_pd(at_least(0x4086232b))) != 0 {
+        return None; // |x| ≥ 708.39…, ±∞ or NaN: libm's special cases.
+    }
+    let big = _mm256_castsi256_pd(at_least(0x3fd62e43)); // |x| > 0.5 ln 2
+    let bigger = _mm256_castsi256_pd(at_least(0x3ff0a2b2)); // |x| ≥ 1.5 ln 2
+    let tiny = _mm256_castsi256_pd(_mm256_cmpgt_epi64(_mm256_set1_epi64x(0x3e30_0001 << 32), abs));
+    let negative = _mm256_castsi256_pd(_mm256_cmpgt_epi64(_mm256_setzero_si256(), bits));
+    let set = _mm256_set1_pd;
+    // k = (INVLN2·x + ±½) as i32 when |x| ≥ 1.5 ln 2; 1 − 2·sign when 0.5 ln 2 < |x|; else 0.
+    let half = _mm256_blendv_pd(set(0.5), set(-0.5), negative);
+    let scaled = _mm256_add_pd(_mm256_mul_pd(set(INVLN2), v), half);
+    let k_far = _mm256_round_pd::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(scaled);
+    let k_near = _mm256_blendv_pd(set(1.0), set(-1.0), negative);
+    let k = _mm256_and_pd(_mm256_blendv_pd(k_near, k_far, bigger), big);
+    // hi = x − k·LN2HI, lo = k·LN2LO, x = hi − lo (with k = 0: hi = x, lo = 0, x unchanged).
+    let hi = _mm256_sub_pd(v, _mm256_mul_pd(k, set(LN2HI)));
+    let lo = _mm256_mul_pd(k, set(LN2LO));
+    let r = _mm256_sub_pd(hi, lo);
+    let xx = _mm256_mul_pd(r, r);
+    let mut poly = _mm256_add_pd(set(P4), _mm256_mul_pd(xx, set(P5)));
+    poly = _mm256_add_pd(set(P3), _mm256_mul_pd(xx, poly));
+    poly = _mm256_add_pd(set(P2), _mm256_mul_pd(xx, poly));
+    poly = _mm256_add_pd(set(P1), _mm256_mul_pd(xx, poly));
+    let c = _mm256_sub_pd(r, _mm256_mul_pd(xx, poly));
+    // y = 1 + (x·c / (2 − c) − lo + hi)
+    let q = _mm256_div_pd(_mm256_mul_pd(r, c), _mm256_sub_pd(set(2.0), c));
+    let y = _mm256_add_pd(set(1.0), _mm256_add_pd(_mm256_sub_pd(q, lo), hi));
+    // scalbn(y, k) = y · 2^k exactly for |k| ≤ 1022 (here |k| ≤ 1022), y when k = 0.
+    let k32 = _mm256_cvttpd_epi32(k);
+    let exponent = _mm256_add_epi64(_mm256_cvtepi32_epi64(k32), _mm256_set1_epi64x(1023));
+    let scale = _mm256_castsi256_pd(_mm256_slli_epi64::<52>(exponent));
+    let scaled_y = _mm256_mul_pd(y, scale);
+    // |x| ≤ 2⁻²⁸: 1 + x.
+    let result = _mm256_blendv_pd(scaled_y, _mm256_add_pd(set(1.0), v), tiny);
+    let mut out = [0.0f64; 4];
+    // SAFETY: out holds 4 values.
+    unsafe { _mm256_storeu_pd(out.as_mut_ptr(), result) };
+    Some(out)
 }
 
 /// Draws from the categorical distribution of `logits` with one uniform `u` in [0, 1)
@@ -28,14 +146,29 @@ pub fn log_softmax(logits: &[f32], out: &mut [f32]) {
 /// ln softmax(logits): the log-probability of the draw is `scratch[index]`.
 pub fn sample_categorical(logits: &[f32], u: f64, scratch: &mut [f32]) -> usize {
     log_softmax(logits, scratch);
+    let k = logits.len();
     let mut acc = 0.0;
+    if k <= STACK_LOGITS {
+        let (mut logp, mut p) = ([0.0f64; STACK_LOGITS], [0.0f64; STACK_LOGITS]);
+        for (x, lp) in logp.iter_mut().zip(scratch.iter()) {
+            *x = *lp as f64;
+        }
+        exp_all(&logp[..k], &mut p[..k]);
+        for (i, p) in p[..k].iter().enumerate() {
+            acc += p;
+            if u < acc {
+                return i;
+            }
+        }
+        return k - 1;
+    }
     for (i, lp) in scratch.iter().enumerate() {
         acc += libm::exp(*lp as f64);
         if u < acc {
             return i;
         }
     }
-    logits.len() - 1
+    k - 1
 }
 
 /// Log-probability of `action` (an index as f32, or a vector) under one row's distribution.
@@ -119,8 +252,16 @@ pub fn policy_loss(
         match dist {
             Distribution::Categorical => {
                 // scratch holds ln p after log_prob.
-                for (p, lp) in probs.iter_mut().zip(scratch.iter()) {
-                    *p = libm::exp(*lp as f64);
+                let mut logp = [0.0f64; STACK_LOGITS];
+                if k <= STACK_LOGITS {
+                    for (x, lp) in logp.iter_mut().zip(scratch.iter()) {
+                        *x = *lp as f64;
+                    }
+                    exp_all(&logp[..k], &mut probs);
+                } else {
+                    for (p, lp) in probs.iter_mut().zip(scratch.iter()) {
+                        *p = libm::exp(*lp as f64);
+                    }
                 }
                 let entropy: f64 =
                     probs.iter().zip(scratch.iter()).map(|(p, lp)| -p * *lp as f64).sum();
@@ -296,6 +437,40 @@ mod tests {
             check_gradient(&values, &grad, |v| {
                 value_loss(v, &old, &returns, clip, 0.5, &mut [0.0; 4])
             });
+        }
+    }
+
+    #[test]
+    fn exp_all_is_libm_exp_bit_for_bit() {
+        let mut xs: Vec<f64> = vec![0.0, -0.0, 1e-9, -1e-9, 3.7e-9, -3.8e-9, 0.34, -0.35, 0.5];
+        xs.extend([1.03972, -1.03972, 1.04, -1.04, 2.0, -2.0, 700.0, -700.0, 708.3, -708.3]);
+        xs.extend([709.0, -746.0, f64::INFINITY, f64::NEG_INFINITY, f64::NAN, 1e-300]);
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..20_000 {
+            state = vigil_nn::rng::split_mix64(state);
+            let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+            xs.push(match state % 3 {
+                0 => -30.0 * u,
+                1 => 4.0 * u - 2.0,
+                _ => (u - 0.5) * 1e-6,
+            });
+        }
+        let mut got = vec![0.0; xs.len()];
+        for len in 1..9 {
+            let range = 4 * len..5 * len;
+            exp_all(&xs[range.clone()], &mut got[range.clone()]);
+            for (x, y) in xs[range.clone()].iter().zip(&got[range]) {
+                let want = libm::exp(*x);
+                assert!(want.to_bits() == y.to_bits() || (want.is_nan() && y.is_nan()), "{len}");
+            }
+        }
+        exp_all(&xs, &mut got);
+        for (x, y) in xs.iter().zip(&got) {
+            let want = libm::exp(*x);
+            assert!(
+                want.to_bits() == y.to_bits() || (want.is_nan() && y.is_nan()),
+                "exp({x:e}) = {want:e}, exp_all gave {y:e}"
+            );
         }
     }
 
