@@ -187,12 +187,13 @@ impl Product<'_> {
         self.m <= 2 && self.a.cs == 1 && self.b.rs == 1
     }
 
-    /// Products whose columns would fill few lanes of a column tile (the heads: one value,
-    /// six logits) or whose rows are few (acting batches of 16 states), where packing `b` — a
-    /// layer's weights — costs as much as the product: these run [`rows`] instead, which
-    /// vectorises across the rows of `a` and reads `b` where it is.
+    /// Products with one column (a value head, which fills one lane of eight of a column
+    /// tile) or with few rows (acting batches of 16 states, where packing `b` — a layer's
+    /// weights — costs as much as the product): these run [`row_vectorised`] instead, which
+    /// vectorises across the rows of `a` and reads `b` where it is. (For the six logits of a
+    /// large batch, a column tile reading `a` in place is faster than packing `a` for this.)
     fn is_row_vectorised(&self) -> bool {
-        !self.is_dots() && self.m >= ROW_LANES && (self.n < 8 || self.m <= 4 * ROW_LANES)
+        !self.is_dots() && self.m >= ROW_LANES && (self.n == 1 || self.m <= 4 * ROW_LANES)
     }
 }
 
