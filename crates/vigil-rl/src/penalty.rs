@@ -102,26 +102,30 @@ impl Penalty {
     /// The indices, in order, of the properties whose box holds at least one of `states`: a
     /// superset of those the estimator finds active (it tests each pair again, polytope
     /// constraints included), so that it tests 16 states against a few properties rather
-    /// than against the whole online store. Compared as `InputRegion::contains` compares,
-    /// across properties at once.
+    /// than against the whole online store. Compared as `InputRegion::contains` compares: the
+    /// first input across all properties at once, the other inputs only for the properties
+    /// that pass it (few: an online box is a small box around one state).
     fn candidates(&mut self, states: &[f32]) {
         let count = self.properties.len();
         let d = self.estimator.inputs();
         self.any_inside.clear();
         self.any_inside.resize(count, 0);
+        self.inside.resize(count, 0);
+        let (lo, hi) = (&self.box_lo, &self.box_hi);
         for s in states.chunks_exact(d) {
-            self.inside.clear();
-            self.inside.resize(count, 1);
-            for (j, &v) in s.iter().enumerate() {
-                let lo = &self.box_lo[j * count..(j + 1) * count];
-                let hi = &self.box_hi[j * count..(j + 1) * count];
-                for ((m, l), h) in self.inside.iter_mut().zip(lo).zip(hi) {
-                    // Lanes of one width (u32 beside f32) so that this vectorises.
-                    *m &= ((*l <= v) & (v <= *h)) as u32;
-                }
+            let v = s[0];
+            // Lanes of one width (u32 beside f32) so that this vectorises.
+            for ((m, l), h) in self.inside.iter_mut().zip(&lo[..count]).zip(&hi[..count]) {
+                *m = ((*l <= v) & (v <= *h)) as u32;
             }
-            for (a, m) in self.any_inside.iter_mut().zip(&self.inside) {
-                *a |= *m;
+            for (p, (any, first)) in self.any_inside.iter_mut().zip(&self.inside).enumerate() {
+                if *first != 0 && *any == 0 {
+                    let rest = (1..d).all(|j| {
+                        let (l, h) = (lo[j * count + p], hi[j * count + p]);
+                        l <= s[j] && s[j] <= h
+                    });
+                    *any = rest as u32;
+                }
             }
         }
         self.candidates.clear();
