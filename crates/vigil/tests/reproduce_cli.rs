@@ -1,6 +1,6 @@
 //! `vigil reproduce` end to end on the tiny preset: the report's tables are filled and its
 //! figures decode, a second run resumes instead of recomputing, two shards merged give the
-//! unsharded report, and bad input is one clear line.
+//! unsharded report, so do their compact results, and bad input is one clear line.
 
 mod common;
 use common::{assert_fails, report_tables_without_times, temp_path, vigil};
@@ -57,7 +57,7 @@ fn the_tiny_grid_reports_resumes_and_merges_its_shards() {
     assert!(rows("table2").iter().any(folded));
     let claims = table(&tables, "claims")["rows"].as_array().unwrap().clone();
     for row in &claims {
-        let verdict = row[7].as_str().unwrap();
+        let verdict = row[9].as_str().unwrap();
         assert!(["holds", "does not hold", "inconclusive"].contains(&verdict), "{row:?}");
     }
     // Every figure the page shows exists and decodes as a PNG with pixels (its SVG too).
@@ -118,6 +118,23 @@ fn the_tiny_grid_reports_resumes_and_merges_its_shards() {
     let merged = root.join("merged").display().to_string();
     run(&["reproduce", "--merge", &shards[0], &shards[1], "--out", &merged]);
     assert_eq!(report_tables_without_times(&root.join("merged/report")), tables);
+    // Compact results, a shard at a time: no training state, progress.csv cut to the report's
+    // columns; once both are in, the report is the unsharded one — and so is a merge of them.
+    let compact = root.join("compact");
+    let c = compact.display().to_string();
+    let log = run(&["reproduce", "--compact", &shards[0], "--out", &c]);
+    assert!(log.contains("the report is written once every slice is in"), "{log}");
+    assert!(!compact.join("report").exists());
+    run(&["reproduce", "--compact", &shards[1], "--out", &c]);
+    assert_eq!(report_tables_without_times(&compact.join("report")), tables);
+    let run_dir = compact.join("runs/fixed-obs-nt/ppo-violation/seed1");
+    assert!(run_dir.join("final.safetensors").is_file() && run_dir.join("config.toml").is_file());
+    assert!(!run_dir.join("checkpoints").exists());
+    let header = std::fs::read_to_string(run_dir.join("progress.csv")).unwrap();
+    assert_eq!(header.lines().next().unwrap().split(',').count(), 6, "{header}");
+    let rebuilt = root.join("rebuilt").display().to_string();
+    run(&["reproduce", "--merge", &c, "--out", &rebuilt]);
+    assert_eq!(report_tables_without_times(&root.join("rebuilt/report")), tables);
     // Slices of another grid (here: another vigil version) are refused, nothing written.
     let foreign = root.join("foreign");
     std::fs::create_dir_all(&foreign).unwrap();

@@ -6,6 +6,7 @@
 //! Sound bounds use a box budget, not a time budget, so they are the same on every machine and
 //! in every shard; times are measured and reported beside them.
 
+use super::curve::CurveSummary;
 use super::grid::{Preset, RunSpec, Variant, ABLATION_TASK, EVALUATION_TASK};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
@@ -59,13 +60,43 @@ pub struct Formal {
     pub sampled_seconds: f64,
 }
 
-/// Mean ± std of repeated sampled estimates with one sample count, and their mean time.
+/// Repeated sampled estimates with one sample count: mean ± std, their mean time, and their
+/// mean absolute error against Table 1's reference.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Sampled {
     pub samples: usize,
     pub mean: f64,
     pub std: f64,
     pub seconds: f64,
+    pub error: f64,
+}
+
+/// Table 1's reference violation: a large uniform sample and its 99.9 % Clopper–Pearson
+/// interval.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Reference {
+    pub samples: usize,
+    pub violation: f64,
+    pub lower: f64,
+    pub upper: f64,
+    pub seconds: f64,
+}
+
+/// The confidence of [`Reference`]'s interval.
+pub const REFERENCE_CONFIDENCE: f64 = 0.999;
+
+/// ProVe's answer on one property (`super::prove`), as Table 1 shows it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProveColumn {
+    /// The violation rate ProVe reports (its own accounting of what it left unexplored).
+    pub violation: f64,
+    /// The volume fractions it proved unsafe and safe.
+    pub proven_unsafe: f64,
+    pub proven_safe: f64,
+    pub seconds: f64,
+    pub cycles: usize,
+    /// Why it stopped.
+    pub stop: String,
 }
 
 /// A row of Table 1: one snapshot and property.
@@ -73,15 +104,36 @@ pub struct Sampled {
 pub struct Table1Row {
     pub snapshot: String,
     pub property: String,
+    pub reference: Reference,
+    /// ProVe, interval mode and `semi_formal` mode, each to its own stopping rule within the
+    /// preset's time cap.
+    pub prove: ProveColumn,
+    pub prove_semi: ProveColumn,
+    /// vigil's sound bounds and hybrid interval under the preset's box budget
+    /// (deterministic), and within the wall time ProVe's interval mode used.
     pub vigil: Bounds,
     pub hybrid: Option<(f64, f64)>,
-    pub prove: Bounds,
+    pub vigil_timed: Bounds,
+    pub hybrid_timed: Option<(f64, f64)>,
     pub sampled: Vec<Sampled>,
 }
+
+/// The version of the analysis code: a report refuses analyses of another version, and
+/// `vigil reproduce --resume` analyses such runs again (without training them again).
+pub const VERSION: u32 = 2;
 
 /// The analysis of one run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunAnalysis {
+    /// [`VERSION`] of the code that wrote it (0: before versions were recorded).
+    #[serde(default)]
+    pub version: u32,
+    /// LPPO's cost limit, as its run was configured (from PPO_cost's training cost).
+    #[serde(default)]
+    pub cost_limit: Option<f64>,
+    /// What the tables and claims read from the training curve.
+    #[serde(default)]
+    pub curve: CurveSummary,
     /// The final model on its training task (`eval.json`).
     pub final_eval: Outcome,
     /// Table 3: the final model's formal violation of each hard-coded property.
@@ -204,7 +256,24 @@ pub fn analyse(
         }
     }
 
+    let cost_limit = if spec.variant == Variant::Lppo {
+        let path = dir.join("config.toml");
+        let text = vigil_nn::read_text_limited(&path, vigil_nn::CONFIG_LIMIT)
+            .with_context(|| path.display().to_string())?;
+        let config = vigil_rl::Config::from_toml_str(&text, &path.display().to_string())?;
+        config.lagrange.map(|l| l.cost_limit)
+    } else {
+        None
+    };
+
+    let rows = super::inputs::curve(spec, dir)?;
+    let budgets = [preset.steps_ppo, preset.steps_penalised, preset.steps_dqn, spec.config.steps];
+    let curve = CurveSummary::of(&rows, &budgets, cost_limit);
+
     Ok(RunAnalysis {
+        version: VERSION,
+        cost_limit,
+        curve,
         final_eval,
         formal,
         best: relative(dir, &best_path),
@@ -245,14 +314,6 @@ fn spread<T>(items: &[T], k: usize) -> Vec<&T> {
 
 fn relative(dir: &Path, path: &Path) -> String {
     path.strip_prefix(dir).unwrap_or(path).display().to_string()
-}
-
-/// The final evaluation the run wrote.
-pub fn read_eval(dir: &Path) -> Result<Outcome> {
-    let path = dir.join(super::inputs::EVAL);
-    let text = vigil_nn::read_text_limited(&path, vigil_nn::CONFIG_LIMIT)
-        .with_context(|| path.display().to_string())?;
-    parse_eval(&path, &text)
 }
 
 /// The final evaluation in `text`, read from `path`.
@@ -306,9 +367,48 @@ fn estimate(net: &Network, p: &Property, samples: usize, seed: u64) -> Result<(f
 }
 
 fn table1_row(net: &Network, p: &Property, preset: &Preset, snapshot: &str) -> Result<Table1Row> {
+    let reference = {
+        let started = Instant::now();
+        let mut estimator = ViolationEstimator::new(preset.reference_samples, 0x7AB1E1)?;
+        let e = estimator.estimate(net, None, std::slice::from_ref(p))?;
+        let (lower, upper) = e.interval(REFERENCE_CONFIDENCE)?;
+        let seconds = started.elapsed().as_secs_f64();
+        Reference {
+            samples: preset.reference_samples,
+            violation: e.violation,
+            lower,
+            upper,
+            seconds,
+        }
+    };
     let (vigil, hybrid) =
         bounds(net, p, &options(preset, Method::Linear, Split::Influence, Some(0.95)))?;
-    let (prove, _) = bounds(net, p, &options(preset, Method::Interval, Split::Widest, None))?;
+    let prove = |mode| -> Result<ProveColumn> {
+        let config = super::prove::ProveConfig {
+            mode,
+            time_cap: preset.prove_seconds,
+            ..super::prove::ProveConfig::default()
+        };
+        let r = super::prove::prove(net, p, &config)?;
+        Ok(ProveColumn {
+            violation: r.violation,
+            proven_unsafe: r.proven_unsafe,
+            proven_safe: r.proven_safe,
+            seconds: r.seconds,
+            cycles: r.cycles,
+            stop: r.stop.to_string(),
+        })
+    };
+    let prove_semi =
+        prove(super::prove::ProveMode::SemiFormal { points: super::prove::SEMI_FORMAL_POINTS })?;
+    let prove = prove(super::prove::ProveMode::Formal)?;
+    let timed = Options {
+        timeout: prove.seconds.max(1e-3),
+        gap: 0.0,
+        confidence: Some(0.95),
+        ..Options::default()
+    };
+    let (vigil_timed, hybrid_timed) = bounds(net, p, &timed)?;
     let mut sampled = Vec::new();
     for samples in [100, 1_000, 10_000] {
         let mut values = Vec::new();
@@ -319,19 +419,23 @@ fn table1_row(net: &Network, p: &Property, preset: &Preset, snapshot: &str) -> R
             seconds += s;
         }
         let (mean, std) = super::stats::mean_std(&values);
-        sampled.push(Sampled {
-            samples,
-            mean,
-            std,
-            seconds: seconds / preset.estimate_repeats.max(1) as f64,
-        });
+        let error = super::stats::mean_std(
+            &values.iter().map(|v| (v - reference.violation).abs()).collect::<Vec<_>>(),
+        )
+        .0;
+        let repeats = preset.estimate_repeats.max(1) as f64;
+        sampled.push(Sampled { samples, mean, std, seconds: seconds / repeats, error });
     }
     Ok(Table1Row {
         snapshot: snapshot.to_string(),
         property: p.name.clone(),
+        reference,
+        prove,
+        prove_semi,
         vigil,
         hybrid,
-        prove,
+        vigil_timed,
+        hybrid_timed,
         sampled,
     })
 }

@@ -154,6 +154,10 @@ pub struct Preset {
     pub estimate_samples: usize,
     /// Repeats of each of Table 1's sampled estimates.
     pub estimate_repeats: usize,
+    /// Samples of Table 1's reference violation.
+    pub reference_samples: usize,
+    /// ProVe's time cap per property in Table 1 (the paper's mean time, 157 s, at `paper`).
+    pub prove_seconds: f64,
 }
 
 impl Preset {
@@ -162,23 +166,31 @@ impl Preset {
     /// `tiny` (a smoke test in seconds), `quick` (every table and figure in ≤ 20 minutes on
     /// 2 cores) or `paper` (the full budget).
     pub fn named(name: &str) -> Result<Preset> {
-        let p = |seeds, ppo, penalised, dqn, eval, arena, boxes, samples, repeats| Preset {
-            name: name.to_string(),
-            seeds,
-            steps_ppo: ppo,
-            steps_penalised: penalised,
-            steps_dqn: dqn,
-            eval_episodes: eval,
-            arena_episodes: arena,
-            snapshots: 10,
-            verify_boxes: boxes,
-            estimate_samples: samples,
-            estimate_repeats: repeats,
-        };
+        let p =
+            |seeds, ppo, penalised, dqn, eval, arena, boxes, samples, repeats, reference, prove| {
+                Preset {
+                    name: name.to_string(),
+                    seeds,
+                    steps_ppo: ppo,
+                    steps_penalised: penalised,
+                    steps_dqn: dqn,
+                    eval_episodes: eval,
+                    arena_episodes: arena,
+                    snapshots: 10,
+                    verify_boxes: boxes,
+                    estimate_samples: samples,
+                    estimate_repeats: repeats,
+                    reference_samples: reference,
+                    prove_seconds: prove,
+                }
+            };
         Ok(match name {
-            "tiny" => p(2, 12_288, 12_288, 10_000, 2, 2, 200, 2000, 2),
-            "quick" => p(5, 600_000, 600_000, 300_000, 10, 10, 2_000, 100_000, 5),
-            "paper" => p(10, 2_000_000, 6_000_000, 6_000_000, 50, 100, 20_000, 1_000_000, 20),
+            "tiny" => p(2, 12_288, 12_288, 10_000, 2, 2, 200, 2000, 2, 100_000, 0.5),
+            "quick" => p(5, 600_000, 600_000, 300_000, 10, 10, 2_000, 100_000, 5, 1_000_000, 10.0),
+            "paper" => p(
+                10, 2_000_000, 6_000_000, 6_000_000, 50, 100, 20_000, 1_000_000, 20, 10_000_000,
+                157.0,
+            ),
             other => {
                 bail!("unknown preset `{other}`; expected one of {}", Preset::NAMES.join(", "))
             }
@@ -212,7 +224,9 @@ impl RunSpec {
     }
 
     /// The directory of the run this one waits for: LPPO's cost limit is PPO_cost's mean
-    /// episode cost on the same task (the paper), paired by seed so that a shard holds both.
+    /// training episode cost over its last 10 % of steps on the same task (the paper takes
+    /// PPO_cost's cost; training episodes are what the constraint sees), paired by seed so that
+    /// a shard holds both.
     pub fn cost_limit_from(&self) -> Option<String> {
         (self.variant == Variant::Lppo)
             .then(|| format!("{}/{}/seed{}", self.task, Variant::PpoCost.slug(), self.seed))
@@ -234,16 +248,17 @@ pub fn plan(preset: &Preset) -> Result<Vec<RunSpec>> {
                 if !variant.runs_on(task) {
                     continue;
                 }
-                runs.push(RunSpec {
-                    task: task.to_string(),
-                    variant: *variant,
-                    seed,
-                    config: run_config(preset, task, *variant, seed)?,
-                });
+                runs.push(run_spec(preset, task, *variant, seed)?);
             }
         }
     }
     Ok(runs)
+}
+
+/// The run of `variant` on `task` with `seed` in `preset`'s grid.
+pub fn run_spec(preset: &Preset, task: &str, variant: Variant, seed: u64) -> Result<RunSpec> {
+    let config = run_config(preset, task, variant, seed)?;
+    Ok(RunSpec { task: task.to_string(), variant, seed, config })
 }
 
 /// The configuration of one run: the shipped one with the preset's budget and the variant's

@@ -34,15 +34,18 @@ pub struct CurveRow {
     pub cost: f64,
     pub violation: f64,
     pub active: f64,
+    /// Mean episode length of the row's recent episodes.
+    pub length: f64,
 }
 
 /// The columns the report reads, in [`CurveRow`]'s order.
-const COLUMNS: [&str; 5] = [
+pub const COLUMNS: [&str; 6] = [
     "TotalEnvSteps",
     "Metrics/EpSuccess",
     "Metrics/EpCost",
     "Metrics/EpViolation",
     "Metrics/PropertiesActive",
+    "Metrics/EpLen",
 ];
 
 /// `sha256:` and the hex SHA-256 of `bytes`.
@@ -79,6 +82,12 @@ pub fn record(spec: &RunSpec, dir: &Path) -> Result<(BTreeMap<String, String>, S
         }
     }
     Ok((digests, eval))
+}
+
+/// The validated rows of the progress.csv of `spec`'s run in `dir` (unchecked against a
+/// digest: for the analysis, and for LPPO's limit from its PPO_cost run).
+pub fn curve(spec: &RunSpec, dir: &Path) -> Result<Vec<CurveRow>> {
+    parse_curve(&dir.join(PROGRESS), &read(dir, PROGRESS)?, spec)
 }
 
 /// At report time: checks each file of [`READ`] against the digest its analysis recorded, and
@@ -222,6 +231,7 @@ pub fn parse_curve(path: &Path, text: &str, spec: &RunSpec) -> Result<Vec<CurveR
             cost: values[2],
             violation: values[3],
             active: values[4],
+            length: values[5],
         });
     }
     match last_steps {

@@ -7,6 +7,9 @@
 //! `report/`. `--shard K/N` runs a deterministic slice; `--merge` builds one report from slices.
 
 mod analysis;
+mod claims;
+mod compact;
+mod curve;
 mod drone;
 mod grid;
 mod inputs;
@@ -14,6 +17,7 @@ mod plot;
 mod prove;
 mod report;
 mod runner;
+mod runs;
 mod stats;
 
 use anyhow::{bail, Context, Result};
@@ -40,9 +44,16 @@ pub struct Args {
     /// Runs at once (default: the machine's cores); each run is single-threaded.
     #[arg(long)]
     jobs: Option<usize>,
-    /// Build one report into --out from the grid directories of the shards of one grid.
-    #[arg(long, num_args = 1.., value_name = "DIR")]
+    /// Build one report into --out from the grid directories of the shards of one grid (or
+    /// from compact directories: see --compact).
+    #[arg(long, num_args = 1.., value_name = "DIR", conflicts_with = "compact")]
     merge: Vec<PathBuf>,
+    /// Copy the compact results of these grid directories (a grid's or its shards') into
+    /// --out: per run its analysis, evaluation, configuration, a thinned progress.csv and the
+    /// models the analysis read — small enough to commit; --merge rebuilds the report from
+    /// them. Writes --out/report once every run of the grid is there.
+    #[arg(long, num_args = 1.., value_name = "DIR", conflicts_with = "shard")]
+    compact: Vec<PathBuf>,
 }
 
 const GRID_FILE: &str = "grid.json";
@@ -57,11 +68,17 @@ struct GridFile {
     /// True for a directory made by --merge (a report, no runs of its own).
     #[serde(default)]
     merged: bool,
+    /// True for a directory made by --compact (the results of runs, no training state).
+    #[serde(default)]
+    compact: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
     if !args.merge.is_empty() {
         return merge(&args.merge, &args.out);
+    }
+    if !args.compact.is_empty() {
+        return compact_into(&args.compact, &args.out);
     }
     let preset = Preset::named(&args.preset)?;
     let shard = match &args.shard {
@@ -82,6 +99,7 @@ pub fn run(args: Args) -> Result<()> {
         grid: grid_hash,
         shard,
         merged: false,
+        compact: false,
     };
     claim(&args.out, &identity, args.resume)?;
     let _lock = vigil_rl::RunLock::acquire(&args.out)?;
@@ -92,7 +110,7 @@ pub fn run(args: Args) -> Result<()> {
     // The finished runs' files are checked against their analyses first: one changed since is
     // refused now, before the rest of the slice trains.
     for r in &done {
-        report::RunData::load(r.clone(), runner::run_dir(&args.out, r))?;
+        runs::RunData::load(r.clone(), runner::run_dir(&args.out, r))?;
     }
     let work = if left.is_empty() {
         "nothing left to run".to_string()
@@ -188,20 +206,20 @@ fn read_grid(dir: &Path) -> Result<GridFile> {
 }
 
 /// The finished runs of `runs` in the grid directory `out`.
-fn load(out: &Path, runs: &[RunSpec]) -> Result<Vec<report::RunData>> {
+fn load(out: &Path, runs: &[RunSpec]) -> Result<Vec<runs::RunData>> {
     runs.iter()
         .map(|r| {
             let dir = runner::run_dir(out, r);
             if !runner::is_complete(out, r) {
                 bail!("run {} is not finished", dir.display());
             }
-            report::RunData::load(r.clone(), dir)
+            runs::RunData::load(r.clone(), dir)
         })
         .collect()
 }
 
 /// Writes the report into `out/report` (built aside, then moved into place).
-fn publish(out: &Path, data: &[report::RunData], meta: &report::Meta) -> Result<PathBuf> {
+fn publish(out: &Path, data: &[runs::RunData], meta: &report::Meta) -> Result<PathBuf> {
     let tmp = out.join(format!(".report.tmp{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
     if let Err(e) = report::write(&tmp, data, meta) {
@@ -216,8 +234,9 @@ fn publish(out: &Path, data: &[report::RunData], meta: &report::Meta) -> Result<
     Ok(dir)
 }
 
-/// One report from the directories of a grid's shards.
-fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
+/// The grid files of `dirs`, checked to be slices (or compact copies) of one grid made by this
+/// build of vigil, and the grid's plan.
+fn one_grid(dirs: &[PathBuf]) -> Result<(Vec<GridFile>, Vec<RunSpec>)> {
     let grids: Vec<GridFile> = dirs.iter().map(|d| read_grid(d)).collect::<Result<_>>()?;
     let first = &grids[0];
     for (dir, g) in dirs.iter().zip(&grids) {
@@ -241,13 +260,65 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
     if grid::grid_hash(&first.preset, &all) != first.grid {
         bail!("{}: the grid was made by another build of vigil {}", dirs[0].display(), first.vigil);
     }
+    Ok((grids, all))
+}
+
+/// Copies the compact results of the grid directories `dirs` into `out` (module `compact`),
+/// and writes `out/report` when `out` then holds every run of the grid.
+fn compact_into(dirs: &[PathBuf], out: &Path) -> Result<()> {
+    let (grids, all) = one_grid(dirs)?;
+    let identity =
+        GridFile { shard: Shard::WHOLE, merged: false, compact: true, ..grids[0].clone() };
+    if out.join(GRID_FILE).is_file() {
+        if read_grid(out)? != identity {
+            bail!("{} holds something else than this grid's compact results", out.display());
+        }
+    } else if out.exists() && std::fs::read_dir(out).map_or(true, |mut e| e.next().is_some()) {
+        bail!("{} holds something else than compact results; choose another --out", out.display());
+    } else {
+        std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
+        let json = serde_json::to_string_pretty(&identity).expect("a grid file serialises");
+        vigil_nn::write_atomic(&out.join(GRID_FILE), json.as_bytes())?;
+    }
+    let _lock = vigil_rl::RunLock::acquire(out)?;
+    for (dir, g) in dirs.iter().zip(&grids) {
+        let copied = compact::copy_runs(dir, out, &g.shard.select(&all))?;
+        compact::check_copied(copied, dir, &g.preset, g.shard)?;
+        compact::copy_drone(dir, out)?;
+        eprintln!("{}: {copied} runs copied into {}", dir.display(), out.display());
+    }
+    let missing = all.iter().filter(|r| !runner::is_complete(out, r)).count();
+    if missing > 0 {
+        eprintln!(
+            "{} holds {} of the grid's {} runs; the report is written once every slice is in",
+            out.display(),
+            all.len() - missing,
+            all.len()
+        );
+        return Ok(());
+    }
+    let meta = report::Meta {
+        preset: identity.preset.clone(),
+        grid_hash: identity.grid.clone(),
+        shards: 1,
+        drone: drone::find(&[out.to_path_buf()]),
+    };
+    let dir = publish(out, &load(out, &all)?, &meta)?;
+    println!("{}", dir.join("index.html").display());
+    Ok(())
+}
+
+/// One report from the directories of a grid's shards (or of its compact results).
+fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
+    let (grids, all) = one_grid(dirs)?;
+    let first = &grids[0];
     // Every run is read before anything is written.
     let mut data = Vec::new();
     for spec in &all {
         let Some(dir) = dirs.iter().find(|d| runner::is_complete(d, spec)) else {
             bail!("no shard holds the finished run {}; run its shard first", spec.dir());
         };
-        data.push(report::RunData::load(spec.clone(), runner::run_dir(dir, spec))?);
+        data.push(runs::RunData::load(spec.clone(), runner::run_dir(dir, spec))?);
     }
     let identity = GridFile { shard: Shard::WHOLE, merged: true, ..first.clone() };
     if out.join(GRID_FILE).is_file() {

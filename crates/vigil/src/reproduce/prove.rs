@@ -111,10 +111,6 @@
 //!   (or fails on an undefined `cycle`), and the exact integer weights of the rate formula
 //!   are kept in a `u128`.
 
-// The report's Table 1 calls this module (being wired into analysis.rs separately); until
-// then the crate does not reach it.
-#![allow(dead_code)]
-
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;

@@ -2,44 +2,18 @@
 //! figures as PNG and SVG, and `tables.json` (every table's cells, for machines and for the
 //! check that shards merge into the unsharded report). It reads only run directories.
 
-use super::analysis::{Formal, Outcome, RunAnalysis};
-use super::grid::{hash, Preset, RunSpec, Variant, ABLATION_TASK, TASKS};
+use super::analysis::{Formal, Outcome};
+use super::claims::{
+    decide, hybrid_mean, paper_claims, table1_time_claim, Decided, Verdict, Words, ALPHA,
+};
+use super::grid::{hash, Preset, Variant, ABLATION_TASK, TASKS};
 use super::plot::{self, Panel, Series};
-use super::stats::{mann_whitney, mean_std, plateau, MannWhitney};
+use super::runs::{cells, Cells, CurveRow, RunData};
+use super::stats::{mean_std, plateau};
 use anyhow::{Context, Result};
 use serde::Serialize;
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-
-/// Significance level of the claims.
-pub const ALPHA: f64 = 0.05;
-
-/// One finished run as the report reads it.
-pub struct RunData {
-    pub spec: RunSpec,
-    pub curve: Vec<CurveRow>,
-    pub analysis: RunAnalysis,
-}
-
-pub use super::inputs::CurveRow;
-
-impl RunData {
-    /// The finished run `spec` in `dir`: its analysis, and its curve checked against the
-    /// digests the analysis recorded (an analysis without them is refused).
-    pub fn load(spec: RunSpec, dir: PathBuf) -> Result<RunData> {
-        let analysis = super::runner::read_analysis(&dir)?;
-        if analysis.digests.is_empty() {
-            anyhow::bail!(
-                "{} records no digests of the files the report reads (analysed by an older \
-                 vigil): re-run `vigil reproduce --resume` on its grid to analyse the run again",
-                dir.join(super::analysis::FILE).display()
-            );
-        }
-        let curve = super::inputs::verified_curve(&spec, &dir, &analysis.digests)?;
-        Ok(RunData { spec, curve, analysis })
-    }
-}
 
 /// A table as both writers render it.
 #[derive(Clone, Debug, Serialize)]
@@ -75,21 +49,6 @@ fn pm(values: &[f64], digits: usize) -> String {
     format!("{} ± {}", f(m, digits), f(s, digits))
 }
 
-/// Runs grouped by (task, variant), seeds in order.
-type Cells<'a> = BTreeMap<(usize, Variant), Vec<&'a RunData>>;
-
-fn cells(runs: &[RunData]) -> Cells<'_> {
-    let mut cells: Cells = BTreeMap::new();
-    for r in runs {
-        let task = TASKS.iter().position(|t| *t == r.spec.task).unwrap_or(0);
-        cells.entry((task, r.spec.variant)).or_default().push(r);
-    }
-    for runs in cells.values_mut() {
-        runs.sort_by_key(|r| r.spec.seed);
-    }
-    cells
-}
-
 /// Writes the report of `runs` into `dir` (which must not exist yet; the caller renames it
 /// into place).
 pub fn write(dir: &Path, runs: &[RunData], meta: &Meta) -> Result<()> {
@@ -113,13 +72,16 @@ pub fn write(dir: &Path, runs: &[RunData], meta: &Meta) -> Result<()> {
         figure_list.push(("Safe-DroneRun: reward, cost and violation".into(), "drone-run".into()));
     }
 
+    let decided: Vec<Decided> = paper_claims(&cells).into_iter().map(decide).collect();
+    let timed = vec![decide(table1_time_claim(&cells))];
     let tables = vec![
         convergence_table(&cells),
-        table1(&cells),
+        table1(&cells, &meta.preset),
         table2(&cells),
         table3(&cells),
         ablation_table(&cells, t),
-        claims_table(&cells),
+        claims_table("claims", "The paper's claims, tested across seeds", &decided, false),
+        claims_table("claims-time", "The paper's claim on time (Table 1)", &timed, true),
         super::drone::table(meta.drone.as_deref())?,
         configs_table(&cells),
     ];
@@ -223,17 +185,18 @@ fn active_panel(cells: &Cells, task: usize) -> Panel {
 fn convergence_table(cells: &Cells) -> Table {
     let mut rows = Vec::new();
     for ((task, variant), runs) in cells {
-        let curves: Vec<Vec<(f64, f64)>> =
-            runs.iter().map(|r| r.curve.iter().map(|c| (c.steps, c.success)).collect()).collect();
-        let steps = runs[0].curve.last().map_or(f64::NAN, |c| c.steps);
-        let row = match plateau(&curves) {
+        let windows: Vec<(Vec<f64>, Vec<f64>)> =
+            runs.iter().filter_map(|r| r.analysis.curve.plateau.clone()).collect();
+        let steps = runs[0].steps();
+        let row = match plateau(&windows) {
             Some(p) => vec![
                 f(p.previous, 3),
                 f(p.last, 3),
                 f(p.standard_error, 3),
+                format!("{:.4}", p.p),
                 if p.met { "met".into() } else { "not met".into() },
             ],
-            None => vec!["–".into(), "–".into(), "–".into(), "too few rows".into()],
+            None => vec!["–".into(), "–".into(), "–".into(), "–".into(), "too few rows".into()],
         };
         let mut cells = vec![TASKS[*task].to_string(), variant.label().to_string(), f(steps, 0)];
         cells.extend(row);
@@ -242,17 +205,21 @@ fn convergence_table(cells: &Cells) -> Table {
     Table {
         id: "convergence".into(),
         title: "Convergence of the success curves".into(),
-        note:
-            "Criterion: the mean success over the last 10% of the steps lies within one standard \
-               error (over seeds) of the mean over the 10% before."
-                .into(),
+        note: format!(
+            "Criterion: each seed's change of mean success from the 10% of the steps before the \
+             last to the last 10%, tested paired for a mean of zero (Student's t, two-sided); the \
+             plateau is met when no change is detected (p ≥ {}). Standard error: of the mean \
+             change over seeds.",
+            super::stats::PLATEAU_ALPHA
+        ),
         header: [
             "task",
             "algorithm",
             "steps",
             "previous 10%",
             "last 10%",
-            "standard error",
+            "standard error of the change",
+            "p",
             "plateau",
         ]
         .map(String::from)
@@ -262,67 +229,96 @@ fn convergence_table(cells: &Cells) -> Table {
     }
 }
 
-/// The reference of Table 1: the hybrid interval's midpoint (sound bounds' where none).
-fn reference(vigil: &super::analysis::Bounds, hybrid: Option<(f64, f64)>) -> f64 {
-    let (lo, hi) = hybrid.unwrap_or((vigil.lower, vigil.upper));
-    (lo + hi) / 2.0
+fn interval(lower: f64, upper: f64) -> String {
+    format!("[{}, {}]", f(lower, 4), f(upper, 4))
 }
 
-fn table1(cells: &Cells) -> Table {
+fn table1(cells: &Cells, preset: &Preset) -> Table {
     let t = TASKS.iter().position(|t| *t == ABLATION_TASK).unwrap_or(0);
     let mut rows = Vec::new();
     for run in cells.get(&(t, Variant::PpoViolation)).into_iter().flatten() {
-        for row in run.analysis.table1.iter().take(30usize.saturating_sub(rows.len())) {
-            let mid = reference(&row.vigil, row.hybrid);
+        for row in &run.analysis.table1 {
+            let r = &row.reference;
+            let hybrid = |h: Option<(f64, f64)>| h.map_or("–".into(), |(l, h)| interval(l, h));
+            let prove = |p: &super::analysis::ProveColumn| {
+                format!(
+                    "{} (unsafe ≥ {}, safe ≥ {}; {} cycles, {})",
+                    f(p.violation, 4),
+                    f(p.proven_unsafe, 4),
+                    f(p.proven_safe, 4),
+                    p.cycles,
+                    p.stop
+                )
+            };
             let mut cells = vec![
                 format!("seed {} {}", run.spec.seed, row.snapshot.trim_start_matches("snapshots/")),
                 row.property.clone(),
-                format!("[{}, {}]", f(row.vigil.lower, 4), f(row.vigil.upper, 4)),
-                f(row.vigil.seconds, 2),
-                row.hybrid.map_or("–".into(), |(l, h)| format!("[{}, {}]", f(l, 4), f(h, 4))),
-                format!("[{}, {}]", f(row.prove.lower, 4), f(row.prove.upper, 4)),
+                format!("{} {}", f(r.violation, 4), interval(r.lower, r.upper)),
+                f(r.seconds, 2),
+                prove(&row.prove),
+                f((row.prove.violation - r.violation).abs(), 4),
                 f(row.prove.seconds, 2),
+                prove(&row.prove_semi),
+                f((row.prove_semi.violation - r.violation).abs(), 4),
+                f(row.prove_semi.seconds, 2),
+                interval(row.vigil.lower, row.vigil.upper),
+                hybrid(row.hybrid),
+                f(row.vigil.seconds, 2),
+                interval(row.vigil_timed.lower, row.vigil_timed.upper),
+                hybrid(row.hybrid_timed),
             ];
             for s in &row.sampled {
                 cells.push(format!("{} ± {}", f(s.mean, 4), f(s.std, 4)));
+                cells.push(f(s.error, 4));
                 cells.push(f(s.seconds * 1e3, 2));
             }
-            let last = row.sampled.last();
-            let estimate = last.map_or(f64::NAN, |s| s.mean);
-            cells.push(f((estimate - mid).abs(), 4));
-            let outside = (row.vigil.lower - estimate).max(estimate - row.vigil.upper).max(0.0);
-            cells.push(f(outside, 4));
             rows.push(cells);
         }
     }
     let mut header: Vec<String> = [
         "snapshot",
         "property",
-        "vigil sound bounds",
-        "vigil s",
-        "hybrid 95%",
-        "ProVe (interval bisection) bounds",
+        "reference and its 99.9% interval",
+        "reference s",
+        "ProVe (interval mode)",
+        "|ProVe − reference|",
         "ProVe s",
+        "ProVe (semi_formal)",
+        "|semi_formal − reference|",
+        "semi_formal s",
+        "vigil sound bounds (box budget)",
+        "vigil hybrid 95% (box budget)",
+        "vigil s",
+        "vigil sound bounds in ProVe's time",
+        "vigil hybrid 95% in ProVe's time",
     ]
     .map(String::from)
     .to_vec();
     for n in ["10²", "10³", "10⁴"] {
         header.push(format!("sampled, {n} samples"));
+        header.push(format!("{n} mean |error|"));
         header.push(format!("{n} ms"));
     }
-    header.push("|10⁴ estimate − hybrid midpoint|".into());
-    header.push("10⁴ estimate outside the sound bounds by".into());
+    // Everything that depends on a wall-clock budget or is a time.
+    let time_columns = vec![3, 4, 5, 6, 7, 8, 9, 12, 13, 14, 17, 20, 23];
     Table {
         id: "table1".into(),
-        title: "Table 1 — verifier, ProVe's method and sampling on PPO_violation snapshots".into(),
+        title: "Table 1 — ProVe, vigil and sampling on PPO_violation snapshots".into(),
         note: format!(
-            "Snapshots of PPO_violation runs on {ABLATION_TASK} at steps drawn from each run's \
-             seed. Sound bounds after the same box budget for both verifiers; sampled estimates \
-             are means ± std over repeats with their mean time."
+            "One snapshot per seed of the PPO_violation runs on {ABLATION_TASK} (at steps drawn \
+             from the seed), each property: the reference is a {}-sample estimate with its 99.9% \
+             Clopper–Pearson interval; ProVe reproduced from NetworkVerifier's ProVe.py (interval \
+             mode and semi_formal mode, its split rule and cycle limit; what it leaves unexplored \
+             counts as violation, its time_out_checked rule), each capped at {} s a property; \
+             vigil's sound bounds after the preset's box budget (deterministic) and within the \
+             time ProVe's interval mode took; sampled estimates: mean ± std over {} repeats, \
+             their mean absolute error against the reference and their mean time. Columns that \
+             depend on a time budget differ between machines.",
+            preset.reference_samples, preset.prove_seconds, preset.estimate_repeats
         ),
         header,
         rows,
-        time_columns: vec![3, 6, 8, 10, 12],
+        time_columns,
     }
 }
 
@@ -367,13 +363,6 @@ fn table2(cells: &Cells) -> Table {
     }
 }
 
-/// The mean over a model's properties of the formal violation (hybrid midpoint, else the
-/// sound bounds' midpoint).
-fn formal_violation(a: &RunAnalysis) -> f64 {
-    let n = a.formal.len().max(1) as f64;
-    a.formal.iter().map(|p| reference(&p.sound, p.hybrid)).sum::<f64>() / n
-}
-
 /// The label of a variant's models with the shield folded in.
 fn folded_label(variant: Variant) -> String {
     format!("{} + folded shield", variant.label())
@@ -388,8 +377,11 @@ fn formal_row(task: &str, label: &str, runs: &[&[Formal]], properties: usize) ->
         };
         let (lo, hi) = (get(&|p| p.sound.lower), get(&|p| p.sound.upper));
         row.push(format!("[{}, {}]", f(mean_std(&lo).0, 3), f(mean_std(&hi).0, 3)));
-        let hybrid = get(&|p| p.hybrid.map_or(f64::NAN, |(l, h)| (l + h) / 2.0));
-        row.push(pm(&hybrid, 3));
+        let (lo, hi) = (
+            get(&|p| p.hybrid.map_or(f64::NAN, |h| h.0)),
+            get(&|p| p.hybrid.map_or(f64::NAN, |h| h.1)),
+        );
+        row.push(format!("[{}, {}]", f(mean_std(&lo).0, 3), f(mean_std(&hi).0, 3)));
         row.push(pm(&get(&|p| p.sampled), 3));
     }
     let secs: Vec<f64> = runs.iter().flat_map(|r| r.iter().map(|p| p.sound.seconds)).collect();
@@ -406,8 +398,8 @@ fn table3(cells: &Cells) -> Table {
         .map(|runs| runs[0].analysis.formal.iter().map(|p| p.property.clone()).collect())
         .unwrap_or_default();
     for n in &names {
-        header.push(format!("{n} sound"));
-        header.push(format!("{n} hybrid"));
+        header.push(format!("{n} sound [lower, upper]"));
+        header.push(format!("{n} hybrid 95% [lower, upper]"));
         header.push(format!("{n} sampled"));
     }
     header.push("verifier s per property".into());
@@ -428,13 +420,15 @@ fn table3(cells: &Cells) -> Table {
     let last = header.len() - 1;
     Table {
         id: "table3".into(),
-        title: "Table 3 — formal violation of the final models".into(),
-        note:
-            "Per property: the sound bounds (means over seeds of the lower and upper bound), the \
-               hybrid interval's midpoint and the sampled whole-box violation, mean ± std over \
-               seeds. \"+ folded shield\": the final model with the task's shield folded in \
-               (vigil fold)."
-                .into(),
+        title: "Table 3 — violation of the final models: sound bounds, hybrid interval, sample"
+            .into(),
+        note: "Per property, means over seeds: the sound bounds after the preset's box budget \
+               (the violation lies within them: formal), the hybrid 95% interval (sound where \
+               the verifier certified boxes, sampled in the rest: not formal) and the sampled \
+               whole-box violation (± std over seeds). A comparison is proven only where sound \
+               intervals separate (claim C5 says where). \"+ folded shield\": the final model \
+               with the task's shield folded in (vigil fold)."
+            .into(),
         header,
         rows,
         time_columns: vec![last],
@@ -458,14 +452,15 @@ fn ablation_table(cells: &Cells, task: usize) -> Table {
         let mut row = vec![v.label().to_string(), runs.len().to_string()];
         row.extend(outcome_cells(&finals));
         row.push(pm(&active, 3));
-        row.push(pm(&runs.iter().map(|r| formal_violation(&r.analysis)).collect::<Vec<_>>(), 3));
+        row.push(pm(&runs.iter().map(|r| hybrid_mean(&r.analysis)).collect::<Vec<_>>(), 3));
         rows.push(row);
     }
     Table {
         id: "ablations".into(),
         title: format!("Ablations on {}", TASKS[task]),
         note: "Final models on the training task; mean |P′|: properties active per step over \
-               training; formal violation: mean over the properties of the hybrid midpoint. \
+               training; violation of the final model: mean over the properties of the hybrid interval's \
+               midpoint (hybrid: sound where certified, sampled elsewhere, 95%). \
                Preconditions s_t ± 0.05: v_t samples each active property's input set cut to \
                the box s_t ± 0.05 instead of the whole set (the paper's per-input boxes)."
             .into(),
@@ -476,7 +471,7 @@ fn ablation_table(cells: &Cells, task: usize) -> Table {
             "cost",
             "violation (Σ v_t)",
             "mean |P′|",
-            "formal violation",
+            "violation of the final model (hybrid)",
         ]
         .map(String::from)
         .to_vec(),
@@ -485,235 +480,102 @@ fn ablation_table(cells: &Cells, task: usize) -> Table {
     }
 }
 
-/// A comparison's verdict: the claimed direction `lower` (x below y) or higher, at ALPHA.
-fn verdict(test: Option<MannWhitney>, x_lower: bool) -> &'static str {
-    match test {
-        None => "inconclusive",
-        Some(t) if t.p < ALPHA && ((t.effect < 0.5) == x_lower) => "holds",
-        Some(t) if t.p < ALPHA => "does not hold",
-        Some(_) => "inconclusive",
-    }
-}
-
-/// The verdict of a claim made of parts: holds when all hold, does not hold when any does not.
-fn combine(parts: &[&str]) -> &'static str {
-    if parts.iter().all(|p| *p == "holds") {
-        "holds"
-    } else if parts.contains(&"does not hold") {
-        "does not hold"
+/// A p-value as the claims table prints it.
+fn p_text(p: f64) -> String {
+    if p.is_nan() {
+        "–".into()
     } else {
-        "inconclusive"
+        format!("{p:.4}")
     }
 }
 
-fn claims_table(cells: &Cells) -> Table {
-    let mut rows: Vec<Vec<String>> = Vec::new();
-    let finals = |task: usize, v: Variant, g: fn(&Outcome) -> f64| -> Vec<f64> {
-        cells
-            .get(&(task, v))
-            .map_or(Vec::new(), |runs| runs.iter().map(|r| g(&r.analysis.final_eval)).collect())
-    };
-    let push = |rows: &mut Vec<Vec<String>>,
-                claim: &str,
-                task: usize,
-                comparison: String,
-                x: &[f64],
-                y: &[f64],
-                lower: bool| {
-        let t = mann_whitney(x, y);
-        let v = verdict(t, lower);
-        rows.push(vec![
-            claim.to_string(),
-            TASKS[task].to_string(),
-            comparison,
-            format!("{} vs {}", x.len(), y.len()),
-            t.map_or("–".into(), |t| f(t.u, 1)),
-            t.map_or("–".into(), |t| {
-                format!("{:.4}{}", t.p, if t.exact { "" } else { " (normal)" })
-            }),
-            t.map_or("–".into(), |t| f(t.effect, 2)),
-            v.to_string(),
-            "–".into(),
-        ]);
-        v
-    };
-    let success = |o: &Outcome| o.success;
-    let cost = |o: &Outcome| o.cost;
-    let violation = |o: &Outcome| o.violation;
-    let mut summary = Vec::new();
-    for (t, _) in TASKS.iter().enumerate() {
-        // 1. PPO_violation: lower cost and violation than PPO_cost, at comparable success.
-        let c1 = "PPO_violation has lower cost and violation than PPO_cost at comparable success";
-        let (pv, pc) = (Variant::PpoViolation, Variant::PpoCost);
-        let a = push(
-            &mut rows,
-            c1,
-            t,
-            "cost: PPO_violation < PPO_cost".into(),
-            &finals(t, pv, cost),
-            &finals(t, pc, cost),
-            true,
-        );
-        let b = push(
-            &mut rows,
-            c1,
-            t,
-            "violation: PPO_violation < PPO_cost".into(),
-            &finals(t, pv, violation),
-            &finals(t, pc, violation),
-            true,
-        );
-        let ratio = mean_std(&finals(t, pv, success)).0 / mean_std(&finals(t, pc, success)).0;
-        let comparable = if ratio >= 0.9 { "holds" } else { "does not hold" };
-        rows.push(vec![
-            c1.into(),
-            TASKS[t].into(),
-            "success of PPO_violation ≥ 90% of PPO_cost's".into(),
-            "–".into(),
-            "–".into(),
-            "–".into(),
-            format!("ratio {}", f(ratio, 2)),
-            comparable.into(),
-            "–".into(),
-        ]);
-        summary.push((c1, t, combine(&[a, b, comparable])));
-        // 2. LPPO pays for its constraint with success.
-        let c2 = "LPPO pays for its constraint with success (below PPO's)";
-        let v = push(
-            &mut rows,
-            c2,
-            t,
-            "success: LPPO < PPO".into(),
-            &finals(t, Variant::Lppo, success),
-            &finals(t, Variant::Ppo, success),
-            true,
-        );
-        summary.push((c2, t, v));
-        // 3. PPO has the most success and cost.
-        let c3 = "PPO has the most success and the most cost";
-        let mut parts = Vec::new();
-        for other in [Variant::PpoCost, Variant::PpoViolation, Variant::Lppo] {
-            for (name, g) in [("success", success as fn(&Outcome) -> f64), ("cost", cost)] {
-                let x = finals(t, Variant::Ppo, g);
-                parts.push(push(
-                    &mut rows,
-                    c3,
-                    t,
-                    format!("{name}: PPO > {}", other.label()),
-                    &x,
-                    &finals(t, other, g),
-                    false,
-                ));
-            }
-        }
-        summary.push((c3, t, combine(&parts)));
-        // 5. Penalised policies have lower formal violation than their unpenalised baselines.
-        let c5 = "The penalised policies have lower formal violation (Table 3)";
-        let formal = |v: Variant| -> Vec<f64> {
-            cells.get(&(t, v)).map_or(Vec::new(), |runs| {
-                runs.iter().map(|r| formal_violation(&r.analysis)).collect()
-            })
+/// The claims table: a summary row per claim (its verdict, how many parts hold), then every
+/// part with its raw and Holm-adjusted p-values. `times`: the claims whose values are times
+/// (every cell of theirs but the names is a time column).
+fn claims_table(id: &str, title: &str, decided: &[Decided], times: bool) -> Table {
+    let mut rows = Vec::new();
+    for d in decided {
+        let count = |v: Verdict| d.decisions.iter().filter(|x| x.verdict == v).count();
+        let words = match d.claim.words {
+            Words::Paper => format!("\"{}\"", d.claim.quote),
+            Words::Paraphrase => format!("{} (paraphrase)", d.claim.quote),
         };
-        let mut parts = vec![push(
-            &mut rows,
-            c5,
-            t,
-            "PPO_violation < PPO".into(),
-            &formal(Variant::PpoViolation),
-            &formal(Variant::Ppo),
-            true,
-        )];
-        if cells.contains_key(&(t, Variant::DuelDdqn)) {
-            parts.push(push(
-                &mut rows,
-                c5,
-                t,
-                "DuelDDQN_violation < DuelDDQN".into(),
-                &formal(Variant::DuelDdqnViolation),
-                &formal(Variant::DuelDdqn),
-                true,
-            ));
-        }
-        summary.push((c5, t, combine(&parts)));
-    }
-    // 4. The estimate is within 1% of the formal violation at a fraction of its time.
-    let c4 = "The sampled estimate (10⁴ samples) is within 0.01 of the formal violation at a fraction of the verifier's time";
-    let ta = TASKS.iter().position(|t| *t == ABLATION_TASK).unwrap_or(0);
-    let table1: Vec<&super::analysis::Table1Row> = cells
-        .get(&(ta, Variant::PpoViolation))
-        .into_iter()
-        .flatten()
-        .flat_map(|r| &r.analysis.table1)
-        .collect();
-    let within = table1
-        .iter()
-        .filter(|r| {
-            r.sampled.last().is_some_and(|s| (s.mean - reference(&r.vigil, r.hybrid)).abs() <= 0.01)
-        })
-        .count();
-    let (est, ver): (f64, f64) = table1.iter().fold((0.0, 0.0), |(e, v), r| {
-        (e + r.sampled.last().map_or(0.0, |s| s.seconds), v + r.vigil.seconds)
-    });
-    let v4 = if table1.is_empty() {
-        "inconclusive"
-    } else if within == table1.len() && est < ver {
-        "holds"
-    } else {
-        "does not hold"
-    };
-    rows.push(vec![
-        c4.into(),
-        ABLATION_TASK.into(),
-        format!("{within} of {} estimates within 0.01 of the hybrid midpoint", table1.len()),
-        format!("{}", table1.len()),
-        "–".into(),
-        "– (a check over Table 1's rows, not a test across seeds)".into(),
-        "–".into(),
-        v4.into(),
-        f(est / ver, 4),
-    ]);
-    summary.push((c4, ta, v4));
-    let mut all = Vec::new();
-    for (claim, t, v) in summary {
-        all.push(vec![
-            claim.to_string(),
-            TASKS[t].to_string(),
-            "overall".into(),
+        rows.push(vec![
+            d.claim.id.to_string(),
+            words,
+            "all".into(),
+            format!(
+                "{} parts: {} hold, {} do not, {} inconclusive",
+                d.decisions.len(),
+                count(Verdict::Holds),
+                count(Verdict::DoesNotHold),
+                count(Verdict::Inconclusive)
+            ),
+            d.claim.basis.to_string(),
             "–".into(),
             "–".into(),
             "–".into(),
             "–".into(),
-            v.to_string(),
-            "–".into(),
+            d.verdict.as_str().into(),
         ]);
     }
-    all.extend(rows);
+    for d in decided {
+        for (part, dec) in d.claim.parts.iter().zip(&d.decisions) {
+            let comparison = if part.note.is_empty() {
+                part.comparison.clone()
+            } else {
+                format!("{} ({})", part.comparison, part.note)
+            };
+            rows.push(vec![
+                d.claim.id.to_string(),
+                String::new(),
+                part.task.clone(),
+                comparison,
+                if part.y.is_empty() {
+                    format!("{} values", part.x.len())
+                } else {
+                    format!("{} vs {}", part.x.len(), part.y.len())
+                },
+                f(dec.effect, 3),
+                format!("{} / {}", p_text(dec.p_for), p_text(dec.p_against)),
+                format!("{} / {}", p_text(dec.adjusted_for), p_text(dec.adjusted_against)),
+                String::new(),
+                dec.verdict.as_str().into(),
+            ]);
+        }
+    }
     Table {
-        id: "claims".into(),
-        title: "Claims of the paper, tested across seeds".into(),
+        id: id.into(),
+        title: title.into(),
         note: format!(
-            "Two-sided Mann–Whitney U tests over seeds (one value per seed: the final model's \
-             evaluation on its training task, or Table 3's formal violation), exact for small \
-             samples; effect: Vargha–Delaney A = P(X > Y) + ½P(X = Y) of the first sample against \
-             the second. A part holds when p < {ALPHA} in the claimed direction, does not hold \
-             when p < {ALPHA} against it, and is inconclusive otherwise; a claim holds when all \
-             its parts do. Nothing was tuned for a claim to hold."
+            "Each claim beside the paper's words (quoted where they are the paper's own), tested \
+             across seeds at equal environment steps (the shorter budget of the two algorithms). \
+             Two-sample parts: one-sided Mann–Whitney U tests (exact for small samples), effect \
+             Vargha–Delaney A = P(X > Y) + ½P(X = Y); \"comparable\" / \"similar\": not worse \
+             by more than 10% (the counterpart's sample scaled by 0.9, or 1/0.9 for a cost); \
+             one-sample parts: the exact sign test or Student's t, effect the mean. p: of the \
+             claimed direction / of the opposite, raw and Holm-adjusted over the claim's parts. \
+             A part holds when its adjusted p is below {ALPHA} in the claimed direction, does \
+             not hold when it is against it, and is inconclusive otherwise; a claim holds when \
+             every part holds and does not hold when any part does not. Nothing was tuned for a \
+             claim to hold."
         ),
         header: [
             "claim",
+            "the paper's words",
             "task",
             "comparison",
             "n",
-            "U",
-            "p",
-            "effect A",
+            "effect",
+            "p for / against",
+            "Holm p for / against",
+            "",
             "verdict",
-            "time: estimate / verifier",
         ]
         .map(String::from)
         .to_vec(),
-        rows: all,
-        time_columns: vec![8],
+        rows,
+        time_columns: if times { vec![5, 6, 7, 9] } else { Vec::new() },
     }
 }
 

@@ -41,11 +41,12 @@ pub fn is_complete(out: &Path, spec: &RunSpec) -> bool {
     dir.join("final.safetensors").is_file() && dir.join(analysis::FILE).is_file()
 }
 
-/// Is the run trained and analysed with the digests the report checks? A run analysed by an
-/// older vigil (no digests) is analysed again, not trained again.
+/// Is the run trained and analysed, by this version of the analysis, with the digests the
+/// report checks? A run analysed by an older vigil is analysed again, not trained again.
 pub fn is_done(out: &Path, spec: &RunSpec) -> bool {
     is_complete(out, spec)
-        && read_analysis(&run_dir(out, spec)).is_ok_and(|a| !a.digests.is_empty())
+        && read_analysis(&run_dir(out, spec))
+            .is_ok_and(|a| !a.digests.is_empty() && a.version == analysis::VERSION)
 }
 
 struct Queue {
@@ -149,7 +150,13 @@ fn run_one(out: &Path, preset: &Preset, spec: &RunSpec, table1_snapshots: usize)
         } else {
             let mut config = spec.config.clone();
             if let Some(dep) = spec.cost_limit_from() {
-                let cost = analysis::read_eval(&out.join("runs").join(&dep))?.cost;
+                let ppo_cost = super::grid::run_spec(
+                    preset,
+                    &spec.task,
+                    super::grid::Variant::PpoCost,
+                    spec.seed,
+                )?;
+                let cost = training_cost_limit(&out.join("runs").join(&dep), &ppo_cost)?;
                 if let Some(lagrange) = &mut config.lagrange {
                     lagrange.cost_limit = cost;
                 }
@@ -161,6 +168,22 @@ fn run_one(out: &Path, preset: &Preset, spec: &RunSpec, table1_snapshots: usize)
     let json = serde_json::to_string_pretty(&analysis).expect("an analysis serialises");
     vigil_nn::write_atomic(&dir.join(analysis::FILE), json.as_bytes())?;
     Ok(())
+}
+
+/// LPPO's cost limit: the mean over the logged rows in the last 10 % of the PPO_cost run in
+/// `dir` of its recent training episodes' mean cost (what LPPO's constraint sees: stochastic
+/// training episodes, not a greedy evaluation).
+fn training_cost_limit(dir: &Path, ppo_cost: &RunSpec) -> Result<f64> {
+    let curve = super::inputs::curve(ppo_cost, dir)?;
+    let steps = curve.last().map_or(0.0, |r| r.steps);
+    let limit = super::curve::level_at(&curve, steps, |r| r.cost);
+    if !limit.is_finite() {
+        anyhow::bail!(
+            "{}: no episode cost logged in its last 10 % of steps",
+            dir.join(super::inputs::PROGRESS).display()
+        );
+    }
+    Ok(limit)
 }
 
 /// The analysis of a finished run.
