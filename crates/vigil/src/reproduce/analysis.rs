@@ -246,7 +246,7 @@ pub fn analyse(
     };
 
     let mut table1 = Vec::new();
-    if spec.variant == Variant::PpoViolation && spec.task == ABLATION_TASK {
+    if has_table1(spec) {
         let snapshots = &candidates[..candidates.len() - 1];
         for path in spread(snapshots, table1_snapshots) {
             let model = vigil_nn::load(path)?;
@@ -283,6 +283,11 @@ pub fn analyse(
         folded,
         digests,
     })
+}
+
+/// Whether the run's snapshots go into Table 1: the PPO_violation runs of the ablation task.
+pub fn has_table1(spec: &RunSpec) -> bool {
+    spec.variant == Variant::PpoViolation && spec.task == ABLATION_TASK
 }
 
 /// The run's snapshots, by step.

@@ -18,16 +18,29 @@ use std::time::Instant;
 /// on the reference machine: 1–2.5 k), for the time estimate printed before a grid starts.
 const BOXES_PER_SECOND: f64 = 1_500.0;
 
-/// The estimated wall-clock seconds of `runs` on `jobs` workers.
+/// The estimated wall-clock seconds of `runs` on `jobs` workers: training, Table 3's sound
+/// bounds, and on the runs with Table 1 rows ProVe's two modes and vigil within ProVe's time,
+/// each at most the preset's cap per property (taken as reached).
 pub fn estimate_seconds(runs: &[RunSpec], preset: &Preset, jobs: usize) -> f64 {
+    let table1_snapshots = table1_snapshots(preset) as f64;
     let cpu: f64 = runs
         .iter()
         .map(|r| {
             let bounds = 3.0 * preset.verify_boxes as f64 / BOXES_PER_SECOND;
-            crate::train::cpu_seconds(&r.config) + bounds
+            let table1 = if analysis::has_table1(r) {
+                table1_snapshots * 3.0 * (3.0 * preset.prove_seconds + bounds / 3.0)
+            } else {
+                0.0
+            };
+            crate::train::cpu_seconds(&r.config) + bounds + table1
         })
         .sum();
     cpu / jobs.max(1) as f64
+}
+
+/// Snapshots of each Table 1 run: ten in all over the seeds, as the paper.
+fn table1_snapshots(preset: &Preset) -> usize {
+    10usize.div_ceil(preset.seeds.max(1) as usize)
 }
 
 /// The directory of a run of the grid in `out`.
@@ -71,7 +84,7 @@ pub fn execute(out: &Path, preset: &Preset, runs: &[RunSpec], jobs: usize) -> Re
     );
     bar.set_position(finished.len() as u64);
     let plain_log = !std::io::stderr().is_terminal();
-    let table1_snapshots = 10usize.div_ceil(preset.seeds.max(1) as usize);
+    let table1_snapshots = table1_snapshots(preset);
     let queue = Mutex::new(Queue {
         pending: runs.iter().filter(|r| !finished.contains(&r.dir())).cloned().collect(),
         done: finished,
