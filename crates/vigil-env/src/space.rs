@@ -82,7 +82,8 @@ impl Space {
         let space = self.describe();
         EnvError::InvalidAction(match (self, action) {
             (Space::Discrete { n }, Action::Discrete(a)) => {
-                format!("action {a} is out of range for {space} (actions 0..{n})")
+                let last = n.saturating_sub(1);
+                format!("action {a} is out of range for {space} (actions 0 to {last})")
             }
             (Space::Discrete { .. }, Action::Continuous(x)) => {
                 format!("a continuous action {x:?} for {space}")

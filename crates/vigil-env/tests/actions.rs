@@ -50,7 +50,7 @@ fn out_of_range_and_wrong_kind_discrete_actions_are_errors() {
     let before = state(&env);
     for a in [6, 7, usize::MAX] {
         assert!(env.velocities(Action::Discrete(a)).is_err());
-        refused(&mut env, Action::Discrete(a), "out of range for Discrete(6)");
+        refused(&mut env, Action::Discrete(a), "out of range for Discrete(6) (actions 0 to 5)");
     }
     refused(&mut env, Action::Continuous(&[0.0, 0.0]), "continuous action");
     refused(&mut env, Action::Continuous(&[f32::NAN, 0.0]), "Discrete(6)");
