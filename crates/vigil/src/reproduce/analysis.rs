@@ -371,21 +371,19 @@ fn estimate(net: &Network, p: &Property, samples: usize, seed: u64) -> Result<(f
     Ok((e.violation, started.elapsed().as_secs_f64()))
 }
 
+/// Table 1's reference: `samples` uniform samples of `p`'s input set and the 99.9 %
+/// Clopper–Pearson interval of the violation.
+fn reference(net: &Network, p: &Property, samples: usize) -> Result<Reference> {
+    let started = Instant::now();
+    let mut estimator = ViolationEstimator::new(samples, 0x7AB1E1)?;
+    let e = estimator.estimate(net, None, std::slice::from_ref(p))?;
+    let (lower, upper) = e.interval(REFERENCE_CONFIDENCE)?;
+    let seconds = started.elapsed().as_secs_f64();
+    Ok(Reference { samples, violation: e.violation, lower, upper, seconds })
+}
+
 fn table1_row(net: &Network, p: &Property, preset: &Preset, snapshot: &str) -> Result<Table1Row> {
-    let reference = {
-        let started = Instant::now();
-        let mut estimator = ViolationEstimator::new(preset.reference_samples, 0x7AB1E1)?;
-        let e = estimator.estimate(net, None, std::slice::from_ref(p))?;
-        let (lower, upper) = e.interval(REFERENCE_CONFIDENCE)?;
-        let seconds = started.elapsed().as_secs_f64();
-        Reference {
-            samples: preset.reference_samples,
-            violation: e.violation,
-            lower,
-            upper,
-            seconds,
-        }
-    };
+    let reference = reference(net, p, preset.reference_samples)?;
     let (vigil, hybrid) =
         bounds(net, p, &options(preset, Method::Linear, Split::Influence, Some(0.95)))?;
     let prove = |mode| -> Result<ProveColumn> {
@@ -443,4 +441,34 @@ fn table1_row(net: &Network, p: &Property, preset: &Preset, snapshot: &str) -> R
         hybrid_timed,
         sampled,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vigil_nn::{Activation, Dense};
+    use vigil_spec::{BoxRegion, OutputRegion};
+
+    /// On y = (x0, 0.3) over [0, 1]², "action 0 is the arg-max" holds exactly where
+    /// x0 ≥ 0.3: a violation of 0.7, inside the reference's 99.9 % interval, which narrows
+    /// with the samples.
+    #[test]
+    fn the_reference_interval_holds_the_exact_violation() {
+        let weight = vec![1.0, 0.0, 0.0, 0.0];
+        let layer = Dense::new(2, 2, weight, vec![0.0, 0.3], Activation::Identity).unwrap();
+        let net = Network::new(vec![layer]).unwrap();
+        let p = Property::new(
+            "first",
+            BoxRegion::new(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap(),
+            OutputRegion::argmax_in(2, &[0]).unwrap(),
+        );
+        let small = reference(&net, &p, 10_000).unwrap();
+        let large = reference(&net, &p, 1_000_000).unwrap();
+        for r in [&small, &large] {
+            assert!(r.lower <= 0.7 && 0.7 <= r.upper, "{r:?}");
+            assert!(r.lower <= r.violation && r.violation <= r.upper);
+        }
+        assert!(large.upper - large.lower < small.upper - small.lower);
+        assert!(large.upper - large.lower < 0.004, "{large:?}");
+    }
 }
