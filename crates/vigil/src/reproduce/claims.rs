@@ -261,8 +261,9 @@ const NOT_WORSE_UP: Test = Test::NotWorse { ratio: MARGIN, higher_is_better: tru
 const NOT_WORSE_DOWN: Test = Test::NotWorse { ratio: MARGIN, higher_is_better: false };
 
 /// Every claim of the paper the grid can test (its Table 1 rows are the PPO_violation runs'
-/// on the ablation task).
-pub fn paper_claims(cells: &Cells) -> Vec<Claim> {
+/// on the ablation task); `drone`: Safe-DroneRun's runs per algorithm (PPO, PPO_cost,
+/// PPO_violation, LPPO), when the grid has them.
+pub fn paper_claims(cells: &Cells, drone: Option<&[Vec<super::drone::Trained>]>) -> Vec<Claim> {
     use Variant::*;
     let g = Grid { cells };
     let tasks = 0..TASKS.len();
@@ -507,7 +508,60 @@ pub fn paper_claims(cells: &Cells) -> Vec<Claim> {
                 mean |P′| per step over training",
         parts,
     });
+    if let Some(drone) = drone {
+        claims.push(drone_claim(drone));
+    }
     claims
+}
+
+/// C9: Safe-DroneRun through the Python package.
+fn drone_claim(runs: &[Vec<super::drone::Trained>]) -> Claim {
+    let [ppo, cost, violation, lppo] = [0, 1, 2, 3].map(|k| runs.get(k).map_or(&[][..], |r| r));
+    let values = |runs: &[super::drone::Trained], f: fn(&super::drone::Trained) -> f64| {
+        runs.iter().map(f).collect::<Vec<f64>>()
+    };
+    let task = "Safe-DroneRun".to_string();
+    let mut parts = vec![Part {
+        task: task.clone(),
+        comparison: format!(
+            "LPPO: share of iterations within the cost limit {} < ½",
+            super::drone::COST_LIMIT
+        ),
+        test: Test::MostlyBelow(0.5),
+        x: values(lppo, |t| t.within_limit),
+        y: Vec::new(),
+        note: String::new(),
+    }];
+    for (name, other) in [("PPO_cost", cost), ("LPPO", lppo)] {
+        parts.push(Part {
+            task: task.clone(),
+            comparison: format!("reward: PPO_violation > {name}"),
+            test: Test::Higher,
+            x: values(violation, |t| t.reward),
+            y: values(other, |t| t.reward),
+            note: String::new(),
+        });
+    }
+    parts.push(Part {
+        task,
+        comparison: "cost: PPO_violation < PPO".into(),
+        test: Test::Lower,
+        x: values(violation, |t| t.cost),
+        y: values(ppo, |t| t.cost),
+        note: String::new(),
+    });
+    Claim {
+        id: "C9",
+        quote:
+            "LPPO struggles to keep the cost threshold … violation-based PPO maintains the best \
+                trade-off between reward and cost",
+        words: Words::Paper,
+        basis: "Safe-DroneRun (the paper: ten runs, LPPO's cost limit 20), per seed: reward and \
+                cost over the last 10 % of steps, LPPO's share of logged iterations within its \
+                limit; \"the best trade-off\" read as more reward than PPO_cost and LPPO and less \
+                cost than PPO",
+        parts,
+    }
 }
 
 /// The mean over a model's properties of its hybrid interval's midpoint (the sound
@@ -670,6 +724,35 @@ mod tests {
         // Lower is better (cost): at most 1/0.9 × the counterpart's.
         let d = decided(vec![part(NOT_WORSE_DOWN, &same, &same)]);
         assert_eq!(d.verdict, Verdict::Holds);
+    }
+
+    /// C9 on constructed Safe-DroneRun seeds: LPPO mostly above its limit, PPO_violation with
+    /// the most reward and less cost than PPO holds; with LPPO within its limit it does not.
+    #[test]
+    fn the_drone_claim_by_its_parts() {
+        use super::super::drone::Trained;
+        let seeds = |reward: f64, cost: f64, within: f64| -> Vec<Trained> {
+            (0..10)
+                .map(|k| Trained {
+                    reward: reward + k as f64 * 0.01,
+                    cost: cost + k as f64 * 0.01,
+                    within_limit: within + k as f64 * 0.001,
+                })
+                .collect()
+        };
+        let runs = [
+            seeds(50.0, 40.0, 0.3),
+            seeds(30.0, 15.0, 0.7),
+            seeds(60.0, 18.0, 0.8),
+            seeds(20.0, 25.0, 0.2),
+        ];
+        let d = decide(drone_claim(&runs));
+        assert_eq!(d.decisions.len(), 4);
+        assert_eq!(d.verdict, Verdict::Holds, "{:?}", d.decisions);
+        let mut within = runs.clone();
+        within[3] = seeds(20.0, 15.0, 0.9);
+        assert_eq!(decide(drone_claim(&within)).verdict, Verdict::DoesNotHold);
+        assert_eq!(decide(drone_claim(&[])).verdict, Verdict::Inconclusive);
     }
 
     #[test]

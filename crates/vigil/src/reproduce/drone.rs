@@ -15,7 +15,54 @@ use std::process::{Command, Stdio};
 /// The benchmark's directory in a grid (one run directory per algorithm and seed).
 pub const DIR: &str = "drone-run";
 /// The algorithms, in the Python module's order.
-const ALGORITHMS: [&str; 4] = ["PPO", "PPO_cost", "PPO_violation", "LPPO"];
+pub const ALGORITHMS: [&str; 4] = ["PPO", "PPO_cost", "PPO_violation", "LPPO"];
+/// LPPO's cost limit on the task (`drone_run.py`'s `COST_LIMIT`, the paper's 20).
+pub const COST_LIMIT: f64 = 20.0;
+
+/// One run's training, as claim C9 compares them: reward and cost over its last 10 % of
+/// steps, and the share of its logged rows whose recent episodes' cost is within
+/// [`COST_LIMIT`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Trained {
+    pub reward: f64,
+    pub cost: f64,
+    pub within_limit: f64,
+}
+
+/// [`Trained`] of every seed of each algorithm in the benchmark's directory, in
+/// [`ALGORITHMS`]' order.
+pub fn trained(dir: &Path) -> Result<Vec<Vec<Trained>>> {
+    let mut all = Vec::new();
+    for algo in ALGORITHMS {
+        let mut seeds = Vec::new();
+        for seed in 0.. {
+            let path = dir.join(format!("{algo}-seed{seed}")).join("progress.csv");
+            if !path.is_file() {
+                break;
+            }
+            let rows = read_columns(&path, &["Metrics/EpRet", "Metrics/EpCost"])?;
+            let end = rows.last().map_or(0.0, |r| r.0);
+            let level = |c: usize| {
+                let tail: Vec<f64> = rows
+                    .iter()
+                    .filter(|r| r.0 > (1.0 - super::stats::PLATEAU_WINDOW) * end)
+                    .map(|r| r.1[c])
+                    .filter(|v| !v.is_nan())
+                    .collect();
+                super::stats::mean_std(&tail).0
+            };
+            let costs: Vec<f64> = rows.iter().map(|r| r.1[1]).filter(|c| !c.is_nan()).collect();
+            let within = costs.iter().filter(|c| **c <= COST_LIMIT).count();
+            seeds.push(Trained {
+                reward: level(0),
+                cost: level(1),
+                within_limit: within as f64 / costs.len().max(1) as f64,
+            });
+        }
+        all.push(seeds);
+    }
+    Ok(all)
+}
 
 /// The Python interpreter to use: `VIGIL_PYTHON`, else `python3`.
 fn python() -> OsString {

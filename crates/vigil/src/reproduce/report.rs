@@ -72,7 +72,9 @@ pub fn write(dir: &Path, runs: &[RunData], meta: &Meta) -> Result<()> {
         figure_list.push(("Safe-DroneRun: reward, cost and violation".into(), "drone-run".into()));
     }
 
-    let decided: Vec<Decided> = paper_claims(&cells).into_iter().map(decide).collect();
+    let drone = meta.drone.as_deref().map(super::drone::trained).transpose()?;
+    let decided: Vec<Decided> =
+        paper_claims(&cells, drone.as_deref()).into_iter().map(decide).collect();
     let timed = vec![decide(table1_time_claim(&cells))];
     let tables = vec![
         convergence_table(&cells),
