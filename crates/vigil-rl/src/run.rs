@@ -367,7 +367,8 @@ fn run<E: Env>(
         _ => 0.0,
     };
 
-    // Episode metrics are means over the most recent episodes (Stable-Baselines3's window),
+    // Episode metrics are means over the most recent episodes (a rolling window, as SB3's
+    // `ep_info_buffer`, but of 20 episodes, not its 100),
     // so that every row has a value once a first episode has finished.
     let window = config.envs.max(EPISODE_WINDOW);
     let mut recent: std::collections::VecDeque<Episode> = match &start {
