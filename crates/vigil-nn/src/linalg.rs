@@ -629,7 +629,7 @@ unsafe fn pack_rows_avx2<const MR: usize>(
     use std::arch::x86_64::{__m256, _mm256_loadu_ps, _mm256_permute2f128_ps};
     use std::arch::x86_64::{_mm256_shuffle_ps, _mm256_storeu_ps};
     use std::arch::x86_64::{_mm256_unpackhi_ps, _mm256_unpacklo_ps};
-    const { assert!(MR % 8 == 0) };
+    const { assert!(MR.is_multiple_of(8)) };
     assert!(a.cs == 1 && out.len() >= k * MR && a.fits(i0 + rows, k), "pack: out of bounds");
     let full = k / 8 * 8;
     for r0 in (0..MR).step_by(8) {

@@ -39,6 +39,30 @@ pub fn log_softmax(logits: &[f32], out: &mut [f32]) {
     }
 }
 
+/// [`log_softmax`] of each row of `k` logits of `logits` into `out`, the exps of all rows in
+/// one [`exp_all`] call.
+pub fn log_softmax_rows(logits: &[f32], k: usize, out: &mut [f32]) {
+    let rows = logits.len() / k.max(1);
+    let mut maxes = vec![0.0f64; rows];
+    let mut shifted = vec![0.0f64; rows * k];
+    for ((row, max), x) in logits.chunks_exact(k).zip(&mut maxes).zip(shifted.chunks_exact_mut(k)) {
+        *max = row.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
+        for (x, l) in x.iter_mut().zip(row) {
+            *x = *l as f64 - *max;
+        }
+    }
+    let mut exps = vec![0.0f64; rows * k];
+    exp_all(&shifted, &mut exps);
+    for (((row, max), e), o) in
+        logits.chunks_exact(k).zip(&maxes).zip(exps.chunks_exact(k)).zip(out.chunks_exact_mut(k))
+    {
+        let lse = max + libm::log(e.iter().sum::<f64>());
+        for (o, l) in o.iter_mut().zip(row) {
+            *o = (*l as f64 - lse) as f32;
+        }
+    }
+}
+
 /// `libm::exp` of every value of `xs` into `out`, bit for bit: four lanes at a time in AVX2
 /// registers where the CPU has it, by the same operations as `libm::exp` (FreeBSD's
 /// `e_exp.c`: the reduction `x = k·ln 2 + r`, the rational approximation, the scaling by
@@ -85,15 +109,15 @@ pub fn exp_all(xs: &[f64], out: &mut [f64]) {
 #[target_feature(enable = "avx2")]
 unsafe fn exp4_avx2(x: &[f64; 4]) -> Option<[f64; 4]> {
     use std::arch::x86_64::*;
-    // libm's constants (FreeBSD e_exp.c).
-    const LN2HI: f64 = 6.93147180369123816490e-01;
-    const LN2LO: f64 = 1.90821492927058770002e-10;
-    const INVLN2: f64 = 1.44269504088896338700e+00;
-    const P1: f64 = 1.66666666666666019037e-01;
-    const P2: f64 = -2.77777777770155933842e-03;
-    const P3: f64 = 6.61375632143793436117e-05;
-    const P4: f64 = -1.65339022054652515390e-06;
-    const P5: f64 = 4.13813679705723846039e-08;
+    // libm's constants (FreeBSD e_exp.c), by their bits.
+    const LN2HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+    const LN2LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+    const INVLN2: f64 = f64::from_bits(0x3ff7_1547_652b_82fe);
+    const P1: f64 = f64::from_bits(0x3fc5_5555_5555_553e);
+    const P2: f64 = f64::from_bits(0xbf66_c16c_16be_bd93);
+    const P3: f64 = f64::from_bits(0x3f11_566a_af25_de2c);
+    const P4: f64 = f64::from_bits(0xbebb_bd41_c5d2_6bf1);
+    const P5: f64 = f64::from_bits(0x3e66_3769_72be_a4d0);
     // SAFETY: x holds 4 values.
     let v = unsafe { _mm256_loadu_pd(x.as_ptr()) };
     let bits = _mm256_castpd_si256(v);
@@ -231,15 +255,36 @@ pub fn policy_loss(
     let adim = actions.len() / rows;
     let inv = 1.0 / rows as f64;
     let mut stats = PolicyStats::default();
-    // One row's probabilities exp(ln p), computed once for the entropy and the gradient.
-    let mut probs = vec![0.0f64; if matches!(dist, Distribution::Categorical) { k } else { 0 }];
+    // The whole minibatch's exps at once, so that `exp_all`'s groups of four are independent
+    // and overlap (row by row, each waited for the last): for a categorical policy ln p of
+    // every row and exp(ln p), computed once for the entropy and the gradient; then every
+    // row's ratio. The values are those of the row-by-row formulas.
+    let categorical = matches!(dist, Distribution::Categorical);
+    let (mut log_p, mut probs) = (Vec::new(), Vec::new());
+    if categorical {
+        log_p = vec![0.0f32; rows * k];
+        log_softmax_rows(outputs, k, &mut log_p);
+        let wide: Vec<f64> = log_p.iter().map(|lp| *lp as f64).collect();
+        probs = vec![0.0f64; rows * k];
+        exp_all(&wide, &mut probs);
+    }
+    let mut log_ratios = vec![0.0f64; rows];
+    for (i, lr) in log_ratios.iter_mut().enumerate() {
+        let act = &actions[i * adim..(i + 1) * adim];
+        let logp = if categorical {
+            log_p[i * k + act[0] as usize] as f64
+        } else {
+            log_prob(dist, &outputs[i * k..(i + 1) * k], act, scratch)
+        };
+        *lr = logp - old_log_prob[i] as f64;
+    }
+    let mut ratios = vec![0.0f64; rows];
+    exp_all(&log_ratios, &mut ratios);
     for i in 0..rows {
         let out = &outputs[i * k..(i + 1) * k];
         let act = &actions[i * adim..(i + 1) * adim];
         let grad = &mut grad_outputs[i * k..(i + 1) * k];
-        let logp = log_prob(dist, out, act, scratch);
-        let log_ratio = logp - old_log_prob[i] as f64;
-        let ratio = libm::exp(log_ratio);
+        let (log_ratio, ratio) = (log_ratios[i], ratios[i]);
         let adv = advantages[i] as f64;
         let clipped = ratio.clamp(1.0 - clip, 1.0 + clip);
         // The unclipped term is the minimum (or the two agree) → its gradient flows; else the
@@ -251,18 +296,7 @@ pub fn policy_loss(
         let g_logp = if unclipped_active { -inv * adv * ratio } else { 0.0 };
         match dist {
             Distribution::Categorical => {
-                // scratch holds ln p after log_prob.
-                let mut logp = [0.0f64; STACK_LOGITS];
-                if k <= STACK_LOGITS {
-                    for (x, lp) in logp.iter_mut().zip(scratch.iter()) {
-                        *x = *lp as f64;
-                    }
-                    exp_all(&logp[..k], &mut probs);
-                } else {
-                    for (p, lp) in probs.iter_mut().zip(scratch.iter()) {
-                        *p = libm::exp(*lp as f64);
-                    }
-                }
+                let (scratch, probs) = (&log_p[i * k..(i + 1) * k], &probs[i * k..(i + 1) * k]);
                 let entropy: f64 =
                     probs.iter().zip(scratch.iter()).map(|(p, lp)| -p * *lp as f64).sum();
                 stats.entropy += inv * entropy;
