@@ -11,6 +11,9 @@ use vigil_env::{Action, Env};
 use vigil_nn::Network;
 use vigil_spec::{BatchEstimator, BoxRegion, InputRegion, Property};
 
+/// States tested at once against one property's box in [`Penalty::candidates`].
+const STATE_LANES: usize = 16;
+
 /// What [`Penalty::evaluate`] finds at each state.
 pub struct Violations<'a> {
     /// vₜ over the penalty's properties, hard-coded and online (what Z is made of).
@@ -35,13 +38,13 @@ pub struct Penalty {
     hard_coded_violation: Vec<f32>,
     active: Vec<u32>,
     /// The properties' boxes as the f32 bounds `InputRegion::contains` compares with,
-    /// input-major (`lo[j · P + p]` for input `j`, property `p`), for [`Penalty::candidates`].
+    /// property-major (`lo[p · d + j]` for property `p`, input `j`), for
+    /// [`Penalty::candidates`].
     box_lo: Vec<f32>,
     box_hi: Vec<f32>,
-    /// Scratch of [`Penalty::candidates`]: per property, whether the state in hand (and then
-    /// any state) lies in its box; the indices of the properties that pass.
-    inside: Vec<u32>,
-    any_inside: Vec<u32>,
+    /// Scratch of [`Penalty::candidates`]: the states by groups of [`STATE_LANES`], input by
+    /// input; the indices of the properties that pass.
+    inside: Vec<f32>,
     candidates: Vec<usize>,
 }
 
@@ -71,7 +74,6 @@ impl Penalty {
             box_lo: Vec::new(),
             box_hi: Vec::new(),
             inside: Vec::new(),
-            any_inside: Vec::new(),
             candidates: Vec::new(),
         }
         .with_boxes())
@@ -93,8 +95,8 @@ impl Penalty {
         for (p, property) in self.properties.iter().enumerate() {
             let b = property.input.bounds();
             for (j, (l, h)) in b.lo().iter().zip(b.hi()).enumerate().take(d) {
-                self.box_lo[j * count + p] = *l as f32;
-                self.box_hi[j * count + p] = *h as f32;
+                self.box_lo[p * d + j] = *l as f32;
+                self.box_hi[p * d + j] = *h as f32;
             }
         }
     }
@@ -102,34 +104,44 @@ impl Penalty {
     /// The indices, in order, of the properties whose box holds at least one of `states`: a
     /// superset of those the estimator finds active (it tests each pair again, polytope
     /// constraints included), so that it tests 16 states against a few properties rather
-    /// than against the whole online store. Compared as `InputRegion::contains` compares: the
-    /// first input across all properties at once, the other inputs only for the properties
-    /// that pass it (few: an online box is a small box around one state).
+    /// than against the whole online store. Compared as `InputRegion::contains` compares,
+    /// property by property, each input across [`STATE_LANES`] states at once, stopping at
+    /// the first input no state passes (an online box is a small box around one state).
     fn candidates(&mut self, states: &[f32]) {
         let count = self.properties.len();
         let d = self.estimator.inputs();
-        self.any_inside.clear();
-        self.any_inside.resize(count, 0);
-        self.inside.resize(count, 0);
-        let (lo, hi) = (&self.box_lo, &self.box_hi);
-        for s in states.chunks_exact(d) {
-            let v = s[0];
-            // Lanes of one width (u32 beside f32) so that this vectorises.
-            for ((m, l), h) in self.inside.iter_mut().zip(&lo[..count]).zip(&hi[..count]) {
-                *m = ((*l <= v) & (v <= *h)) as u32;
-            }
-            for (p, (any, first)) in self.any_inside.iter_mut().zip(&self.inside).enumerate() {
-                if *first != 0 && *any == 0 {
-                    let rest = (1..d).all(|j| {
-                        let (l, h) = (lo[j * count + p], hi[j * count + p]);
-                        l <= s[j] && s[j] <= h
-                    });
-                    *any = rest as u32;
-                }
+        let n = states.len() / d;
+        let groups = n.div_ceil(STATE_LANES);
+        // Input j of state i at inside[(g · d + j) · LANES + l], i = g · LANES + l; lanes past
+        // the last state hold NaN, which no box holds.
+        self.inside.clear();
+        self.inside.resize(groups * d * STATE_LANES, f32::NAN);
+        for (i, s) in states.chunks_exact(d).enumerate() {
+            let (g, l) = (i / STATE_LANES, i % STATE_LANES);
+            for (j, v) in s.iter().enumerate() {
+                self.inside[(g * d + j) * STATE_LANES + l] = *v;
             }
         }
         self.candidates.clear();
-        self.candidates.extend((0..count).filter(|&p| self.any_inside[p] != 0));
+        for p in 0..count {
+            let (lo, hi) = (&self.box_lo[p * d..(p + 1) * d], &self.box_hi[p * d..(p + 1) * d]);
+            let holds_one = self.inside.chunks_exact(d * STATE_LANES).any(|group| {
+                let mut alive = [1u32; STATE_LANES];
+                for ((column, l), h) in group.chunks_exact(STATE_LANES).zip(lo).zip(hi) {
+                    // Lanes of one width (u32 beside f32) so that this vectorises.
+                    for (a, v) in alive.iter_mut().zip(column) {
+                        *a &= ((*l <= *v) & (*v <= *h)) as u32;
+                    }
+                    if alive.iter().fold(0, |acc, a| acc | a) == 0 {
+                        return false;
+                    }
+                }
+                true
+            });
+            if holds_one {
+                self.candidates.push(p);
+            }
+        }
     }
 
     /// Restarts the sampling stream (at a checkpoint boundary, so a resumed run draws the same
