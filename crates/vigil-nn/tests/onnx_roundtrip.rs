@@ -392,6 +392,131 @@ fn hand_encoded_model(op: &str, node_name: &str) -> Vec<u8> {
     [num(1, 7), graph, msg(8, &[num(2, 13)])].concat()
 }
 
+/// One-sample graphs as `.nnet` converters write them (issue 34), encoded field by field:
+/// input `X [n_in]`, per layer `MatMul(W [out, in], h)` with the weight first, `Add` of the
+/// bias and `Relu` between layers, output `[n_out]`. With `column`, `X` is reshaped to
+/// `[n_in, 1]`, the biases are `[out, 1]` and the result is reshaped back to `[n_out]`. `X` is
+/// declared with `declared_inputs` features (`net.inputs()` for a well-formed model).
+fn nnet_style_model(net: &Network, column: bool, declared_inputs: usize) -> Vec<u8> {
+    use pb::*;
+    let tensor = |name: &str, dims: &[usize], data_type: u64, raw: Vec<u8>| {
+        let mut parts: Vec<Vec<u8>> = dims.iter().map(|&d| num(1, d as u64)).collect();
+        parts.push(num(2, data_type));
+        parts.push(str(8, name));
+        let mut b = Vec::new();
+        bytes(&mut b, 9, &raw);
+        parts.push(b);
+        msg(5, &parts)
+    };
+    let floats = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let int64s = |v: &[i64]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let node = |op: &str, name: &str, inputs: &[&str], output: &str| {
+        let mut parts: Vec<Vec<u8>> = inputs.iter().map(|i| str(1, i)).collect();
+        parts.extend([str(2, output), str(3, name), str(4, op)]);
+        msg(1, &parts)
+    };
+    let value = |field, name: &str, dims: &[usize]| {
+        let shape: Vec<Vec<u8>> = dims.iter().map(|&d| msg(1, &[num(1, d as u64)])).collect();
+        msg(field, &[str(1, name), msg(2, &[msg(1, &[num(1, 1), msg(2, &shape)])])])
+    };
+    let (n_in, n_out) = (declared_inputs, net.outputs());
+    let (mut nodes, mut inits) = (Vec::new(), Vec::new());
+    let mut current = "X".to_string();
+    if column {
+        inits.push(tensor("col", &[2], 7, int64s(&[n_in as i64, 1])));
+        nodes.push(node("Reshape", "to_column", &["X", "col"], "Xc"));
+        current = "Xc".into();
+    }
+    let last = net.layers().len() - 1;
+    for (i, layer) in net.layers().iter().enumerate() {
+        let (w, b) = (format!("W{i}"), format!("B{i}"));
+        inits.push(tensor(&w, &[layer.outputs, layer.inputs], 1, floats(&layer.weight)));
+        let bias_dims: &[usize] = if column { &[layer.outputs, 1] } else { &[layer.outputs] };
+        inits.push(tensor(&b, bias_dims, 1, floats(&layer.bias)));
+        let m = format!("M{i}");
+        let h = if i == last && !column { "y_out".to_string() } else { format!("H{i}") };
+        nodes.push(node("MatMul", &format!("matmul{i}"), &[&w, &current], &m));
+        nodes.push(node("Add", &format!("add{i}"), &[&m, &b], &h));
+        current = h;
+        if i < last {
+            assert_eq!(layer.activation, Activation::Relu);
+            let r = format!("R{i}");
+            nodes.push(node("Relu", &format!("relu{i}"), &[&current], &r));
+            current = r;
+        }
+    }
+    if column {
+        inits.push(tensor("flat", &[1], 7, int64s(&[-1])));
+        nodes.push(node("Reshape", "to_vector", &[&current, "flat"], "y_out"));
+    }
+    let mut graph = nodes;
+    graph.push(str(2, "nnet2onnx"));
+    graph.extend(inits);
+    graph.push(value(11, "X", &[n_in]));
+    graph.push(value(12, "y_out", &[n_out]));
+    [num(1, 7), msg(7, &graph), msg(8, &[num(2, 13)])].concat()
+}
+
+#[test]
+fn rank_one_nnet_style_models_match_their_batched_twin_and_onnxruntime() {
+    let dir = scratch("rank_one");
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(34);
+    let rows = 200;
+    let mut manifest = Vec::new();
+    let mut cases = Vec::new();
+    for (label, sizes, seed) in
+        [("acas_like", &[5usize, 50, 50, 5][..], 34), ("small", &[4, 8, 3][..], 35)]
+    {
+        // The batched twin: vigil's own network, exported as [batch, n] with Gemm.
+        let twin = network(sizes, Activation::Relu, false, seed);
+        let exported = onnx::from_bytes(&onnx::to_bytes(&twin), Path::new("twin.onnx")).unwrap();
+        assert_eq!(exported, twin, "{label}: batched twin");
+        for column in [false, true] {
+            let name = format!("{label}{}", if column { "_column" } else { "" });
+            let model = dir.join(format!("{name}.onnx"));
+            std::fs::write(&model, nnet_style_model(&twin, column, twin.inputs())).unwrap();
+            let net = onnx::load(&model).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(net, twin, "{name}: the same network as the batched twin");
+            let x = random_rows(&mut rng, rows, twin.inputs(), -2.0, 2.0);
+            for row in x.chunks_exact(twin.inputs()) {
+                assert_eq!(net.forward(row).unwrap(), exported.forward(row).unwrap(), "{name}");
+            }
+            let input = dir.join(format!("{name}.x.f32"));
+            write_f32(&input, &x);
+            let output = dir.join(format!("{name}.y.f32"));
+            manifest.push(serde_json::json!({
+                "model": model, "input": input, "rows": rows, "output": output,
+                "row_shape": [twin.inputs()], "check": true,
+            }));
+            cases.push((name, net, x, output));
+        }
+    }
+    let manifest_path = dir.join("manifest.json");
+    std::fs::write(&manifest_path, serde_json::json!({ "models": manifest }).to_string()).unwrap();
+    python_check(&["eval", manifest_path.to_str().unwrap()]);
+    for (name, net, x, output) in &cases {
+        let diff = max_diff(net, x, &read_f32(output), name);
+        eprintln!("{name}: max |vigil - onnxruntime| = {diff:.3e} over {rows} inputs");
+        assert!(diff < TOLERANCE, "{name}: max abs difference {diff} vs onnxruntime");
+    }
+
+    // W's inner dimension (5) mismatching X [4]: refused, naming the node.
+    let net = network(&[5, 8, 3], Activation::Relu, false, 36);
+    for column in [false, true] {
+        let bad = nnet_style_model(&net, column, 4);
+        let err = onnx::from_bytes(&bad, Path::new("bad.onnx")).unwrap_err();
+        let text = err.to_string();
+        assert!(matches!(err, NnError::Format { .. }), "{text}");
+        assert!(
+            text.starts_with("bad.onnx: node `matmul0` (MatMul): weight `W0` of shape [8, 5]"),
+            "{text}"
+        );
+        let shape = if column { "[4, 1]" } else { "[4]" };
+        assert!(text.contains(&format!("does not fit values of shape {shape}")), "{text}");
+        assert!(text.contains("a vector [5] or a column [5, 1]"), "{text}");
+    }
+}
+
 #[test]
 fn independently_encoded_model_is_read() {
     let net = onnx::from_bytes(&hand_encoded_model("Relu", "act"), Path::new("hand.onnx")).unwrap();

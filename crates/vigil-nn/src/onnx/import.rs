@@ -30,11 +30,19 @@ pub(super) enum Pending {
 pub(super) struct Chain {
     /// Name of the value the next node must read.
     pub(super) current: String,
-    /// Shape of the current value without its batch dimension.
+    /// Shape of the current value without its batch dimension; if `batched` is false, its
+    /// whole shape.
     pub(super) features: Vec<usize>,
+    /// Whether the current value has a leading batch dimension. A rank-1 graph input (`[n]`, as
+    /// converters from `.nnet` write) is one sample without one, and so are the values computed
+    /// from it (`[n, 1]` column vectors included).
+    pub(super) batched: bool,
     /// Whether the graph input's batch dimension is fixed at 1 (then `Reshape` to `[1, -1]` is a
     /// no-op).
     pub(super) batch_is_one: bool,
+    /// The graph input's batch dimension when it is fixed (an input `[n, 1]` may be a column
+    /// vector of `n` features, read so if `MatMul(W, x)` is the first layer).
+    pub(super) fixed_batch: Option<usize>,
     /// Input normalisation `(x - mean) / std` from Sub/Div/Add before the first layer.
     pub(super) normalization: Option<(Vec<f64>, Vec<f64>)>,
     pub(super) layers: Vec<Dense>,
@@ -78,6 +86,14 @@ impl Chain {
 
     pub(super) fn started(&self) -> bool {
         !self.layers.is_empty() || !matches!(self.pending, Pending::None)
+    }
+
+    /// The current value's shape, for messages: `[batch, 4]`, or `[4]` without a batch.
+    pub(super) fn shape_string(&self) -> String {
+        let batch = self.batched.then(|| "batch".to_string());
+        let dims: Vec<String> =
+            batch.into_iter().chain(self.features.iter().map(|d| d.to_string())).collect();
+        format!("[{}]", dims.join(", "))
     }
 }
 
@@ -167,11 +183,13 @@ pub(super) fn import(
             ));
         }
     };
-    let (features, batch_is_one) = imp.input_shape(input)?;
+    let shape = imp.input_shape(input)?;
     let mut chain = Chain {
         current: input.name.clone(),
-        features,
-        batch_is_one,
+        features: shape.features,
+        batched: shape.batched,
+        batch_is_one: shape.batch == Some(1),
+        fixed_batch: shape.batch,
         normalization: None,
         layers: Vec::new(),
         pending: Pending::None,
@@ -205,7 +223,7 @@ pub(super) fn import(
         ));
     }
     let end = NodeCtx { path, op: "graph output", label: output.name.clone() };
-    imp.check_output_shape(output, chain.width(), &end)?;
+    imp.check_output_shape(output, &chain, &end)?;
     let mut net = finish(chain, &end)?;
     net.metadata = metadata(model, &net, path)?;
     Ok(net)
@@ -274,8 +292,8 @@ impl<'m> Importer<'m> {
         format_error(self.path, message)
     }
 
-    /// Feature dimensions of the graph input, and whether its batch dimension is fixed at 1.
-    fn input_shape(&self, input: &ValueInfoProto) -> Result<(Vec<usize>, bool), NnError> {
+    /// Feature dimensions of the graph input, and its batch dimension if any.
+    fn input_shape(&self, input: &ValueInfoProto) -> Result<InputShape, NnError> {
         let name = &input.name;
         let tensor = input
             .r#type
@@ -293,18 +311,26 @@ impl<'m> Importer<'m> {
         })?;
         let bad_shape = || {
             self.error(format!(
-                "graph input `{name}` has shape {}; vigil needs [batch, features...] with fixed \
-                 positive feature sizes (at most {MAX_FEATURES} features)",
+                "graph input `{name}` has shape {}; vigil needs [batch, features...] or one \
+                 sample [features] with fixed positive feature sizes (at most {MAX_FEATURES} \
+                 features)",
                 shape_string(&shape.dim)
             ))
         };
-        if shape.dim.len() < 2 {
-            return Err(bad_shape());
-        }
-        let batch_is_one = matches!(shape.dim[0].value, Some(dimension::Value::DimValue(1)));
-        let mut features = Vec::with_capacity(shape.dim.len() - 1);
+        // A rank-1 input is one sample: its one dimension is the features.
+        let batched = match shape.dim.len() {
+            0 => return Err(bad_shape()),
+            1 => false,
+            _ => true,
+        };
+        let batch = match shape.dim[0].value {
+            Some(dimension::Value::DimValue(v)) if batched && v > 0 => usize::try_from(v).ok(),
+            _ => None,
+        };
+        let feature_dims = if batched { &shape.dim[1..] } else { &shape.dim[..] };
+        let mut features = Vec::with_capacity(feature_dims.len());
         let mut width = 1usize;
-        for d in &shape.dim[1..] {
+        for d in feature_dims {
             let size = match d.value {
                 Some(dimension::Value::DimValue(v)) if v > 0 => {
                     usize::try_from(v).map_err(|_| bad_shape())?
@@ -314,16 +340,17 @@ impl<'m> Importer<'m> {
             width = width.checked_mul(size).filter(|&w| w <= MAX_FEATURES).ok_or_else(bad_shape)?;
             features.push(size);
         }
-        Ok((features, batch_is_one))
+        Ok(InputShape { features, batched, batch })
     }
 
     /// If the graph output declares fixed feature sizes, they must match the network's.
     fn check_output_shape(
         &self,
         output: &ValueInfoProto,
-        width: usize,
+        chain: &Chain,
         end: &NodeCtx,
     ) -> Result<(), NnError> {
+        let width = chain.width();
         let Some(shape) = output
             .r#type
             .as_ref()
@@ -332,8 +359,11 @@ impl<'m> Importer<'m> {
         else {
             return Ok(());
         };
+        // A batched value's output is declared [batch, features...]; an unbatched one's with
+        // its features only.
+        let skip = usize::from(chain.batched);
         let mut declared = 1u64;
-        for d in shape.dim.iter().skip(1) {
+        for d in shape.dim.iter().skip(skip) {
             match d.value {
                 Some(dimension::Value::DimValue(v)) if v >= 0 => {
                     declared = declared.saturating_mul(v as u64)
@@ -341,7 +371,7 @@ impl<'m> Importer<'m> {
                 _ => return Ok(()), // symbolic: nothing to check
             }
         }
-        if shape.dim.len() >= 2 && declared != width as u64 {
+        if shape.dim.len() > skip && declared != width as u64 {
             return Err(end.error(format!(
                 "the graph output is declared with shape {} but the layers compute {width} values",
                 shape_string(&shape.dim)
@@ -380,6 +410,8 @@ impl<'m> Importer<'m> {
                 | "Sigmoid"
                 | "Flatten"
                 | "Reshape"
+                | "Squeeze"
+                | "Unsqueeze"
         );
         if !known {
             return Err(ctx.unsupported());
@@ -432,6 +464,7 @@ impl<'m> Importer<'m> {
             "Sigmoid" => activation(chain, Activation::Sigmoid, &operands, &ctx)?,
             "Flatten" => flatten(chain, node, &operands, &ctx)?,
             "Reshape" => self.reshape(chain, node, &operands, &ctx)?,
+            "Squeeze" | "Unsqueeze" => self.squeeze(chain, node, op, &operands, &ctx)?,
             _ => unreachable!("checked in `known` above"),
         }
         chain.current = output.to_string();
@@ -454,6 +487,14 @@ impl<'m> Importer<'m> {
             )))
         }
     }
+}
+
+/// The graph input's shape: its features, whether it has a batch dimension, and that
+/// dimension's size when it is fixed.
+struct InputShape {
+    features: Vec<usize>,
+    batched: bool,
+    batch: Option<usize>,
 }
 
 /// Per-feature names and the description, from `metadata_props` and `doc_string`.

@@ -3,7 +3,11 @@
 //! **Import** ([`load`], [`from_bytes`]) walks the graph's nodes in order and pattern-matches one
 //! chain of dense layers: `MatMul` (value × constant `[in, out]`), `Gemm`, `Add` of a constant
 //! bias, `Relu`, `Tanh`, `Sigmoid`, plus the glue exporters put around them (`Flatten`, `Identity`, a no-op
-//! `Reshape` to `[batch, features]`, `Constant`). `Sub`/`Div`/`Add` by a constant before the
+//! `Reshape` to `[batch, features]`, `Constant`). A graph input of rank 1 (`[n]`, as converters
+//! from `.nnet` write) is one sample without a batch dimension; on one sample `MatMul(W, x)` with
+//! the constant `W` `[out, in]` first is a layer too (`x` a vector `[in]` or a column `[in, 1]`,
+//! also a graph input `[in, 1]` read so when such a MatMul is its first layer), and `Reshape`,
+//! `Flatten`, `Squeeze` and `Unsqueeze` may give it any shape of the same size. `Sub`/`Div`/`Add` by a constant before the
 //! first layer become the network's [`Normalization`](crate::Normalization); after a layer has started they fold into
 //! its affine map. Graph inputs that have an initializer of the same name are constants (ACAS Xu
 //! lists its weights as inputs). Anything else is an [`NnError::UnsupportedOnnx`] naming the
@@ -88,3 +92,6 @@ mod tests;
 
 #[cfg(test)]
 mod hardening_tests;
+
+#[cfg(test)]
+mod unbatched_tests;

@@ -13,7 +13,7 @@ fn path() -> &'static Path {
 }
 
 /// A float tensor stored in `float_data` (the exporter uses `raw_data`).
-fn float_data(name: &str, dims: &[i64], data: &[f32]) -> TensorProto {
+pub(super) fn float_data(name: &str, dims: &[i64], data: &[f32]) -> TensorProto {
     TensorProto {
         dims: dims.to_vec(),
         data_type: data_type::FLOAT,
@@ -37,12 +37,12 @@ pub(super) fn node(op: &str, name: &str, inputs: &[&str], output: &str) -> NodeP
     }
 }
 
-fn with_attr(mut n: NodeProto, attr: AttributeProto) -> NodeProto {
+pub(super) fn with_attr(mut n: NodeProto, attr: AttributeProto) -> NodeProto {
     n.attribute.push(attr);
     n
 }
 
-fn int_attr(name: &str, i: i64) -> AttributeProto {
+pub(super) fn int_attr(name: &str, i: i64) -> AttributeProto {
     AttributeProto { name: name.into(), r#type: attribute_type::INT, i, ..Default::default() }
 }
 
@@ -51,7 +51,7 @@ fn float_attr(name: &str, f: f32) -> AttributeProto {
 }
 
 /// A float value; `None` dims are symbolic.
-fn value(name: &str, dims: &[Option<i64>]) -> ValueInfoProto {
+pub(super) fn value(name: &str, dims: &[Option<i64>]) -> ValueInfoProto {
     let dim = dims
         .iter()
         .map(|d| Dimension {
@@ -75,7 +75,7 @@ fn value(name: &str, dims: &[Option<i64>]) -> ValueInfoProto {
     }
 }
 
-fn model(
+pub(super) fn model(
     nodes: Vec<NodeProto>,
     initializer: Vec<TensorProto>,
     input: ValueInfoProto,
@@ -95,11 +95,11 @@ fn model(
     }
 }
 
-fn read(m: &ModelProto) -> Result<Network, NnError> {
+pub(super) fn read(m: &ModelProto) -> Result<Network, NnError> {
     from_bytes(&m.encode_to_vec(), path())
 }
 
-fn format_message(result: Result<Network, NnError>) -> String {
+pub(super) fn format_message(result: Result<Network, NnError>) -> String {
     match result {
         Err(NnError::Format { path: p, message }) => {
             assert_eq!(p, path());
