@@ -234,6 +234,23 @@ fn publish(out: &Path, data: &[runs::RunData], meta: &report::Meta) -> Result<Pa
     Ok(dir)
 }
 
+/// Makes `out` the directory of `identity` (a merged report or compact results), or checks that
+/// it already is: an empty or missing directory is claimed, anything else refused.
+fn claim_output(out: &Path, identity: &GridFile, this: &str, kind: &str) -> Result<()> {
+    if out.join(GRID_FILE).is_file() {
+        if read_grid(out)? != *identity {
+            bail!("{} holds something else than {this}", out.display());
+        }
+    } else if out.exists() && std::fs::read_dir(out).map_or(true, |mut e| e.next().is_some()) {
+        bail!("{} holds something else than {kind}; choose another --out", out.display());
+    } else {
+        std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
+        let json = serde_json::to_string_pretty(identity).expect("a grid file serialises");
+        vigil_nn::write_atomic(&out.join(GRID_FILE), json.as_bytes())?;
+    }
+    Ok(())
+}
+
 /// The grid files of `dirs`, checked to be slices (or compact copies) of one grid made by this
 /// build of vigil, and the grid's plan.
 fn one_grid(dirs: &[PathBuf]) -> Result<(Vec<GridFile>, Vec<RunSpec>)> {
@@ -269,17 +286,7 @@ fn compact_into(dirs: &[PathBuf], out: &Path) -> Result<()> {
     let (grids, all) = one_grid(dirs)?;
     let identity =
         GridFile { shard: Shard::WHOLE, merged: false, compact: true, ..grids[0].clone() };
-    if out.join(GRID_FILE).is_file() {
-        if read_grid(out)? != identity {
-            bail!("{} holds something else than this grid's compact results", out.display());
-        }
-    } else if out.exists() && std::fs::read_dir(out).map_or(true, |mut e| e.next().is_some()) {
-        bail!("{} holds something else than compact results; choose another --out", out.display());
-    } else {
-        std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
-        let json = serde_json::to_string_pretty(&identity).expect("a grid file serialises");
-        vigil_nn::write_atomic(&out.join(GRID_FILE), json.as_bytes())?;
-    }
+    claim_output(out, &identity, "this grid's compact results", "compact results")?;
     let _lock = vigil_rl::RunLock::acquire(out)?;
     for (dir, g) in dirs.iter().zip(&grids) {
         let copied = compact::copy_runs(dir, out, &g.shard.select(&all))?;
@@ -321,18 +328,7 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
         data.push(runs::RunData::load(spec.clone(), runner::run_dir(dir, spec))?);
     }
     let identity = GridFile { shard: Shard::WHOLE, merged: true, ..first.clone() };
-    if out.join(GRID_FILE).is_file() {
-        let existing = read_grid(out)?;
-        if existing != identity {
-            bail!("{} holds something else than this grid's merged report", out.display());
-        }
-    } else if out.exists() && std::fs::read_dir(out).map_or(true, |mut e| e.next().is_some()) {
-        bail!("{} holds something else than a vigil report; choose another --out", out.display());
-    } else {
-        std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
-        let json = serde_json::to_string_pretty(&identity).expect("a grid file serialises");
-        vigil_nn::write_atomic(&out.join(GRID_FILE), json.as_bytes())?;
-    }
+    claim_output(out, &identity, "this grid's merged report", "a vigil report")?;
     let _lock = vigil_rl::RunLock::acquire(out)?;
     let meta = report::Meta {
         preset: first.preset.clone(),
