@@ -33,7 +33,7 @@ pub fn emit_json(value: &serde_json::Value) -> Result<()> {
 /// yet are no input.
 pub fn refuse_overwriting_inputs(out: &Path, flag: &str, inputs: &[(&str, &Path)]) -> Result<()> {
     for (input_flag, input) in inputs {
-        if same_file::is_same_file(out, input).unwrap_or(false) {
+        if same_file(out, input) {
             anyhow::bail!(
                 "{flag} {} is the file of {input_flag} {}: write the output elsewhere",
                 out.display(),
@@ -42,6 +42,23 @@ pub fn refuse_overwriting_inputs(out: &Path, flag: &str, inputs: &[(&str, &Path)
         }
     }
     Ok(())
+}
+
+/// Whether `a` and `b` (links followed) are one file. By `stat` alone: opening a FIFO to compare
+/// (what the `same-file` crate does) would block until a writer came.
+fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (std::fs::metadata(a), std::fs::metadata(b)) {
+            (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
+    }
 }
 
 /// Most samples a command may be asked for (`--samples`): 10^9, about a minute of forward
