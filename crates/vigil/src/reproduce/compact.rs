@@ -42,7 +42,7 @@ pub fn thin(text: &str, columns: Option<&[&str]>) -> String {
     out.push('\n');
     let last = rows.len().saturating_sub(1);
     for (i, row) in rows.iter().enumerate() {
-        if (last - i) % step == 0 {
+        if (last - i).is_multiple_of(step) {
             out.push_str(&project(row));
             out.push('\n');
         }
