@@ -336,6 +336,22 @@ fn strict_int(
 ) -> PyResult<u64> {
     let bounds = format!("an integer from {lo} to {hi_text}");
     let refuse = || message(format!("{name} = {}: expected {bounds}", describe_value(value)));
+    let index = integer(value, refuse)?;
+    match index.extract::<u64>() {
+        Ok(v) if (lo..=hi).contains(&v) => Ok(v),
+        _ => Err(message(format!(
+            "{name} = {}: expected {bounds}",
+            vigil_nn::text::excerpt(&index.to_string())
+        ))),
+    }
+}
+
+/// `value` as a Python int (`__index__`) when it is an integer — a Python int or a numpy
+/// integer scalar — and not a bool; `refuse()` otherwise.
+fn integer<'py>(
+    value: &Bound<'py, PyAny>,
+    refuse: impl Fn() -> PyErr,
+) -> PyResult<Bound<'py, PyAny>> {
     if value.is_instance_of::<PyBool>() {
         return Err(refuse());
     }
@@ -345,14 +361,7 @@ fn strict_int(
             return Err(refuse());
         }
     }
-    let index = value.call_method0("__index__").map_err(|_| refuse())?;
-    match index.extract::<u64>() {
-        Ok(v) if (lo..=hi).contains(&v) => Ok(v),
-        _ => Err(message(format!(
-            "{name} = {}: expected {bounds}",
-            vigil_nn::text::excerpt(&index.to_string())
-        ))),
-    }
+    value.call_method0("__index__").map_err(|_| refuse())
 }
 
 /// A seed: an integer from 0 to 2**64 − 1 (Gymnasium's non-negative integers, bounded by
@@ -385,16 +394,7 @@ fn action_index(action: &Bound<'_, PyAny>, n: usize) -> PyResult<usize> {
             describe_value(action)
         ))
     };
-    if action.is_instance_of::<PyBool>() {
-        return Err(refuse());
-    }
-    if let Ok(dtype) = action.getattr("dtype") {
-        let kind: String = dtype.getattr("kind").and_then(|k| k.extract()).map_err(|_| refuse())?;
-        if !matches!(kind.as_str(), "i" | "u") {
-            return Err(refuse());
-        }
-    }
-    let index = action.call_method0("__index__").map_err(|_| refuse())?;
+    let index = integer(action, refuse)?;
     match index.extract::<i64>() {
         Ok(i) if i >= 0 && (i as u64) < n as u64 => Ok(i as usize),
         _ => Err(message(format!(
