@@ -159,6 +159,12 @@ fn the_tiny_grid_reports_resumes_and_merges_its_shards() {
         &["no shard holds the finished run"],
     );
     assert!(!root.join("partial").exists(), "a refused merge writes nothing");
+    // With --partial it reports on the runs there are, and says which are missing.
+    run(&["reproduce", "--merge", &shards[0], "--out", &partial, "--partial"]);
+    let md = std::fs::read_to_string(root.join("partial/report/report.md")).unwrap();
+    assert!(md.contains("partial report: ") && md.contains("seeds 2 missing"), "{md}");
+    let partial_tables = report_tables_without_times(&root.join("partial/report"));
+    assert_ne!(partial_tables, tables);
     std::fs::remove_dir_all(&root).unwrap();
 }
 

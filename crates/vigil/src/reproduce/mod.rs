@@ -54,6 +54,11 @@ pub struct Args {
     /// them. Writes --out/report once every run of the grid is there.
     #[arg(long, num_args = 1.., value_name = "DIR", conflicts_with = "shard")]
     compact: Vec<PathBuf>,
+    /// With --merge or --compact: write the report from the runs that are in even when some
+    /// of the grid's are missing (its header says which); every claim is then tested on the
+    /// seeds there are.
+    #[arg(long)]
+    partial: bool,
 }
 
 const GRID_FILE: &str = "grid.json";
@@ -75,10 +80,13 @@ struct GridFile {
 
 pub fn run(args: Args) -> Result<()> {
     if !args.merge.is_empty() {
-        return merge(&args.merge, &args.out);
+        return merge(&args.merge, &args.out, args.partial);
     }
     if !args.compact.is_empty() {
-        return compact_into(&args.compact, &args.out);
+        return compact_into(&args.compact, &args.out, args.partial);
+    }
+    if args.partial {
+        bail!("--partial applies to --merge and --compact (a grid's own report needs every run)");
     }
     let preset = Preset::named(&args.preset)?;
     let shard = match &args.shard {
@@ -146,7 +154,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     let data = load(&args.out, &runs)?;
     let drone = drone::find(std::slice::from_ref(&args.out));
-    let meta = report::Meta { preset, grid_hash: identity.grid, shards: 1, drone };
+    let meta = report::Meta { preset, grid_hash: identity.grid, shards: 1, drone, missing: vec![] };
     let dir = publish(&args.out, &data, &meta)?;
     println!("{}", dir.join("index.html").display());
     Ok(())
@@ -281,8 +289,9 @@ fn one_grid(dirs: &[PathBuf]) -> Result<(Vec<GridFile>, Vec<RunSpec>)> {
 }
 
 /// Copies the compact results of the grid directories `dirs` into `out` (module `compact`),
-/// and writes `out/report` when `out` then holds every run of the grid.
-fn compact_into(dirs: &[PathBuf], out: &Path) -> Result<()> {
+/// and writes `out/report` when `out` then holds every run of the grid (or, `partial`, the
+/// runs it holds).
+fn compact_into(dirs: &[PathBuf], out: &Path, partial: bool) -> Result<()> {
     let (grids, all) = one_grid(dirs)?;
     let identity =
         GridFile { shard: Shard::WHOLE, merged: false, compact: true, ..grids[0].clone() };
@@ -294,12 +303,14 @@ fn compact_into(dirs: &[PathBuf], out: &Path) -> Result<()> {
         compact::copy_drone(dir, out)?;
         eprintln!("{}: {copied} runs copied into {}", dir.display(), out.display());
     }
-    let missing = all.iter().filter(|r| !runner::is_complete(out, r)).count();
-    if missing > 0 {
+    let (present, missing): (Vec<RunSpec>, Vec<RunSpec>) =
+        all.iter().cloned().partition(|r| runner::is_complete(out, r));
+    if !missing.is_empty() && !partial {
         eprintln!(
-            "{} holds {} of the grid's {} runs; the report is written once every slice is in",
+            "{} holds {} of the grid's {} runs; the report is written once every slice is in \
+             (or now, from the runs there are, with --partial)",
             out.display(),
-            all.len() - missing,
+            present.len(),
             all.len()
         );
         return Ok(());
@@ -309,23 +320,74 @@ fn compact_into(dirs: &[PathBuf], out: &Path) -> Result<()> {
         grid_hash: identity.grid.clone(),
         shards: 1,
         drone: drone::find(&[out.to_path_buf()]),
+        missing: missing_units(&missing, all.len()),
     };
-    let dir = publish(out, &load(out, &all)?, &meta)?;
+    let dir = publish(out, &load(out, &present)?, &meta)?;
     println!("{}", dir.join("index.html").display());
     Ok(())
 }
 
-/// One report from the directories of a grid's shards (or of its compact results).
-fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
+/// What a partial report lacks, one line per task: "fixed-obs-t: seeds 3–10 (72 of its 90
+/// runs)". Empty for a whole grid.
+fn missing_units(missing: &[RunSpec], grid_runs: usize) -> Vec<String> {
+    if missing.is_empty() {
+        return vec![];
+    }
+    let mut lines =
+        vec![format!("partial report: {} of the grid's {grid_runs} runs are missing", missing.len())];
+    for task in grid::TASKS {
+        let runs: Vec<&RunSpec> = missing.iter().filter(|r| r.task == task).collect();
+        if runs.is_empty() {
+            continue;
+        }
+        let mut seeds: Vec<u64> = runs.iter().map(|r| r.seed).collect();
+        seeds.sort_unstable();
+        seeds.dedup();
+        lines.push(format!("{task}: seeds {} missing ({} runs)", seed_ranges(&seeds), runs.len()));
+    }
+    lines
+}
+
+/// "1–3, 5, 7–10" for sorted, distinct seeds.
+fn seed_ranges(seeds: &[u64]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < seeds.len() {
+        let mut j = i;
+        while j + 1 < seeds.len() && seeds[j + 1] == seeds[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j == i {
+            seeds[i].to_string()
+        } else {
+            format!("{}–{}", seeds[i], seeds[j])
+        });
+        i = j + 1;
+    }
+    parts.join(", ")
+}
+
+/// One report from the directories of a grid's shards (or of its compact results); with
+/// `partial`, from the finished runs they hold.
+fn merge(dirs: &[PathBuf], out: &Path, partial: bool) -> Result<()> {
     let (grids, all) = one_grid(dirs)?;
     let first = &grids[0];
     // Every run is read before anything is written.
     let mut data = Vec::new();
+    let mut missing = Vec::new();
     for spec in &all {
-        let Some(dir) = dirs.iter().find(|d| runner::is_complete(d, spec)) else {
-            bail!("no shard holds the finished run {}; run its shard first", spec.dir());
-        };
-        data.push(runs::RunData::load(spec.clone(), runner::run_dir(dir, spec))?);
+        match dirs.iter().find(|d| runner::is_complete(d, spec)) {
+            Some(dir) => data.push(runs::RunData::load(spec.clone(), runner::run_dir(dir, spec))?),
+            None if partial => missing.push(spec.clone()),
+            None => bail!(
+                "no shard holds the finished run {}; run its shard first (or report on the runs \
+                 there are with --partial)",
+                spec.dir()
+            ),
+        }
+    }
+    if data.is_empty() {
+        bail!("no finished run of the grid in {}: nothing to report", dirs[0].display());
     }
     let identity = GridFile { shard: Shard::WHOLE, merged: true, ..first.clone() };
     claim_output(out, &identity, "this grid's merged report", "a vigil report")?;
@@ -335,8 +397,21 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
         grid_hash: first.grid.clone(),
         shards: dirs.len(),
         drone: drone::find(dirs),
+        missing: missing_units(&missing, all.len()),
     };
     let dir = publish(out, &data, &meta)?;
     println!("{}", dir.join("index.html").display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn missing_seeds_are_listed_as_ranges() {
+        assert_eq!(seed_ranges(&[1, 2, 3, 5, 7, 8, 9, 10]), "1–3, 5, 7–10");
+        assert_eq!(seed_ranges(&[4]), "4");
+        assert_eq!(seed_ranges(&[]), "");
+    }
 }

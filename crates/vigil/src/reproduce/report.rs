@@ -34,6 +34,8 @@ pub struct Meta {
     pub shards: usize,
     /// The Safe-DroneRun results, when the grid has them.
     pub drone: Option<PathBuf>,
+    /// What a partial report lacks (empty for a whole grid), for its header.
+    pub missing: Vec<String>,
 }
 
 fn f(v: f64, digits: usize) -> String {
@@ -106,8 +108,9 @@ fn header_lines(meta: &Meta) -> Vec<String> {
         .unwrap_or_else(|| "unknown CPU".into());
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let kernel = vigil_nn::KernelLevel::active().map_or("?", |k| k.name());
-    vec![
-        format!("vigil {}", env!("CARGO_PKG_VERSION")),
+    let mut lines = meta.missing.clone();
+    lines.extend([
+        format!("vigil {} (commit {})", env!("CARGO_PKG_VERSION"), env!("VIGIL_COMMIT")),
         format!(
             "preset `{}`: seeds 1–{}, {} / {} / {} environment steps (PPO / penalised PPO / DQN), \
              sound bounds after {} boxes per property",
@@ -119,8 +122,11 @@ fn header_lines(meta: &Meta) -> Vec<String> {
             meta.preset.verify_boxes
         ),
         format!("grid {} ({} shard(s) merged)", meta.grid_hash, meta.shards),
-        format!("machine: {cpu}, {cores} cores, kernels `{kernel}` (same bits on every level)"),
-    ]
+        format!(
+            "report built on: {cpu}, {cores} cores, kernels `{kernel}` (same bits on every level)"
+        ),
+    ]);
+    lines
 }
 
 /// Mean ± std over seeds per logged row (rows align across seeds: same configuration).
