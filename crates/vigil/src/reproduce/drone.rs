@@ -6,7 +6,7 @@
 
 use super::grid::Preset;
 use super::plot::{self, Panel, Series};
-use super::report::Table;
+use super::render::Table;
 use anyhow::{bail, Context, Result};
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -14,8 +14,11 @@ use std::process::{Command, Stdio};
 
 /// The benchmark's directory in a grid (one run directory per algorithm and seed).
 pub const DIR: &str = "drone-run";
-/// The algorithms, in the Python module's order.
-pub const ALGORITHMS: [&str; 4] = ["PPO", "PPO_cost", "PPO_violation", "LPPO"];
+/// The algorithms, in the registry's order (`drone_run.py`'s `ALGORITHMS`): the paper's that
+/// act on continuous actions, as the drone does.
+pub fn algorithms() -> impl Iterator<Item = &'static str> {
+    vigil_rl::ALGORITHMS.iter().filter(|a| a.is_paper() && a.trains_continuous()).map(|a| a.name)
+}
 /// LPPO's cost limit on the task (`drone_run.py`'s `COST_LIMIT`, the paper's 20).
 pub const COST_LIMIT: f64 = 20.0;
 
@@ -30,10 +33,10 @@ pub struct Trained {
 }
 
 /// [`Trained`] of every seed of each algorithm in the benchmark's directory, in
-/// [`ALGORITHMS`]' order.
+/// [`algorithms`]' order.
 pub fn trained(dir: &Path) -> Result<Vec<Vec<Trained>>> {
     let mut all = Vec::new();
-    for algo in ALGORITHMS {
+    for algo in algorithms() {
         let mut seeds = Vec::new();
         for seed in 0.. {
             let path = dir.join(format!("{algo}-seed{seed}")).join("progress.csv");
@@ -106,7 +109,11 @@ pub fn run(out: &Path, preset: &Preset) -> Result<()> {
     }
     let (steps, seeds) = budget(preset);
     let dir = out.join(DIR);
-    eprintln!("Safe-DroneRun: 4 algorithms × {seeds} seeds × {steps} steps into {}", dir.display());
+    let algorithms = algorithms().count();
+    eprintln!(
+        "Safe-DroneRun: {algorithms} algorithms × {seeds} seeds × {steps} steps into {}",
+        dir.display()
+    );
     let status = Command::new(python())
         .args(["-m", "vigil.drone_run", "--steps", &steps.to_string()])
         .args(["--seeds", &seeds.to_string(), "--out"])
@@ -134,7 +141,7 @@ pub fn panels(dir: &Path) -> Result<Vec<Panel>> {
         ("violation", "Σ v_t per episode (online properties)", "Metrics/EpPenaltyViolation"),
     ];
     let mut curves = Vec::new();
-    for algo in ALGORITHMS {
+    for algo in algorithms() {
         let mut runs = Vec::new();
         for seed in 0.. {
             let path = dir.join(format!("{algo}-seed{seed}")).join("progress.csv");
@@ -224,7 +231,7 @@ pub fn table(dir: Option<&Path>) -> Result<Table> {
         .with_context(|| path.display().to_string())?;
     let summary: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
-    for algo in ALGORITHMS {
+    for algo in algorithms() {
         let Some(cols) = summary.get(algo) else { continue };
         let cell = |k: &str| match (cols[k]["mean"].as_f64(), cols[k]["std"].as_f64()) {
             (Some(m), Some(s)) => format!("{m:.3} ± {s:.3}"),

@@ -15,10 +15,12 @@ mod grid;
 mod inputs;
 mod plot;
 mod prove;
+mod render;
 mod report;
 mod runner;
 mod runs;
 mod stats;
+mod tables;
 
 use anyhow::{bail, Context, Result};
 use grid::{Preset, RunSpec, Shard};
