@@ -15,8 +15,9 @@
 //!   non-finite parameters ([`Network::new`] does); [`load`] and [`save`] pick the format by
 //!   extension. [`write_output`] writes a file atomically unless it is a device, FIFO or other
 //!   special file; [`write_atomic`] always replaces it.
-//! - [`text`]: names and quoted input made safe to print (escaped, bounded); [`rng`]: the
-//!   SplitMix64 seed mixer and uniform draw every vigil crate shares.
+//! - [`text`]: names and quoted input made safe to print (escaped, bounded), an error and its
+//!   causes as one message ([`text::describe`]); [`rng`]: the SplitMix64 seed mixer and
+//!   uniform draw every vigil crate shares.
 //!
 //! The format- and helper-specific functions live in their modules ([`onnx::load`],
 //! [`safetensors_io::to_bytes`], [`text::excerpt`], [`rng::split_mix64`]); everything else is

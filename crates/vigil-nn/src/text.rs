@@ -1,7 +1,8 @@
 //! Text read from files and command lines, made safe to print: names and quoted input go
 //! through [`printable`] (control characters escaped, so a name cannot break a line or drive
 //! the terminal) and, inside error messages, through [`excerpt`] (also cut to
-//! [`EXCERPT_CHARS`] characters, so that a 1 MB literal is not echoed whole).
+//! [`EXCERPT_CHARS`] characters, so that a 1 MB literal is not echoed whole). An error with
+//! its causes becomes one message through [`describe`].
 //!
 //! ```
 //! use vigil_nn::text::{excerpt, printable};
@@ -105,6 +106,31 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     (line, column)
 }
 
+/// The error and its causes, joined by ": ", leaving out a cause that the message before it
+/// already ends with (library errors print their source themselves): what every command of
+/// the command line prints, the message of the Python package's `VigilError` and of the ROS
+/// node's errors.
+///
+/// ```
+/// let e = std::io::Error::other("disk full");
+/// assert_eq!(vigil_nn::text::describe(&e), "disk full");
+/// ```
+pub fn describe(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = String::new();
+    let mut cause = Some(e);
+    while let Some(c) = cause {
+        let message = c.to_string();
+        if !text.ends_with(&message) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&message);
+        }
+        cause = c.source();
+    }
+    text
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -118,5 +144,28 @@ mod tests {
         let long = excerpt(&"\n".repeat(100));
         assert!(long.ends_with('…') && long.chars().count() <= EXCERPT_CHARS + 1, "{long}");
         assert_eq!(one_line("ab\ncd", 3), "ab\\…");
+    }
+
+    /// An error with a message and a source, that prints the source itself or not.
+    #[derive(Debug)]
+    struct Wrapped(&'static str, std::io::Error);
+
+    impl std::fmt::Display for Wrapped {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(self.0)
+        }
+    }
+
+    impl std::error::Error for Wrapped {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.1)
+        }
+    }
+
+    #[test]
+    fn describe_joins_causes_once() {
+        let io = || std::io::Error::other("disk full");
+        assert_eq!(describe(&Wrapped("saving run", io())), "saving run: disk full");
+        assert_eq!(describe(&Wrapped("saving run: disk full", io())), "saving run: disk full");
     }
 }

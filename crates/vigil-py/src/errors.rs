@@ -13,7 +13,7 @@ pyo3::create_exception!(
 
 /// A `VigilError` from any of vigil's errors.
 pub fn vigil_error(e: impl std::error::Error + 'static) -> PyErr {
-    message(vigil::describe(&e))
+    message(vigil_nn::text::describe(&e))
 }
 
 /// A `VigilError` with this message, its control characters escaped (`\0`, `\n`, ...: a

@@ -195,7 +195,7 @@ impl Network {
             let (outputs, inputs) = (shape[0], shape[1]);
             let act = if k + 1 == count { Activation::Identity } else { hidden };
             let layer = Dense::new(inputs, outputs, weight, bias, act)
-                .map_err(|e| message(format!("layer {k}: {}", vigil::describe(&e))))?;
+                .map_err(|e| message(format!("layer {k}: {}", vigil_nn::text::describe(&e))))?;
             dense.push(layer);
         }
         let normalization = normalization.map(|(mean, std)| vigil_nn::Normalization { mean, std });
@@ -352,7 +352,7 @@ pub fn properties_of(
         if let Some((inputs, outputs)) = network {
             for p in &props {
                 p.check_dims(inputs, outputs)
-                    .map_err(|e| message(format!("{origin}: {}", vigil::describe(&e))))?;
+                    .map_err(|e| message(format!("{origin}: {}", vigil_nn::text::describe(&e))))?;
             }
         }
         Ok(props)

@@ -219,7 +219,10 @@ fn gym_envs(
         (None, Some(stored)) => {
             for p in stored {
                 p.check_dims(inputs, outputs).map_err(|e| {
-                    message(format!("the run's {PROPERTIES_FILE}: {}", vigil::describe(&e)))
+                    message(format!(
+                        "the run's {PROPERTIES_FILE}: {}",
+                        vigil_nn::text::describe(&e)
+                    ))
                 })?;
             }
             stored.to_vec()

@@ -73,21 +73,6 @@ struct Args {
     connect_timeout: f64,
 }
 
-/// The error and its causes joined by ": ", leaving out a cause the text already ends with
-/// (library errors print their source themselves), as the vigil command line does.
-fn describe(e: &anyhow::Error) -> String {
-    let mut text = String::new();
-    for cause in e.chain().map(|c| c.to_string()) {
-        if !text.ends_with(&cause) {
-            if !text.is_empty() {
-                text.push_str(": ");
-            }
-            text.push_str(&cause);
-        }
-    }
-    text
-}
-
 /// Errors unless `uri` reads `http://HOST:PORT` (a trailing `/` allowed): a typo is one line at
 /// once, not retried for the whole connect timeout.
 fn check_master_uri(uri: &str) -> Result<()> {
@@ -150,7 +135,7 @@ fn twist(linear: f64, angular: f64) -> geometry_msgs::Twist {
 fn main() {
     let args = Args::parse();
     if let Err(e) = run(args) {
-        eprintln!("vigil-ros: error: {}", describe(&e));
+        eprintln!("vigil-ros: error: {}", vigil_nn::text::describe(e.as_ref()));
         std::process::exit(2);
     }
 }

@@ -91,27 +91,8 @@ where
     match result {
         Ok(()) => 0,
         Err(e) => {
-            output::print_error(&describe(e.as_ref()));
+            output::print_error(&vigil_nn::text::describe(e.as_ref()));
             2
         }
     }
-}
-
-/// The error and its causes, joined by ": ", leaving out a cause that the message before it
-/// already ends with (library errors print their source themselves): what every command
-/// prints, and the message of the Python package's `VigilError`.
-pub fn describe(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut text = String::new();
-    let mut cause = Some(e);
-    while let Some(c) = cause {
-        let message = c.to_string();
-        if !text.ends_with(&message) {
-            if !text.is_empty() {
-                text.push_str(": ");
-            }
-            text.push_str(&message);
-        }
-        cause = c.source();
-    }
-    text
 }
