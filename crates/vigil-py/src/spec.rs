@@ -11,14 +11,13 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use vigil_nn::{Activation, Dense};
 
-/// The most samples per property, as the command line allows.
-const MAX_SAMPLES: u64 = 1_000_000_000;
-
-/// Errors unless `samples` lies in 1..=[`MAX_SAMPLES`].
+/// Errors unless `samples` lies in 1..=[`vigil_spec::MAX_ESTIMATE_SAMPLES`], as the command
+/// line allows.
 fn check_samples(samples: u64) -> PyResult<()> {
-    if samples == 0 || samples > MAX_SAMPLES {
+    use vigil_spec::MAX_ESTIMATE_SAMPLES as MAX;
+    if samples == 0 || samples > MAX {
         return Err(message(format!(
-            "samples = {samples}: the sample count must lie in 1..={MAX_SAMPLES}"
+            "samples = {samples}: the sample count must lie in 1..={MAX}"
         )));
     }
     Ok(())
@@ -473,14 +472,13 @@ pub fn estimate<'py>(
         }
     }
     let (props, _) = properties_of(properties, Some((net.inputs(), net.outputs())))?;
-    let result = py.detach(|| {
-        let e = vigil::estimate_at(&net, &props, state.as_deref(), samples, seed)?;
-        let mut out = vigil::estimate_json(&props, &e)?;
-        out["seed"] = serde_json::json!(seed);
-        out["state"] = serde_json::json!(state);
-        Ok::<_, vigil_spec::SpecError>(out)
+    let report = py.detach(|| {
+        vigil_spec::estimate_at(&net, &props, state.as_deref(), samples, seed)?.report(&props)
     });
-    to_python(py, &result.map_err(vigil_error)?)
+    let mut out = serde_json::to_value(report.map_err(vigil_error)?).map_err(vigil_error)?;
+    out["seed"] = serde_json::json!(seed);
+    out["state"] = serde_json::json!(state);
+    to_python(py, &out)
 }
 
 /// Sound bounds on the violation of properties (see the package's `verify`).

@@ -12,11 +12,13 @@
 //!   from every property whose input set contains the current state, a few batched forward
 //!   passes for all of them, the violating fraction with an exact Clopper–Pearson interval
 //!   ([`clopper_pearson`]). Polytopes are sampled exactly, by rejection from a cover of cells
-//!   built once per property.
+//!   built once per property. [`estimate_at`] runs it at a state given in f64 and
+//!   [`Estimate::report`] gives the [`EstimateReport`] the command line and Python print.
 
 mod cover;
 mod estimator;
 mod property;
+mod report;
 mod stats;
 pub mod toml_format;
 pub mod vnnlib;
@@ -29,6 +31,7 @@ pub use property::{
     BoxRegion, Conjunction, Halfspace, InputRegion, OutputRegion, Place, Property,
     MAX_COEFFICIENTS, MAX_DIMS, MAX_INPUT_CONSTRAINTS, MAX_ROWS,
 };
+pub use report::{estimate_at, EstimateReport, PropertyReport, MAX_ESTIMATE_SAMPLES};
 pub use stats::clopper_pearson;
 
 use std::path::{Path, PathBuf};

@@ -4,7 +4,7 @@ use crate::output::{check_samples, emit, emit_json, name, outln};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;
-use vigil_spec::ViolationEstimator;
+use vigil_spec::estimate_at;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -56,7 +56,7 @@ pub fn run(args: Args) -> Result<()> {
 
     if args.json {
         let names: Vec<&str> = properties.iter().map(|p| p.name.as_str()).collect();
-        let mut out = estimate_json(&properties, &estimate)?;
+        let mut out = serde_json::to_value(estimate.report(&properties)?)?;
         out["property"] = serde_json::json!(names.join(","));
         out["model"] = serde_json::json!(args.model);
         out["property_file"] = serde_json::json!(args.property);
@@ -113,60 +113,4 @@ pub fn run(args: Args) -> Result<()> {
         seconds * 1e3
     );
     emit(&text)
-}
-
-/// Algorithm 1 at `state` (f64, compared with the boxes exactly), or over every property's
-/// whole box without one: the properties whose input set contains the state are sampled, with
-/// `samples` samples each from the stream of `seed`. The estimate's `active[..].index` are
-/// indices into `properties`.
-pub fn estimate_at(
-    net: &vigil_nn::Network,
-    properties: &[vigil_spec::Property],
-    state: Option<&[f64]>,
-    samples: usize,
-    seed: u64,
-) -> Result<vigil_spec::Estimate, vigil_spec::SpecError> {
-    let active: Vec<usize> = (0..properties.len())
-        .filter(|&k| state.is_none_or(|s| properties[k].input.contains_f64(s)))
-        .collect();
-    let subset: Vec<vigil_spec::Property> = active.iter().map(|&k| properties[k].clone()).collect();
-    let mut estimate = ViolationEstimator::new(samples, seed)?.estimate(net, None, &subset)?;
-    for a in &mut estimate.active {
-        a.index = active[a.index];
-    }
-    Ok(estimate)
-}
-
-/// What `--json` prints of an estimate (the Python package returns it too): the totals and,
-/// per property of `properties`, its samples, violations, violation and 95% interval, or that
-/// the state lies outside its input set.
-pub fn estimate_json(
-    properties: &[vigil_spec::Property],
-    estimate: &vigil_spec::Estimate,
-) -> Result<serde_json::Value, vigil_spec::SpecError> {
-    let per_property = properties
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            Ok(match estimate.active.iter().find(|a| a.index == i) {
-                Some(a) => serde_json::json!({
-                    "property": a.name, "active": true, "samples": a.samples,
-                    "violations": a.violations, "violation": a.violation,
-                    "ci95": a.interval(0.95)?,
-                }),
-                None => serde_json::json!({
-                    "property": p.name, "active": false, "samples": 0,
-                    "violations": 0, "violation": 0.0, "ci95": [0.0, 1.0],
-                }),
-            })
-        })
-        .collect::<Result<Vec<_>, vigil_spec::SpecError>>()?;
-    Ok(serde_json::json!({
-        "samples": estimate.samples,
-        "violations": estimate.violations,
-        "violation": estimate.violation,
-        "ci95": estimate.interval(0.95)?,
-        "active_properties": estimate.active.len(),
-        "properties": per_property,
-    }))
 }

@@ -19,8 +19,6 @@ mod rollout;
 mod train;
 mod verify;
 
-pub use estimate::{estimate_at, estimate_json};
-
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]

@@ -61,17 +61,14 @@ fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
-/// Most samples a command may be asked for (`--samples`): 10^9, about a minute of forward
-/// passes of the navigation policy. A larger count would run for hours with nothing printed.
-pub const MAX_SAMPLES: u64 = 1_000_000_000;
-
-/// Errors unless `samples` is between 1 and [`MAX_SAMPLES`].
+/// Errors unless `samples` is between 1 and [`vigil_spec::MAX_ESTIMATE_SAMPLES`].
 pub fn check_samples(samples: u64) -> Result<()> {
+    use vigil_spec::MAX_ESTIMATE_SAMPLES as MAX;
     if samples == 0 {
         anyhow::bail!("--samples: the sample count must be at least 1");
     }
-    if samples > MAX_SAMPLES {
-        anyhow::bail!("--samples: the sample count must be at most {MAX_SAMPLES}, got {samples}");
+    if samples > MAX {
+        anyhow::bail!("--samples: the sample count must be at most {MAX}, got {samples}");
     }
     Ok(())
 }
