@@ -154,6 +154,12 @@ impl Default for NetworkConfig {
     }
 }
 
+/// Most samples per active property and step of an episode (`penalty.samples` of a training
+/// run, `--samples` of `vigil eval`): an estimate runs at every step of every episode, so the
+/// cap is a thousandth of a one-off estimate's ([`vigil_spec::MAX_ESTIMATE_SAMPLES`]) —
+/// minutes, not days.
+pub const MAX_STEP_SAMPLES: usize = 1_000_000;
+
 /// The reward penalty Z ∈ {none, cost, violation} (the paper's Equation 4).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -164,7 +170,7 @@ pub struct PenaltyConfig {
     pub weight: f64,
     /// The weight ramps linearly from 0 to `weight` over this many environment steps (0: none).
     pub warmup_steps: u64,
-    /// m: samples per active property in Algorithm 1.
+    /// m: samples per active property in Algorithm 1 (at most [`MAX_STEP_SAMPLES`]).
     pub samples: usize,
     /// Which input set vₜ samples for each active property (violation penalty).
     pub precondition: Precondition,
@@ -634,7 +640,7 @@ impl Config {
         in_range("network.hidden", *self.network.hidden.iter().max().unwrap() as f64, 1.0, 4096.0)?;
         let p = &self.penalty;
         in_range("penalty.weight", p.weight, 0.0, 1e6)?;
-        in_range("penalty.samples", p.samples as f64, 1.0, 1e6)?;
+        in_range("penalty.samples", p.samples as f64, 1.0, MAX_STEP_SAMPLES as f64)?;
         in_range("penalty.online_eps", p.online_eps, 0.0, 1e6)?;
         in_range("penalty.precondition_eps", p.precondition_eps, 1e-9, 1e6)?;
         in_range("penalty.action_radius", p.action_radius, 0.0, 1e6)?;

@@ -28,7 +28,7 @@ pub mod tensorboard;
 pub use config::{
     Algorithm, Config, DqnConfig, EvalConfig, HiddenActivation, LagrangeConfig, LagrangeMethod,
     NetworkConfig, PenaltyConfig, PenaltyKind, PpoConfig, Precondition, PropertyLossConfig,
-    PropertyLossMode,
+    PropertyLossMode, MAX_STEP_SAMPLES,
 };
 pub use eval::{
     evaluate, evaluate_with_shield, EvalReport, MeanStd, PropertyCount, PropertyTime, ShieldReport,

@@ -4,7 +4,7 @@ use crate::output::{emit, emit_json, outln};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
-use vigil_rl::{Config, EvalReport, Progress};
+use vigil_rl::{Config, EvalReport, Progress, MAX_STEP_SAMPLES};
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
@@ -235,17 +235,16 @@ pub struct EvalArgs {
 
 /// At most this many evaluation episodes per command (a typo should not run for days).
 const MAX_EPISODES: usize = 1_000_000;
-/// At most this many samples per active property and step, and in all (episodes × the task's
-/// steps per episode × samples): minutes, not days.
-const MAX_SAMPLES: usize = 1_000_000;
+/// At most this many samples in all (episodes × the task's steps per episode × samples, each at
+/// most [`MAX_STEP_SAMPLES`]): minutes, not days.
 const MAX_TOTAL_SAMPLES: f64 = 1e10;
 
 pub fn eval(args: EvalArgs) -> Result<()> {
     if args.episodes == 0 || args.episodes > MAX_EPISODES {
         bail!("--episodes must be between 1 and {MAX_EPISODES}, got {}", args.episodes);
     }
-    if args.samples == 0 || args.samples > MAX_SAMPLES {
-        bail!("--samples must be between 1 and {MAX_SAMPLES}, got {}", args.samples);
+    if args.samples == 0 || args.samples > MAX_STEP_SAMPLES {
+        bail!("--samples must be between 1 and {MAX_STEP_SAMPLES}, got {}", args.samples);
     }
     let (model, mut config) = match (&args.run, &args.model) {
         (Some(dir), _) => {
