@@ -4,7 +4,8 @@
 //! which wraps it for Gymnasium): vigil's navigation tasks, one at a time (`Task`) or batched
 //! with the GIL released while they step (`VecTask`); networks and properties with the
 //! sampled estimator and the sound verifier (`spec`); vigil's learners driving any Gymnasium
-//! environment (`train`); and the command line (`main`).
+//! environment (`train`). The command line is not here: `python -m vigil` and the `vigil`
+//! script execute the `vigil` binary (`python/vigil/__main__.py`).
 //!
 //! Every error vigil reports is a `vigil.VigilError` (a `ValueError`) carrying the message
 //! the command line prints; a panic becomes Python's `PanicException`, never a crash of the
@@ -35,13 +36,5 @@ fn _vigil(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(spec::verify, m)?)?;
     m.add_function(wrap_pyfunction!(train::train, m)?)?;
     m.add_function(wrap_pyfunction!(train::resume, m)?)?;
-    m.add_function(wrap_pyfunction!(main, m)?)?;
     Ok(())
-}
-
-/// Runs vigil's command line on `argv` (the program name first) with the GIL released, and
-/// returns its exit status (what `python -m vigil` and the `vigil` script exit with).
-#[pyfunction]
-fn main(py: Python<'_>, argv: Vec<std::ffi::OsString>) -> u8 {
-    py.detach(|| vigil::run(argv))
 }

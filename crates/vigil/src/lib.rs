@@ -1,6 +1,6 @@
 //! `vigil`: the command line of vigil — safe deep reinforcement learning by verifying
-//! task-level properties — as a library, so the binary and the Python package (`python -m
-//! vigil`, the `vigil` script it installs) run the same commands: [`run`].
+//! task-level properties: [`run`], which the binary calls. The Python package's `python -m
+//! vigil` and `vigil` script execute that binary; nothing links this crate but the binary.
 
 // The doc comments of the argument structs are clap's --help text, plain text with
 // <placeholders>, not rustdoc HTML.

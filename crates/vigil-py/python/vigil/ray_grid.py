@@ -22,7 +22,8 @@ from pathlib import Path
 
 
 def _vigil_command(*args: str) -> list[str]:
-    """vigil's command line through this interpreter's package (no binary on PATH needed)."""
+    """vigil's command line through this interpreter's package (``python -m vigil``: the binary
+    the wheel ships, ``VIGIL_BIN`` or ``vigil`` on PATH, on every node)."""
     return [sys.executable, "-m", "vigil", *args]
 
 
