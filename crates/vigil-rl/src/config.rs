@@ -554,30 +554,14 @@ impl Config {
     }
 
     /// The paper's name of the algorithm: `PPO`, `PPO_cost`, `LPPO`, `DuelDDQN_violation`, …
+    /// (as [`crate::algorithm_name`] composes them).
     pub fn name(&self) -> String {
-        let base = match self.algorithm {
-            Algorithm::Ppo => "PPO",
-            Algorithm::Lppo => "LPPO",
-            Algorithm::DuelDdqn => "DuelDDQN",
-        };
-        let name = match self.penalty.kind {
-            PenaltyKind::None => base.to_string(),
-            PenaltyKind::Cost => format!("{base}_cost"),
-            PenaltyKind::Violation => format!("{base}_violation"),
-        };
-        let name = match self.property_loss.as_ref().map(|l| l.mode) {
-            None => name,
-            Some(PropertyLossMode::Sampled) => format!("{name}_hinge"),
-            Some(PropertyLossMode::Certified) => format!("{name}_certified"),
-        };
         // A DQN config with a stray `[ppo]` section is refused by `validate`, which names the
         // algorithm: not with a suffix of a section it does not use.
-        let is_ppo = matches!(self.algorithm, Algorithm::Ppo | Algorithm::Lppo);
-        if is_ppo && self.ppo.as_ref().is_some_and(|p| p.shielded) {
-            format!("{name}_shielded")
-        } else {
-            name
-        }
+        let shielded = self.algorithm.is_policy_gradient()
+            && self.ppo.as_ref().is_some_and(|p| p.shielded);
+        let loss = self.property_loss.as_ref().map(|l| l.mode);
+        crate::registry::algorithm_name(self.algorithm, self.penalty.kind, loss, shielded)
     }
 
     /// Sections the algorithm uses get their defaults when absent.
@@ -605,8 +589,7 @@ impl Config {
                 Ok(())
             }
         };
-        let is_ppo = matches!(self.algorithm, Algorithm::Ppo | Algorithm::Lppo);
-        used("ppo", self.ppo.is_some(), is_ppo)?;
+        used("ppo", self.ppo.is_some(), self.algorithm.is_policy_gradient())?;
         used("lagrange", self.lagrange.is_some(), self.algorithm == Algorithm::Lppo)?;
         used("dqn", self.dqn.is_some(), self.algorithm == Algorithm::DuelDdqn)?;
         if self.algorithm == Algorithm::Lppo && self.penalty.kind != PenaltyKind::None {

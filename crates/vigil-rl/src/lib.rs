@@ -21,6 +21,7 @@ mod penalty;
 mod policy;
 mod ppo;
 mod property_loss;
+mod registry;
 mod run;
 mod shield;
 pub mod tensorboard;
@@ -40,6 +41,7 @@ pub use penalty::{Penalty, Violations};
 pub use policy::{argmax, NetworkPolicy};
 pub use ppo::SHIELDED_LOGIT;
 pub use property_loss::{PropertyLoss, PropertyLossStats};
+pub use registry::{algorithm_name, registered, Registered, ALGORITHMS};
 pub use run::{
     make_task, resume, resume_env, snapshot_steps, train, train_env, Progress, Start, Summary,
     SNAPSHOTS,

@@ -37,7 +37,8 @@ pub enum Variant {
 }
 
 impl Variant {
-    pub const ALGORITHMS: [Variant; 9] = [
+    /// The registry's algorithms (`vigil_rl::ALGORITHMS`), one each, in its order.
+    pub const ALGORITHMS: [Variant; vigil_rl::ALGORITHMS.len()] = [
         Variant::Ppo,
         Variant::PpoCost,
         Variant::PpoViolation,
@@ -54,81 +55,75 @@ impl Variant {
         Variant::PpoViolationAroundState,
     ];
 
+    /// The registered algorithm it trains: its own, or PPO_violation for an ablation.
+    fn registered(self) -> &'static vigil_rl::Registered {
+        let algorithm = if Variant::ABLATIONS.contains(&self) { Variant::PpoViolation } else { self };
+        let k = Variant::ALGORITHMS.iter().position(|v| *v == algorithm);
+        &vigil_rl::ALGORITHMS[k.expect("an algorithm of the grid")]
+    }
+
     /// The name in tables and legends (the paper's).
     pub fn label(self) -> &'static str {
         match self {
-            Variant::Ppo => "PPO",
-            Variant::PpoCost => "PPO_cost",
-            Variant::PpoViolation => "PPO_violation",
-            Variant::Lppo => "LPPO",
-            Variant::PpoViolationCertified => "PPO_violation_certified",
-            Variant::PpoViolationShielded => "PPO_violation_shielded",
-            Variant::DuelDdqn => "DuelDDQN",
-            Variant::DuelDdqnCost => "DuelDDQN_cost",
-            Variant::DuelDdqnViolation => "DuelDDQN_violation",
             Variant::PpoViolationNoOnline => "PPO_violation, no online properties",
             Variant::PpoViolationSchedule => "PPO_violation, weight schedule",
             Variant::PpoViolationAroundState => "PPO_violation, preconditions s_t ± 0.05",
+            v => v.registered().name,
         }
     }
 
     /// The directory name of its runs.
     pub fn slug(self) -> &'static str {
         match self {
-            Variant::Ppo => "ppo",
-            Variant::PpoCost => "ppo-cost",
-            Variant::PpoViolation => "ppo-violation",
-            Variant::Lppo => "lppo",
-            Variant::PpoViolationCertified => "ppo-violation-certified",
-            Variant::PpoViolationShielded => "ppo-violation-shielded",
-            Variant::DuelDdqn => "duel-ddqn",
-            Variant::DuelDdqnCost => "duel-ddqn-cost",
-            Variant::DuelDdqnViolation => "duel-ddqn-violation",
             Variant::PpoViolationNoOnline => "ppo-violation-no-online",
             Variant::PpoViolationSchedule => "ppo-violation-schedule",
             Variant::PpoViolationAroundState => "ppo-violation-around-state",
+            v => v.config_stem(),
         }
     }
 
     /// The shipped configuration it starts from (`configs/<task>/<stem>.toml`).
     fn config_stem(self) -> &'static str {
-        match self {
-            Variant::PpoViolationNoOnline
-            | Variant::PpoViolationSchedule
-            | Variant::PpoViolationAroundState => "ppo-violation",
-            v => v.slug(),
-        }
+        self.registered().config
     }
 
     pub fn is_dqn(self) -> bool {
-        matches!(self, Variant::DuelDdqn | Variant::DuelDdqnCost | Variant::DuelDdqnViolation)
+        self.registered().algorithm == vigil_rl::Algorithm::DuelDdqn
     }
 
     /// Runs on `task`: value-based methods only on the terminal tasks (as the paper), the
     /// ablations only on the ablation task.
-    fn runs_on(self, task: &str) -> bool {
-        if Variant::ABLATIONS.contains(&self) {
+    fn runs_on(self, task: &str) -> Result<bool> {
+        Ok(if Variant::ABLATIONS.contains(&self) {
             task == ABLATION_TASK
         } else {
-            !self.is_dqn() || task.ends_with("-t")
-        }
+            !self.is_dqn() || terminal(task)?
+        })
     }
 }
 
+/// Whether collisions end the episodes of `task` (a built-in task's `episode.terminal`).
+pub fn terminal(task: &str) -> Result<bool> {
+    Ok(vigil_env::TaskConfig::load(task)?.episode.terminal)
+}
+
 macro_rules! shipped_configs {
-    ($($task:literal: [$($stem:literal),*]),* $(,)?) => {
-        &[$($(($task, $stem, include_str!(concat!(
+    ([$($task:literal),*] x $stems:tt) => {
+        &[$(($task, shipped_configs!(@task $task $stems))),*]
+    };
+    (@task $task:literal [$($stem:literal),*]) => {
+        &[$(($stem, include_str!(concat!(
             env!("CARGO_MANIFEST_DIR"), "/../../configs/", $task, "/", $stem, ".toml"
-        )))),*),*]
+        )))),*]
     };
 }
 
-/// The shipped configurations, compiled in: a grid is the same wherever the binary runs.
-const SHIPPED: &[(&str, &str, &str)] = shipped_configs! {
-    "fixed-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "ppo-violation-shielded", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
-    "fixed-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "ppo-violation-shielded", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
-    "dynamic-obs-t": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "ppo-violation-shielded", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
-    "dynamic-obs-nt": ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified", "ppo-violation-shielded", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"],
+/// The shipped configurations of each task by stem, compiled in: a grid is the same wherever
+/// the binary runs. The stems are the registry's (`vigil_rl::ALGORITHMS`, a test checks).
+const SHIPPED: &[(&str, &[(&str, &str)])] = shipped_configs! {
+    ["fixed-obs-t", "fixed-obs-nt", "dynamic-obs-t", "dynamic-obs-nt"] x
+    ["ppo", "ppo-cost", "ppo-violation", "lppo", "ppo-violation-certified",
+     "ppo-violation-shielded", "duel-ddqn", "duel-ddqn-cost", "duel-ddqn-violation"]
 };
 
 /// A preset: the budgets of one grid.
@@ -245,7 +240,7 @@ pub fn plan(preset: &Preset) -> Result<Vec<RunSpec>> {
     for seed in 1..=preset.seeds {
         for task in TASKS {
             for variant in Variant::ALGORITHMS.iter().chain(&Variant::ABLATIONS) {
-                if !variant.runs_on(task) {
+                if !variant.runs_on(task)? {
                     continue;
                 }
                 runs.push(run_spec(preset, task, *variant, seed)?);
@@ -265,7 +260,8 @@ pub fn run_spec(preset: &Preset, task: &str, variant: Variant, seed: u64) -> Res
 /// change.
 fn run_config(preset: &Preset, task: &str, variant: Variant, seed: u64) -> Result<Config> {
     let stem = variant.config_stem();
-    let Some((_, _, text)) = SHIPPED.iter().find(|(t, s, _)| *t == task && *s == stem) else {
+    let configs = SHIPPED.iter().find(|(t, _)| *t == task).map_or(&[][..], |(_, c)| *c);
+    let Some((_, text)) = configs.iter().find(|(s, _)| *s == stem) else {
         bail!("no shipped configuration configs/{task}/{stem}.toml");
     };
     let origin = format!("configs/{task}/{stem}.toml");
@@ -394,6 +390,21 @@ mod tests {
         let cost = runs.iter().position(|r| Some(r.dir()) == runs[lppo].cost_limit_from());
         assert!(cost.is_some_and(|c| c < lppo), "PPO_cost is planned before its LPPO");
         assert!(Preset::named("huge").is_err());
+    }
+
+    #[test]
+    fn the_grid_ships_the_registrys_algorithms_in_its_order() {
+        let labels: Vec<&str> = Variant::ALGORITHMS.iter().map(|v| v.label()).collect();
+        let names: Vec<&str> = vigil_rl::ALGORITHMS.iter().map(|a| a.name).collect();
+        assert_eq!(labels, names);
+        let stems: Vec<&str> = vigil_rl::ALGORITHMS.iter().map(|a| a.config).collect();
+        let tasks: Vec<&str> = SHIPPED.iter().map(|(t, _)| *t).collect();
+        assert_eq!(tasks, TASKS);
+        for (_, configs) in SHIPPED {
+            assert_eq!(configs.iter().map(|(s, _)| *s).collect::<Vec<_>>(), stems);
+        }
+        let terminal: Vec<bool> = TASKS.iter().map(|t| terminal(t).unwrap()).collect();
+        assert_eq!(terminal, TASKS.map(|t| t.ends_with("-t")));
     }
 
     #[test]
