@@ -36,5 +36,6 @@ fn _vigil(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(spec::verify, m)?)?;
     m.add_function(wrap_pyfunction!(train::train, m)?)?;
     m.add_function(wrap_pyfunction!(train::resume, m)?)?;
+    m.add_function(wrap_pyfunction!(train::algorithms, m)?)?;
     Ok(())
 }

@@ -399,3 +399,28 @@ pub fn resume<'py>(
     let result = py.detach(|| vigil_rl::resume_env(&dir, make, &mut observe));
     finish(py, result, &failure)
 }
+
+/// The algorithm registry (`vigil_rl::ALGORITHMS`): one dict per algorithm vigil ships a
+/// configuration for, in the reproduction's order — `name` (`"PPO_violation"`), `algorithm`
+/// and `penalty` (the configuration's values, `"ppo"`, `"violation"`), `property_loss` (its
+/// mode or None), `shielded`, `config` (the shipped file's stem), `paper` (one of the paper's
+/// algorithms: no property loss, no shield) and `continuous` (trains on continuous actions).
+#[pyfunction]
+pub fn algorithms(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    let entries: Vec<serde_json::Value> = vigil_rl::ALGORITHMS
+        .iter()
+        .map(|a| {
+            serde_json::json!({
+                "name": a.name,
+                "algorithm": a.algorithm,
+                "penalty": a.penalty,
+                "property_loss": a.property_loss,
+                "shielded": a.shielded,
+                "config": a.config,
+                "paper": a.is_paper(),
+                "continuous": a.trains_continuous(),
+            })
+        })
+        .collect();
+    to_python(py, &serde_json::Value::Array(entries))
+}

@@ -145,3 +145,7 @@ def resume(
     properties: Any = None,
     progress: Callable[[dict[str, Any]], bool] | None = None,
 ) -> dict[str, Any]: ...
+def algorithms() -> list[dict[str, Any]]:
+    """The algorithm registry: ``name``, ``algorithm``, ``penalty``, ``property_loss``,
+    ``shielded``, ``config``, ``paper`` and ``continuous`` of each algorithm."""
+    ...

@@ -29,9 +29,12 @@ import gymnasium
 import numpy as np
 
 import vigil
+from vigil import _vigil
 
 ENV_ID = "SafetyDroneRun-v0"
-ALGORITHMS = ("PPO", "PPO_cost", "PPO_violation", "LPPO")
+#: The paper's algorithms that act on continuous actions, as the drone does, in the registry's
+#: order (``vigil reproduce`` reads the same registry): PPO, PPO_cost, PPO_violation, LPPO.
+ALGORITHMS = tuple(a["name"] for a in _vigil.algorithms() if a["paper"] and a["continuous"])
 #: The paper's LPPO cost limit on Safe-DroneRun.
 COST_LIMIT = 20.0
 #: What the figure shows: progress.csv column → panel title.

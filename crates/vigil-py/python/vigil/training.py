@@ -28,15 +28,10 @@ from gymnasium import spaces
 
 from vigil import _vigil
 
-#: The paper's algorithm names → (vigil's algorithm, penalty kind).
+#: The paper's algorithm names → (vigil's algorithm, penalty kind), from vigil's algorithm
+#: registry (``_vigil.algorithms()``): ``PPO``, ``PPO_cost``, …, ``DuelDDQN_violation``.
 ALGORITHMS = {
-    "PPO": ("ppo", "none"),
-    "PPO_cost": ("ppo", "cost"),
-    "PPO_violation": ("ppo", "violation"),
-    "LPPO": ("lppo", "none"),
-    "DuelDDQN": ("duel-ddqn", "none"),
-    "DuelDDQN_cost": ("duel-ddqn", "cost"),
-    "DuelDDQN_violation": ("duel-ddqn", "violation"),
+    a["name"]: (a["algorithm"], a["penalty"]) for a in _vigil.algorithms() if a["paper"]
 }
 
 
