@@ -141,7 +141,25 @@ fn key_prefix(key: &str) -> String {
     }
 }
 
-/// Builds a task by built-in name (`fixed-obs-nt`, …) or from a path to a task `.toml` file.
+/// Builds a task by built-in name (`fixed-obs-nt`, …) or from a path to a task `.toml` file:
+/// [`make_task`] with the task's own actions.
 pub fn make(name_or_path: &str) -> Result<NavEnv, EnvError> {
-    NavEnv::new(TaskConfig::load(name_or_path)?)
+    make_task(name_or_path, false)
+}
+
+/// Builds a task by built-in name or from a path to a task `.toml` file, as its
+/// continuous-action variant ((v, ω) in [−1, 1]²) when `continuous`: the one constructor of
+/// every task vigil trains, evaluates, draws or serves (`vigil train`'s `continuous`, `vigil
+/// rollout --continuous`, Python's `Task(task, continuous)`).
+///
+/// ```
+/// let task = vigil_env::make_task("fixed-obs-nt", true).unwrap();
+/// assert!(!vigil_env::Env::action_space(&task).is_discrete());
+/// ```
+pub fn make_task(name_or_path: &str, continuous: bool) -> Result<NavEnv, EnvError> {
+    let mut config = TaskConfig::load(name_or_path)?;
+    if continuous {
+        config.actions.kind = ActionKind::Continuous;
+    }
+    NavEnv::new(config)
 }

@@ -9,7 +9,7 @@ use numpy::ndarray::Array3;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyTuple};
-use vigil_env::{Action, Actions, Env, NavEnv, Space, TaskConfig, VecEnv};
+use vigil_env::{Action, Actions, Env, NavEnv, Space, VecEnv};
 
 /// The names of the built-in tasks.
 #[pyfunction]
@@ -32,11 +32,7 @@ pub fn evaluation_seed(#[pyo3(from_py_with = seed_arg)] seed: u64, episode: u64)
 
 /// Builds a task by built-in name or `.toml` path, its continuous variant when asked.
 fn make(task: &str, continuous: bool) -> PyResult<NavEnv> {
-    let mut config = TaskConfig::load(task).map_err(vigil_error)?;
-    if continuous {
-        config.actions.kind = vigil_env::ActionKind::Continuous;
-    }
-    NavEnv::new(config).map_err(vigil_error)
+    vigil_env::make_task(task, continuous).map_err(vigil_error)
 }
 
 /// A space as a tuple: `("discrete", n)` or `("box", low, high)` with float32 arrays.

@@ -449,7 +449,7 @@ mod tests {
             "test",
         )
         .unwrap();
-        let task = crate::make_task(&cfg).unwrap();
+        let task = vigil_env::make_task(&cfg.env, cfg.continuous).unwrap();
         let (obs, act) = (task.observation_space().clone(), task.action_space().clone());
         let mut dqn = Dqn::new(&cfg, &obs, &act, 5).unwrap();
         let sizes: Vec<usize> = dqn.online.layers().iter().map(|l| l.outputs).collect();

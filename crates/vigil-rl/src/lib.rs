@@ -43,7 +43,7 @@ pub use ppo::SHIELDED_LOGIT;
 pub use property_loss::{PropertyLoss, PropertyLossStats};
 pub use registry::{algorithm_name, registered, Registered, ALGORITHMS};
 pub use run::{
-    make_task, resume, resume_env, snapshot_steps, train, train_env, Progress, Start, Summary,
+    resume, resume_env, snapshot_steps, train, train_env, Progress, Start, Summary,
     SNAPSHOTS,
 };
 pub use shield::{Decision, Shield, ShieldStats};

@@ -21,7 +21,7 @@ use crate::{RlError, ShieldMask, DEFAULT_BAND};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use vigil_env::{Env, NavEnv, TaskConfig, VecEnv};
+use vigil_env::{Env, NavEnv, VecEnv};
 use vigil_nn::Network;
 
 /// What a progress display shows: once when the run starts (it holds its directory; nothing
@@ -131,15 +131,6 @@ fn row_seed(seed: u64, row: u64, stream: u64) -> u64 {
     vigil_env::episode_seed(seed ^ LEARNER_DOMAIN, stream as usize, row)
 }
 
-/// Builds the task of a configuration (its continuous variant when asked).
-pub fn make_task(config: &Config) -> Result<NavEnv, RlError> {
-    let mut task = TaskConfig::load(&config.env)?;
-    if config.continuous {
-        task.actions.kind = vigil_env::ActionKind::Continuous;
-    }
-    Ok(NavEnv::new(task)?)
-}
-
 /// The names of a task's observation values and actions, saved with the policy.
 fn names(task: &NavEnv) -> vigil_nn::Metadata {
     vigil_nn::Metadata {
@@ -183,7 +174,7 @@ pub fn train(
     dir: &Path,
     observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Summary, RlError> {
-    let task = make_task(config)?;
+    let task = vigil_env::make_task(&config.env, config.continuous)?;
     let names = names(&task);
     train_env(config, vec![task; config.envs], dir, Start::New, names, observer)
 }
@@ -194,7 +185,7 @@ pub fn resume(
     observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Summary, RlError> {
     let make = |config: &Config| {
-        let task = make_task(config)?;
+        let task = vigil_env::make_task(&config.env, config.continuous)?;
         let names = names(&task);
         Ok((vec![task; config.envs], names))
     };

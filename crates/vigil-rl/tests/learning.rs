@@ -43,7 +43,7 @@ fn learns(config_text: &str, name: &str) {
     let dir = run_dir(name);
     let summary = vigil_rl::train(&config, &dir, &mut |_| ControlFlow::Continue(())).unwrap();
     let net = vigil_nn::load(&dir.join("final.safetensors")).unwrap();
-    let mut env = vigil_rl::make_task(&config).unwrap();
+    let mut env = vigil_env::make_task(&config.env, config.continuous).unwrap();
     let report = vigil_rl::evaluate(&mut env, &net, EPISODES, EVAL_SEED, 100).unwrap();
     let greedy = greedy_goals(&config.env);
     eprintln!(

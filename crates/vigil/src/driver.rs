@@ -1,5 +1,5 @@
-//! What `vigil rollout` and `vigil render` share: loading a task (optionally its
-//! continuous-action variant), loading a model checked against the task's spaces, and the
+//! What `vigil rollout` and `vigil render` share: the `--env` argument (built by
+//! `vigil_env::make_task`), loading a model checked against the task's spaces, and the
 //! [`Driver`] that picks the actions — the network policy of `vigil eval` and the ROS node, a
 //! seeded random policy or the scripted one.
 
@@ -7,7 +7,6 @@ use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
 use std::path::Path;
 use vigil_env::{Action, Env, NavEnv, Space};
-use vigil_env::{ActionKind, TaskConfig};
 use vigil_env::{GreedyPolicy, Policy, RandomPolicy};
 use vigil_nn::Network;
 use vigil_rl::NetworkPolicy;
@@ -27,15 +26,6 @@ pub enum PolicyKind {
     Random,
     /// Scripted: head for the goal, turn away from close obstacles.
     Greedy,
-}
-
-/// The task `name` (built-in or a .toml path), with continuous actions when `continuous`.
-pub fn load_task(name: &str, continuous: bool) -> Result<NavEnv> {
-    let mut cfg = TaskConfig::load(name)?;
-    if continuous {
-        cfg.actions.kind = ActionKind::Continuous;
-    }
-    Ok(NavEnv::new(cfg)?)
 }
 
 /// A network (the policy `vigil eval` and the ROS node use), a seeded random policy or the

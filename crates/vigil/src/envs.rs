@@ -1,6 +1,5 @@
 //! `vigil envs`: list the navigation tasks with their spaces and properties.
 
-use crate::driver::load_task;
 use crate::output::{emit, name, outln};
 use anyhow::Result;
 use vigil_env::builtin_names;
@@ -68,7 +67,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut tasks = Vec::new();
     let mut text = String::new();
     for task in &names {
-        let env = load_task(task, false)?;
+        let env = vigil_env::make(task)?;
         let c = env.config();
         let lim = env.limits();
         if args.json {

@@ -1,7 +1,7 @@
 //! `vigil render`: draw an episode of a task as PNG, SVG or animated GIF. The drawing and the
 //! encoders are `vigil_env::render`'s; this is the command line around them.
 
-use crate::driver::{load_model, load_task, Driver, PolicyKind, TaskArg};
+use crate::driver::{load_model, Driver, PolicyKind, TaskArg};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use vigil_env::evaluation_seed;
@@ -89,7 +89,7 @@ pub fn run(args: Args) -> Result<()> {
             bail!("--out {}: {} is not a directory", args.out.display(), dir.display());
         }
     }
-    let mut env = load_task(&args.task.env, args.continuous)?;
+    let mut env = vigil_env::make_task(&args.task.env, args.continuous)?;
     let max_steps = render_steps(env.config().episode.max_steps, args.max_steps)?;
     let model = args.model.as_deref().map(|p| load_model(p, &env)).transpose()?;
     // The same episode, and the same random policy, as episode `--episode` of `vigil rollout`.

@@ -1,6 +1,6 @@
 //! `vigil rollout`: run episodes of a task and report their returns, costs and goals.
 
-use crate::driver::{load_model, load_task, Driver, PolicyKind, TaskArg};
+use crate::driver::{load_model, Driver, PolicyKind, TaskArg};
 use crate::output::{emit, name, outln};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
@@ -82,7 +82,7 @@ struct EpisodeResult {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let mut env = load_task(&args.task.env, args.continuous)?;
+    let mut env = vigil_env::make_task(&args.task.env, args.continuous)?;
     check_episodes(args.episodes, env.config().episode.max_steps)?;
     let model = args.model.as_deref().map(|p| load_model(p, &env)).transpose()?;
     let mut results = Vec::new();

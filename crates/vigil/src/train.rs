@@ -173,7 +173,7 @@ pub fn train(args: TrainArgs) -> Result<()> {
             }
             config.validate().map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
             // Everything that can refuse the run before it starts, then what it will do.
-            vigil_rl::make_task(&config)?;
+            vigil_env::make_task(&config.env, config.continuous)?;
             config.check_budget().map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
             *plan.borrow_mut() = Some(config.clone());
             let dir = args.out.clone().unwrap_or_else(|| default_dir(&config));
@@ -246,21 +246,19 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     if args.samples == 0 || args.samples > MAX_STEP_SAMPLES {
         bail!("--samples must be between 1 and {MAX_STEP_SAMPLES}, got {}", args.samples);
     }
-    let (model, mut config) = match (&args.run, &args.model) {
+    // The task: the run's (its continuous variant if it trained on one), or --env's.
+    let (model, task, continuous) = match (&args.run, &args.model) {
         (Some(dir), _) => {
             let config = Config::load(&dir.join("config.toml"))
                 .with_context(|| format!("{} is not a vigil run directory", dir.display()))?;
-            (dir.join("final.safetensors"), config)
+            (dir.join("final.safetensors"), config.env, config.continuous)
         }
         (None, Some(model)) => {
-            let env = args.env.clone().expect("clap requires --env with --model");
-            let text = format!("algorithm = \"ppo\"\nenv = {env:?}\nsteps = 1\n");
-            (model.clone(), Config::from_toml_str(&text, "--env")?)
+            (model.clone(), args.env.clone().expect("clap requires --env with --model"), false)
         }
         (None, None) => unreachable!("clap requires --run or --model"),
     };
-    config.continuous |= args.continuous;
-    let mut env = vigil_rl::make_task(&config)?;
+    let mut env = vigil_env::make_task(&task, continuous || args.continuous)?;
     let steps = env.config().episode.max_steps as f64;
     let total = args.episodes as f64 * steps * args.samples as f64;
     if total > MAX_TOTAL_SAMPLES {
@@ -276,13 +274,13 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     let (episodes, seed, samples) = (args.episodes, args.seed, args.samples);
     let report =
         vigil_rl::evaluate_with_shield(&mut env, &net, episodes, seed, samples, args.shield)
-            .with_context(|| format!("evaluating {} on {}", model.display(), config.env))?;
+            .with_context(|| format!("evaluating {} on {task}", model.display()))?;
     if args.json {
         return emit_json(&serde_json::to_value(&report)?);
     }
     let mut out = String::new();
     outln!(out, "model      {}", model.display());
-    outln!(out, "task       {} ({} episodes, seed {})", config.env, report.episodes, report.seed);
+    outln!(out, "task       {task} ({} episodes, seed {})", report.episodes, report.seed);
     report_lines(&mut out, &report);
     emit(&out)
 }
