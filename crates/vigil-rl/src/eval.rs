@@ -26,17 +26,18 @@ use vigil_spec::BatchEstimator;
 pub struct MeanStd {
     /// Mean.
     pub mean: f64,
-    /// Population standard deviation.
+    /// Standard deviation ([`vigil_spec::mean_std`]'s: the population one).
     pub std: f64,
 }
 
 impl MeanStd {
     /// Mean and std of `values` (zeros when empty).
     pub fn of(values: &[f64]) -> MeanStd {
-        let n = values.len().max(1) as f64;
-        let mean = values.iter().sum::<f64>() / n;
-        let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
-        MeanStd { mean, std: var.sqrt() }
+        if values.is_empty() {
+            return MeanStd::default();
+        }
+        let (mean, std) = vigil_spec::mean_std(values);
+        MeanStd { mean, std }
     }
 }
 

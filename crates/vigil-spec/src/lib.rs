@@ -32,7 +32,7 @@ pub use property::{
     MAX_COEFFICIENTS, MAX_DIMS, MAX_INPUT_CONSTRAINTS, MAX_ROWS,
 };
 pub use report::{estimate_at, EstimateReport, PropertyReport, MAX_ESTIMATE_SAMPLES};
-pub use stats::clopper_pearson;
+pub use stats::{clopper_pearson, mean_std};
 
 use std::path::{Path, PathBuf};
 

@@ -1,8 +1,23 @@
-//! Exact binomial confidence intervals (Clopper–Pearson), via the regularised incomplete beta
-//! function. Hand-written (about sixty lines) rather than pulling a statistics crate and its
+//! The mean and standard deviation every "mean ± std" of vigil means, and exact binomial
+//! confidence intervals (Clopper–Pearson) via the regularised incomplete beta function.
+//! Hand-written (about sixty lines) rather than pulling a statistics crate and its
 //! linear-algebra dependencies for one function.
 
 use crate::SpecError;
+
+/// Mean and standard deviation of `values`, the population one (the squared deviations
+/// divided by n, numpy's default): what `vigil eval`, the reproduction's tables and
+/// Safe-DroneRun print as "mean ± std". NaN for no values. Tests of significance use their own
+/// variance estimate (n − 1), as part of their statistic.
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    if values.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
 
 /// `ln Γ(x)` for `x > 0` (Lanczos, g = 7, nine coefficients; relative error ~1e-15).
 fn ln_gamma(x: f64) -> f64 {

@@ -1,21 +1,20 @@
-//! The statistics of the report: mean ± standard deviation, the Mann–Whitney U test (two- and
-//! one-sided) with its effect size, Student's t test of a mean, the exact sign test, Holm's
-//! step-down adjustment, and the plateau criterion of a success curve.
+//! The statistics of the report: mean ± standard deviation (`vigil_spec::mean_std`), the
+//! Mann–Whitney U test (two- and one-sided) with its effect size, Student's t test of a mean,
+//! the exact sign test, Holm's step-down adjustment, and the plateau criterion of a success
+//! curve.
 
 use serde::{Deserialize, Serialize};
 
-/// Mean and sample standard deviation (n − 1; 0 for one value, NaN for none).
-pub fn mean_std(values: &[f64]) -> (f64, f64) {
-    let n = values.len();
-    if n == 0 {
-        return (f64::NAN, f64::NAN);
+pub use vigil_spec::mean_std;
+
+/// The sample standard deviation of `values` about their `mean` (n − 1): the variance
+/// estimate of Student's t, not a summary (summaries are [`mean_std`]'s). 0 for one value.
+fn sample_sd(values: &[f64], mean: f64) -> f64 {
+    if values.len() < 2 {
+        return 0.0;
     }
-    let mean = values.iter().sum::<f64>() / n as f64;
-    if n == 1 {
-        return (mean, 0.0);
-    }
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
-    (mean, var.sqrt())
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (values.len() - 1) as f64;
+    var.sqrt()
 }
 
 /// The outcome of a two-sided Mann–Whitney U test of `x` against `y`.
@@ -126,7 +125,8 @@ pub fn t_test(values: &[f64], mean0: f64) -> Option<(f64, f64)> {
     if v.len() < 2 {
         return None;
     }
-    let (mean, sd) = mean_std(&v);
+    let mean = mean_std(&v).0;
+    let sd = sample_sd(&v, mean);
     let n = v.len() as f64;
     if sd == 0.0 {
         return Some(match mean.partial_cmp(&mean0) {
@@ -283,7 +283,7 @@ pub fn plateau(windows: &[(Vec<f64>, Vec<f64>)]) -> Option<Plateau> {
     };
     let last = mean_std(&windows.iter().map(|w| mean_std(&w.0).0).collect::<Vec<_>>()).0;
     let previous = mean_std(&windows.iter().map(|w| mean_std(&w.1).0).collect::<Vec<_>>()).0;
-    let (_, sd) = mean_std(&changes);
+    let sd = sample_sd(&changes, mean_std(&changes).0);
     let standard_error = sd / (changes.len() as f64).sqrt();
     let p = t_test(&changes, 0.0).map_or(1.0, |(up, down)| (2.0 * up.min(down)).min(1.0));
     Some(Plateau { last, previous, standard_error, p, met: p >= PLATEAU_ALPHA })
