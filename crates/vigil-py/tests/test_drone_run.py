@@ -66,6 +66,19 @@ def test_the_four_algorithms_train_and_are_summarised(tmp_path):
     assert main_writes_summary(tmp_path)
 
 
+def test_seeds_trained_apart_summarise_as_one(tmp_path):
+    """A grid's slices train the drone's seeds apart; each run's violation is measured against
+    its own seed's online properties, so copying the seeds together summarises them all."""
+    drone_run.run(tmp_path, steps=2048, seed_list=[1])
+    for a in drone_run.ALGORITHMS:
+        measured = json.loads((tmp_path / f"{a}-seed1" / "violation.json").read_text())
+        assert measured["yardstick"] == "PPO_violation-seed1" and measured["samples"] == 200
+    assert not list(tmp_path.glob("*-seed0"))
+    drone_run.run(tmp_path, steps=2048, seed_list=[0])
+    table = drone_run.summary(tmp_path)
+    assert all(table[a]["reward"]["seeds"] == 2 for a in drone_run.ALGORITHMS)
+
+
 def main_writes_summary(out):
     """The command line keeps finished runs and writes summary.json."""
     assert drone_run.main(["--out", str(out), "--steps", "2048", "--seeds", "1"]) == 0

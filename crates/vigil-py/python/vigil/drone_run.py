@@ -12,6 +12,11 @@ rotor motors' state across resets; :func:`make_env` wraps it so that an episode 
 of its reset seed (:class:`SeededDroneRun`), and so a run of its configuration and seed.
 
     python -m vigil.drone_run --out drone-run --steps 1000000 --seeds 3
+    python -m vigil.drone_run --out drone-run --steps 1000000 --seed-list 4 7   # some seeds
+
+Each finished run gets ``violation.json``: its final policy's sampled violation over the online
+properties the same seed's PPO_violation run collected (one yardstick per seed, for every
+algorithm), so seeds trained apart — a grid's slices — summarise as one.
 """
 
 from __future__ import annotations
@@ -92,21 +97,55 @@ def config(algo: str, steps: int, seed: int, envs: int = 8) -> dict:
 
 
 def run(out: str | os.PathLike, steps: int, seeds: int = 3,
-        algorithms: tuple[str, ...] = ALGORITHMS, progress: bool = False) -> list[Path]:
-    """Trains each algorithm on each seed into ``out/<algo>-seed<S>`` (a finished run is kept,
-    a killed one resumed) and returns the run directories."""
+        algorithms: tuple[str, ...] = ALGORITHMS, progress: bool = False,
+        seed_list: list[int] | None = None) -> list[Path]:
+    """Trains each algorithm on each seed (``seed_list``, else 0 to ``seeds`` − 1) into
+    ``out/<algo>-seed<S>`` (a finished run is kept, a killed one resumed), writes each run's
+    ``violation.json`` once its seed's runs are all trained, and returns the run directories."""
     dirs = []
-    for algo in algorithms:
-        for seed in range(seeds):
+    for seed in (range(seeds) if seed_list is None else seed_list):
+        runs = []
+        for algo in algorithms:
             d = Path(out) / f"{algo}-seed{seed}"
-            dirs.append(d)
+            runs.append(d)
             if (d / "final.safetensors").exists():
                 continue
             if (d / "config.toml").exists():
                 vigil.resume(d, make_env, progress=progress)
             else:
                 vigil.train(make_env, algo, config(algo, steps, seed), out=d, progress=progress)
-    return dirs
+        evaluate(out, seed, runs)
+        dirs.extend(runs)
+    # The directories by algorithm, then seed (as the summary and the figure read them).
+    return sorted(dirs, key=lambda d: (algorithms.index(d.name.rsplit("-seed", 1)[0]),
+                                       int(d.name.rsplit("-seed", 1)[1])))
+
+
+#: Samples per property of a final policy's violation (``violation.json``), and their seed.
+EVAL_SAMPLES = 200
+EVAL_SEED = 0
+
+
+def evaluate(out: str | os.PathLike, seed: int, runs: list[Path]) -> None:
+    """Writes ``violation.json`` into each of one seed's finished runs that lacks it: the
+    sampled violation of its final policy over the online properties that seed's PPO_violation
+    run collected (null when it collected none, or did not run)."""
+    f = Path(out) / f"PPO_violation-seed{seed}" / "online-properties.toml"
+    props = vigil.load_properties(f) if f.exists() and f.read_text().strip() else []
+    for d in runs:
+        target = d / "violation.json"
+        if target.exists() or not (d / "final.safetensors").exists():
+            continue
+        v = None
+        if props:
+            e = vigil.estimate(d / "final.safetensors", props, samples=EVAL_SAMPLES,
+                               seed=EVAL_SEED)
+            v = e["violation"]
+        tmp = target.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps({"violation": v, "properties": len(props),
+                                   "samples": EVAL_SAMPLES,
+                                   "yardstick": f"PPO_violation-seed{seed}"}, indent=2))
+        os.replace(tmp, target)
 
 
 def _curves(run_dir: Path) -> tuple[list[float], dict[str, list[float]]]:
@@ -117,36 +156,27 @@ def _curves(run_dir: Path) -> tuple[list[float], dict[str, list[float]]]:
     return steps, values
 
 
-def online_properties(out: str | os.PathLike) -> list:
-    """The online properties the PPO_violation runs collected (the task has no others)."""
-    props = []
-    for d in sorted(Path(out).glob("PPO_violation-seed*")):
-        f = d / "online-properties.toml"
-        if f.exists() and f.read_text().strip():
-            props.extend(vigil.load_properties(f))
-    return props
-
-
-def summary(out: str | os.PathLike, samples: int = 200) -> dict:
-    """Per algorithm, the mean and standard deviation over seeds of the last 10% of rows of
-    reward and cost, and of the sampled violation of its final policy over the online
-    properties every PPO_violation run collected (one yardstick for all algorithms; the
-    training curves' violation is only logged where it is the penalty)."""
-    props = online_properties(out)
+def summary(out: str | os.PathLike) -> dict:
+    """Per algorithm, the mean and (population) standard deviation over seeds of reward and
+    cost over each run's last 10 % of steps, and of its final policy's violation
+    (``violation.json``; the training curves' violation is only logged where it is the
+    penalty). ``vigil reproduce`` computes its table from the same files the same way."""
     table: dict[str, dict[str, list[float]]] = {}
     for d in sorted(Path(out).glob("*-seed*")):
         if not (d / "final.safetensors").exists():
             continue
         algo = d.name.rsplit("-seed", 1)[0]
-        _, values = _curves(d)
+        steps, values = _curves(d)
         cols = table.setdefault(algo, {})
+        end = steps[-1] if steps else 0.0
         for column in ("Metrics/EpRet", "Metrics/EpCost"):
-            v = [x for x in values[column] if not math.isnan(x)]
-            tail = v[-max(1, len(v) // 10):] if v else [math.nan]
+            tail = [x for s, x in zip(steps, values[column])
+                    if s > (1.0 - 0.1) * end and not math.isnan(x)] or [math.nan]
             cols.setdefault(PANELS[column], []).append(sum(tail) / len(tail))
-        if props:
-            e = vigil.estimate(d / "final.safetensors", props, samples=samples)
-            cols.setdefault("violation", []).append(e["violation"])
+        f = d / "violation.json"
+        v = json.loads(f.read_text())["violation"] if f.exists() else None
+        if v is not None:
+            cols.setdefault("violation", []).append(v)
 
     def stats(v: list[float]) -> dict:
         mean = sum(v) / len(v)
@@ -216,11 +246,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="drone-run")
     parser.add_argument("--steps", type=int, default=1_000_000)
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--seed-list", type=int, nargs="+", metavar="SEED",
+                        help="train these seeds only (instead of 0 to --seeds - 1)")
     parser.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS),
                         choices=ALGORITHMS)
     args = parser.parse_args(argv)
     try:
-        run(args.out, args.steps, args.seeds, tuple(args.algorithms), progress=True)
+        run(args.out, args.steps, args.seeds, tuple(args.algorithms), progress=True,
+            seed_list=args.seed_list)
     except ImportError as e:
         print(f"error: {e} (pip install bullet-safety-gym==1.4.0 pybullet==3.2.7)",
               file=sys.stderr)

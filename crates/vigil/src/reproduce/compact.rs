@@ -92,7 +92,7 @@ pub fn copy_runs(from: &Path, to: &Path, runs: &[RunSpec]) -> Result<usize> {
 
 /// Copies the Safe-DroneRun results of a grid directory, when it has them.
 pub fn copy_drone(from: &Path, to: &Path) -> Result<()> {
-    let Some(src) = super::drone::find(&[from.to_path_buf()]) else { return Ok(()) };
+    let Some(src) = super::drone::find(&[from.to_path_buf()]).pop() else { return Ok(()) };
     let dst = to.join(super::drone::DIR);
     for entry in walk(&src)? {
         let rel = entry.strip_prefix(&src).expect("a file under the directory");

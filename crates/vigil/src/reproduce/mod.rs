@@ -142,10 +142,8 @@ pub fn run(args: Args) -> Result<()> {
         steps as f64 / 1e6,
     );
     runner::execute(&args.out, &preset, &runs, jobs)?;
-    // Safe-DroneRun is one more unit of work: the first slice runs it.
-    if shard.index == 1 {
-        drone::run(&args.out, &preset)?;
-    }
+    // Safe-DroneRun's seeds are shared out among the slices.
+    drone::run(&args.out, &preset, shard)?;
     if shard != Shard::WHOLE {
         eprintln!(
             "shard {shard} done: {}; build the report with `vigil reproduce --merge <every shard's \

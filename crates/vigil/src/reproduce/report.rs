@@ -20,8 +20,8 @@ pub struct Meta {
     pub preset: Preset,
     pub grid_hash: String,
     pub shards: usize,
-    /// The Safe-DroneRun results, when the grid has them.
-    pub drone: Option<PathBuf>,
+    /// The Safe-DroneRun directories of the grid's slices that ran it (none: it did not run).
+    pub drone: Vec<PathBuf>,
     /// What a partial report lacks (empty for a whole grid), for its header.
     pub missing: Vec<String>,
 }
@@ -44,12 +44,13 @@ pub fn write(dir: &Path, runs: &[RunData], meta: &Meta) -> Result<()> {
     figure_list
         .push(("Mean |P′| per step over training, online properties on and off".into(), stem));
 
-    if let Some(drone) = &meta.drone {
-        plot::figure(&figures, "drone-run", &super::drone::panels(drone)?)?;
+    if !meta.drone.is_empty() {
+        plot::figure(&figures, "drone-run", &super::drone::panels(&meta.drone)?)?;
         figure_list.push(("Safe-DroneRun: reward, cost and violation".into(), "drone-run".into()));
     }
 
-    let drone = meta.drone.as_deref().map(super::drone::trained).transpose()?;
+    let drone =
+        if meta.drone.is_empty() { None } else { Some(super::drone::trained(&meta.drone)?) };
     let decided: Vec<Decided> =
         paper_claims(&cells, drone.as_deref()).into_iter().map(decide).collect();
     let timed = vec![decide(table1_time_claim(&cells))];
@@ -61,7 +62,7 @@ pub fn write(dir: &Path, runs: &[RunData], meta: &Meta) -> Result<()> {
         ablation_table(&cells, t),
         claims_table("claims", "The paper's claims, tested across seeds", &decided, false),
         claims_table("claims-time", "The paper's claim on time (Table 1)", &timed, true),
-        super::drone::table(meta.drone.as_deref())?,
+        super::drone::table(&meta.drone)?,
         configs_table(&cells),
     ];
     let json = serde_json::to_string_pretty(&tables).expect("tables serialise");
