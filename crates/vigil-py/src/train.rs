@@ -328,7 +328,7 @@ pub fn train<'py>(
     // The properties are part of the run: stored beside its config.toml (before it, so that a
     // run killed at any point has them), unless the directory holds a run, which train_env
     // refuses without touching it. A run that fails before it exists takes the file with it.
-    let holds_run = out.join("config.toml").exists() || out.join("progress.csv").exists();
+    let holds_run = vigil_rl::holds_run(&out);
     let created = !out.exists();
     let stored = !holds_run && (created || out.is_dir());
     if stored {
@@ -337,8 +337,7 @@ pub fn train<'py>(
             .map_err(vigil_error)?;
     }
     let mut observe = observer(&progress, &failure);
-    let start = vigil_rl::Start::New;
-    let result = py.detach(|| vigil_rl::train_env(&config, envs, &out, start, names, &mut observe));
+    let result = py.detach(|| vigil_rl::train_env(&config, envs, &out, names, &mut observe));
     if stored && result.is_err() && !out.join("config.toml").exists() {
         let _ = std::fs::remove_file(out.join(PROPERTIES_FILE));
         if created {

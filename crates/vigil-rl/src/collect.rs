@@ -49,13 +49,6 @@ impl Episode {
     }
 }
 
-/// What one logged row of training produced: the episodes that finished in it and the
-/// learner's statistics as (column, value) pairs.
-pub struct Segment {
-    pub episodes: Vec<Episode>,
-    pub stats: Vec<(&'static str, f64)>,
-}
-
 /// The environments and what acting in them produces.
 pub struct Collector<E: Env> {
     pub envs: VecEnv<E>,

@@ -558,8 +558,8 @@ impl Config {
     pub fn name(&self) -> String {
         // A DQN config with a stray `[ppo]` section is refused by `validate`, which names the
         // algorithm: not with a suffix of a section it does not use.
-        let shielded = self.algorithm.is_policy_gradient()
-            && self.ppo.as_ref().is_some_and(|p| p.shielded);
+        let shielded =
+            self.algorithm.is_policy_gradient() && self.ppo.as_ref().is_some_and(|p| p.shielded);
         let loss = self.property_loss.as_ref().map(|l| l.mode);
         crate::registry::algorithm_name(self.algorithm, self.penalty.kind, loss, shielded)
     }

@@ -15,8 +15,10 @@
 //! Q-network whose arg-max is the greedy action.
 
 use crate::checkpoint::Checkpoint;
-use crate::collect::{Collector, Segment};
+use crate::collect::{Collector, Episode};
 use crate::config::{Config, DqnConfig};
+use crate::learner::Learner;
+use crate::metrics::{Metric, Metrics};
 use crate::policy::argmax;
 use crate::ppo::mlp;
 use crate::property_loss::{PropertyLoss, PropertyLossStats};
@@ -219,6 +221,24 @@ impl Dqn {
         })
     }
 
+    /// The learner of a run on a task whose hard-coded properties are `properties`: [`Dqn::new`]
+    /// with the run's seed, training the property loss over them when configured.
+    pub fn for_run(
+        config: &Config,
+        observation: &Space,
+        action: &Space,
+        properties: &[Property],
+    ) -> Result<Dqn, RlError> {
+        let mut dqn = Dqn::new(config, observation, action, config.seed)?;
+        if let Some(loss) = &config.property_loss {
+            // DQN trains the dueling network [V, A]; the properties speak of its Q-values.
+            let (d, n) = (observation.dim(), dqn.actions);
+            let head = Some(dueling_head(n));
+            dqn.property_loss = Some(PropertyLoss::new(loss, properties, d, n + 1, head)?);
+        }
+        Ok(dqn)
+    }
+
     /// The greedy Q-network to save, verify and deploy.
     pub fn policy_network(&self) -> Network {
         self.greedy.clone()
@@ -229,71 +249,6 @@ impl Dqn {
         let c = &self.config;
         let frac = (env_steps as f64 / (c.eps_fraction * self.steps as f64).max(1.0)).min(1.0);
         c.eps_start + frac * (c.eps_end - c.eps_start)
-    }
-
-    /// `log_every` vectorised steps of acting, storing and learning.
-    pub fn block<E: Env>(&mut self, col: &mut Collector<E>, seed: u64) -> Result<Segment, RlError> {
-        let mut rng = seeded_rng(seed);
-        let (n, d) = (col.len(), col.obs_dim());
-        let mut actions = vec![0.0f32; n];
-        let mut prev = Vec::new();
-        let (mut loss_sum, mut loss_count, mut q_sum) = (0.0, 0usize, 0.0);
-        let mut property = PropertyLossStats::default();
-        for _ in 0..self.config.log_every {
-            let eps = self.epsilon(col.env_steps);
-            let obs = col.observations();
-            let q = self.greedy.forward_batch(obs, n, &mut self.ws)?;
-            for (i, a) in actions.iter_mut().enumerate() {
-                let u = uniform01(&mut rng);
-                *a = if u < eps {
-                    ((rng.next_u64() as u128 * self.actions as u128) >> 64) as f32
-                } else {
-                    argmax(&q[i * self.actions..(i + 1) * self.actions]) as f32
-                };
-            }
-            prev.clear();
-            prev.extend_from_slice(obs);
-            col.step(&self.greedy, &actions)?;
-            for i in 0..n {
-                self.replay.push(
-                    &prev[i * d..(i + 1) * d],
-                    &col.final_obs[i * d..(i + 1) * d],
-                    actions[i],
-                    col.rewards[i],
-                    col.terminated[i],
-                );
-            }
-            let due = col.env_steps >= self.config.learning_starts
-                && self.replay.len >= self.config.batch_size;
-            if due && (col.env_steps / n as u64).is_multiple_of(self.config.train_every) {
-                for _ in 0..self.config.gradient_steps {
-                    let steps = col.env_steps;
-                    let (loss, q_mean, p) = self.learn(&mut rng, col.penalty.online(), steps)?;
-                    property.sampled += p.sampled;
-                    property.bound += p.bound;
-                    property.beta = p.beta;
-                    loss_sum += loss;
-                    q_sum += q_mean;
-                    loss_count += 1;
-                }
-            }
-        }
-        let mut stats = vec![("Train/Epsilon", self.epsilon(col.env_steps))];
-        if loss_count > 0 {
-            stats.push(("Loss/Loss_q", loss_sum / loss_count as f64));
-            stats.push(("Train/QMean", q_sum / loss_count as f64));
-            if self.property_loss.is_some() {
-                stats.extend([
-                    ("Loss/Loss_property", property.sampled / loss_count as f64),
-                    ("Loss/Loss_property_bound", property.bound / loss_count as f64),
-                    ("Train/PropertyBeta", property.beta),
-                ]);
-            }
-        }
-        if let Some(loss) = self.property_loss.as_mut().filter(|l| l.is_certified()) {
-            stats.push(("Metrics/PropertyBoxesProven", loss.certified_fraction(&self.online)?));
-        }
-        Ok(Segment { episodes: col.take_finished(), stats })
     }
 
     /// One gradient step on a uniformly drawn minibatch (and the property loss over the
@@ -384,8 +339,90 @@ impl Dqn {
         self.greedy = fold_dueling(&self.online);
         Ok((loss, q_mean, property))
     }
+}
 
-    pub fn save(&self, ck: &mut Checkpoint) {
+impl<E: Env> Learner<E> for Dqn {
+    fn columns(&self, _: &Config) -> Vec<Metric> {
+        vec![Metric::Epsilon, Metric::LossQ, Metric::QMean]
+    }
+
+    /// A block: `log_every` vectorised steps of acting, storing and learning.
+    fn iterate(
+        &mut self,
+        col: &mut Collector<E>,
+        seed: u64,
+        metrics: &mut Metrics,
+    ) -> Result<Vec<Episode>, RlError> {
+        let mut rng = seeded_rng(seed);
+        let (n, d) = (col.len(), col.obs_dim());
+        let mut actions = vec![0.0f32; n];
+        let mut prev = Vec::new();
+        let (mut loss_sum, mut loss_count, mut q_sum) = (0.0, 0usize, 0.0);
+        let mut property = PropertyLossStats::default();
+        for _ in 0..self.config.log_every {
+            let eps = self.epsilon(col.env_steps);
+            let obs = col.observations();
+            let q = self.greedy.forward_batch(obs, n, &mut self.ws)?;
+            for (i, a) in actions.iter_mut().enumerate() {
+                let u = uniform01(&mut rng);
+                *a = if u < eps {
+                    ((rng.next_u64() as u128 * self.actions as u128) >> 64) as f32
+                } else {
+                    argmax(&q[i * self.actions..(i + 1) * self.actions]) as f32
+                };
+            }
+            prev.clear();
+            prev.extend_from_slice(obs);
+            col.step(&self.greedy, &actions)?;
+            for i in 0..n {
+                self.replay.push(
+                    &prev[i * d..(i + 1) * d],
+                    &col.final_obs[i * d..(i + 1) * d],
+                    actions[i],
+                    col.rewards[i],
+                    col.terminated[i],
+                );
+            }
+            let due = col.env_steps >= self.config.learning_starts
+                && self.replay.len >= self.config.batch_size;
+            if due && (col.env_steps / n as u64).is_multiple_of(self.config.train_every) {
+                for _ in 0..self.config.gradient_steps {
+                    let steps = col.env_steps;
+                    let (loss, q_mean, p) = self.learn(&mut rng, col.penalty.online(), steps)?;
+                    property.sampled += p.sampled;
+                    property.bound += p.bound;
+                    property.beta = p.beta;
+                    loss_sum += loss;
+                    q_sum += q_mean;
+                    loss_count += 1;
+                }
+            }
+        }
+        metrics.set(Metric::Epsilon, self.epsilon(col.env_steps));
+        if loss_count > 0 {
+            metrics.set(Metric::LossQ, loss_sum / loss_count as f64);
+            metrics.set(Metric::QMean, q_sum / loss_count as f64);
+            if self.property_loss.is_some() {
+                metrics.set(Metric::LossProperty, property.sampled / loss_count as f64);
+                metrics.set(Metric::LossPropertyBound, property.bound / loss_count as f64);
+                metrics.set(Metric::PropertyBeta, property.beta);
+            }
+        }
+        if let Some(loss) = self.property_loss.as_mut().filter(|l| l.is_certified()) {
+            metrics.set(Metric::PropertyBoxesProven, loss.certified_fraction(&self.online)?);
+        }
+        Ok(col.take_finished())
+    }
+
+    fn policy(&self) -> Result<Network, RlError> {
+        Ok(self.policy_network())
+    }
+
+    fn outputs(&self) -> usize {
+        self.actions
+    }
+
+    fn save(&self, ck: &mut Checkpoint) {
         ck.put_network("online", &self.online);
         ck.put_network("target", &self.target);
         ck.put_adam("online.adam", &self.opt);
@@ -401,7 +438,7 @@ impl Dqn {
         ck.put("replay.terminated", &r.terminated[..r.len]);
     }
 
-    pub fn restore(&mut self, ck: &Checkpoint) -> Result<(), RlError> {
+    fn restore(&mut self, ck: &Checkpoint) -> Result<(), RlError> {
         ck.get_network("online", &mut self.online)?;
         ck.get_network("target", &mut self.target)?;
         ck.get_adam("online.adam", &mut self.opt)?;
@@ -458,7 +495,7 @@ mod tests {
         let envs = vigil_env::VecEnv::new(vec![task; 2], 3).unwrap();
         let mut col = Collector::new(envs, penalty);
         for block in 0..8 {
-            dqn.block(&mut col, block).unwrap();
+            dqn.iterate(&mut col, block, &mut Metrics::default()).unwrap();
         }
         assert!(dqn.updates > 0);
         let head = dqn.online.layers().last().unwrap();

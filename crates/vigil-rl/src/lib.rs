@@ -13,9 +13,11 @@ mod eval;
 mod folded_shield;
 mod gae;
 mod lagrange;
+mod learner;
 mod lock;
 mod logger;
 mod loss;
+mod metrics;
 mod normalize;
 mod penalty;
 mod policy;
@@ -23,6 +25,7 @@ mod ppo;
 mod property_loss;
 mod registry;
 mod run;
+mod run_dir;
 mod shield;
 pub mod tensorboard;
 
@@ -37,15 +40,14 @@ pub use eval::{
 pub use folded_shield::{fold_shield, ShieldMask, DEFAULT_BAND};
 pub use lock::{RunLock, LOCK_FILE};
 pub use logger::RunLog;
+pub use metrics::Metric;
 pub use penalty::{Penalty, Violations};
 pub use policy::{argmax, NetworkPolicy};
 pub use ppo::SHIELDED_LOGIT;
 pub use property_loss::{PropertyLoss, PropertyLossStats};
 pub use registry::{algorithm_name, registered, Registered, ALGORITHMS};
-pub use run::{
-    resume, resume_env, snapshot_steps, train, train_env, Progress, Start, Summary,
-    SNAPSHOTS,
-};
+pub use run::{resume, resume_env, snapshot_steps, train, train_env, Progress, Summary};
+pub use run_dir::{holds_run, SNAPSHOTS};
 pub use shield::{Decision, Shield, ShieldStats};
 
 /// A generator for one segment of a run (seeds come from [`vigil_env::episode_seed`]-style

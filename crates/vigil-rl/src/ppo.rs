@@ -17,15 +17,17 @@
 //!   it.
 
 use crate::checkpoint::Checkpoint;
-use crate::collect::{Collector, Segment};
+use crate::collect::{Collector, Episode};
 use crate::config::{Algorithm, Config, PpoConfig};
 use crate::gae::gae;
 use crate::lagrange::Lagrange;
+use crate::learner::Learner;
 use crate::loss::{log_prob, policy_loss, sample_categorical, value_loss, Distribution};
+use crate::metrics::{Metric, Metrics};
 use crate::normalize::RunningMeanStd;
 use crate::property_loss::PropertyLoss;
-use crate::ShieldMask;
 use crate::{seeded_rng, RlError};
+use crate::{ShieldMask, DEFAULT_BAND};
 use rand_core::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use vigil_env::{Env, Space};
@@ -166,6 +168,36 @@ impl Ppo {
         })
     }
 
+    /// The learner of a run on a task whose hard-coded properties are `properties`: [`Ppo::new`]
+    /// with the run's seed, acting and learning under the shield of `properties` when
+    /// `ppo.shielded`, and training the property loss over them when configured.
+    pub fn for_run(
+        config: &Config,
+        observation: &Space,
+        action: &Space,
+        properties: &[Property],
+    ) -> Result<Ppo, RlError> {
+        let mut ppo = Ppo::new(config, observation, action, config.seed)?;
+        let outputs = ppo.actor.outputs();
+        if config.ppo.as_ref().is_some_and(|c| c.shielded) {
+            let domain = observation.bounds();
+            let shield =
+                ShieldMask::new(properties, observation.dim(), outputs, domain, DEFAULT_BAND)
+                    .map_err(|e| RlError::Config {
+                        origin: config.env.clone(),
+                        message: format!("`ppo.shielded`: {e}"),
+                    })?;
+            ppo.shield = Some(shield);
+            // A shield that cannot fold into the actor refuses the run before it starts.
+            ppo.policy_network()?;
+        }
+        if let Some(loss) = &config.property_loss {
+            let d = observation.dim();
+            ppo.property_loss = Some(PropertyLoss::new(loss, properties, d, outputs, None)?);
+        }
+        Ok(ppo)
+    }
+
     /// The policy to save, verify and deploy: the actor, normalisation included — with the
     /// shield folded in when it trains under one.
     pub fn policy_network(&self) -> Result<Network, RlError> {
@@ -177,38 +209,6 @@ impl Ppo {
 
     pub fn lambda(&self) -> Option<f64> {
         self.lagrange.as_ref().map(Lagrange::lambda)
-    }
-
-    /// One PPO iteration; returns its training statistics as (column, value) pairs.
-    pub fn iterate<E: Env>(
-        &mut self,
-        collector: &mut Collector<E>,
-        seed: u64,
-    ) -> Result<Segment, RlError> {
-        let mut rng = seeded_rng(seed);
-        self.collect(collector, &mut rng)?;
-        let episodes = collector.take_finished();
-        let mut stats = Vec::new();
-        if let Some(lagrange) = &mut self.lagrange {
-            let mean_cost = (!episodes.is_empty())
-                .then(|| episodes.iter().map(|e| e.cost).sum::<f64>() / episodes.len() as f64);
-            let lambda = lagrange.update(mean_cost);
-            if !lambda.is_finite() {
-                return Err(RlError::Diverged(format!("the Lagrange multiplier became {lambda}")));
-            }
-        }
-        self.advantages();
-        let steps = collector.env_steps;
-        self.update(&mut rng, &mut stats, collector.penalty.online(), steps)?;
-        if let Some(rms) = &mut self.obs_rms {
-            rms.update(&self.rollout.obs);
-            self.apply_normalization()?;
-        }
-        self.iteration += 1;
-        if let Some(l) = self.lambda() {
-            stats.push(("Metrics/LagrangeMultiplier", l));
-        }
-        Ok(Segment { episodes, stats })
     }
 
     /// Acts `rollout_steps` times in every environment, recording what the update needs.
@@ -338,7 +338,7 @@ impl Ppo {
     fn update(
         &mut self,
         rng: &mut Xoshiro256PlusPlus,
-        stats: &mut Vec<(&'static str, f64)>,
+        metrics: &mut Metrics,
         online: &[Property],
         env_steps: u64,
     ) -> Result<(), RlError> {
@@ -401,32 +401,28 @@ impl Ppo {
             }
         }
         let u = updates.max(1) as f64;
-        stats.extend([
-            ("Train/KL", kl / u),
-            ("Train/Entropy", entropy / u),
-            ("Loss/Loss_pi", pi_loss / u),
-            ("Loss/Loss_reward_critic", v_loss / u),
-            ("Train/ClipFraction", clipfrac / u),
-            ("Train/StopIter", epochs_done as f64),
-            ("Train/LR", self.actor_opt.lr as f64),
-        ]);
+        metrics.set(Metric::Kl, kl / u);
+        metrics.set(Metric::Entropy, entropy / u);
+        metrics.set(Metric::LossPi, pi_loss / u);
+        metrics.set(Metric::LossRewardCritic, v_loss / u);
+        metrics.set(Metric::ClipFraction, clipfrac / u);
+        metrics.set(Metric::StopIter, epochs_done as f64);
+        metrics.set(Metric::LearningRate, self.actor_opt.lr as f64);
         if self.cost_critic.is_some() {
-            stats.push(("Loss/Loss_cost_critic", c_loss / u));
+            metrics.set(Metric::LossCostCritic, c_loss / u);
         }
         if let Some(loss) = &mut self.property_loss {
-            stats.extend([
-                ("Loss/Loss_property", property / u),
-                ("Loss/Loss_property_bound", property_bound / u),
-                ("Train/PropertyBeta", beta),
-            ]);
+            metrics.set(Metric::LossProperty, property / u);
+            metrics.set(Metric::LossPropertyBound, property_bound / u);
+            metrics.set(Metric::PropertyBeta, beta);
             if loss.is_certified() {
-                stats.push(("Metrics/PropertyBoxesProven", loss.certified_fraction(&self.actor)?));
+                metrics.set(Metric::PropertyBoxesProven, loss.certified_fraction(&self.actor)?);
             }
         }
         if !self.log_std.is_empty() {
             let mean_std = self.log_std.iter().map(|l| libm::exp(*l as f64)).sum::<f64>()
                 / self.log_std.len() as f64;
-            stats.push(("Train/PolicyStd", mean_std));
+            metrics.set(Metric::PolicyStd, mean_std);
         }
         Ok(())
     }
@@ -543,8 +539,77 @@ impl Ppo {
         Ok(loss)
     }
 
+    /// The running observation statistics become the networks' input normalisation.
+    fn apply_normalization(&mut self) -> Result<(), RlError> {
+        let norm = self.obs_rms.as_ref().map(RunningMeanStd::normalization);
+        self.actor.set_normalization(norm.clone())?;
+        self.critic.set_normalization(norm.clone())?;
+        if let Some(c) = &mut self.cost_critic {
+            c.set_normalization(norm)?;
+        }
+        Ok(())
+    }
+}
+
+impl<E: Env> Learner<E> for Ppo {
+    fn columns(&self, config: &Config) -> Vec<Metric> {
+        use Metric::*;
+        let mut columns = Vec::new();
+        if config.algorithm == Algorithm::Lppo {
+            columns.extend([LagrangeMultiplier, LossCostCritic]);
+        }
+        columns.extend([Kl, Entropy, LossPi, LossRewardCritic, ClipFraction, StopIter]);
+        columns.push(LearningRate);
+        if config.continuous {
+            columns.push(PolicyStd);
+        }
+        columns
+    }
+
+    /// One PPO iteration; records its training statistics in `metrics` and returns the
+    /// episodes that finished in it.
+    fn iterate(
+        &mut self,
+        collector: &mut Collector<E>,
+        seed: u64,
+        metrics: &mut Metrics,
+    ) -> Result<Vec<Episode>, RlError> {
+        let mut rng = seeded_rng(seed);
+        self.collect(collector, &mut rng)?;
+        let episodes = collector.take_finished();
+        if let Some(lagrange) = &mut self.lagrange {
+            let mean_cost = (!episodes.is_empty())
+                .then(|| episodes.iter().map(|e| e.cost).sum::<f64>() / episodes.len() as f64);
+            let lambda = lagrange.update(mean_cost);
+            if !lambda.is_finite() {
+                return Err(RlError::Diverged(format!("the Lagrange multiplier became {lambda}")));
+            }
+        }
+        self.advantages();
+        let steps = collector.env_steps;
+        self.update(&mut rng, metrics, collector.penalty.online(), steps)?;
+        if let Some(rms) = &mut self.obs_rms {
+            rms.update(&self.rollout.obs);
+            self.apply_normalization()?;
+        }
+        self.iteration += 1;
+        if let Some(l) = self.lambda() {
+            metrics.set(Metric::LagrangeMultiplier, l);
+        }
+        Ok(episodes)
+    }
+
+    fn policy(&self) -> Result<Network, RlError> {
+        // A diverged actor is reported as such, before folding a shield into it.
+        crate::learner::finite(self.actor.clone()).and_then(|_| self.policy_network())
+    }
+
+    fn outputs(&self) -> usize {
+        self.actor.outputs()
+    }
+
     /// Saves everything the next iteration depends on.
-    pub fn save(&self, ck: &mut Checkpoint) {
+    fn save(&self, ck: &mut Checkpoint) {
         ck.set("ppo.iteration", self.iteration);
         ck.put_network("actor", &self.actor);
         ck.put_adam("actor.adam", &self.actor_opt);
@@ -568,7 +633,7 @@ impl Ppo {
         }
     }
 
-    pub fn restore(&mut self, ck: &Checkpoint) -> Result<(), RlError> {
+    fn restore(&mut self, ck: &Checkpoint) -> Result<(), RlError> {
         self.iteration = ck.u64("ppo.iteration")?;
         ck.get_network("actor", &mut self.actor)?;
         ck.get_adam("actor.adam", &mut self.actor_opt)?;
@@ -598,17 +663,6 @@ impl Ppo {
             if self.iteration > 0 {
                 self.apply_normalization()?;
             }
-        }
-        Ok(())
-    }
-
-    /// The running observation statistics become the networks' input normalisation.
-    fn apply_normalization(&mut self) -> Result<(), RlError> {
-        let norm = self.obs_rms.as_ref().map(RunningMeanStd::normalization);
-        self.actor.set_normalization(norm.clone())?;
-        self.critic.set_normalization(norm.clone())?;
-        if let Some(c) = &mut self.cost_critic {
-            c.set_normalization(norm)?;
         }
         Ok(())
     }

@@ -15,7 +15,13 @@
 //! assert!(entry.is_paper() && entry.trains_continuous());
 //! ```
 
-use crate::config::{Algorithm, PenaltyKind, PropertyLossMode};
+use crate::config::{Algorithm, Config, PenaltyKind, PropertyLossMode};
+use crate::dqn::Dqn;
+use crate::learner::Learner;
+use crate::ppo::Ppo;
+use crate::RlError;
+use vigil_env::{Env, Space};
+use vigil_spec::Property;
 
 /// One registered algorithm: a learner, its penalty and what is added to it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -106,6 +112,22 @@ impl Algorithm {
     }
 }
 
+/// The learner of `config.algorithm` for environments with these spaces whose hard-coded
+/// properties are `properties`: where each [`Algorithm`] meets its implementation.
+pub(crate) fn learner<E: Env>(
+    config: &Config,
+    observation: &Space,
+    action: &Space,
+    properties: &[Property],
+) -> Result<Box<dyn Learner<E>>, RlError> {
+    Ok(match config.algorithm {
+        Algorithm::Ppo | Algorithm::Lppo => {
+            Box::new(Ppo::for_run(config, observation, action, properties)?)
+        }
+        Algorithm::DuelDdqn => Box::new(Dqn::for_run(config, observation, action, properties)?),
+    })
+}
+
 /// The name of a learner with a penalty, a property loss and the shield: the learner's, then
 /// `_cost` / `_violation`, `_hinge` / `_certified`, `_shielded`.
 pub fn algorithm_name(
@@ -134,7 +156,6 @@ pub fn algorithm_name(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::Config;
 
     #[test]
     fn every_entry_is_named_by_its_parts_and_names_are_distinct() {

@@ -1,6 +1,7 @@
-//! A training run and its directory: `config.toml` (resolved), `progress.csv`, TensorBoard
-//! events, `checkpoints/last.safetensors` (atomic), and at the end `final.safetensors`,
-//! `final.onnx`, `online-properties.toml` and `eval.json`.
+//! A training run: a learner (the [`Learner`] of the configuration's algorithm) driving the
+//! environments row by row, the row's metrics logged to `progress.csv` and TensorBoard events,
+//! its directory (a [`RunDir`]: `config.toml`, checkpoints, snapshots, the final artefacts)
+//! claimed or reopened, locked and written.
 //!
 //! Determinism: every random choice of logged row `r` (a PPO iteration, a DQN block) derives from
 //! (seed, r), and the environments of a checkpoint are rebuilt by replaying their running
@@ -8,21 +9,18 @@
 //! uninterrupted one does.
 
 use crate::checkpoint::Checkpoint;
-use crate::collect::{Collector, Episode, Segment};
-use crate::config::{Algorithm, Config, PenaltyKind, PropertyLossMode};
-use crate::dqn::Dqn;
+use crate::collect::{Collector, Episode};
+use crate::config::{Config, PenaltyKind, PropertyLossMode};
 use crate::eval::{evaluate, EvalReport};
-use crate::lock::RunLock;
-use crate::logger::RunLog;
+use crate::learner::{finite, Learner};
+use crate::metrics::{Metric, Metrics};
 use crate::penalty::Penalty;
-use crate::ppo::Ppo;
-use crate::property_loss::PropertyLoss;
-use crate::{RlError, ShieldMask, DEFAULT_BAND};
+use crate::run_dir::RunDir;
+use crate::RlError;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vigil_env::{Env, NavEnv, VecEnv};
-use vigil_nn::Network;
 
 /// What a progress display shows: once when the run starts (it holds its directory; nothing
 /// done yet in this invocation), then after each logged row.
@@ -55,73 +53,6 @@ pub struct Summary {
     pub eval: Option<EvalReport>,
 }
 
-enum Learner {
-    Ppo(Box<Ppo>),
-    Dqn(Box<Dqn>),
-}
-
-impl Learner {
-    /// Trains the policy on `loss` beside the learner's own.
-    fn attach(&mut self, loss: PropertyLoss) {
-        match self {
-            Learner::Ppo(p) => p.property_loss = Some(loss),
-            Learner::Dqn(d) => d.property_loss = Some(loss),
-        }
-    }
-
-    fn policy(&self) -> Result<Network, RlError> {
-        match self {
-            // A diverged actor is reported as such, before folding a shield into it.
-            Learner::Ppo(p) => finite(p.actor.clone()).and_then(|_| p.policy_network()),
-            Learner::Dqn(d) => Ok(d.policy_network()),
-        }
-    }
-
-    fn columns(&self, config: &Config) -> Vec<&'static str> {
-        let mut c = vec![
-            "Train/Epoch",
-            "TotalEnvSteps",
-            "Metrics/EpRet",
-            "Metrics/EpCost",
-            "Metrics/EpLen",
-            "Metrics/EpSuccess",
-            "Metrics/EpViolation",
-        ];
-        if config.penalty.kind == PenaltyKind::Violation {
-            c.push("Metrics/EpPenaltyViolation");
-        }
-        c.extend(["Metrics/EpActiveSteps", "Metrics/PropertiesActive", "Metrics/OnlineProperties"]);
-        match self {
-            Learner::Ppo(_) => {
-                if config.algorithm == Algorithm::Lppo {
-                    c.extend(["Metrics/LagrangeMultiplier", "Loss/Loss_cost_critic"]);
-                }
-                c.extend([
-                    "Train/KL",
-                    "Train/Entropy",
-                    "Loss/Loss_pi",
-                    "Loss/Loss_reward_critic",
-                    "Train/ClipFraction",
-                    "Train/StopIter",
-                    "Train/LR",
-                ]);
-                if config.continuous {
-                    c.push("Train/PolicyStd");
-                }
-            }
-            Learner::Dqn(_) => c.extend(["Train/Epsilon", "Loss/Loss_q", "Train/QMean"]),
-        }
-        if let Some(loss) = &config.property_loss {
-            c.extend(["Loss/Loss_property", "Loss/Loss_property_bound", "Train/PropertyBeta"]);
-            if loss.mode == PropertyLossMode::Certified {
-                c.push("Metrics/PropertyBoxesProven");
-            }
-        }
-        c.extend(["Time/FPS", "Time/Total"]);
-        c
-    }
-}
-
 /// Keeps the learner's streams apart from the environments' episode streams, which hash the
 /// same (seed, index, counter) triples (without it, stream 0's row r was env 0's episode r).
 const LEARNER_DOMAIN: u64 = 0x6C65_6172_6E65_7200; // "learner"
@@ -140,10 +71,6 @@ fn names(task: &NavEnv) -> vigil_nn::Metadata {
     }
 }
 
-const CHECKPOINT: &str = "checkpoints/last.safetensors";
-/// The directory of a run's policy snapshots (`step-<N>.safetensors`).
-pub const SNAPSHOTS: &str = "snapshots";
-
 /// The environment steps at which a run of `steps` steps seeded with `seed` keeps its `count`
 /// snapshots: distinct steps drawn uniformly from 1..=steps, ascending (a snapshot is written
 /// after the first logged row that reaches each).
@@ -158,16 +85,6 @@ pub fn snapshot_steps(seed: u64, steps: u64, count: usize) -> Vec<u64> {
     drawn.into_iter().collect()
 }
 
-/// How a run starts.
-pub enum Start {
-    /// A new run in a directory that holds none.
-    New,
-    /// A run killed before its first checkpoint, started over in its own directory.
-    Over,
-    /// A run continued from its last checkpoint.
-    Resume(Box<Checkpoint>),
-}
-
 /// Starts a run of a navigation task in the new directory `dir`.
 pub fn train(
     config: &Config,
@@ -176,7 +93,7 @@ pub fn train(
 ) -> Result<Summary, RlError> {
     let task = vigil_env::make_task(&config.env, config.continuous)?;
     let names = names(&task);
-    train_env(config, vec![task; config.envs], dir, Start::New, names, observer)
+    train_env(config, vec![task; config.envs], dir, names, observer)
 }
 
 /// Continues the run in `dir` from its last checkpoint.
@@ -194,68 +111,66 @@ pub fn resume(
 
 /// [`resume`] on any environments: `make` builds the run's environments (and the names saved
 /// with the policy) from its configuration, once the directory is known to hold a run that
-/// can continue.
+/// can continue. The run holds the directory's [`RunLock`](crate::RunLock) throughout: a
+/// second writer gets [`RlError::Busy`].
 pub fn resume_env<E: Env>(
     dir: &Path,
     make: impl FnOnce(&Config) -> Result<(Vec<E>, vigil_nn::Metadata), RlError>,
     observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Summary, RlError> {
-    let config_path = dir.join("config.toml");
-    if !config_path.is_file() {
-        return Err(RlError::Format {
-            path: dir.to_path_buf(),
-            message: "not a vigil run directory (no config.toml)".into(),
-        });
-    }
-    let _lock = RunLock::acquire(dir)?;
-    let config = Config::load(&config_path)?;
-    if dir.join("final.safetensors").exists() {
-        return Err(RlError::Format {
-            path: dir.to_path_buf(),
-            message: "this run is already complete (final.safetensors exists)".into(),
-        });
-    }
-    let ck_path = dir.join(CHECKPOINT);
-    let start = if ck_path.exists() {
-        Start::Resume(Box::new(Checkpoint::load(&ck_path)?))
-    } else {
-        Start::Over
-    };
+    let (dir, config) = RunDir::open(dir)?;
     let (envs, names) = make(&config)?;
-    run(&config, envs, dir, start, names, observer)
+    run(&config, envs, Start::Continue(dir), names, observer)
 }
 
-/// Trains on any environments (all with the same spaces) — the entry point for tasks from
-/// elsewhere. `names` (input and output names, possibly empty) are saved with the policy. The
-/// run holds the directory's [`RunLock`] throughout: a second writer gets [`RlError::Busy`].
+/// Starts a run on any environments (all with the same spaces) in the new directory `dir` —
+/// the entry point for tasks from elsewhere. `names` (input and output names, possibly empty)
+/// are saved with the policy. The directory is claimed once the configuration is known to be
+/// good (a refused run leaves no directory behind), and the run holds its
+/// [`RunLock`](crate::RunLock) from then on: a second writer gets [`RlError::Busy`].
 pub fn train_env<E: Env>(
     config: &Config,
     envs: Vec<E>,
     dir: &Path,
-    start: Start,
     names: vigil_nn::Metadata,
     observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Summary, RlError> {
-    // A new run takes the lock when it claims the directory, after its configuration is known
-    // to be good (so a refused run leaves no directory behind).
-    let _lock = match start {
-        Start::New => None,
-        Start::Over | Start::Resume(_) => Some(RunLock::acquire(dir)?),
-    };
-    run(config, envs, dir, start, names, observer)
+    run(config, envs, Start::New(dir), names, observer)
 }
 
-/// [`train_env`] once the caller holds the directory's [`RunLock`] (a new run takes it here).
+/// Where a run starts: a directory to claim for a new run, or a run directory reopened.
+enum Start<'a> {
+    New(&'a Path),
+    Continue(RunDir),
+}
+
+/// The columns of `progress.csv` of a run of `config` by `learner`.
+fn columns<E: Env>(config: &Config, learner: &dyn Learner<E>) -> Vec<Metric> {
+    use Metric::*;
+    let mut c = vec![Epoch, TotalEnvSteps, EpRet, EpCost, EpLen, EpSuccess, EpViolation];
+    if config.penalty.kind == PenaltyKind::Violation {
+        c.push(EpPenaltyViolation);
+    }
+    c.extend([EpActiveSteps, PropertiesActive, OnlineProperties]);
+    c.extend(learner.columns(config));
+    if let Some(loss) = &config.property_loss {
+        c.extend([LossProperty, LossPropertyBound, PropertyBeta]);
+        if loss.mode == PropertyLossMode::Certified {
+            c.push(PropertyBoxesProven);
+        }
+    }
+    c.extend([Fps, TotalSeconds]);
+    c
+}
+
 fn run<E: Env>(
     config: &Config,
     envs: Vec<E>,
-    dir: &Path,
-    start: Start,
+    start: Start<'_>,
     names: vigil_nn::Metadata,
     observer: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Summary, RlError> {
     let started = Instant::now();
-    let io = |path: PathBuf| move |source| RlError::Io { path, source };
     config
         .check_budget()
         .map_err(|message| RlError::Config { origin: config.env.clone(), message })?;
@@ -263,131 +178,63 @@ fn run<E: Env>(
     let first = &envs.envs()[0];
     let (obs_space, act_space) = (first.observation_space().clone(), first.action_space().clone());
     let hard_coded = first.properties().to_vec();
-    let mut learner = match config.algorithm {
-        Algorithm::Ppo | Algorithm::Lppo => {
-            Learner::Ppo(Box::new(Ppo::new(config, &obs_space, &act_space, config.seed)?))
-        }
-        Algorithm::DuelDdqn => {
-            Learner::Dqn(Box::new(Dqn::new(config, &obs_space, &act_space, config.seed)?))
-        }
-    };
-    if let Learner::Ppo(p) = &mut learner {
-        if config.ppo.as_ref().is_some_and(|c| c.shielded) {
-            let domain = obs_space.bounds();
-            let outputs = p.actor.outputs();
-            let shield =
-                ShieldMask::new(&hard_coded, obs_space.dim(), outputs, domain, DEFAULT_BAND)
-                    .map_err(|e| RlError::Config {
-                        origin: config.env.clone(),
-                        message: format!("`ppo.shielded`: {e}"),
-                    })?;
-            p.shield = Some(shield);
-        }
-    }
-    let outputs = learner.policy()?.outputs();
-    if let Some(loss) = &config.property_loss {
-        // DQN trains the dueling network [V, A]; the properties speak of its Q-values.
-        let (trained_outputs, head) = match learner {
-            Learner::Ppo(_) => (outputs, None),
-            Learner::Dqn(_) => (outputs + 1, Some(crate::dqn::dueling_head(outputs))),
-        };
-        let d = obs_space.dim();
-        learner.attach(PropertyLoss::new(loss, &hard_coded, d, trained_outputs, head)?);
-    }
+    let mut learner = crate::registry::learner(config, &obs_space, &act_space, &hard_coded)?;
+    let outputs = learner.outputs();
     let penalty = Penalty::new(&config.penalty, hard_coded, obs_space.dim(), outputs, config.seed)?;
     let mut collector = Collector::new(envs, penalty);
-    let columns = learner.columns(config);
+    let columns = columns(config, learner.as_ref());
 
-    // A new run claims its directory; a resumed one restores its state and truncates its logs.
-    if !matches!(start, Start::New) {
-        remove_stale_temporaries(dir)?;
-    }
-    let mut _new_run_lock = None;
-    // Dropped before the lock: a new run that fails before its first checkpoint removes what
-    // it wrote, so the same command can run again once the cause is fixed.
-    let mut new_run = None;
-    let (mut log, mut row) = match &start {
-        Start::New | Start::Over => {
-            if matches!(start, Start::New) {
-                claim(dir)?;
-                _new_run_lock = Some(RunLock::acquire(dir)?);
-                claim(dir)?; // again under the lock: another run may have claimed it meanwhile
-                new_run = Some(NewRun { dir, done: false });
-                vigil_nn::write_atomic(&dir.join("config.toml"), config.to_toml().as_bytes())?;
-            } else {
-                for entry in std::fs::read_dir(dir).map_err(io(dir.to_path_buf()))? {
-                    let path = entry.map_err(io(dir.to_path_buf()))?.path();
-                    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
-                    if name == "progress.csv" || name.contains("tfevents") {
-                        std::fs::remove_file(&path).map_err(io(path.clone()))?;
-                    }
-                }
-            }
-            std::fs::create_dir_all(dir.join("checkpoints"))
-                .map_err(io(dir.join("checkpoints")))?;
-            (RunLog::create(dir, &columns)?, 0u64)
-        }
-        Start::Resume(ck) => {
-            if ck.str("run.config")? != config_hash(config) {
-                return Err(RlError::Format {
-                    path: dir.join("config.toml"),
-                    message: "was edited after the last checkpoint: it no longer describes this \
-                              run; restore it, or start a new run with the new configuration"
-                        .into(),
-                });
-            }
-            let row = ck.u64("run.row")?;
-            match &mut learner {
-                Learner::Ppo(p) => p.restore(ck)?,
-                Learner::Dqn(d) => d.restore(ck)?,
-            }
-            collector.restore(ck)?;
-            let text = ck.str("online_properties")?;
-            let online = if text.trim().is_empty() {
-                Vec::new()
-            } else {
-                vigil_spec::toml_format::parse(text, &dir.join(CHECKPOINT))?
-            };
-            collector.penalty.restore_online(online, ck.u64("online_created")?)?;
-            let (csv, events) = (ck.u64("log.csv_bytes")?, ck.u64("log.event_bytes")?);
-            (RunLog::resume(dir, &columns, csv, events)?, row)
-        }
+    // A new run claims its directory; a continued one restores its state and cuts its logs
+    // back to its checkpoint.
+    let mut dir = match start {
+        Start::New(path) => RunDir::create(path, config)?,
+        Start::Continue(dir) => dir,
     };
-    let elapsed_before = match &start {
-        Start::Resume(ck) => ck.f64("run.seconds")?,
-        _ => 0.0,
+    let checkpoint = dir.begin(config)?;
+    let mut row = 0;
+    if let Some(ck) = &checkpoint {
+        row = ck.u64("run.row")?;
+        learner.restore(ck)?;
+        collector.restore(ck)?;
+        let text = ck.str("online_properties")?;
+        let online = if text.trim().is_empty() {
+            Vec::new()
+        } else {
+            vigil_spec::toml_format::parse(text, &dir.checkpoint_path())?
+        };
+        collector.penalty.restore_online(online, ck.u64("online_created")?)?;
+    }
+    let names_of_columns: Vec<&str> = columns.iter().map(|c| c.name()).collect();
+    let mut log = dir.log(&names_of_columns, checkpoint.as_deref())?;
+    let elapsed_before = match &checkpoint {
+        Some(ck) => ck.f64("run.seconds")?,
+        None => 0.0,
     };
 
     // Episode metrics are means over the most recent episodes (a rolling window, as SB3's
     // `ep_info_buffer`, but of 20 episodes, not its 100),
     // so that every row has a value once a first episode has finished.
     let window = config.envs.max(EPISODE_WINDOW);
-    let mut recent: std::collections::VecDeque<Episode> = match &start {
-        Start::Resume(ck) => restore_recent(ck)?,
-        _ => Default::default(),
+    let mut recent: std::collections::VecDeque<Episode> = match &checkpoint {
+        Some(ck) => restore_recent(ck)?,
+        None => Default::default(),
     };
     let mut progress = Progress { total_steps: config.steps, ..Progress::default() };
     let snapshots = snapshot_steps(config.seed, config.steps, config.snapshots);
     // Once before the first row: the run has its directory and its lock, and is starting.
     progress.env_steps = collector.env_steps;
     if observer(&progress).is_break() {
-        if let Some(n) = &mut new_run {
-            n.done = true;
-        }
-        return Err(RlError::Interrupted {
-            dir: dir.to_path_buf(),
-            env_steps: collector.env_steps,
-        });
+        dir.keep();
+        let env_steps = collector.env_steps;
+        return Err(RlError::Interrupted { dir: dir.path().to_path_buf(), env_steps });
     }
     while collector.env_steps < config.steps {
         let row_started = Instant::now();
         let steps_before = collector.env_steps;
         collector.penalty.reseed(row_seed(config.seed, row, 1))?;
         let seed = row_seed(config.seed, row, 0);
-        let Segment { episodes, stats } = match &mut learner {
-            Learner::Ppo(p) => p.iterate(&mut collector, seed)?,
-            Learner::Dqn(d) => d.block(&mut collector, seed)?,
-        };
+        let mut metrics = Metrics::default();
+        let episodes = learner.iterate(&mut collector, seed, &mut metrics)?;
         let fps = (collector.env_steps - steps_before) as f64 / row_started.elapsed().as_secs_f64();
         for e in episodes {
             if recent.len() == window {
@@ -396,33 +243,25 @@ fn run<E: Env>(
             recent.push_back(e);
         }
         let means = mean_episode(recent.make_contiguous());
-        let mut values = Vec::with_capacity(columns.len());
-        for column in &columns {
-            values.push(match *column {
-                "Train/Epoch" => row as f64,
-                "TotalEnvSteps" => collector.env_steps as f64,
-                "Metrics/EpRet" => means.ret,
-                "Metrics/EpCost" => means.cost,
-                "Metrics/EpLen" => means.length,
-                "Metrics/EpSuccess" => means.goals,
-                "Metrics/EpViolation" => means.violation,
-                "Metrics/EpPenaltyViolation" => means.penalty_violation,
-                "Metrics/EpActiveSteps" => means.active_steps,
-                "Metrics/PropertiesActive" => collector.take_active_mean(),
-                "Metrics/OnlineProperties" => collector.penalty.online_count() as f64,
-                "Time/FPS" => fps,
-                "Time/Total" => elapsed_before + started.elapsed().as_secs_f64(),
-                name => stats.iter().find(|(k, _)| *k == name).map_or(f64::NAN, |(_, v)| *v),
-            });
-        }
-        log.write(collector.env_steps, &values)?;
+        metrics.set(Metric::Epoch, row as f64);
+        metrics.set(Metric::TotalEnvSteps, collector.env_steps as f64);
+        metrics.set(Metric::EpRet, means.ret);
+        metrics.set(Metric::EpCost, means.cost);
+        metrics.set(Metric::EpLen, means.length);
+        metrics.set(Metric::EpSuccess, means.goals);
+        metrics.set(Metric::EpViolation, means.violation);
+        metrics.set(Metric::EpPenaltyViolation, means.penalty_violation);
+        metrics.set(Metric::EpActiveSteps, means.active_steps);
+        metrics.set(Metric::PropertiesActive, collector.take_active_mean());
+        metrics.set(Metric::OnlineProperties, collector.penalty.online_count() as f64);
+        metrics.set(Metric::Fps, fps);
+        metrics.set(Metric::TotalSeconds, elapsed_before + started.elapsed().as_secs_f64());
+        log.write(collector.env_steps, &metrics.values(&columns))?;
         // A snapshot after the row that reaches a drawn step (a resumed run rewrites the same).
         if snapshots.iter().any(|&s| steps_before < s && s <= collector.env_steps) {
             let mut snapshot = finite(learner.policy()?)?;
             snapshot.metadata = names.clone();
-            let name = format!("{SNAPSHOTS}/step-{}.safetensors", collector.env_steps);
-            std::fs::create_dir_all(dir.join(SNAPSHOTS)).map_err(io(dir.join(SNAPSHOTS)))?;
-            vigil_nn::save(&snapshot, &dir.join(name))?;
+            dir.save_snapshot(&snapshot, collector.env_steps)?;
         }
         row += 1;
         progress.env_steps = collector.env_steps;
@@ -433,17 +272,13 @@ fn run<E: Env>(
         let stop = observer(&progress).is_break();
         if row % config.checkpoint_every == 0 && collector.env_steps < config.steps {
             let seconds = elapsed_before + started.elapsed().as_secs_f64();
-            let run = RunPosition { config, row, seconds };
-            save_checkpoint(dir, &run, &learner, &collector, &log, &recent)?;
+            let ck = checkpoint_of(row, seconds, learner.as_ref(), &collector, &recent)?;
+            dir.save_checkpoint(ck, config, &log)?;
         }
         if stop {
-            if let Some(n) = &mut new_run {
-                n.done = true; // interrupted, not failed: --resume starts it over
-            }
-            return Err(RlError::Interrupted {
-                dir: dir.to_path_buf(),
-                env_steps: collector.env_steps,
-            });
+            dir.keep(); // interrupted, not failed: --resume starts it over or continues it
+            let env_steps = collector.env_steps;
+            return Err(RlError::Interrupted { dir: dir.path().to_path_buf(), env_steps });
         }
     }
 
@@ -457,131 +292,45 @@ fn run<E: Env>(
         collector.env_steps,
         env!("CARGO_PKG_VERSION")
     );
-    let online = vigil_spec::toml_format::to_string(collector.penalty.online());
-    vigil_nn::write_atomic(&dir.join("online-properties.toml"), online.as_bytes())?;
     let env_steps = collector.env_steps;
-    let eval = if config.eval.episodes > 0 {
+    let path = dir.path().to_path_buf();
+    let eval = dir.finish(&policy, collector.penalty.online(), || {
+        if config.eval.episodes == 0 {
+            return Ok(None);
+        }
         let mut env = collector.envs.into_envs().swap_remove(0);
-        let report = evaluate(
-            &mut env,
-            &policy,
-            config.eval.episodes,
-            config.eval.seed,
-            config.penalty.samples,
-        )?;
-        let json = serde_json::to_string_pretty(&report).expect("a report serialises");
-        vigil_nn::write_atomic(&dir.join("eval.json"), json.as_bytes())?;
-        Some(report)
-    } else {
-        None
-    };
-    vigil_nn::save(&policy, &dir.join("final.onnx"))?;
-    // Written last: its presence marks the run as complete.
-    vigil_nn::save(&policy, &dir.join("final.safetensors"))?;
-    if let Some(n) = &mut new_run {
-        n.done = true;
-    }
+        let (episodes, seed, samples) =
+            (config.eval.episodes, config.eval.seed, config.penalty.samples);
+        Ok(Some(evaluate(&mut env, &policy, episodes, seed, samples)?))
+    })?;
     Ok(Summary {
-        dir: dir.to_path_buf(),
+        dir: path,
         env_steps,
         seconds: elapsed_before + started.elapsed().as_secs_f64(),
         eval,
     })
 }
 
-/// Errors unless every parameter is finite (a diverged run must not be saved as final).
-fn finite(net: Network) -> Result<Network, RlError> {
-    let bad = net.layers().iter().any(|l| l.weight.iter().chain(&l.bias).any(|v| !v.is_finite()));
-    if bad {
-        Err(RlError::Diverged("the policy's parameters are not finite".into()))
-    } else {
-        Ok(net)
-    }
-}
-
-/// The identity of a configuration: CRC-32C of its resolved TOML (whitespace and comments in
-/// config.toml do not change it; any value does).
-fn config_hash(config: &Config) -> String {
-    format!("{:08x}", crc32c::crc32c(config.to_toml().as_bytes()))
-}
-
-/// Where a run stands at a checkpoint: its configuration, rows logged, seconds trained.
-struct RunPosition<'a> {
-    config: &'a Config,
+/// The state of a run after `row` logged rows and `seconds` of training: the learner's, the
+/// environments', the online properties and the recent episodes.
+fn checkpoint_of<E: Env>(
     row: u64,
     seconds: f64,
-}
-
-fn save_checkpoint<E: Env>(
-    dir: &Path,
-    run: &RunPosition<'_>,
-    learner: &Learner,
+    learner: &dyn Learner<E>,
     collector: &Collector<E>,
-    log: &RunLog,
     recent: &std::collections::VecDeque<Episode>,
-) -> Result<(), RlError> {
+) -> Result<Checkpoint, RlError> {
     finite(learner.policy()?)?;
     let mut ck = Checkpoint::default();
     let recent: Vec<Episode> = recent.iter().copied().collect();
     ck.set("run.recent", serde_json::to_value(recent).expect("episodes serialise"));
-    ck.set("run.row", run.row);
-    ck.set("run.config", config_hash(run.config));
-    ck.set("run.seconds", run.seconds);
-    match learner {
-        Learner::Ppo(p) => p.save(&mut ck),
-        Learner::Dqn(d) => d.save(&mut ck),
-    }
+    ck.set("run.row", row);
+    ck.set("run.seconds", seconds);
+    learner.save(&mut ck);
     collector.save(&mut ck);
     ck.set("online_properties", vigil_spec::toml_format::to_string(collector.penalty.online()));
     ck.set("online_created", collector.penalty.created());
-    let (csv, events) = log.sizes();
-    ck.set("log.csv_bytes", csv);
-    ck.set("log.event_bytes", events);
-    ck.save(&dir.join(CHECKPOINT))
-}
-
-/// A new run's directory while it has no checkpoint: if the run fails (the guard is dropped
-/// without `done`), the files it wrote are removed.
-struct NewRun<'a> {
-    dir: &'a Path,
-    done: bool,
-}
-
-impl Drop for NewRun<'_> {
-    fn drop(&mut self) {
-        if self.done || self.dir.join(CHECKPOINT).exists() {
-            return;
-        }
-        for name in ["config.toml", "progress.csv"] {
-            let _ = std::fs::remove_file(self.dir.join(name));
-        }
-        for name in ["checkpoints", SNAPSHOTS] {
-            let _ = std::fs::remove_dir_all(self.dir.join(name));
-        }
-        for entry in std::fs::read_dir(self.dir).into_iter().flatten().flatten() {
-            if entry.file_name().to_string_lossy().contains("tfevents") {
-                let _ = std::fs::remove_file(entry.path());
-            }
-        }
-    }
-}
-
-/// Removes what a killed writer of the run left half-written: `vigil_nn::write_atomic`'s
-/// temporaries (`.<name>.tmp<pid>-<n>`) in the run directory, `checkpoints/` and `snapshots/`.
-/// Called under the run's lock, so no live writer owns them.
-fn remove_stale_temporaries(dir: &Path) -> Result<(), RlError> {
-    for folder in [dir.to_path_buf(), dir.join("checkpoints"), dir.join(SNAPSHOTS)] {
-        let Ok(entries) = std::fs::read_dir(&folder) else { continue };
-        for entry in entries.flatten() {
-            let name = entry.file_name();
-            let name = name.to_string_lossy();
-            if name.starts_with('.') && name.contains(".tmp") && entry.path().is_file() {
-                std::fs::remove_file(entry.path())
-                    .map_err(|source| RlError::Io { path: entry.path(), source })?;
-            }
-        }
-    }
-    Ok(())
+    Ok(ck)
 }
 
 /// Episodes in the window of the logged episode metrics (at least one per environment).
@@ -590,26 +339,6 @@ const EPISODE_WINDOW: usize = 20;
 fn restore_recent(ck: &Checkpoint) -> Result<std::collections::VecDeque<Episode>, RlError> {
     let value = ck.meta.get("run.recent").cloned().unwrap_or_default();
     serde_json::from_value(value).map_err(|e| RlError::Resume(format!("run.recent: {e}")))
-}
-
-/// Creates `dir` for a new run; a directory that holds a run is never overwritten. Called
-/// before the lock is taken (so a refused run creates nothing) and again under it (so two new
-/// runs racing for one directory cannot both start).
-fn claim(dir: &Path) -> Result<(), RlError> {
-    if dir.exists() && !dir.is_dir() {
-        return Err(RlError::Format {
-            path: dir.to_path_buf(),
-            message: "is a file, not a directory: choose another --out".into(),
-        });
-    }
-    if dir.join("config.toml").exists() || dir.join("progress.csv").exists() {
-        return Err(RlError::Format {
-            path: dir.to_path_buf(),
-            message: "already holds a run; continue it with --resume or choose another --out"
-                .into(),
-        });
-    }
-    std::fs::create_dir_all(dir).map_err(|source| RlError::Io { path: dir.to_path_buf(), source })
 }
 
 /// Means of the episodes' statistics (NaN when there are none).

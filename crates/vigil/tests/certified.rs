@@ -5,7 +5,7 @@
 use std::ops::ControlFlow;
 use std::path::PathBuf;
 use vigil_env::{Action, Env, EnvError, Info, Space, Step};
-use vigil_rl::{train_env, Config, Start};
+use vigil_rl::{train_env, Config};
 use vigil_spec::{BoxRegion, OutputRegion, Property, ViolationEstimator};
 use vigil_verify::{verify, Options, Verdict};
 
@@ -84,7 +84,7 @@ fn train_with(name: &str, ppo: &str, property_loss: &str) -> vigil_nn::Network {
     let _ = std::fs::remove_dir_all(&dir);
     let envs = (0..8).map(|_| Tiny::new()).collect();
     let names = vigil_nn::Metadata::default();
-    train_env(&config, envs, &dir, Start::New, names, &mut |_| ControlFlow::Continue(())).unwrap();
+    train_env(&config, envs, &dir, names, &mut |_| ControlFlow::Continue(())).unwrap();
     vigil_nn::load(&dir.join("final.safetensors")).unwrap()
 }
 

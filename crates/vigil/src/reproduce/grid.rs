@@ -57,7 +57,8 @@ impl Variant {
 
     /// The registered algorithm it trains: its own, or PPO_violation for an ablation.
     fn registered(self) -> &'static vigil_rl::Registered {
-        let algorithm = if Variant::ABLATIONS.contains(&self) { Variant::PpoViolation } else { self };
+        let algorithm =
+            if Variant::ABLATIONS.contains(&self) { Variant::PpoViolation } else { self };
         let k = Variant::ALGORITHMS.iter().position(|v| *v == algorithm);
         &vigil_rl::ALGORITHMS[k.expect("an algorithm of the grid")]
     }
