@@ -1,7 +1,8 @@
 //! The paper-scale results committed under `results/paper/` stay readable by this build: the
 //! grid they belong to is still this vigil's `paper` grid, every run's files match the digests
 //! its analysis recorded, and the report rebuilds from them (partially while slices are still
-//! missing). Once the committed report is there, the rebuilt tables equal it.
+//! missing). The rebuilt tables equal the committed report's (the partial one's until every
+//! slice is in).
 
 mod common;
 use common::{report_tables_without_times, temp_path, vigil};
@@ -27,6 +28,17 @@ fn the_committed_paper_results_rebuild_their_report() {
         );
     } else {
         assert!(md.contains("partial report: "), "{md}");
+        // The committed partial report is the one these runs give (rebuild it after adding a
+        // slice: `vigil reproduce --merge results/paper --partial --out
+        // results/paper/partial-report`).
+        let partial = results.join("partial-report/report");
+        if partial.is_dir() {
+            assert_eq!(
+                report_tables_without_times(&out.join("report")),
+                report_tables_without_times(&partial),
+                "results/paper/partial-report is stale"
+            );
+        }
     }
     std::fs::remove_dir_all(out.parent().unwrap()).unwrap();
 }
