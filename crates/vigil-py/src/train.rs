@@ -423,3 +423,18 @@ pub fn algorithms(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
         .collect();
     to_python(py, &serde_json::Value::Array(entries))
 }
+
+/// A run's `progress.csv` read by vigil's one reader (`vigil_rl::ProgressLog`): a dict of
+/// column name → list of floats (NaN where a row has no value), in the file's column order. A
+/// damaged file raises `VigilError` naming its line and column.
+#[pyfunction]
+pub fn read_progress(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Bound<'_, PyAny>> {
+    let log = py
+        .detach(|| vigil_rl::ProgressLog::read(&path, 1 << 30))
+        .map_err(crate::errors::vigil_error)?;
+    let dict = pyo3::types::PyDict::new(py);
+    for name in &log.columns {
+        dict.set_item(name, log.values(name))?;
+    }
+    Ok(dict.into_any())
+}

@@ -38,6 +38,18 @@ def test_ppo_learns_cartpole(tmp_path):
     assert summary["eval"]["episodes"] == 3
     net = vigil.Network.load(out / "final.safetensors")
     assert (net.inputs, net.outputs) == (4, 2)
+    # vigil's one progress.csv reader gives what the csv module reads (empty cells as NaN).
+    read = vigil.read_progress(out / "progress.csv")
+    assert list(read) == list(log[0].keys())
+    for column, values in read.items():
+        expected = [float(r[column] or "nan") for r in log]
+        assert np.array_equal(values, expected, equal_nan=True), column
+    damaged = tmp_path / "damaged.csv"
+    lines = (out / "progress.csv").read_text().splitlines()
+    lines[1] = lines[1].replace(",", ",x", 1)
+    damaged.write_text("\n".join(lines) + "\n", "utf-8")
+    with pytest.raises(vigil.VigilError, match=r"damaged.csv:2: column 2 .*is not a number"):
+        vigil.read_progress(damaged)
 
 
 def test_a_configuration_file_trains_the_given_environment(tmp_path):

@@ -22,6 +22,7 @@ mod normalize;
 mod penalty;
 mod policy;
 mod ppo;
+mod progress;
 mod property_loss;
 mod registry;
 mod run;
@@ -44,6 +45,7 @@ pub use metrics::Metric;
 pub use penalty::{Penalty, Violations};
 pub use policy::{argmax, NetworkPolicy};
 pub use ppo::SHIELDED_LOGIT;
+pub use progress::{ProgressLog, STEPS};
 pub use property_loss::{PropertyLoss, PropertyLossStats};
 pub use registry::{algorithm_name, registered, Registered, ALGORITHMS};
 pub use run::{resume, resume_env, snapshot_steps, train, train_env, Progress, Summary};
@@ -81,6 +83,16 @@ pub enum RlError {
     Format {
         /// The file.
         path: std::path::PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A line of a run's file that is not what vigil wrote.
+    #[error("{}:{line}: {message}", path.display())]
+    FormatAt {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The line (1 is the first).
+        line: usize,
         /// What is wrong with it.
         message: String,
     },

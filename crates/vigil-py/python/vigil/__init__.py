@@ -27,6 +27,7 @@ from vigil._vigil import (
     builtin_tasks,
     episode_seed,
     evaluation_seed,
+    read_progress,
 )
 from vigil.spec import estimate, load_properties, verify
 from vigil.gym import NavEnv, register_envs, ENV_IDS
@@ -51,6 +52,7 @@ __all__ = [
     "estimate",
     "evaluation_seed",
     "load_properties",
+    "read_progress",
     "register_envs",
     "resume",
     "train",

@@ -149,3 +149,8 @@ def algorithms() -> list[dict[str, Any]]:
     """The algorithm registry: ``name``, ``algorithm``, ``penalty``, ``property_loss``,
     ``shielded``, ``config``, ``paper`` and ``continuous`` of each algorithm."""
     ...
+
+def read_progress(path: str | os.PathLike) -> dict[str, list[float]]:
+    """A run's ``progress.csv``: column name → values (NaN where a row has none), read and
+    checked by vigil's one reader; a damaged file raises ``VigilError`` naming the line."""
+    ...

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import csv
 import json
 import math
 import os
@@ -149,11 +148,11 @@ def evaluate(out: str | os.PathLike, seed: int, runs: list[Path]) -> None:
 
 
 def _curves(run_dir: Path) -> tuple[list[float], dict[str, list[float]]]:
-    with open(run_dir / "progress.csv") as f:
-        rows = list(csv.DictReader(f))
-    steps = [float(r["TotalEnvSteps"]) for r in rows]
-    values = {c: [float(r.get(c, "nan") or "nan") for r in rows] for c in PANELS}
-    return steps, values
+    """A run's steps and the figure's columns (NaN for a column it does not log), read by
+    vigil's one progress.csv reader."""
+    log = _vigil.read_progress(run_dir / "progress.csv")
+    steps = log["TotalEnvSteps"]
+    return steps, {c: log.get(c, [math.nan] * len(steps)) for c in PANELS}
 
 
 def summary(out: str | os.PathLike) -> dict:

@@ -267,7 +267,10 @@ pub fn paper_claims(cells: &Cells, drone: Option<&[Vec<super::drone::Trained>]>)
     use Variant::*;
     let g = Grid { cells };
     let tasks = 0..TASKS.len();
-    let terminal = || tasks.clone().filter(|&t| TASKS[t].ends_with("-t"));
+    // Terminal-ness is the task's own (its episode.terminal), as the grid reads it.
+    let is_terminal =
+        TASKS.map(|t| super::grid::terminal(t).expect("the grid's tasks are built in"));
+    let terminal = || tasks.clone().filter(|&t| is_terminal[t]);
     let penalised_pairs = [(PpoViolation, PpoCost), (DuelDdqnViolation, DuelDdqnCost)];
     let mut claims = Vec::new();
 
@@ -382,7 +385,7 @@ pub fn paper_claims(cells: &Cells, drone: Option<&[Vec<super::drone::Trained>]>)
 
     let mut parts = Vec::new();
     for t in tasks.clone() {
-        let others: &[Variant] = if TASKS[t].ends_with("-t") {
+        let others: &[Variant] = if is_terminal[t] {
             &[Ppo, PpoCost, Lppo, DuelDdqn, DuelDdqnCost, DuelDdqnViolation]
         } else {
             &[Ppo, PpoCost, Lppo]

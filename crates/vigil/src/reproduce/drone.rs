@@ -215,23 +215,16 @@ pub fn panels(dirs: &[PathBuf]) -> Result<Vec<Panel>> {
         .collect())
 }
 
-/// Rows of `(steps, values of columns…)`; a missing column reads as NaN.
+/// Rows of `(steps, values of columns…)` of a run's progress.csv (its one reader,
+/// [`vigil_rl::ProgressLog`]); a missing column reads as NaN.
 fn read_columns(path: &Path, columns: &[&str]) -> Result<Vec<(f64, Vec<f64>)>> {
-    let text =
-        vigil_nn::read_text_limited(path, 1 << 30).with_context(|| path.display().to_string())?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let index = |name: &str| header.iter().position(|h| *h == name);
-    let steps = index("TotalEnvSteps").with_context(|| format!("{}: no steps", path.display()))?;
-    let wanted: Vec<Option<usize>> = columns.iter().map(|c| index(c)).collect();
-    Ok(lines
-        .map(|line| {
-            let cells: Vec<&str> = line.split(',').collect();
-            let num = |i: Option<usize>| {
-                i.and_then(|i| cells.get(i)).and_then(|c| c.parse().ok()).unwrap_or(f64::NAN)
-            };
-            (num(Some(steps)), wanted.iter().map(|&i| num(i)).collect())
-        })
+    let progress = vigil_rl::ProgressLog::read(path, 1 << 30)?;
+    let values: Vec<Vec<f64>> = columns.iter().map(|c| progress.values(c)).collect();
+    Ok(progress
+        .steps()
+        .into_iter()
+        .enumerate()
+        .map(|(i, steps)| (steps, values.iter().map(|v| v[i]).collect()))
         .collect())
 }
 

@@ -144,100 +144,45 @@ fn row_steps(spec: &RunSpec) -> u64 {
 /// The rows of progress.csv (`text`, read from `path`), validated.
 pub fn parse_curve(path: &Path, text: &str, spec: &RunSpec) -> Result<Vec<CurveRow>> {
     let file = path.display();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    for (k, name) in header.iter().enumerate() {
-        if name.is_empty() || header[..k].contains(name) {
-            bail!(
-                "{file}:1: a damaged header (column {} is {}); the run's log is not vigil's",
-                k + 1,
-                if name.is_empty() { "empty".to_string() } else { format!("`{name}` again") }
-            );
-        }
-    }
+    let progress = vigil_rl::ProgressLog::parse(path, text)?;
     let mut at = [0usize; COLUMNS.len()];
     for (slot, name) in at.iter_mut().zip(COLUMNS) {
-        *slot = header.iter().position(|h| *h == name).with_context(|| {
+        *slot = progress.column(name).with_context(|| {
             format!(
                 "{file}:1: a damaged header: no column {name} (the header has {})",
-                header.len()
+                progress.columns.len()
             )
         })?;
     }
     let budget = spec.config.steps;
     let per_row = row_steps(spec);
     let cap = budget.div_ceil(per_row).saturating_mul(per_row);
-    let mut rows = Vec::new();
-    let mut last_steps: Option<u64> = None;
-    for (k, line) in lines.enumerate() {
-        let number = k + 2;
-        let cells: Vec<&str> = line.split(',').collect();
-        if cells.len() != header.len() {
+    let mut rows = Vec::with_capacity(progress.rows.len());
+    for (k, values) in progress.rows.iter().enumerate() {
+        let steps = values[at[0]];
+        if steps as u64 > cap {
             bail!(
-                "{file}:{number}: {} fields, the header has {} (merged or missing fields)",
-                cells.len(),
-                header.len()
-            );
-        }
-        let mut values = [f64::NAN; COLUMNS.len()];
-        for (column, cell) in cells.iter().enumerate() {
-            // NaN (no value this row) is written as an empty cell.
-            let value = if cell.is_empty() {
-                f64::NAN
-            } else {
-                cell.parse::<f64>().ok().with_context(|| {
-                    format!(
-                        "{file}:{number}: column {} ({}): `{}` is not a number",
-                        column + 1,
-                        header[column],
-                        vigil_nn::text::one_line(cell, 40)
-                    )
-                })?
-            };
-            if let Some(slot) = at.iter().position(|&c| c == column) {
-                values[slot] = value;
-            }
-        }
-        let raw = cells[at[0]];
-        let steps = values[0];
-        if !(steps >= 0.0 && steps.fract() == 0.0 && steps <= u64::MAX as f64) {
-            bail!(
-                "{file}:{number}: column {} (TotalEnvSteps): `{}` is not a whole number of steps",
+                "{file}:{}: column {} (TotalEnvSteps): {} is past the run's budget of {budget} \
+                 steps ({cap} in whole rows of {per_row})",
+                k + 2,
                 at[0] + 1,
-                vigil_nn::text::one_line(raw, 40)
+                steps as u64
             );
         }
-        let whole = steps as u64;
-        if let Some(previous) = last_steps {
-            if whole < previous {
-                bail!(
-                    "{file}:{number}: column {} (TotalEnvSteps): {whole} after {previous}; the \
-                     steps never decrease",
-                    at[0] + 1
-                );
-            }
-        }
-        if whole > cap {
-            bail!(
-                "{file}:{number}: column {} (TotalEnvSteps): {whole} is past the run's budget of \
-                 {budget} steps ({cap} in whole rows of {per_row})",
-                at[0] + 1
-            );
-        }
-        last_steps = Some(whole);
         rows.push(CurveRow {
             steps,
-            success: values[1],
-            cost: values[2],
-            violation: values[3],
-            active: values[4],
-            length: values[5],
+            success: values[at[1]],
+            cost: values[at[2]],
+            violation: values[at[3]],
+            active: values[at[4]],
+            length: values[at[5]],
         });
     }
-    match last_steps {
+    match rows.last() {
         None => bail!("{file}: no rows; the run did not log its training"),
-        Some(last) if last < budget => bail!(
-            "{file}: ends at {last} steps, before the run's budget of {budget} (a truncated log)"
+        Some(last) if (last.steps as u64) < budget => bail!(
+            "{file}: ends at {} steps, before the run's budget of {budget} (a truncated log)",
+            last.steps as u64
         ),
         Some(_) => Ok(rows),
     }

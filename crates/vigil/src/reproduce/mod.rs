@@ -333,8 +333,10 @@ fn missing_units(missing: &[RunSpec], grid_runs: usize) -> Vec<String> {
     if missing.is_empty() {
         return vec![];
     }
-    let mut lines =
-        vec![format!("partial report: {} of the grid's {grid_runs} runs are missing", missing.len())];
+    let mut lines = vec![format!(
+        "partial report: {} of the grid's {grid_runs} runs are missing",
+        missing.len()
+    )];
     for task in grid::TASKS {
         let runs: Vec<&RunSpec> = missing.iter().filter(|r| r.task == task).collect();
         if runs.is_empty() {
