@@ -1,4 +1,4 @@
-//! Fuzzing the task-file parser (issue 9): thousands of mutated task TOML files built from the
+//! Fuzzing the task-file parser: thousands of mutated task TOML files built from the
 //! built-in tasks and a compact task with every kind of obstacle; no input may panic or take
 //! more than `fuzzing::LIMIT` bytes of memory, every error is one bounded line, and whatever
 //! parses builds a world that resets and steps.

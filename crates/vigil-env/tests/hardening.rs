@@ -1,4 +1,4 @@
-//! Hardening of the task files (issue 9): sizes are checked before anything is allocated for
+//! Hardening of the task files: sizes are checked before anything is allocated for
 //! them, arenas of any size up to the limit work without an area-sized grid, and every task-file
 //! error is one line naming the file, the line and column, the key and what was expected. Each
 //! crafted input is built here.

@@ -1,4 +1,4 @@
-//! Fuzzing the model parsers (issue 9): a few thousand mutated ONNX and safetensors files
+//! Fuzzing the model parsers: a few thousand mutated ONNX and safetensors files
 //! each, built from valid seeds; no input may panic or take more than `fuzzing::LIMIT` bytes
 //! of memory. Stable-toolchain stand-in for `cargo fuzz`; runs in CI with the other tests.
 

@@ -392,7 +392,7 @@ fn hand_encoded_model(op: &str, node_name: &str) -> Vec<u8> {
     [num(1, 7), graph, msg(8, &[num(2, 13)])].concat()
 }
 
-/// One-sample graphs as `.nnet` converters write them (issue 34), encoded field by field:
+/// One-sample graphs as `.nnet` converters write them, encoded field by field:
 /// input `X [n_in]`, per layer `MatMul(W [out, in], h)` with the weight first, `Add` of the
 /// bias and `Relu` between layers, output `[n_out]`. With `column`, `X` is reshaped to
 /// `[n_in, 1]`, the biases are `[out, 1]` and the result is reshaped back to `[n_out]`. `X` is

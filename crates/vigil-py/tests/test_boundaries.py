@@ -1,4 +1,4 @@
-"""The Python boundary refuses what it cannot take as it is (issue 31): numbers are not coerced,
+"""The Python boundary refuses what it cannot take as it is: numbers are not coerced,
 shapes are not reshaped, complex values are not truncated, an allocation that fails is an
 exception (never an abort), and every message says what was wrong."""
 

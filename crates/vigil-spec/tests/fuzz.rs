@@ -1,4 +1,4 @@
-//! Fuzzing the property parsers (issue 9): thousands of mutated VNN-LIB and TOML files built
+//! Fuzzing the property parsers: thousands of mutated VNN-LIB and TOML files built
 //! from valid seeds; no input may panic or take more than `fuzzing::LIMIT` bytes of memory, and
 //! whatever parses is a valid property. (Task TOML files are vigil-env's and fuzzed there.)
 

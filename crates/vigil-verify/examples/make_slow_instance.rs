@@ -1,4 +1,4 @@
-//! Writes the slow 23-input instance of issue 34 to `data/verify/` (already committed; run
+//! Writes the slow 23-input instance to `data/verify/` (already committed; run
 //! again only to re-create it):
 //!
 //! ```text

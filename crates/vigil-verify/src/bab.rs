@@ -463,7 +463,7 @@ impl<'a> Search<'a> {
     /// One round: pop a batch, bisect, bound the children in parallel, push the open ones.
     ///
     /// No child is started after `deadline`: a round of 128 children of tens of milliseconds
-    /// each lasts seconds (issue 34), so the budget is checked before every child rather than
+    /// each lasts seconds, so the budget is checked before every child rather than
     /// only between rounds. A parent some of whose children were not bounded goes back to the
     /// queue whole (a counterexample its bounded children found is kept), so the partition,
     /// and every bound on it, stays what it was; the run then stops on its timeout. Without a

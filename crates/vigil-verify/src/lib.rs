@@ -770,7 +770,7 @@ impl Problem {
                         batch.iter().map(|b| b.0).filter(|i| !certs.contains_key(i)).collect();
                     fresh.sort_unstable();
                     fresh.dedup();
-                    // Bounding a box again can take tens of milliseconds (issue 34): none is
+                    // Bounding a box again can take tens of milliseconds: none is
                     // started after the deadline, and a batch that misses one is dropped
                     // whole — a choice made by the clock, not by what the samples showed.
                     let made: Vec<Option<(usize, OpenCertificate)>> = fresh

@@ -21,7 +21,7 @@ const MAX_ERR: f64 = 1e-7;
 /// At most this many coefficients are integrated (the closed form sums over up to 2^k
 /// subsets); smaller ones beyond are charged at their full range, like those below `DROP`.
 /// The navigation policies' 13 inputs and ACAS Xu's 5 are below it; in 23 dimensions the sum
-/// took up to seconds a box (issue 34).
+/// took up to seconds a box.
 const MAX_DIMS: usize = 14;
 
 /// Lower bound on the fraction of `t ∈ [−1, 1]^f` with `a·t + c < 0`.

@@ -1,4 +1,4 @@
-//! The time budget holds on an instance whose single steps are slow (issue 34): a 23-input,
+//! The time budget holds on an instance whose single steps are slow: a 23-input,
 //! 23 → 256 → 256 → 5 ReLU policy (`data/verify/`, made by `examples/make_slow_instance.rs`)
 //! bounds a box in tens of milliseconds, so one round of the branch and bound (128 children)
 //! lasted seconds and the deadline, checked only between rounds, was overrun: a 2 s budget

@@ -1,4 +1,4 @@
-//! `vigil reproduce` refuses what it should not trust (issue 31): a run file changed since the
+//! `vigil reproduce` refuses what it should not trust: a run file changed since the
 //! run was analysed (each analysis records the SHA-256 of the files the report reads), a
 //! damaged progress.csv (even one whose digest was recorded again), an analysis without
 //! digests, and a `--shard` number past the limit — each one line on stderr, exit code 2,

@@ -1,4 +1,4 @@
-//! Hostile ONNX graphs built from the proto messages (issue 9): work bounded by the file,
+//! Hostile ONNX graphs built from the proto messages: work bounded by the file,
 //! values assigned once, byte counts in messages, names escaped.
 
 use super::export::{float_tensor, value_info};

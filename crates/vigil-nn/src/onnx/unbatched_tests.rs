@@ -1,4 +1,4 @@
-//! Graphs of one sample without a batch dimension (issue 34): a rank-1 input `[4]` and
+//! Graphs of one sample without a batch dimension: a rank-1 input `[4]` and
 //! `MatMul(W, x)` with the weight `[out, in]` first, as `.nnet` converters write them, read as
 //! the same network as their batched twins; column vectors `[n, 1]`; and what is refused.
 //! (Agreement with onnxruntime is tested in tests/onnx_roundtrip.rs.)

@@ -1,4 +1,4 @@
-//! What the fuzz tests of every parser share (issue 9): mutations of valid seeds driven by
+//! What the fuzz tests of every parser share: mutations of valid seeds driven by
 //! proptest (bit flips, truncations, splices, insertions, numbers replaced by huge or
 //! non-finite ones), and a global allocator that bounds memory — any single allocation above
 //! [`LIMIT`] aborts the test binary (the allocation fails), and [`check_case`] fails the case
