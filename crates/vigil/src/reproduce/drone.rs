@@ -262,13 +262,15 @@ pub fn table(dirs: &[PathBuf]) -> Result<Table> {
             .into();
         return Ok(t);
     }
-    for (algo, runs) in algorithms().zip(trained(dirs)?) {
-        if runs.is_empty() {
+    for algo in algorithms() {
+        let found = runs_of(dirs, algo);
+        if found.is_empty() {
             continue;
         }
+        let runs = found.iter().map(|d| trained_run(d)).collect::<Result<Vec<_>>>()?;
         let mut violations = Vec::new();
-        for d in runs_of(dirs, algo) {
-            violations.extend(violation(&d)?);
+        for d in &found {
+            violations.extend(violation(d)?);
         }
         let cell = |v: &[f64]| {
             let (m, s) = super::stats::mean_std(v);
