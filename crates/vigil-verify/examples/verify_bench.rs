@@ -4,7 +4,7 @@
 //! cargo run --release -p vigil-verify --example verify_bench -- acas [--out FILE] [--results DIR]
 //! cargo run --release -p vigil-verify --example verify_bench -- acas --all [--mode default|vnncomp] [--out FILE] [--results DIR]
 //! cargo run --release -p vigil-verify --example verify_bench -- nav  [--out FILE] [--long S]
-//! cargo run --release -p vigil-verify --example verify_bench -- curves [--until S] [--out FILE]
+//! cargo run --release -p vigil-verify --example verify_bench -- curves [--cases hard] [--until S] [--out FILE]
 //! ```
 //!
 //! `acas` runs every instance of `data/acasxu/expected_dev.csv` twice, in default mode (the
@@ -20,7 +20,9 @@
 //! bisection (ProVe's method) under the same budgets. `curves` records the sound gap against
 //! time (1, 10, 60 and 300 s, or up to `--until`) in one run per (network, property, method):
 //! the random network on the full p_forward box and the shipped trained policy on p_forward,
-//! p_left and p_right.
+//! p_left and p_right; with `--cases hard` (marks at 1, 3, 10, 30 and 60 s) the trained
+//! 8- and 23-input TurtleBot policies of `data/verify` and the random 23-input network, each
+//! on its own box. `VB_TRUTH` sets the sampled truth's sample count (10⁶).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -49,11 +51,12 @@ fn main() {
         "curves" => curves(
             flag("--until").map(|s| s.parse().expect("--until SECONDS")).unwrap_or(300.0),
             flag("--only"),
+            flag("--cases").as_deref() == Some("hard"),
         ),
         _ => {
             eprintln!(
                 "usage: verify_bench acas [--all [--mode default|vnncomp]] [--out FILE] [--results DIR] \
-                 | nav [--out FILE] [--long S] | curves [--until S] [--out FILE]"
+                 | nav [--out FILE] [--long S] | curves [--cases hard] [--until S] [--out FILE]"
             );
             std::process::exit(2);
         }
@@ -394,14 +397,38 @@ fn nav(long: f64) -> String {
 }
 
 /// The sound gap against time, one run per (network, property, method).
-fn curves(until: f64, only: Option<String>) -> String {
+fn curves(until: f64, only: Option<String>, hard: bool) -> String {
     let data = data_dir();
     let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
-    let times: Vec<f64> =
-        [1.0, 10.0, 60.0, 300.0].into_iter().filter(|&t| t <= until).chain([until]).collect();
+    let marks: &[f64] =
+        if hard { &[1.0, 3.0, 10.0, 30.0, 60.0] } else { &[1.0, 10.0, 60.0, 300.0] };
+    let times: Vec<f64> = marks.iter().copied().filter(|&t| t <= until).chain([until]).collect();
     let mut times = times;
     times.dedup();
-    let cases: Vec<(&str, PathBuf, PathBuf)> = vec![
+    let verify = data.join("verify");
+    let hard_cases: Vec<(&str, PathBuf, PathBuf)> = vec![
+        (
+            "trained 8-64-64-6",
+            verify.join("turtlebot-ppo-8-64-64-6.safetensors"),
+            verify.join("p_forward_8.vnnlib"),
+        ),
+        (
+            "trained 8-256-256-2",
+            verify.join("turtlebot-ppo-8-256-256-2.safetensors"),
+            verify.join("left_fast_8.vnnlib"),
+        ),
+        (
+            "trained 23-256-256-6",
+            verify.join("turtlebot-ppo-23-256-256-6.safetensors"),
+            verify.join("front_23_hard_left.vnnlib"),
+        ),
+        (
+            "random 23-256-256-5",
+            verify.join("turtlebot-random-23-256-256-5.safetensors"),
+            verify.join("p_front_23.vnnlib"),
+        ),
+    ];
+    let nav_cases: Vec<(&str, PathBuf, PathBuf)> = vec![
         (
             "random 13-64-64-6",
             data.join("nav/random-13-64-64-6.onnx"),
@@ -423,6 +450,7 @@ fn curves(until: f64, only: Option<String>) -> String {
             examples.join("properties/p_right.vnnlib"),
         ),
     ];
+    let cases = if hard { hard_cases } else { nav_cases };
     let mut table = String::new();
     let head: Vec<String> = times.iter().map(|t| format!("gap at {t} s")).collect();
     let _ = writeln!(
@@ -443,7 +471,7 @@ fn curves(until: f64, only: Option<String>) -> String {
         let problem = vigil_verify::Problem::new(&net, prop).expect("problem");
         let (lo, hi) = problem.root_box();
         let mut state = 0x2545F4914F6CDD1Du64;
-        let n = 1_000_000u64;
+        let n: u64 = std::env::var("VB_TRUTH").map_or(1_000_000, |v| v.parse().expect("VB_TRUTH"));
         let mut k = 0u64;
         let mut x = vec![0.0; lo.len()];
         for _ in 0..n {
@@ -479,7 +507,7 @@ fn curves(until: f64, only: Option<String>) -> String {
                 opts.max_boxes = Some(v.parse().expect("VB_BOXES"));
             }
             if let Ok(v) = std::env::var("VB_PW") {
-                opts.priority_weight = Some(v.parse().expect("VB_PW"));
+                opts.priority_weight = (v != "none").then(|| v.parse().expect("VB_PW"));
             }
             if std::env::var("VB_CENTRE").is_ok() {
                 opts.alpha_centre = true;
@@ -490,7 +518,10 @@ fn curves(until: f64, only: Option<String>) -> String {
             if let Ok(v) = std::env::var("VB_CANDS") {
                 opts.split_candidates = v.parse().expect("VB_CANDS");
             }
-            if std::env::var("VB_NO_INTERVAL").is_ok() && method == Method::Interval {
+            if std::env::var("VB_SPLIT").is_ok_and(|v| v == "widest") {
+                opts.split = Split::Widest;
+            }
+            if (hard || std::env::var("VB_NO_INTERVAL").is_ok()) && method == Method::Interval {
                 continue;
             }
             let r = &verify_all(&net, std::slice::from_ref(prop), &opts).expect("verify")[0];

@@ -111,3 +111,49 @@ fn zero_width_dimensions_are_fixed_and_volumes_are_over_free_ones() {
     let cex = r.counterexample.expect("sat");
     assert_eq!(cex.inputs[1], -0.5, "the fixed input keeps its value");
 }
+
+/// The trained benchmark policies of `data/verify` (PPO_violation on TurtleBot tasks with 6 and
+/// 21 lidar rays, data/README.md) on their own boxes, at a box budget (so deterministic): the
+/// bounds hold the sampled violation's 99.99% interval, and are as tight as measured when they
+/// were added (BENCHMARKS.md, "hard classes"; a loosening fails here).
+#[test]
+fn trained_benchmark_policies_hold_their_sampled_truth() {
+    // (network, property, boxes, the gap measured at that budget, rounded up).
+    let cases = [
+        ("turtlebot-ppo-8-64-64-6.safetensors", "p_forward_8.vnnlib", 4000, 0.75),
+        ("turtlebot-ppo-8-256-256-2.safetensors", "left_fast_8.vnnlib", 600, 0.665),
+        ("turtlebot-ppo-23-256-256-6.safetensors", "front_23_hard_left.vnnlib", 600, 0.0615),
+    ];
+    let dir = data_dir().join("verify");
+    for (model, property, boxes, gap) in cases {
+        let net = vigil_nn::load(&dir.join(model)).unwrap();
+        let props =
+            vigil_spec::load_properties_for(&dir.join(property), net.inputs(), net.outputs())
+                .unwrap();
+        let problem = Problem::new(&net, &props[0]).unwrap();
+        let (lo, hi) = problem.root_box();
+        let mut rng =
+            <rand_xoshiro::Xoshiro256PlusPlus as rand_core::SeedableRng>::seed_from_u64(7);
+        let n = 40_000u64;
+        let mut x = vec![0.0; lo.len()];
+        let mut unsafe_ = 0u64;
+        for _ in 0..n {
+            for i in 0..lo.len() {
+                x[i] = lo[i] + (hi[i] - lo[i]) * vigil_nn::rng::uniform01(&mut rng);
+            }
+            unsafe_ += (problem.unsafety_at(&x) <= 0.0) as u64;
+        }
+        let (t_lo, t_hi) = vigil_spec::clopper_pearson(unsafe_, n, 0.9999).unwrap();
+        let opts = Options {
+            timeout: 600.0,
+            gap: 0.0,
+            max_boxes: Some(boxes),
+            require_decision: false,
+            ..Options::default()
+        };
+        let r = problem.verify(&opts).unwrap();
+        let v = &r.violation;
+        assert!(v.lower <= t_hi && t_lo <= v.upper, "{model}: truth in [{t_lo}, {t_hi}], {v:?}");
+        assert!(v.gap <= gap, "{model}: gap {} after {} boxes, measured ≤ {gap}", v.gap, r.boxes);
+    }
+}
