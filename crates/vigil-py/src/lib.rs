@@ -36,6 +36,8 @@ fn _vigil(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(spec::verify, m)?)?;
     m.add_function(wrap_pyfunction!(train::train, m)?)?;
     m.add_function(wrap_pyfunction!(train::resume, m)?)?;
+    m.add_function(wrap_pyfunction!(train::train_task, m)?)?;
+    m.add_function(wrap_pyfunction!(train::resume_task, m)?)?;
     m.add_function(wrap_pyfunction!(train::algorithms, m)?)?;
     m.add_function(wrap_pyfunction!(train::read_progress, m)?)?;
     Ok(())

@@ -347,6 +347,39 @@ pub fn train<'py>(
     finish(py, result, &failure)
 }
 
+/// Starts a run of one of vigil's own navigation tasks in the new directory `out`: `config`
+/// (JSON) names the task as `env` (a built-in name or a task file). The native loop of `vigil
+/// train` runs it, with no Python per step, so it gives the CLI's bits at the CLI's speed.
+#[pyfunction]
+#[pyo3(signature = (config, out, progress = None))]
+pub fn train_task<'py>(
+    py: Python<'py>,
+    config: &str,
+    out: PathBuf,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let config = vigil_rl::Config::from_json_str(config, "config").map_err(vigil_error)?;
+    let failure = Failure::default();
+    let mut observe = observer(&progress, &failure);
+    let result = py.detach(|| vigil_rl::train(&config, &out, &mut observe));
+    finish(py, result, &failure)
+}
+
+/// Continues a run of one of vigil's own tasks ([`train_task`]'s, or `vigil train`'s) from
+/// its last checkpoint, natively.
+#[pyfunction]
+#[pyo3(signature = (dir, progress = None))]
+pub fn resume_task<'py>(
+    py: Python<'py>,
+    dir: PathBuf,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let failure = Failure::default();
+    let mut observe = observer(&progress, &failure);
+    let result = py.detach(|| vigil_rl::resume(&dir, &mut observe));
+    finish(py, result, &failure)
+}
+
 /// Continues the run in `dir` from its last checkpoint: `factory(config)` gets the run's
 /// configuration as a dict and returns its `config["envs"]` adapters. The run's stored
 /// properties are reused when `properties` is None; given ones must equal them.

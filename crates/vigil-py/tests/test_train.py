@@ -1,6 +1,9 @@
 """vigil.train: the Rust learners on Gymnasium's own tasks, with a synthetic cost."""
 
 import csv
+import os
+import subprocess
+from pathlib import Path
 
 import gymnasium
 import numpy as np
@@ -223,3 +226,32 @@ def test_goals_the_environment_reports_are_the_runs_success(tmp_path):
                           steps=512, envs=2, out=out, progress=False)
     assert {float(r["Metrics/EpSuccess"]) for r in rows(out)} == {1.0}
     assert summary["eval"]["success"]["mean"] == 1.0
+
+
+def test_vigil_tasks_train_natively_with_the_clis_bits(tmp_path):
+    """A vigil task (here by its Gymnasium id) with its own properties trains by the CLI's
+    native loop: the same files, bit for bit, as ``vigil train``; stopped and resumed, too."""
+    repo = Path(__file__).resolve().parents[3]
+    binary = os.environ.get("VIGIL_BIN", str(repo / "target" / "release" / "vigil"))
+    config = repo / "configs" / "fixed-obs-nt" / "ppo-violation.toml"
+    cli = tmp_path / "cli"
+    subprocess.run([binary, "train", "--config", str(config), "--steps", "8192", "--seed", "3",
+                    "--out", str(cli), "--json"], check=True, capture_output=True)
+    ours = tmp_path / "python"
+    summary = vigil.train("vigil/FixedObsNT-v0", "PPO_violation", config, steps=8192, seed=3,
+                          out=ours, progress=False)
+    assert summary["env_steps"] == 8192
+    assert not (ours / "properties.toml").exists()  # the task's own, as the CLI's
+    for name in ("final.safetensors", "final.onnx", "config.toml", "online-properties.toml"):
+        assert (ours / name).read_bytes() == (cli / name).read_bytes(), name
+    cut = tmp_path / "cut"
+    with pytest.raises(vigil.VigilError, match="stopped after .* continue it with vigil.resume"):
+        vigil.train("fixed-obs-nt", "PPO_violation", config, steps=8192, seed=3, out=cut,
+                    progress=lambda p: p["env_steps"] >= 4000)
+    vigil.resume(cut, progress=False)
+    assert (cut / "final.safetensors").read_bytes() == (cli / "final.safetensors").read_bytes()
+    # Properties of one's own, or another cost, take the Gymnasium path (and need its env).
+    with pytest.raises(vigil.VigilError, match="pass `env` to resume it"):
+        (tmp_path / "g").mkdir()
+        (tmp_path / "g" / "properties.toml").write_text("")
+        vigil.resume(tmp_path / "g", progress=False)

@@ -145,6 +145,22 @@ def resume(
     properties: Any = None,
     progress: Callable[[dict[str, Any]], bool] | None = None,
 ) -> dict[str, Any]: ...
+def train_task(
+    config: str,
+    out: _Path,
+    progress: Callable[[dict[str, Any]], bool] | None = None,
+) -> dict[str, Any]:
+    """A run of one of vigil's own tasks (``config``'s ``env``) by the native loop of ``vigil
+    train``: the CLI's bits at the CLI's speed."""
+    ...
+
+def resume_task(
+    dir: _Path,
+    progress: Callable[[dict[str, Any]], bool] | None = None,
+) -> dict[str, Any]:
+    """Continues a run of one of vigil's own tasks natively."""
+    ...
+
 def algorithms() -> list[dict[str, Any]]:
     """The algorithm registry: ``name``, ``algorithm``, ``penalty``, ``property_loss``,
     ``shielded``, ``config``, ``paper`` and ``continuous`` of each algorithm."""

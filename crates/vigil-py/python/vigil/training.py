@@ -199,6 +199,28 @@ def _env_factory(env: Any, kwargs: dict) -> tuple[Callable[[], Any], str]:
         f"{type(env).__name__}")
 
 
+def _native_task(env: Any, kwargs: dict, properties: Any, cost: Any) -> tuple[str, bool] | None:
+    """The vigil task ``env`` names — a built-in name, a ``vigil/...-v0`` id (the
+    ``Continuous`` ones on continuous actions) or a task ``.toml`` file — with whether it is
+    the continuous variant, when :func:`train` can run it natively: with the task's own
+    properties, cost and parameters (no ``properties``, ``cost`` or ``env_kwargs``)."""
+    if not isinstance(env, (str, os.PathLike)) or kwargs or properties is not None or cost != "cost":
+        return None
+    from vigil.gym import ENV_IDS
+
+    name = os.fspath(env)
+    if name in _vigil.builtin_tasks():
+        return name, False
+    if name in ENV_IDS:
+        return ENV_IDS[name], False
+    continuous = {k[: -len("-v0")] + "Continuous-v0": t for k, t in ENV_IDS.items()}
+    if name in continuous:
+        return continuous[name], True
+    if name.endswith(".toml") and os.path.isfile(name):
+        return name, False
+    return None
+
+
 def _read_config(config: Any) -> dict:
     """A configuration dict from None, a dict, a TOML file path or TOML text."""
     if config is None:
@@ -258,7 +280,10 @@ def train(env: Any, algo: str | None = "PPO", config: Any = None, *, steps: int 
     action's dimensions); PPO_violation also adds online properties on unsafe steps.
     ``out`` is the run directory (default ``runs/<env>/<algo>-seed<S>``), which must not hold
     a run. ``progress``: True prints a line per twentieth of the run, a callable gets a dict
-    per logged row (return True to stop)."""
+    per logged row (return True to stop). One of vigil's own tasks — a built-in name, a
+    ``vigil/...-v0`` id or a task ``.toml`` file — with its own properties, cost and
+    parameters (no ``properties``, ``cost`` or ``env_kwargs``) trains natively: the loop of
+    ``vigil train``, with the CLI's bits and speed and no Python per step."""
     cfg = _read_config(config)
     if algo is not None:
         if algo not in ALGORITHMS:
@@ -266,7 +291,13 @@ def train(env: Any, algo: str | None = "PPO", config: Any = None, *, steps: int 
                 f"algo {algo!r}: expected one of {', '.join(ALGORITHMS)} (or None)")
         cfg["algorithm"], kind = ALGORITHMS[algo]
         cfg.setdefault("penalty", {})["kind"] = kind
-    make, label = _env_factory(env, dict(env_kwargs or {}))
+    native = _native_task(env, dict(env_kwargs or {}), properties, cost)
+    if native is None:
+        make, label = _env_factory(env, dict(env_kwargs or {}))
+    else:
+        label = native[0]
+        if native[1]:
+            cfg["continuous"] = True
     cfg["env"] = label  # what is trained, whatever task a configuration file names
     for key, value in (("steps", steps), ("envs", envs), ("seed", seed)):
         if value is not None:
@@ -279,18 +310,28 @@ def train(env: Any, algo: str | None = "PPO", config: Any = None, *, steps: int 
         name = cfg["algorithm"] if "algorithm" in cfg else "run"
         out = Path("runs") / str(cfg["env"]).replace("/", "_") / f"{name}-seed{cfg.get('seed', 0)}"
     text = json.dumps(cfg)
+    if native is not None:
+        return _vigil.train_task(text, os.fspath(out), _printer(progress))
     adapters = [GymAdapter(make(), cost, seed_numpy, i) for i in range(cfg["envs"])]
     return _vigil.train(text, adapters, os.fspath(out), properties, _printer(progress))
 
 
-def resume(dir: str | os.PathLike, env: Any, *, properties: Any = None,
+def resume(dir: str | os.PathLike, env: Any = None, *, properties: Any = None,
            cost: str | Callable = "cost", seed_numpy: bool = False,
            env_kwargs: dict | None = None, progress: Any = True) -> dict:
     """Continues the run in ``dir`` from its last checkpoint on environments from ``env``
     (as :func:`train` takes it; the run's ``config.toml`` says how many), ending where an
     uninterrupted run would. The run's hard-coded properties are the ones :func:`train`
     stored in its ``properties.toml``: ``properties`` may be omitted (they are reused) and,
-    when given, must be the same."""
+    when given, must be the same. A run of one of vigil's own tasks that :func:`train` ran
+    natively (or ``vigil train`` ran) has no ``properties.toml``: it continues natively, with
+    ``env`` omitted (or naming its task)."""
+    if not (Path(dir) / "properties.toml").exists() and (
+            env is None or _native_task(env, dict(env_kwargs or {}), properties, cost) is not None):
+        return _vigil.resume_task(os.fspath(dir), _printer(progress))
+    if env is None:
+        raise _vigil.VigilError(
+            f"{os.fspath(dir)}: the run trained on environments from Python: pass `env` to resume it")
     make, _ = _env_factory(env, dict(env_kwargs or {}))
 
     def factory(config: dict) -> list:
