@@ -125,22 +125,6 @@ pub fn verified_curve(
     Ok(curve)
 }
 
-/// Environment steps per logged row of `spec`'s trainer: a PPO iteration's rollout, or a DQN
-/// block of `log_every` vectorised steps.
-fn row_steps(spec: &RunSpec) -> u64 {
-    let c = &spec.config;
-    let per_env = match c.algorithm {
-        vigil_rl::Algorithm::DuelDdqn => {
-            c.dqn.as_ref().map_or(vigil_rl::DqnConfig::default().log_every, |d| d.log_every)
-        }
-        _ => {
-            c.ppo.as_ref().map_or(vigil_rl::PpoConfig::default().rollout_steps, |p| p.rollout_steps)
-                as u64
-        }
-    };
-    (per_env.saturating_mul(c.envs as u64)).max(1)
-}
-
 /// The rows of progress.csv (`text`, read from `path`), validated.
 pub fn parse_curve(path: &Path, text: &str, spec: &RunSpec) -> Result<Vec<CurveRow>> {
     let file = path.display();
@@ -155,7 +139,8 @@ pub fn parse_curve(path: &Path, text: &str, spec: &RunSpec) -> Result<Vec<CurveR
         })?;
     }
     let budget = spec.config.steps;
-    let per_row = row_steps(spec);
+    // A PPO iteration's rollout or a DQN block (the config's sections are filled in).
+    let per_row = spec.config.steps_per_row().max(1);
     let cap = budget.div_ceil(per_row).saturating_mul(per_row);
     let mut rows = Vec::with_capacity(progress.rows.len());
     for (k, values) in progress.rows.iter().enumerate() {
