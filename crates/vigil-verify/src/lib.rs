@@ -55,6 +55,7 @@ mod bounds;
 mod certificate;
 mod classify;
 mod cover;
+mod open;
 mod polytope;
 mod problem;
 mod rounding;
@@ -65,6 +66,7 @@ pub use attack::Counterexample;
 pub use bab::Checkpoint;
 pub use bounds::Method;
 pub use certificate::{BoxCertificate, Decision};
+pub use open::OpenBoxes;
 pub use problem::Problem;
 
 /// An open box's hybrid halfspaces and the centre and radius of its t-cube.
@@ -382,6 +384,9 @@ pub struct Report {
     pub unsafe_boxes: u64,
     /// Boxes still open at the end.
     pub open_boxes: u64,
+    /// Where the undecided volume lies when boxes are still open: what holds the gap open.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub open: Option<OpenBoxes>,
     /// Seconds of the whole run (both phases).
     pub seconds: f64,
     /// Seconds to the verdict (the end of phase 1), `null` when it stayed unknown.
@@ -590,6 +595,7 @@ impl Report {
             safe_boxes: 0,
             unsafe_boxes: 0,
             open_boxes: 0,
+            open: None,
             seconds: 0.0,
             verdict_seconds: None,
             stop,
@@ -674,6 +680,7 @@ impl Problem {
             safe_boxes: run.safe_boxes,
             unsafe_boxes: run.unsafe_boxes,
             open_boxes: run.open.len() as u64,
+            open: self.open_boxes(&run.open, opts.method),
             seconds: run.seconds + sampling, // the hybrid's sampling included
             verdict_seconds: run.verdict_seconds,
             stop: run.stop,

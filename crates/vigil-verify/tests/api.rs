@@ -232,3 +232,45 @@ fn point_boxes_are_decided_by_their_one_input() {
     let r = verify(&two_d_net(), &safe_pt, &Options::default()).unwrap();
     assert_eq!(r.verdict, Verdict::Unsat);
 }
+
+#[test]
+fn open_boxes_say_where_the_gap_is() {
+    // y = relu(x0) + relu(x2) − 0.5 over x0, x2 ∈ [−1, 1] with x1 ∈ [0, 1] unused (its
+    // weights are 0) and x3 fixed at 0.3: the border is a curve in (x0, x2), so bisection
+    // splits those two, never x1; x3 has no halvings at all. ReLU units straddle 0 on boxes
+    // that hold the border.
+    let l1 = Dense::new(
+        4,
+        2,
+        vec![1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+        vec![0.0, 0.0],
+        Activation::Relu,
+    )
+    .unwrap();
+    let l2 = Dense::new(2, 1, vec![1.0, 1.0], vec![-0.5], Activation::Identity).unwrap();
+    let net = Network::new(vec![l1, l2]).unwrap();
+    let prop = below_property(vec![-1.0, 0.0, -1.0, 0.3], vec![1.0, 1.0, 1.0, 0.3], 1, 0.0);
+    let opts = Options {
+        gap: 0.0,
+        max_boxes: Some(300),
+        require_decision: false,
+        timeout: 60.0,
+        ..Options::default()
+    };
+    let r = verify(&net, &prop, &opts).unwrap();
+    let open = r.open.as_ref().expect("boxes are still open after 300");
+    assert!(r.open_boxes > 0);
+    // The undecided volume is the gap, up to rounding.
+    assert!((open.undecided - r.violation.gap).abs() < 1e-9, "{open:?} {:?}", r.violation);
+    let h = &open.halvings;
+    assert_eq!(h.len(), 4);
+    assert_eq!(h[3], None, "x3 is fixed");
+    assert_eq!(h[1], Some(0.0), "x1 moves nothing: never split");
+    assert!(h[0].unwrap() >= 2.0 && h[2].unwrap() >= 2.0, "{h:?}");
+    assert_eq!(open.layer_widths, vec![2]);
+    assert!(open.unstable_units[0] <= 2);
+    // Decided to the end: nothing open, no summary.
+    let decided = Options { gap: 0.0, max_boxes: None, ..opts };
+    let r = verify(&net, &below_property(vec![0.0; 4], vec![1.0; 4], 1, -1.0), &decided).unwrap();
+    assert_eq!((r.open_boxes, r.open), (0, None));
+}

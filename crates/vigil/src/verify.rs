@@ -208,6 +208,9 @@ pub fn run(args: Args) -> Result<()> {
                 p.open_volume
             );
         }
+        if let Some(o) = r.open.as_ref().filter(|_| r.violation.gap > args.gap.unwrap_or(0.0)) {
+            outln!(text, "  {}", open_line(o, r.open_boxes));
+        }
         if let Some(c) = &r.counterexample {
             outln!(text, "  counterexample x = {:?}", c.inputs);
             outln!(text, "                 y = {:?}", c.outputs);
@@ -226,4 +229,25 @@ pub fn run(args: Args) -> Result<()> {
         outln!(text, "instance: {} ({:.2} s in all)", verdict.as_str(), seconds);
     }
     emit(&text)
+}
+
+/// What holds the gap open, on one line: the undecided volume, how often the open boxes were
+/// halved along each free input (weighted by undecided volume; inputs halved less than once
+/// in twenty boxes are counted, not listed), and the largest open box's unstable units.
+fn open_line(o: &vigil_verify::OpenBoxes, boxes: u64) -> String {
+    let free: Vec<(usize, f64)> =
+        o.halvings.iter().enumerate().filter_map(|(i, h)| h.map(|h| (i, h))).collect();
+    let split: Vec<String> =
+        free.iter().filter(|(_, h)| *h >= 0.05).map(|(i, h)| format!("x{i} {h:.1}")).collect();
+    let unsplit = free.len() - split.len();
+    let units: Vec<String> =
+        o.unstable_units.iter().zip(&o.layer_widths).map(|(u, w)| format!("{u}/{w}")).collect();
+    format!(
+        "open: {:.4} of the box undecided in {boxes} boxes; halvings per input: {}{}; unstable \
+         units per hidden layer in the largest open box: {}",
+        o.undecided,
+        if split.is_empty() { "none".to_string() } else { split.join(", ") },
+        if unsplit > 0 { format!(" ({unsplit} inputs never split)") } else { String::new() },
+        units.join(", ")
+    )
 }
