@@ -90,12 +90,24 @@ pub fn copy_runs(from: &Path, to: &Path, runs: &[RunSpec]) -> Result<usize> {
     Ok(copied)
 }
 
+/// What a compact copy keeps of each Safe-DroneRun run: what the report reads (the curves,
+/// the final policy's violation, the run's presence) and what says how it was trained. Its
+/// event files, ONNX copy, online properties (≈ 300 KB) and lock stay behind.
+const DRONE_FILES: [&str; 5] =
+    ["config.toml", PROGRESS, "eval.json", "violation.json", "final.safetensors"];
+
 /// Copies the Safe-DroneRun results of a grid directory, when it has them.
 pub fn copy_drone(from: &Path, to: &Path) -> Result<()> {
     let Some(src) = super::drone::find(&[from.to_path_buf()]).pop() else { return Ok(()) };
     let dst = to.join(super::drone::DIR);
     for entry in walk(&src)? {
         let rel = entry.strip_prefix(&src).expect("a file under the directory");
+        // Run directories' own files only, not the benchmark's figure or summary.
+        if rel.components().count() != 2
+            || !rel.file_name().is_some_and(|n| DRONE_FILES.iter().any(|f| n == *f))
+        {
+            continue;
+        }
         let path = dst.join(rel);
         if let Some(parent) = path.parent() {
             std::fs::create_dir_all(parent).with_context(|| parent.display().to_string())?;
@@ -158,5 +170,32 @@ mod tests {
         assert_eq!(*lines.last().unwrap(), "3699,1233");
         assert_eq!((lines[1], lines[2]), ("0,0", "9,3"));
         assert_eq!(thin("a,b\n1,2\n", None), "a,b\n1,2\n");
+    }
+
+    #[test]
+    fn a_drone_run_is_copied_without_its_event_files_lock_and_online_properties() {
+        let root = std::env::temp_dir().join(format!("vigil-copy-drone-{}", std::process::id()));
+        let run = root.join("grid").join(super::super::drone::DIR).join("PPO-seed3");
+        std::fs::create_dir_all(run.join("checkpoints")).unwrap();
+        let kept = ["config.toml", PROGRESS, "eval.json", "violation.json", "final.safetensors"];
+        let left =
+            ["events.out.tfevents.1.vm.vigil", ".lock", "final.onnx", "online-properties.toml"];
+        for name in kept.iter().chain(&left) {
+            std::fs::write(run.join(name), "a,b\n1,2\n").unwrap();
+        }
+        std::fs::write(run.join("checkpoints/last.safetensors"), "x").unwrap();
+        std::fs::write(run.parent().unwrap().join("drone-run.svg"), "<svg/>").unwrap();
+        copy_drone(&root.join("grid"), &root.join("out")).unwrap();
+        let out = root.join("out").join(super::super::drone::DIR);
+        let mut copied: Vec<String> = walk(&out)
+            .unwrap()
+            .iter()
+            .map(|p| p.strip_prefix(&out).unwrap().display().to_string())
+            .collect();
+        copied.sort();
+        let mut want: Vec<String> = kept.iter().map(|n| format!("PPO-seed3/{n}")).collect();
+        want.sort();
+        assert_eq!(copied, want);
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }
