@@ -208,7 +208,7 @@ pub fn run(args: Args) -> Result<()> {
                 p.open_volume
             );
         }
-        if let Some(o) = r.open.as_ref().filter(|_| r.violation.gap > args.gap.unwrap_or(0.0)) {
+        if let Some(o) = r.open.as_ref().filter(|_| r.violation.gap > gap) {
             outln!(text, "  {}", open_line(o, r.open_boxes));
         }
         if let Some(c) = &r.counterexample {
