@@ -48,10 +48,15 @@ pub(crate) struct Node {
 }
 
 impl Node {
+    /// The fraction of the box its certificates leave undecided.
+    pub(crate) fn undecided_fraction(&self) -> f64 {
+        (1.0 - self.safe - self.unsafe_).max(0.0)
+    }
+
     /// The volume-phase queue key: the undecided volume, times `(c + w) / (1 + w)` for the
     /// certified fraction `c` when a weight `w` is given (favouring boxes partly certified).
     fn priority(&self, w: Option<f64>) -> f64 {
-        let u = (1.0 - self.safe - self.unsafe_).max(0.0);
+        let u = self.undecided_fraction();
         match w {
             None => self.vol * u,
             Some(w) => self.vol * u * ((1.0 - u) + w) / (1.0 + w),

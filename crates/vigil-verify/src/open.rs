@@ -32,7 +32,7 @@ pub struct OpenBoxes {
 impl Problem {
     /// The summary of the open boxes `open`, or `None` when there are none.
     pub(crate) fn open_boxes(&self, open: &[Node], method: Method) -> Option<OpenBoxes> {
-        let undecided = |n: &Node| n.vol * (1.0 - n.safe - n.unsafe_).max(0.0);
+        let undecided = |n: &Node| n.vol * n.undecided_fraction();
         let largest = open.iter().max_by(|a, b| undecided(a).total_cmp(&undecided(b)))?;
         let mut picked: Vec<&Node> = open.iter().collect();
         if picked.len() > SAMPLE {

@@ -177,7 +177,7 @@ mod tests {
         let root = std::env::temp_dir().join(format!("vigil-copy-drone-{}", std::process::id()));
         let run = root.join("grid").join(super::super::drone::DIR).join("PPO-seed3");
         std::fs::create_dir_all(run.join("checkpoints")).unwrap();
-        let kept = ["config.toml", PROGRESS, "eval.json", "violation.json", "final.safetensors"];
+        let kept = DRONE_FILES;
         let left =
             ["events.out.tfevents.1.vm.vigil", ".lock", "final.onnx", "online-properties.toml"];
         for name in kept.iter().chain(&left) {
